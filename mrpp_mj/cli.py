@@ -1,0 +1,308 @@
+"""Command line: ``mrpp-mj plan | orders | roadmap | verify``.
+
+Exit codes: 0 success, 1 mission failed (e.g. no plan), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from planner.errors import InputError, MissionFailed, MrppError, PlanningFailed
+
+EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+def _order_arg(text: str | None) -> Any:
+    if text is None:
+        return None
+    if text in ("given", "auto", "best"):
+        return text
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
+def _load(spec: str):  # type: ignore[no-untyped-def]
+    from mrpp_mj.scenario import load_scenario
+
+    return load_scenario(spec)
+
+
+def _validate_order(scenario, order: Any) -> None:  # type: ignore[no-untyped-def]
+    if isinstance(order, tuple) and sorted(order) != sorted(scenario.problem.names):
+        raise InputError(
+            f"--order: must list every robot exactly once (robots: "
+            f"{', '.join(scenario.problem.names)})"
+        )
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Plan a scenario, write the plan JSON and print the paper-style report."""
+    from mrpp_mj.report import format_report, plan_report
+    from planner.prioritized import PrioritizedPlanner
+
+    sc = _load(args.scenario)
+    order = _order_arg(args.order)
+    _validate_order(sc, order)
+    if args.sample_dt <= 0:
+        raise InputError(f"--sample-dt: must be positive, got {args.sample_dt}")
+    if args.no_connectivity:
+        sc = sc.with_settings(connectivity=False)
+    planner = PrioritizedPlanner(sc.problem, sc.name)
+    try:
+        plan = planner.plan(order)
+    except PlanningFailed as err:
+        if args.out:
+            _write_json(
+                Path(args.out),
+                {
+                    "schema": "mrpp-mj/plan/1",
+                    "scenario": sc.name,
+                    "success": False,
+                    "reason": str(err),
+                    "order": [],
+                    "robots": [],
+                },
+            )
+        raise
+    baseline = None
+    if sc.problem.settings.connectivity:
+        try:
+            baseline = planner.plan(order, connectivity=False)
+        except PlanningFailed:
+            baseline = None
+    rep = plan_report(planner, plan, baseline)
+    if args.out:
+        doc = plan.to_json(args.sample_dt)
+        doc["success"] = True
+        _write_json(Path(args.out), doc)
+        rep["out"] = str(args.out)
+    if args.figure:
+        from mrpp_mj.figures import plan_figure
+
+        plan_figure(planner, plan, args.figure)
+        rep["figure"] = str(args.figure)
+    if args.json:
+        print(json.dumps(rep, indent=1))
+    else:
+        print(format_report(rep))
+        for key, what in (("out", "plan"), ("figure", "figure")):
+            if key in rep:
+                print(f"{what} written to {rep[key]}")
+    return EXIT_OK
+
+
+def cmd_orders(args: argparse.Namespace) -> int:
+    """Evaluate every planning order (up to 6 robots), like the paper's comparison."""
+    from planner.prioritized import PrioritizedPlanner
+
+    sc = _load(args.scenario)
+    if args.no_connectivity:
+        sc = sc.with_settings(connectivity=False)
+    names = sc.problem.names
+    if len(names) > args.max_robots:
+        raise InputError(
+            f"{sc.source}: {len(names)} robots; orders evaluates every order for at most "
+            f"{args.max_robots} robots (--max-robots)"
+        )
+    planner = PrioritizedPlanner(sc.problem, sc.name)
+    rows = []
+    for order in itertools.permutations(names):
+        t0 = time.perf_counter()
+        try:
+            p = planner.plan_order(order)
+            m = p.metrics()
+            rows.append({"order": list(order), "success": True, **m})
+        except PlanningFailed as err:
+            rows.append(
+                {
+                    "order": list(order),
+                    "success": False,
+                    "reason": str(err),
+                    "planning_time": time.perf_counter() - t0,
+                }
+            )
+    ok = [r for r in rows if r["success"]]
+    best = min(ok, key=lambda r: (r["makespan"], r["sum_of_arrival_times"])) if ok else None
+    if args.json:
+        print(json.dumps({"scenario": sc.name, "orders": rows, "best": best}, indent=1))
+    else:
+        print(f"scenario {sc.name}: {len(rows)} orders, {len(ok)} succeed")
+        print(
+            f"{'order':<28} {'makespan [s]':>12} {'sum arr [s]':>11} {'distance [m]':>12} "
+            f"{'min λ2':>7}  result"
+        )
+        for r in rows:
+            o = " > ".join(r["order"])
+            if r["success"]:
+                mark = "  <- best" if r is best else ""
+                print(
+                    f"{o:<28} {r['makespan']:>12.2f} {r['sum_of_arrival_times']:>11.2f} "
+                    f"{r['total_length']:>12.2f} {r['min_lambda2']:>7.3f}  ok{mark}"
+                )
+            else:
+                print(f"{o:<28} {'-':>12} {'-':>11} {'-':>12} {'-':>7}  failed: {r['reason']}")
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    """Check a plan JSON file against its scenario with the independent checker."""
+    from planner.verify import verify_plan_json
+
+    sc = _load(args.scenario)
+    try:
+        doc = json.loads(Path(args.plan).read_text())
+    except OSError as err:
+        raise InputError(f"{args.plan}: cannot read file: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise InputError(f"{args.plan}: not valid JSON: {err}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != "mrpp-mj/plan/1":
+        raise InputError(f"{args.plan}: schema: expected 'mrpp-mj/plan/1'")
+    if doc.get("success") is False or not doc.get("robots"):
+        raise InputError(f"{args.plan}: robots: the file holds no plan")
+    names = [r.get("name") for r in doc["robots"]]
+    if sorted(names) != sorted(sc.problem.names):
+        raise InputError(
+            f"{args.plan}: robots: names {names} do not match the scenario's "
+            f"{list(sc.problem.names)}"
+        )
+    res = verify_plan_json(doc, sc.problem)
+    out = {
+        "ok": res.ok,
+        "violations": list(res.violations),
+        "min_separation_slack": res.min_separation_slack,
+        "min_lambda2": res.min_lambda2,
+        "max_speed_ratio": res.max_speed_ratio,
+    }
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print("plan is valid" if res.ok else "plan is INVALID")
+        for v in res.violations:
+            print(f"  - {v}")
+        print(
+            f"min separation slack {res.min_separation_slack:.4f} m, min λ2 "
+            f"{res.min_lambda2:.3f}, max speed / limit {res.max_speed_ratio:.4f}"
+        )
+    return EXIT_OK if res.ok else EXIT_FAILED
+
+
+def cmd_roadmap(args: argparse.Namespace) -> int:
+    """Grow a sparse roadmap by the Fiedler rule and report λ₂ and path lengths per edge."""
+    from planner.prioritized import PrioritizedPlanner
+    from planner.roadmap import grow_roadmap
+
+    sc = _load(args.scenario)
+    planner = PrioritizedPlanner(sc.problem, sc.name)
+    robot = sc.problem.robots[0]
+    g = planner.graph(robot)
+    pairs = [
+        (g.vertex("start", r.name), g.vertex("goal", r.name))
+        for r in sc.problem.robots
+        if r.radius == robot.radius
+    ]
+    steps = grow_roadmap(g, pairs, max_edges=args.max_edges)
+    names = [r.name for r in sc.problem.robots if r.radius == robot.radius]
+    if args.json:
+        print(
+            json.dumps(
+                {"scenario": sc.name, "robots": names, "steps": [s.to_dict() for s in steps]},
+                indent=1,
+            )
+        )
+        return EXIT_OK
+    print(
+        f"scenario {sc.name}: roadmap growth from the minimum spanning tree "
+        f"({g.n_vertices} vertices, {g.n_edges} visibility edges)"
+    )
+    print(f"{'added':>5} {'edge':>10} {'λ2':>8}  " + " ".join(f"{n:>8}" for n in names))
+    for s in steps:
+        e = "MST" if s.edge is None else f"{s.edge[0]}-{s.edge[1]}"
+        lens = " ".join(f"{x:>8.2f}" if x != float("inf") else f"{'-':>8}" for x in s.lengths)
+        print(f"{s.n_added:>5} {e:>10} {s.lambda2:>8.4f}  {lens}")
+    return EXIT_OK
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(path)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``mrpp-mj`` argument parser."""
+    p = _Parser(prog="mrpp-mj", description=__doc__.splitlines()[0] if __doc__ else None)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sp = sub.add_parser("plan", help="plan a scenario and write the plan JSON")
+    sp.add_argument("scenario", help="scenario file or bundled name (e.g. paper-s1)")
+    sp.add_argument("--out", help="write the plan JSON (mrpp-mj/plan/1) here")
+    sp.add_argument("--order", help="given | auto | best | comma-separated robot names")
+    sp.add_argument(
+        "--no-connectivity", action="store_true", help="do not maintain communication connectivity"
+    )
+    sp.add_argument("--sample-dt", type=float, default=0.05, help="sample step of the plan [s]")
+    sp.add_argument("--figure", help="draw the map, visibility graph and paths (PNG)")
+    sp.add_argument("--json", action="store_true", help="machine-readable output")
+    sp.set_defaults(func=cmd_plan)
+
+    so = sub.add_parser("orders", help="evaluate every planning order (paper's comparison)")
+    so.add_argument("scenario")
+    so.add_argument("--no-connectivity", action="store_true")
+    so.add_argument("--max-robots", type=int, default=6)
+    so.add_argument("--json", action="store_true")
+    so.set_defaults(func=cmd_orders)
+
+    sr = sub.add_parser("roadmap", help="grow a roadmap edge by edge by the Fiedler rule")
+    sr.add_argument("scenario")
+    sr.add_argument(
+        "--max-edges",
+        type=int,
+        default=None,
+        help="stop after adding this many edges (default: until the full graph)",
+    )
+    sr.add_argument("--json", action="store_true")
+    sr.set_defaults(func=cmd_roadmap)
+
+    sv = sub.add_parser("verify", help="check a plan JSON against its scenario")
+    sv.add_argument("scenario")
+    sv.add_argument("plan")
+    sv.add_argument("--json", action="store_true")
+    sv.set_defaults(func=cmd_verify)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mrpp-mj`` command."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except InputError as err:
+        print(f"mrpp-mj: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except MissionFailed as err:
+        print(f"mrpp-mj: mission failed: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    except MrppError as err:
+        print(f"mrpp-mj: failed: {err}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("mrpp-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

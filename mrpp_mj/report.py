@@ -1,0 +1,116 @@
+"""Paper-style plan reports (the tables of the paper's Section 4, on our numbers)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planner.connectivity import algebraic_connectivity
+from planner.plan import Plan
+from planner.prioritized import PrioritizedPlanner
+
+
+def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) -> dict[str, Any]:
+    """Numbers behind the paper-style table.
+
+    Args:
+        planner: the planner (for graphs).
+        plan: the plan to report.
+        baseline: the same scenario planned with connectivity maintenance off.
+    """
+    prob = plan.problem
+    t = plan.time_grid(0.01)
+    rows = []
+    for k, name in enumerate(plan.order):
+        r = plan.robot(name)
+        seg = np.linalg.norm(np.diff(r.waypoints, axis=0), axis=1)
+        sub = plan.order[: k + 1]
+        lam = float(plan.lambda2(t, sub).min()) if k > 0 else 0.0
+        rows.append(
+            {
+                "robot": name,
+                "vertex_ids": list(r.vertex_ids),
+                "segments": seg.round(3).tolist(),
+                "length": r.length,
+                "arrival_time": r.arrival_time,
+                "lambda2_after_adding": lam,
+            }
+        )
+    first = prob.robots[0]
+    g = planner.graph(first)
+    adj = (g.adjacency > 0).astype(float)
+    vg_lambda2 = algebraic_connectivity(adj)
+    used = sorted({v for r in plan.robots if r.radius == first.radius for v in r.vertex_ids})
+    edges = {
+        tuple(sorted(e))
+        for r in plan.robots
+        if r.radius == first.radius
+        for e in zip(r.vertex_ids[:-1], r.vertex_ids[1:], strict=True)
+    }
+    idx = {v: i for i, v in enumerate(used)}
+    w = np.zeros((len(used), len(used)))
+    for a, b in edges:
+        w[idx[a], idx[b]] = w[idx[b], idx[a]] = 1.0
+    path_lambda2 = algebraic_connectivity(w) if len(used) > 1 else 0.0
+    out: dict[str, Any] = {
+        "scenario": plan.problem_name,
+        "order": list(plan.order),
+        "robots": rows,
+        "visibility_graph": {"vertices": g.n_vertices, "edges": g.n_edges, "lambda2": vg_lambda2},
+        "path_subgraph_lambda2": path_lambda2,
+        "metrics": plan.metrics(),
+        "orders_tried": plan.info.get("orders_tried", []),
+    }
+    if baseline is not None:
+        off = baseline.makespan
+        on = plan.makespan
+        out["without_connectivity"] = {
+            "order": list(baseline.order),
+            "makespan": off,
+            "sum_of_arrival_times": baseline.sum_of_arrival_times,
+            "total_length": baseline.total_length,
+            "min_lambda2": baseline.metrics()["min_lambda2"],
+            # the paper's Equation (9): (case 1 - case 2) / case 1 * 100, case 1 = off
+            "makespan_reduction_percent": (off - on) / off * 100.0 if off > 0 else 0.0,
+        }
+    return out
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    """Plain-text table of :func:`plan_report`."""
+    lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}", ""]
+    lines.append(
+        f"{'robot':<8} {'path (vertex ids)':<34} {'distance [m]':>12} "
+        f"{'arrival [s]':>11} {'λ2 added':>9}"
+    )
+    for r in rep["robots"]:
+        path = " > ".join(str(v) for v in r["vertex_ids"])
+        segs = " + ".join(f"{s:.2f}" for s in r["segments"])
+        lines.append(
+            f"{r['robot']:<8} {path:<34} {r['length']:>12.2f} "
+            f"{r['arrival_time']:>11.2f} {r['lambda2_after_adding']:>9.3f}"
+        )
+        lines.append(f"{'':<8} segments: {segs}")
+    m = rep["metrics"]
+    vg = rep["visibility_graph"]
+    lines += [
+        "",
+        f"visibility graph: {vg['vertices']} vertices, {vg['edges']} edges, "
+        f"λ2 = {vg['lambda2']:.3f} (unweighted); planned-path subgraph λ2 = "
+        f"{rep['path_subgraph_lambda2']:.3f}",
+        f"total distance {m['total_length']:.2f} m, sum of arrival times "
+        f"{m['sum_of_arrival_times']:.2f} s, makespan (total system task time) "
+        f"{m['makespan']:.2f} s",
+        f"min λ2 of the communication graph over the plan {m['min_lambda2']:.3f}, "
+        f"min separation slack {m['min_separation_slack']:.3f} m, planned in "
+        f"{m['planning_time']:.3f} s",
+    ]
+    off = rep.get("without_connectivity")
+    if off:
+        lines.append(
+            f"connectivity maintenance off: order {' > '.join(off['order'])}, makespan "
+            f"{off['makespan']:.2f} s, min λ2 {off['min_lambda2']:.3f}; Equation (9) "
+            f"reduction (off - on) / off = {off['makespan_reduction_percent']:.1f} %"
+        )
+    return "\n".join(lines)

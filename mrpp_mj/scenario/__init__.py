@@ -1,0 +1,11 @@
+"""Scenario files: schema ``mrpp-mj/scenario/1``."""
+
+from mrpp_mj.scenario.schema import (
+    SCENARIO_SCHEMA,
+    Scenario,
+    SimulationSpec,
+    load_scenario,
+    parse_scenario,
+)
+
+__all__ = ["SCENARIO_SCHEMA", "Scenario", "SimulationSpec", "load_scenario", "parse_scenario"]

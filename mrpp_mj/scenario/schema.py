@@ -1,0 +1,643 @@
+"""Scenario YAML (schema ``mrpp-mj/scenario/1``): loading, validation, resolution.
+
+Every error names the file, the key path (``robots[2].goal``) and the problem;
+unknown keys get a close-match hint. YAML is read with the safe loader only.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from planner.connectivity import components
+from planner.errors import GeometryError, ScenarioError
+from planner.geometry import configuration_space, normalize_polygon, polygon_outside_workspace
+from planner.problem import (
+    CommunicationSpec,
+    KinematicLimits,
+    PlannerSettings,
+    Problem,
+    RobotSpec,
+    World,
+)
+from planner.worldgen import random_obstacles, random_robot_positions
+
+SCENARIO_SCHEMA = "mrpp-mj/scenario/1"
+MODELS = ("holonomic", "diff_drive")
+WEIGHTS = ("binary", "smooth")
+ORDER_MODES = ("given", "auto", "best")
+
+TOP_KEYS = (
+    "schema",
+    "name",
+    "description",
+    "workspace",
+    "obstacles",
+    "random_obstacles",
+    "robots",
+    "random_robots",
+    "robot_defaults",
+    "communication",
+    "planner",
+    "simulation",
+    "faults",
+)
+ROBOT_KEYS = (
+    "name",
+    "start",
+    "goal",
+    "radius",
+    "model",
+    "max_velocity",
+    "max_acceleration",
+    "max_jerk",
+)
+DEFAULT_KEYS = ("radius", "model", "max_velocity", "max_acceleration", "max_jerk")
+COMM_KEYS = ("range", "min_lambda2", "weight", "smooth_from", "line_of_sight")
+PLANNER_KEYS = ("clearance", "order", "connectivity", "time_budget")
+SIM_KEYS = ("timestep", "control_rate", "monitor_rate", "max_time")
+RANDOM_OBS_KEYS = (
+    "count",
+    "seed",
+    "min_radius",
+    "max_radius",
+    "min_vertices",
+    "max_vertices",
+    "spacing",
+)
+RANDOM_ROBOT_KEYS = ("count", "seed", "connected")
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Simulation settings (used by the executor).
+
+    Attributes:
+        timestep: physics step [s].
+        control_rate: controller rate [Hz].
+        monitor_rate: connectivity monitor rate [Hz].
+        max_time: simulated time limit [s].
+    """
+
+    timestep: float = 0.002
+    control_rate: float = 100.0
+    monitor_rate: float = 20.0
+    max_time: float = 300.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated, fully resolved scenario.
+
+    Attributes:
+        name: scenario name.
+        description: free text.
+        problem: world, robots, communication and planner settings.
+        simulation: simulation settings.
+        source: file it was read from (for messages).
+    """
+
+    name: str
+    problem: Problem
+    description: str = ""
+    simulation: SimulationSpec = field(default_factory=SimulationSpec)
+    source: str = "<scenario>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario (random parts expanded) as plain YAML-able data."""
+        p = self.problem
+        c, s = p.communication, p.settings
+        order: Any = list(s.order) if isinstance(s.order, tuple) else s.order
+        return {
+            "schema": SCENARIO_SCHEMA,
+            "name": self.name,
+            "description": self.description,
+            "workspace": {"size": list(p.world.size)},
+            "obstacles": [np.round(o, 6).tolist() for o in p.world.obstacles],
+            "robots": [
+                {
+                    "name": r.name,
+                    "start": list(r.start),
+                    "goal": list(r.goal),
+                    "radius": r.radius,
+                    "model": r.model,
+                    "max_velocity": r.limits.max_velocity,
+                    "max_acceleration": r.limits.max_acceleration,
+                    "max_jerk": r.limits.max_jerk,
+                }
+                for r in p.robots
+            ],
+            "communication": {
+                "range": c.range,
+                "min_lambda2": c.min_lambda2,
+                "weight": c.weight,
+                "smooth_from": c.smooth_from,
+                "line_of_sight": c.line_of_sight,
+            },
+            "planner": {
+                "clearance": s.clearance,
+                "order": order,
+                "connectivity": s.connectivity,
+                "time_budget": s.time_budget,
+            },
+            "simulation": {
+                "timestep": self.simulation.timestep,
+                "control_rate": self.simulation.control_rate,
+                "monitor_rate": self.simulation.monitor_rate,
+                "max_time": self.simulation.max_time,
+            },
+            "faults": [],
+        }
+
+    def dump(self, path: str | Path) -> None:
+        """Write the resolved scenario as YAML (atomically)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
+        tmp.replace(path)
+
+    def with_settings(self, **changes: Any) -> Scenario:
+        """A copy with planner settings replaced (e.g. ``connectivity=False``)."""
+        settings = replace(self.problem.settings, **changes)
+        return replace(self, problem=replace(self.problem, settings=settings))
+
+
+class _Reader:
+    """Typed access to raw YAML data with key-path error messages."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.source, key, problem)
+
+    def mapping(
+        self, value: Any, key: str, allowed: tuple[str, ...], required: tuple[str, ...] = ()
+    ) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise self.fail(key, f"expected a mapping, got {_kind(value)}")
+        for k in value:
+            if not isinstance(k, str) or k not in allowed:
+                hint = difflib.get_close_matches(str(k), allowed, n=1)
+                msg = f"unknown key {k!r}"
+                msg += (
+                    f"; did you mean {hint[0]!r}?"
+                    if hint
+                    else f"; valid keys: {', '.join(allowed)}"
+                )
+                raise self.fail(_join(key, str(k)), msg)
+        for k in required:
+            if k not in value:
+                raise self.fail(_join(key, k), "required key is missing")
+        return value
+
+    def number(self, value: Any, key: str, positive: bool = False, nonneg: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key, f"expected a number, got {_kind(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(key, f"expected a finite number, got {value}")
+        if positive and x <= 0:
+            raise self.fail(key, f"must be positive, got {value}")
+        if nonneg and x < 0:
+            raise self.fail(key, f"must not be negative, got {value}")
+        return x
+
+    def integer(self, value: Any, key: str, minimum: int = 0) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key, f"expected an integer, got {_kind(value)}")
+        if value < minimum:
+            raise self.fail(key, f"must be at least {minimum}, got {value}")
+        return int(value)
+
+    def boolean(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(key, f"expected true or false, got {_kind(value)}")
+        return value
+
+    def string(self, value: Any, key: str) -> str:
+        if not isinstance(value, str) or not value.strip():
+            raise self.fail(key, f"expected a non-empty string, got {_kind(value)}")
+        return value
+
+    def choice(self, value: Any, key: str, options: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in options:
+            hint = difflib.get_close_matches(str(value), options, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else ""
+            raise self.fail(key, f"must be one of {', '.join(options)}, got {value!r}{extra}")
+        return value
+
+    def point(self, value: Any, key: str) -> tuple[float, float]:
+        if not isinstance(value, (list, tuple)) or len(value) != 2:
+            raise self.fail(key, f"expected a point [x, y], got {_short(value)}")
+        return (self.number(value[0], f"{key}[0]"), self.number(value[1], f"{key}[1]"))
+
+
+def _join(key: str, sub: str) -> str:
+    return f"{key}.{sub}" if key else sub
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    names = {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a mapping",
+    }
+    return f"{names.get(type(value), type(value).__name__)} {_short(value)}"
+
+
+def _short(value: Any) -> str:
+    s = repr(value)
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+def load_yaml(path: Path) -> Any:
+    """Read YAML safely; syntax errors become ScenarioError with the line."""
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ScenarioError(str(path), "", f"cannot read file: {err.strerror}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(err, "problem", None) or str(err)
+        raise ScenarioError(str(path), "", f"malformed YAML: {where}{problem}") from None
+
+
+def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
+    """Validate and resolve raw scenario data (as read from YAML)."""
+    rd = _Reader(source)
+    top = rd.mapping(data if data is not None else {}, "", TOP_KEYS, ("name", "workspace"))
+    if "schema" in top and top["schema"] != SCENARIO_SCHEMA:
+        raise rd.fail(
+            "schema", f"unsupported schema {top['schema']!r}; expected {SCENARIO_SCHEMA!r}"
+        )
+    name = rd.string(top["name"], "name")
+    description = top.get("description", "") or ""
+    if not isinstance(description, str):
+        raise rd.fail("description", f"expected text, got {_kind(description)}")
+    ws = rd.mapping(top["workspace"], "workspace", ("size",), ("size",))
+    size_raw = ws["size"]
+    if not isinstance(size_raw, (list, tuple)) or len(size_raw) != 2:
+        raise rd.fail("workspace.size", f"expected [width, height], got {_short(size_raw)}")
+    size = (
+        rd.number(size_raw[0], "workspace.size[0]", positive=True),
+        rd.number(size_raw[1], "workspace.size[1]", positive=True),
+    )
+
+    comm = _communication(rd, top.get("communication", {}))
+    settings, order_names = _planner(rd, top.get("planner", {}))
+    simulation = _simulation(rd, top.get("simulation", {}))
+    faults = top.get("faults", [])
+    if faults is None:
+        faults = []
+    if not isinstance(faults, list):
+        raise rd.fail("faults", f"expected a list, got {_kind(faults)}")
+    if faults:
+        raise rd.fail(
+            "faults[0]", "fault injection is not available in this version; remove the entries"
+        )
+
+    obstacles = _obstacles(rd, top.get("obstacles", []), size)
+    if "random_obstacles" in top:
+        obstacles += _random_obstacles(rd, top["random_obstacles"], size, obstacles)
+
+    defaults = _robot_defaults(rd, top.get("robot_defaults", {}))
+    if "robots" not in top and "random_robots" not in top:
+        raise rd.fail("robots", "required key is missing (give robots or random_robots)")
+    robots_raw = top.get("robots", [])
+    if robots_raw is None:
+        robots_raw = []
+    if not isinstance(robots_raw, list):
+        raise rd.fail("robots", f"expected a list of robots, got {_kind(robots_raw)}")
+    robots = [_robot(rd, r, f"robots[{i}]", defaults) for i, r in enumerate(robots_raw)]
+    world = World(size, tuple(obstacles))
+    if "random_robots" in top:
+        robots += _random_robots(rd, top["random_robots"], world, defaults, settings, comm, robots)
+    if not robots:
+        raise rd.fail("robots", "the team is empty")
+    _check_robots(rd, robots, world, settings, comm)
+    if order_names is not None:
+        names = [r.name for r in robots]
+        if sorted(order_names) != sorted(names):
+            missing = sorted(set(names) - set(order_names))
+            unknown = sorted(set(order_names) - set(names))
+            dup = sorted({n for n in order_names if order_names.count(n) > 1})
+            parts = []
+            if missing:
+                parts.append(f"missing {', '.join(missing)}")
+            if unknown:
+                parts.append(f"unknown {', '.join(unknown)}")
+            if dup:
+                parts.append(f"repeated {', '.join(dup)}")
+            raise rd.fail(
+                "planner.order", "must list every robot exactly once: " + "; ".join(parts)
+            )
+    problem = Problem(world, tuple(robots), comm, settings)
+    return Scenario(name, problem, description, simulation, source)
+
+
+def _communication(rd: _Reader, raw: Any) -> CommunicationSpec:
+    m = rd.mapping(raw if raw is not None else {}, "communication", COMM_KEYS)
+    d = CommunicationSpec()
+    spec = CommunicationSpec(
+        range=rd.number(m.get("range", d.range), "communication.range", positive=True),
+        min_lambda2=rd.number(
+            m.get("min_lambda2", d.min_lambda2), "communication.min_lambda2", nonneg=True
+        ),
+        weight=rd.choice(m.get("weight", d.weight), "communication.weight", WEIGHTS),  # type: ignore[arg-type]
+        smooth_from=rd.number(m.get("smooth_from", d.smooth_from), "communication.smooth_from"),
+        line_of_sight=rd.boolean(
+            m.get("line_of_sight", d.line_of_sight), "communication.line_of_sight"
+        ),
+    )
+    if not 0.0 <= spec.smooth_from < 1.0:
+        raise rd.fail("communication.smooth_from", f"must be in [0, 1), got {spec.smooth_from}")
+    return spec
+
+
+def _planner(rd: _Reader, raw: Any) -> tuple[PlannerSettings, list[str] | None]:
+    m = rd.mapping(raw if raw is not None else {}, "planner", PLANNER_KEYS)
+    d = PlannerSettings()
+    order_raw = m.get("order", d.order)
+    order: Any
+    names = None
+    if isinstance(order_raw, list):
+        names = [rd.string(x, f"planner.order[{i}]") for i, x in enumerate(order_raw)]
+        order = tuple(names)
+    else:
+        order = rd.choice(order_raw, "planner.order", ORDER_MODES)
+    settings = PlannerSettings(
+        clearance=rd.number(m.get("clearance", d.clearance), "planner.clearance", nonneg=True),
+        order=order,
+        connectivity=rd.boolean(m.get("connectivity", d.connectivity), "planner.connectivity"),
+        time_budget=rd.number(
+            m.get("time_budget", d.time_budget), "planner.time_budget", positive=True
+        ),
+    )
+    return settings, names
+
+
+def _simulation(rd: _Reader, raw: Any) -> SimulationSpec:
+    m = rd.mapping(raw if raw is not None else {}, "simulation", SIM_KEYS)
+    d = SimulationSpec()
+    s = SimulationSpec(
+        timestep=rd.number(m.get("timestep", d.timestep), "simulation.timestep", positive=True),
+        control_rate=rd.number(
+            m.get("control_rate", d.control_rate), "simulation.control_rate", positive=True
+        ),
+        monitor_rate=rd.number(
+            m.get("monitor_rate", d.monitor_rate), "simulation.monitor_rate", positive=True
+        ),
+        max_time=rd.number(m.get("max_time", d.max_time), "simulation.max_time", positive=True),
+    )
+    if s.control_rate * s.timestep > 1.0 + 1e-9:
+        raise rd.fail(
+            "simulation.control_rate",
+            f"{s.control_rate} Hz is faster than the physics rate {1 / s.timestep:g} Hz",
+        )
+    if s.monitor_rate * s.timestep > 1.0 + 1e-9:
+        raise rd.fail(
+            "simulation.monitor_rate",
+            f"{s.monitor_rate} Hz is faster than the physics rate {1 / s.timestep:g} Hz",
+        )
+    return s
+
+
+def _obstacles(rd: _Reader, raw: Any, size: tuple[float, float]) -> list[np.ndarray]:
+    if raw is None:
+        return []
+    if not isinstance(raw, list):
+        raise rd.fail("obstacles", f"expected a list of polygons, got {_kind(raw)}")
+    out = []
+    for i, poly in enumerate(raw):
+        key = f"obstacles[{i}]"
+        if not isinstance(poly, list) or not all(isinstance(p, (list, tuple)) for p in poly):
+            raise rd.fail(key, f"expected a list of [x, y] points, got {_short(poly)}")
+        pts = [rd.point(p, f"{key}[{j}]") for j, p in enumerate(poly)]
+        try:
+            norm = normalize_polygon(pts, f"obstacle {i}")
+        except GeometryError as err:
+            raise rd.fail(key, str(err)) from None
+        bad = polygon_outside_workspace(norm, size)
+        if bad:
+            raise rd.fail(
+                key,
+                f"obstacle {i} has vertices outside the {size[0]:g} x {size[1]:g} m workspace: "
+                + ", ".join(str(norm[j].round(3).tolist()) for j in bad),
+            )
+        out.append(norm)
+    return out
+
+
+def _random_obstacles(
+    rd: _Reader, raw: Any, size: tuple[float, float], existing: list[np.ndarray]
+) -> list[np.ndarray]:
+    key = "random_obstacles"
+    m = rd.mapping(raw, key, RANDOM_OBS_KEYS, ("count", "seed"))
+    count = rd.integer(m["count"], f"{key}.count")
+    seed = rd.integer(m["seed"], f"{key}.seed")
+    min_r = rd.number(m.get("min_radius", 0.5), f"{key}.min_radius", positive=True)
+    max_r = rd.number(m.get("max_radius", 1.5), f"{key}.max_radius", positive=True)
+    min_v = rd.integer(m.get("min_vertices", 3), f"{key}.min_vertices", minimum=3)
+    max_v = rd.integer(m.get("max_vertices", 7), f"{key}.max_vertices", minimum=3)
+    spacing = rd.number(m.get("spacing", 0.8), f"{key}.spacing", nonneg=True)
+    if max_r < min_r:
+        raise rd.fail(f"{key}.max_radius", f"must be >= min_radius ({min_r}), got {max_r}")
+    if max_v < min_v:
+        raise rd.fail(f"{key}.max_vertices", f"must be >= min_vertices ({min_v}), got {max_v}")
+    import shapely
+
+    fixed = [shapely.Polygon(o) for o in existing]
+
+    def keep_out(g: shapely.Polygon) -> bool:
+        return any(g.distance(o) < spacing for o in fixed)
+
+    try:
+        return random_obstacles(size, count, seed, min_r, max_r, min_v, max_v, spacing, keep_out)
+    except GeometryError as err:
+        raise rd.fail(key, str(err)) from None
+
+
+def _robot_defaults(rd: _Reader, raw: Any) -> dict[str, Any]:
+    m = rd.mapping(raw if raw is not None else {}, "robot_defaults", DEFAULT_KEYS)
+    return dict(m)
+
+
+def _robot(rd: _Reader, raw: Any, key: str, defaults: dict[str, Any]) -> RobotSpec:
+    m = rd.mapping(raw, key, ROBOT_KEYS, ("name", "start", "goal"))
+    merged = {**defaults, **m}
+
+    def src(k: str) -> str:
+        return f"{key}.{k}" if k in m else f"robot_defaults.{k}"
+
+    d = KinematicLimits()
+    limits = KinematicLimits(
+        max_velocity=rd.number(
+            merged.get("max_velocity", d.max_velocity), src("max_velocity"), positive=True
+        ),
+        max_acceleration=rd.number(
+            merged.get("max_acceleration", d.max_acceleration),
+            src("max_acceleration"),
+            positive=True,
+        ),
+        max_jerk=rd.number(merged.get("max_jerk", d.max_jerk), src("max_jerk"), positive=True),
+    )
+    name = m["name"]
+    if isinstance(name, int) and not isinstance(name, bool):
+        name = str(name)
+    return RobotSpec(
+        name=rd.string(name, f"{key}.name"),
+        start=rd.point(m["start"], f"{key}.start"),
+        goal=rd.point(m["goal"], f"{key}.goal"),
+        radius=rd.number(merged.get("radius", 0.25), src("radius"), positive=True),
+        model=rd.choice(merged.get("model", "holonomic"), src("model"), MODELS),  # type: ignore[arg-type]
+        limits=limits,
+    )
+
+
+def _random_robots(
+    rd: _Reader,
+    raw: Any,
+    world: World,
+    defaults: dict[str, Any],
+    settings: PlannerSettings,
+    comm: CommunicationSpec,
+    existing: list[RobotSpec],
+) -> list[RobotSpec]:
+    key = "random_robots"
+    m = rd.mapping(raw, key, RANDOM_ROBOT_KEYS, ("count", "seed"))
+    count = rd.integer(m["count"], f"{key}.count", minimum=1)
+    seed = rd.integer(m["seed"], f"{key}.seed")
+    connected = rd.boolean(m.get("connected", settings.connectivity), f"{key}.connected")
+    proto = _robot(rd, {"name": "x", "start": [0, 0], "goal": [0, 0]}, "robot_defaults", defaults)
+    cs = configuration_space(world.size, world.obstacles, proto.radius + settings.clearance)
+    taken = np.array([p for r in existing for p in (r.start, r.goal)]).reshape(-1, 2)
+    sep = 2 * proto.radius + settings.clearance + 0.05
+
+    def clearance(p: np.ndarray) -> np.ndarray:
+        c = cs.point_clearance(p) - 0.02
+        if len(taken):
+            c = np.minimum(
+                c, np.min(np.linalg.norm(p[:, None] - taken[None], axis=2), axis=1) - sep
+            )
+        return c
+
+    try:
+        starts, goals = random_robot_positions(
+            clearance, world.size, count, seed, sep, comm.range if connected else None
+        )
+    except GeometryError as err:
+        raise rd.fail(key, str(err)) from None
+    first = len(existing) + 1
+    return [
+        replace(proto, name=f"r{first + i}", start=tuple(map(float, s)), goal=tuple(map(float, g)))
+        for i, (s, g) in enumerate(zip(starts, goals, strict=True))
+    ]
+
+
+def _check_robots(
+    rd: _Reader,
+    robots: list[RobotSpec],
+    world: World,
+    settings: PlannerSettings,
+    comm: CommunicationSpec,
+) -> None:
+    seen: dict[str, int] = {}
+    for i, r in enumerate(robots):
+        if r.name in seen:
+            raise rd.fail(
+                f"robots[{i}].name",
+                f"duplicate robot name {r.name!r} (also robots[{seen[r.name]}])",
+            )
+        seen[r.name] = i
+    w, h = world.size
+    for i, r in enumerate(robots):
+        infl = r.radius + settings.clearance
+        cs = configuration_space(world.size, world.obstacles, infl)
+        for which in ("start", "goal"):
+            p = np.array(getattr(r, which))
+            key = f"robots[{i}].{which}"
+            wall = min(p[0], p[1], w - p[0], h - p[1])
+            if wall < infl - 1e-9:
+                where = (
+                    "outside the workspace"
+                    if wall < 0
+                    else f"{wall:.3f} m from the workspace boundary"
+                )
+                raise rd.fail(
+                    key,
+                    f"{r.name} at {p.round(3).tolist()} is {where}; it needs "
+                    f"at least {infl:.3f} m (radius + clearance)",
+                )
+            k = cs.obstacle_containing(p)
+            if k is not None:
+                depth = -float(cs.point_clearance(p[None])[0])
+                raise rd.fail(
+                    key,
+                    f"{r.name} at {p.round(3).tolist()} is inside obstacle {k} "
+                    f"inflated by {infl:.3f} m (radius + clearance): {depth:.3f} m too deep",
+                )
+    for which in ("start", "goal"):
+        pts = np.array([getattr(r, which) for r in robots])
+        rad = np.array([r.radius for r in robots])
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+        need = rad[:, None] + rad[None] + settings.clearance
+        bad = np.argwhere(np.triu(d < need - 1e-9, 1))
+        if len(bad):
+            i, j = (int(x) for x in bad[0])
+            raise rd.fail(
+                f"robots[{j}].{which}",
+                f"{robots[j].name} overlaps {robots[i].name} (robots[{i}]) at {which}: "
+                f"centres {d[i, j]:.3f} m apart, need at least {need[i, j]:.3f} m "
+                "(r_i + r_j + clearance)",
+            )
+        if settings.connectivity and len(robots) > 1:
+            comps = components(d <= comm.range, [r.name for r in robots])
+            if len(comps) > 1:
+                text = " and ".join("{" + ", ".join(c) + "}" for c in comps)
+                raise rd.fail(
+                    "communication.range",
+                    f"connectivity is required but the {which} configuration is "
+                    f"disconnected under range {comm.range:g} m: components {text}",
+                )
+
+
+def load_scenario(spec: str | Path) -> Scenario:
+    """Load a scenario from a file path or a bundled name (e.g. ``paper-s1``).
+
+    Raises:
+        ScenarioError: unknown name, unreadable file or invalid content.
+    """
+    from mrpp_mj.resources import bundled_scenarios
+
+    path = Path(spec)
+    if not path.is_file():
+        bundled = bundled_scenarios()
+        key = str(spec).replace("_", "-").removesuffix(".yaml")
+        if key in bundled:
+            path = bundled[key]
+        else:
+            hint = difflib.get_close_matches(key, list(bundled), n=3)
+            extra = f"; did you mean {', '.join(hint)}?" if hint else ""
+            raise ScenarioError(
+                str(spec),
+                "",
+                f"no such file or bundled scenario{extra} (bundled: {', '.join(bundled)})",
+            )
+    return parse_scenario(load_yaml(path), str(path))

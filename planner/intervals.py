@@ -1,0 +1,97 @@
+"""Vectorised sets of closed time intervals, stored as sorted (n, 2) arrays [s]."""
+
+from __future__ import annotations
+
+import numpy as np
+
+EMPTY = np.zeros((0, 2))
+
+
+def merge(iv: np.ndarray) -> np.ndarray:
+    """Union of intervals as a sorted, disjoint (m, 2) array (touching ones merge)."""
+    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
+    iv = iv[iv[:, 1] >= iv[:, 0]]
+    if len(iv) <= 1:
+        return iv.copy()
+    iv = iv[np.argsort(iv[:, 0], kind="stable")]
+    run_hi = np.maximum.accumulate(iv[:, 1])
+    new_block = np.concatenate([[True], iv[1:, 0] > run_hi[:-1]])
+    starts = iv[new_block, 0]
+    block_id = np.cumsum(new_block) - 1
+    ends = np.full(len(starts), -np.inf)
+    np.maximum.at(ends, block_id, iv[:, 1])
+    return np.stack([starts, ends], axis=1)
+
+
+def complement(iv: np.ndarray, lo: float = 0.0, hi: float = np.inf) -> np.ndarray:
+    """[lo, hi] minus the interiors of the (merged) intervals ``iv``."""
+    m = merge(iv)
+    if len(m) == 0:
+        return np.array([[lo, hi]])
+    starts = np.concatenate([[lo], m[:, 1]])
+    ends = np.concatenate([m[:, 0], [hi]])
+    out = np.stack([np.maximum(starts, lo), np.minimum(ends, hi)], axis=1)
+    keep = out[:, 1] > out[:, 0]
+    # a single instant between two blocks is kept only at the borders of [lo, hi]
+    return out[keep]
+
+
+def grouped_gaps(
+    group: np.ndarray, iv: np.ndarray, n_groups: int, lo: float = 0.0, hi: float = np.inf
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per group, the parts of [lo, hi] not covered by that group's intervals.
+
+    Args:
+        group: (n,) group index of each interval.
+        iv: (n, 2) intervals.
+        n_groups: number of groups (groups without intervals are one whole gap).
+        lo: start of the horizon.
+        hi: end of the horizon.
+
+    Returns:
+        (group index (g,), gaps (g, 2)).
+    """
+    group = np.asarray(group, dtype=int)
+    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
+    order = np.lexsort((iv[:, 0], group))
+    g, a, b = group[order], iv[order, 0], iv[order, 1]
+    # running max of the ends within each group, via ranks so groups never mix
+    rank_vals, rank = np.unique(b, return_inverse=True)
+    key = g.astype(np.int64) * (len(rank_vals) + 1) + rank
+    run = np.maximum.accumulate(key) if len(key) else key
+    run_hi = rank_vals[run - g.astype(np.int64) * (len(rank_vals) + 1)] if len(key) else b
+    first = np.concatenate([[True], g[1:] != g[:-1]]) if len(g) else np.zeros(0, bool)
+    last = np.concatenate([g[1:] != g[:-1], [True]]) if len(g) else np.zeros(0, bool)
+    prev_hi = np.concatenate([[-np.inf], run_hi[:-1]])
+    inner = (~first) & (a > prev_hi)
+    gaps_g = [g[inner], g[first], g[last]]
+    gaps = [
+        np.stack([prev_hi[inner], a[inner]], axis=1),
+        np.stack([np.full(int(first.sum()), lo), a[first]], axis=1),
+        np.stack([run_hi[last], np.full(int(last.sum()), hi)], axis=1),
+    ]
+    empty_groups = np.setdiff1d(np.arange(n_groups), g)
+    gaps_g.append(empty_groups)
+    gaps.append(np.tile([lo, hi], (len(empty_groups), 1)))
+    gg = np.concatenate(gaps_g)
+    gp = np.concatenate(gaps)
+    gp[:, 0] = np.maximum(gp[:, 0], lo)
+    gp[:, 1] = np.minimum(gp[:, 1], hi)
+    keep = gp[:, 1] > gp[:, 0]
+    return gg[keep], gp[keep]
+
+
+def earliest_free(forbidden: np.ndarray, lo: float, hi: float) -> float | None:
+    """Earliest t in [lo, hi] outside the open interiors of merged ``forbidden``.
+
+    Returns:
+        The time, or ``None`` when [lo, hi] is covered.
+    """
+    if lo > hi:
+        return None
+    t = lo
+    if len(forbidden):
+        i = int(np.searchsorted(forbidden[:, 0], t, side="right")) - 1
+        if i >= 0 and forbidden[i, 0] < t < forbidden[i, 1]:
+            t = float(forbidden[i, 1])
+    return t if t <= hi else None

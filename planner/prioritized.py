@@ -1,0 +1,379 @@
+"""Prioritised multi-robot planning with collision avoidance and connectivity.
+
+Collisions are avoided in continuous time.
+
+Robots are planned one by one in a priority order with :mod:`planner.sipp`.
+Each robot avoids (a) the timed motions of the robots planned before it,
+including the time they wait at their starts and stay at their goals, and
+(b) the starts of the robots planned after it, which are treated as standing
+there for good (revised prioritised planning: the later robots can then
+always wait at their starts, and leave when the way is clear). When a robot
+finds no plan on the visibility graph, detour vertices around every start and
+goal are added and the search is repeated.
+
+Connectivity (``planner.connectivity: true``) is maintained by a *tether*
+invariant: the k-th robot in the order must be within communication range of
+at least one of the robots planned before it at every instant, while it waits
+and while it moves. By induction the communication graph of the whole team is
+then connected at every instant (a vertex joined to a connected graph keeps it
+connected). The invariant needs an order in which every robot's start is in
+range of an earlier robot's start and its goal of an earlier robot's goal, and
+robots later in the order can only keep up with those before them, so the
+order matters: ``auto`` tries connectivity-compatible orders that put the
+slowest robots first (a follower can wait for a leader, not outrun it) and
+the paper's λ₂-based priority, and keeps the best plan. A positive
+``communication.min_lambda2`` is checked on the finished plan. When no order
+works the planner says so.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.connectivity import algebraic_connectivity, communication_weights
+from planner.errors import InputError, PlanningFailed
+from planner.geometry import ConfigurationSpace, configuration_space
+from planner.plan import Plan, RobotPlan
+from planner.problem import Problem, RobotSpec
+from planner.search import GraphPath, dijkstra
+from planner.sipp import SafeIntervalPlanner
+from planner.timing import TimedPath
+from planner.traffic import Traffic
+from planner.verify import verify_plan
+from planner.visibility import VisibilityGraph, visibility_graph
+
+DETOUR_POINTS = 8
+MAX_BEST_ROBOTS = 7
+
+
+@dataclass
+class PrioritizedPlanner:
+    """Plans a team; graphs are built once per distinct robot inflation.
+
+    Attributes:
+        problem: the planning problem.
+        scenario: scenario name recorded in plans.
+    """
+
+    problem: Problem
+    scenario: str = ""
+    _cspaces: dict[float, ConfigurationSpace] = field(default_factory=dict, repr=False)
+    _graphs: dict[tuple[float, bool], VisibilityGraph] = field(default_factory=dict, repr=False)
+
+    # -- graphs ---------------------------------------------------------------
+    def inflation(self, robot: RobotSpec) -> float:
+        """Obstacle inflation for a robot: radius + clearance [m]."""
+        return robot.radius + self.problem.settings.clearance
+
+    def cspace(self, robot: RobotSpec) -> ConfigurationSpace:
+        """Configuration space of a robot (shared by robots of equal radius)."""
+        key = round(self.inflation(robot), 12)
+        cs = self._cspaces.get(key)
+        if cs is None:
+            w = self.problem.world
+            cs = configuration_space(w.size, w.obstacles, key)
+            self._cspaces[key] = cs
+        return cs
+
+    def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph:
+        """Visibility graph of a robot's radius class.
+
+        Vertex order: start and goal of each robot of that radius class (in
+        scenario order), then obstacle corners, then detour vertices.
+        """
+        key = (round(self.inflation(robot), 12), detours)
+        g = self._graphs.get(key)
+        if g is not None:
+            return g
+        cs = self.cspace(robot)
+        same = [r for r in self.problem.robots if round(self.inflation(r), 12) == key[0]]
+        pts, kinds, labels = [], [], []
+        for r in same:
+            pts += [r.start, r.goal]
+            kinds += ["start", "goal"]
+            labels += [r.name, r.name]
+        extra = self._detour_points(robot, cs) if detours else None
+        g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra)  # type: ignore[arg-type]
+        self._graphs[key] = g
+        return g
+
+    def _detour_points(self, robot: RobotSpec, cs: ConfigurationSpace) -> np.ndarray:
+        r_max = max(r.radius for r in self.problem.robots)
+        rho = (robot.radius + r_max + self.problem.settings.clearance + 0.02) / np.cos(
+            np.pi / DETOUR_POINTS
+        )
+        ang = np.arange(DETOUR_POINTS) * 2 * np.pi / DETOUR_POINTS + np.pi / DETOUR_POINTS
+        ring = rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        centres = np.array([p for r in self.problem.robots for p in (r.start, r.goal)])
+        pts = (centres[:, None] + ring[None]).reshape(-1, 2)
+        return pts[cs.point_clearance(pts) > 1e-6]
+
+    def shortest_path(self, robot: RobotSpec) -> GraphPath:
+        """The robot's shortest path alone (Dijkstra on its visibility graph)."""
+        g = self.graph(robot)
+        p = dijkstra(g, g.vertex("start", robot.name), g.vertex("goal", robot.name))
+        if p is None:
+            raise PlanningFailed(robot.name, "its goal is not reachable from its start")
+        return p
+
+    def solo_plan(self, robot: RobotSpec) -> RobotPlan:
+        """The robot alone on its Ruckig-timed shortest path (the lower bound)."""
+        p = self.shortest_path(robot)
+        g = self.graph(robot)
+        wp = g.points[list(p.vertices)]
+        deps = _back_to_back(wp, robot)
+        return RobotPlan(
+            robot.name, robot.radius, p.vertices, TimedPath.build(wp, deps, robot.limits)
+        )
+
+    # -- planning ---------------------------------------------------------
+    def plan_order(self, order: tuple[str, ...], connectivity: bool | None = None) -> Plan:
+        """Plan robots in the given priority order.
+
+        Raises:
+            PlanningFailed: some robot has no plan, or the finished plan breaks
+                the λ₂ threshold.
+        """
+        t0 = time.perf_counter()
+        prob = self.problem
+        conn = prob.settings.connectivity if connectivity is None else connectivity
+        if conn and prob.communication.line_of_sight:
+            raise InputError(
+                "communication.line_of_sight: true is not supported by the planner yet "
+                "(connectivity is planned on range only); set it to false"
+            )
+        if sorted(order) != sorted(prob.names):
+            raise ValueError(f"order {order} must name every robot exactly once")
+        c = prob.settings.clearance
+        planned: dict[str, RobotPlan] = {}
+        evaluations = 0
+        for name in order:
+            spec = prob.robot(name)
+            others = [r for r in prob.robots if r.name != name]
+            paths = [
+                planned[o.name].motion
+                if o.name in planned
+                else TimedPath.stationary(np.array(o.start))
+                for o in others
+            ]
+            traffic = Traffic.from_paths(paths)
+            sep = np.array([spec.radius + o.radius + c for o in others])
+            later = np.array([o.name not in planned for o in others], dtype=bool)
+            tether = np.array([conn and o.name in planned for o in others], dtype=bool)
+            verts: list[int] = []
+            deps: list[float] = []
+            graph = self.graph(spec)
+            if spec.start == spec.goal:
+                verts = [graph.vertex("start", name)]
+            else:
+                failure: PlanningFailed | None = None
+                # 1) avoid the starts of later robots for good (they can then always wait);
+                # 2) with detour vertices; 3) ignore later robots, which must then get out
+                #    of the way themselves (needed when a goal lies on a later robot's start)
+                for detours, ignore_later in ((False, False), (True, False), (True, True)):
+                    if ignore_later and not later.any():
+                        break
+                    graph = self.graph(spec, detours)
+                    sipp = SafeIntervalPlanner(
+                        graph,
+                        spec.limits,
+                        traffic,
+                        np.where(later & ignore_later, 0.0, sep),
+                        tether,
+                        prob.communication.range,
+                        name,
+                    )
+                    try:
+                        verts, deps = sipp.plan(
+                            graph.vertex("start", name), graph.vertex("goal", name)
+                        )
+                        failure = None
+                        break
+                    except PlanningFailed as err:
+                        failure = err
+                    finally:
+                        evaluations += sipp.edge_evaluations
+                if failure is not None:
+                    raise PlanningFailed(name, failure.reason, [n for n in planned])
+            motion = TimedPath.build(graph.points[verts], deps, spec.limits)
+            planned[name] = RobotPlan(name, spec.radius, tuple(verts), motion)
+        plan = Plan(
+            prob,
+            tuple(order),
+            tuple(planned[n] for n in prob.names),
+            planning_time=time.perf_counter() - t0,
+            connectivity=conn,
+            info={"scenario": self.scenario, "edge_evaluations": evaluations},
+        )
+        check = verify_plan(plan)
+        if not check.ok:
+            bad = [v for v in check.violations if "λ₂" not in v]
+            if bad:  # a planner bug: never hand out a plan that fails the checker
+                raise PlanningFailed(None, "plan failed the independent check: " + "; ".join(bad))
+        if conn and len(prob.robots) > 1:
+            lam = check.min_lambda2
+            if lam <= prob.communication.min_lambda2:
+                raise PlanningFailed(
+                    None,
+                    f"order {' > '.join(order)}: λ₂ falls to {lam:.4g}, not above "
+                    f"communication.min_lambda2 = {prob.communication.min_lambda2}",
+                )
+        return plan
+
+    def candidate_orders(self) -> list[tuple[str, ...]]:
+        """Heuristic orders, best first, without duplicates."""
+        prob = self.problem
+        names = list(prob.names)
+        solo = {r.name: self.solo_plan(r).arrival_time for r in prob.robots}
+        cands: list[tuple[str, ...]] = []
+        slow_first = tuple(sorted(names, key=lambda n: -solo[n]))
+        if prob.settings.connectivity:
+            for root in slow_first:
+                o = self._connected_order(root, solo)
+                if o is not None:
+                    cands.append(o)
+        cands.append(self.paper_order(solo))
+        cands.append(slow_first)
+        cands.append(tuple(names))
+        seen: set[tuple[str, ...]] = set()
+        return [o for o in cands if not (o in seen or seen.add(o))]  # type: ignore[func-returns-value]
+
+    def paper_order(self, solo: dict[str, float] | None = None) -> tuple[str, ...]:
+        """The paper's priority: structural importance for λ₂, then path weight.
+
+        A robot's importance is how much λ₂ of the start and of the goal
+        communication graphs drops without it; ties go to the longer path.
+        """
+        prob = self.problem
+        solo = solo or {r.name: self.solo_plan(r).arrival_time for r in prob.robots}
+        starts = np.array([r.start for r in prob.robots])
+        goals = np.array([r.goal for r in prob.robots])
+        full = [
+            algebraic_connectivity(communication_weights(p, prob.communication))
+            for p in (starts, goals)
+        ]
+        score = {}
+        for i, r in enumerate(prob.robots):
+            keep = [j for j in range(len(prob.robots)) if j != i]
+            drop = 0.0
+            for p, lam in zip((starts, goals), full, strict=True):
+                sub = communication_weights(p[keep], prob.communication)
+                drop += lam - (algebraic_connectivity(sub) if len(keep) > 1 else 0.0)
+            score[r.name] = (round(drop, 9), solo[r.name])
+        return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
+
+    def _connected_order(self, root: str, solo: dict[str, float]) -> tuple[str, ...] | None:
+        """Greedy tether-compatible order from ``root``, slowest first.
+
+        Each next robot is in range of an earlier one at start and at goal;
+        ``None`` if no robot qualifies at some step.
+        """
+        prob = self.problem
+        pos = {r.name: (np.array(r.start), np.array(r.goal)) for r in prob.robots}
+        rng = prob.communication.range
+        order = [root]
+        left = set(prob.names) - {root}
+        while left:
+            ok = [
+                n
+                for n in left
+                if any(np.linalg.norm(pos[n][0] - pos[m][0]) <= rng for m in order)
+                and any(np.linalg.norm(pos[n][1] - pos[m][1]) <= rng for m in order)
+            ]
+            if not ok:
+                return None
+            nxt = max(ok, key=lambda n: solo[n])
+            order.append(nxt)
+            left.remove(nxt)
+        return tuple(order)
+
+    def plan(
+        self, order: str | tuple[str, ...] | None = None, connectivity: bool | None = None
+    ) -> Plan:
+        """Plan with the scenario's order mode (``given``, ``auto``, ``best`` or names).
+
+        Raises:
+            PlanningFailed: no order gives a valid plan within the time budget.
+        """
+        t0 = time.perf_counter()
+        prob = self.problem
+        mode = prob.settings.order if order is None else order
+        if isinstance(mode, (tuple, list)):
+            plan = self.plan_order(tuple(mode), connectivity)
+            return _with_time(plan, t0, [(tuple(mode), "ok")])
+        if mode == "given":
+            plan = self.plan_order(prob.names, connectivity)
+            return _with_time(plan, t0, [(prob.names, "ok")])
+        budget = prob.settings.time_budget
+        if mode == "best" and len(prob.robots) <= MAX_BEST_ROBOTS:
+            cands = [tuple(p) for p in itertools.permutations(prob.names)]
+            exhaustive = True
+        else:
+            cands = self.candidate_orders()
+            exhaustive = False
+        tried: list[tuple[tuple[str, ...], str]] = []
+        best: Plan | None = None
+        last_error: PlanningFailed | None = None
+        for i, o in enumerate(cands):
+            if i > 0 and time.perf_counter() - t0 > budget:
+                break
+            try:
+                p = self.plan_order(o, connectivity)
+            except PlanningFailed as err:
+                tried.append((o, f"failed: {err}"))
+                last_error = err
+                continue
+            tried.append((o, "ok"))
+            if best is None or (p.makespan, p.sum_of_arrival_times) < (
+                best.makespan,
+                best.sum_of_arrival_times,
+            ):
+                best = p
+            if not exhaustive and mode == "auto" and best is not None and i >= 2:
+                break
+        if best is None:
+            rng = np.random.default_rng(0)
+            while time.perf_counter() - t0 < budget and not exhaustive:
+                o = tuple(rng.permutation(list(prob.names)).tolist())
+                try:
+                    best = self.plan_order(o, connectivity)
+                    tried.append((o, "ok"))
+                    break
+                except PlanningFailed as err:
+                    tried.append((o, f"failed: {err}"))
+                    last_error = err
+        if best is None:
+            reason = (
+                f"no priority order gave a valid plan ({len(tried)} tried"
+                + (f" within the {budget:g} s time budget" if not exhaustive else "")
+                + f"); last failure: {last_error}"
+            )
+            raise PlanningFailed(None, reason)
+        return _with_time(best, t0, tried)
+
+
+def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:
+    from planner.timing import segment_duration
+
+    deps, t = [], 0.0
+    for a, b in itertools.pairwise(wp):
+        deps.append(t)
+        t += segment_duration(float(np.linalg.norm(b - a)), robot.limits)
+    return deps
+
+
+def _with_time(plan: Plan, t0: float, tried: list[tuple[tuple[str, ...], str]]) -> Plan:
+    info = dict(plan.info)
+    info["orders_tried"] = [{"order": list(o), "result": r} for o, r in tried]
+    return Plan(
+        plan.problem,
+        plan.order,
+        plan.robots,
+        planning_time=time.perf_counter() - t0,
+        connectivity=plan.connectivity,
+        info=info,
+    )

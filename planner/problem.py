@@ -1,0 +1,137 @@
+"""Immutable description of a planning problem: world, robots and settings.
+
+The application layer (:mod:`mrpp_mj.scenario`) builds these from YAML; the
+planner only ever sees these dataclasses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+WeightKind = Literal["binary", "smooth"]
+OrderMode = Literal["given", "auto", "best"]
+RobotModel = Literal["holonomic", "diff_drive"]
+
+
+@dataclass(frozen=True)
+class KinematicLimits:
+    """Bounds on the norm of the planar motion derivatives.
+
+    Attributes:
+        max_velocity: speed bound [m/s].
+        max_acceleration: acceleration-norm bound [m/s^2].
+        max_jerk: jerk-norm bound [m/s^3].
+    """
+
+    max_velocity: float = 1.0
+    max_acceleration: float = 1.0
+    max_jerk: float = 5.0
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot of the team.
+
+    Attributes:
+        name: unique name.
+        start: start position (2,) [m].
+        goal: goal position (2,) [m].
+        radius: disc radius [m].
+        model: robot model name (file in ``models/``).
+        limits: kinematic limits.
+    """
+
+    name: str
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    radius: float = 0.25
+    model: RobotModel = "holonomic"
+    limits: KinematicLimits = field(default_factory=KinematicLimits)
+
+
+@dataclass(frozen=True)
+class CommunicationSpec:
+    """Communication model (see DESIGN.md, geometry conventions).
+
+    Attributes:
+        range: communication range R [m].
+        min_lambda2: λ₂ must stay strictly above this value.
+        weight: ``binary`` (1 inside range) or ``smooth`` (falls to 0 at R).
+        smooth_from: fraction of R where the smooth weight starts to fall.
+        line_of_sight: links also need a segment free of obstacles.
+    """
+
+    range: float = 8.0
+    min_lambda2: float = 0.0
+    weight: WeightKind = "binary"
+    smooth_from: float = 0.8
+    line_of_sight: bool = False
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Planner options.
+
+    Attributes:
+        clearance: the paper's ε, extra distance to obstacles and robots [m].
+        order: ``given``, ``auto``, ``best`` or an explicit list of names.
+        connectivity: keep the communication graph connected while moving.
+        time_budget: wall-clock budget for order search [s].
+    """
+
+    clearance: float = 0.1
+    order: OrderMode | tuple[str, ...] = "auto"
+    connectivity: bool = True
+    time_budget: float = 10.0
+
+
+@dataclass(frozen=True)
+class World:
+    """Static 2D world.
+
+    Attributes:
+        size: workspace (width, height) [m]; origin at the lower-left corner.
+        obstacles: convex CCW polygons, each an (n_i, 2) array [m].
+    """
+
+    size: tuple[float, float]
+    obstacles: tuple[np.ndarray, ...] = ()
+
+    def __hash__(self) -> int:
+        return hash((self.size, tuple(o.tobytes() for o in self.obstacles)))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, World):
+            return NotImplemented
+        return (
+            self.size == other.size
+            and len(self.obstacles) == len(other.obstacles)
+            and all(
+                np.array_equal(a, b) for a, b in zip(self.obstacles, other.obstacles, strict=True)
+            )
+        )
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything the planner needs."""
+
+    world: World
+    robots: tuple[RobotSpec, ...]
+    communication: CommunicationSpec = field(default_factory=CommunicationSpec)
+    settings: PlannerSettings = field(default_factory=PlannerSettings)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Robot names in scenario order."""
+        return tuple(r.name for r in self.robots)
+
+    def robot(self, name: str) -> RobotSpec:
+        """Return the robot called ``name``."""
+        for r in self.robots:
+            if r.name == name:
+                return r
+        raise KeyError(name)

@@ -1,0 +1,256 @@
+"""Jerk-limited time parametrisation with Ruckig (the only module importing ruckig).
+
+Every path segment is timed rest-to-rest as a 1-DoF motion along its arc
+length, so the limits bound the norms of the planar velocity, acceleration and
+jerk (the direction is constant on a segment). Robots may wait at vertices
+between segments. Ruckig's intermediate waypoints need its cloud service, so
+segments are computed one by one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+import ruckig
+
+from planner.errors import TimingError
+from planner.problem import KinematicLimits
+
+#: Step of the dense arc-length table used for conservative time inversion [s].
+TABLE_DT = 0.01
+
+
+@dataclass(frozen=True)
+class SegmentProfile:
+    """Rest-to-rest arc-length profile of one straight segment.
+
+    Attributes:
+        length: segment length [m].
+        duration: motion time [s].
+        t0: (7,) phase start times [s].
+        p0: (7,) arc length at phase starts [m].
+        v0: (7,) speed at phase starts [m/s].
+        a0: (7,) acceleration at phase starts [m/s^2].
+        jerk: (7,) constant jerk per phase [m/s^3].
+    """
+
+    length: float
+    duration: float
+    t0: np.ndarray
+    p0: np.ndarray
+    v0: np.ndarray
+    a0: np.ndarray
+    jerk: np.ndarray
+
+    def arc(self, t: np.ndarray) -> np.ndarray:
+        """Arc length at times ``t`` in [0, duration] (clipped) [m]."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t0, t, side="right") - 1, 0, 6)
+        dt = t - self.t0[i]
+        s = self.p0[i] + dt * (self.v0[i] + dt * (self.a0[i] / 2 + dt * self.jerk[i] / 6))
+        return np.clip(s, 0.0, self.length)
+
+
+@lru_cache(maxsize=65536)
+def _profile_cached(length: float, vmax: float, amax: float, jmax: float) -> SegmentProfile:
+    if length <= 0.0:
+        z = np.zeros(7)
+        return SegmentProfile(0.0, 0.0, z, z, z, z, z)
+    otg = ruckig.Ruckig(1)
+    inp = ruckig.InputParameter(1)
+    inp.current_position = [0.0]
+    inp.current_velocity = [0.0]
+    inp.current_acceleration = [0.0]
+    inp.target_position = [length]
+    inp.target_velocity = [0.0]
+    inp.target_acceleration = [0.0]
+    inp.max_velocity = [vmax]
+    inp.max_acceleration = [amax]
+    inp.max_jerk = [jmax]
+    traj = ruckig.Trajectory(1)
+    result = otg.calculate(inp, traj)
+    if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise TimingError(
+            f"ruckig could not time a {length:.6g} m segment with limits v={vmax}, "
+            f"a={amax}, j={jmax}: {result}"
+        )
+    prof = traj.profiles[0][0]
+    durations = np.asarray(prof.t, dtype=float)
+    t0 = np.concatenate([[0.0], np.cumsum(durations)[:-1]])
+    return SegmentProfile(
+        length=float(length),
+        duration=float(traj.duration),
+        t0=t0,
+        p0=np.asarray(prof.p[:7], dtype=float),
+        v0=np.asarray(prof.v[:7], dtype=float),
+        a0=np.asarray(prof.a[:7], dtype=float),
+        jerk=np.asarray(prof.j, dtype=float),
+    )
+
+
+def segment_profile(length: float, limits: KinematicLimits) -> SegmentProfile:
+    """Time-optimal rest-to-rest profile of a straight segment (cached).
+
+    Raises:
+        TimingError: ruckig returned an error.
+    """
+    return _profile_cached(
+        float(length), limits.max_velocity, limits.max_acceleration, limits.max_jerk
+    )
+
+
+def segment_duration(length: float, limits: KinematicLimits) -> float:
+    """Rest-to-rest motion time of a straight segment [s]."""
+    return segment_profile(length, limits).duration
+
+
+@dataclass(frozen=True)
+class TimedPath:
+    """A robot's timed motion: wait, move rest-to-rest along a segment, repeat.
+
+    Before its first departure the robot waits at ``waypoints[0]``; after the
+    last arrival it stays at ``waypoints[-1]`` forever.
+
+    Attributes:
+        waypoints: (k+1, 2) path vertices [m].
+        departures: (k,) departure time of each segment [s].
+        profiles: k segment profiles.
+    """
+
+    waypoints: np.ndarray
+    departures: np.ndarray
+    profiles: tuple[SegmentProfile, ...]
+
+    @staticmethod
+    def build(
+        waypoints: np.ndarray, departures: Sequence[float], limits: KinematicLimits
+    ) -> TimedPath:
+        """Time the segments of ``waypoints`` departing at ``departures``."""
+        wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+        lengths = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+        profiles = tuple(segment_profile(float(L), limits) for L in lengths)
+        dep = np.asarray(departures, dtype=float)
+        if len(dep) != len(profiles):
+            raise ValueError("one departure time per segment is required")
+        return TimedPath(wp, dep, profiles)
+
+    @staticmethod
+    def stationary(point: np.ndarray) -> TimedPath:
+        """A robot that never moves."""
+        return TimedPath(np.asarray(point, float).reshape(1, 2), np.zeros(0), ())
+
+    @cached_property
+    def arrivals(self) -> np.ndarray:
+        """(k,) arrival time at the end of each segment [s]."""
+        return self.departures + np.array([p.duration for p in self.profiles])
+
+    @property
+    def arrival_time(self) -> float:
+        """Time of arrival at the final waypoint [s] (0 for a robot that never moves)."""
+        return float(self.arrivals[-1]) if len(self.profiles) else 0.0
+
+    @cached_property
+    def lengths(self) -> np.ndarray:
+        """(k,) segment lengths [m]."""
+        return np.array([p.length for p in self.profiles])
+
+    @property
+    def length(self) -> float:
+        """Total path length [m]."""
+        return float(self.lengths.sum())
+
+    @cached_property
+    def cumulative(self) -> np.ndarray:
+        """(k+1,) arc length at each waypoint [m]."""
+        return np.concatenate([[0.0], np.cumsum(self.lengths)])
+
+    @cached_property
+    def _phases(self) -> tuple[np.ndarray, ...]:
+        """Phase table: start time, origin, direction, p0, v0, a0, jerk, arc offset."""
+        t0: list[np.ndarray] = [np.array([-np.inf])]
+        org = [self.waypoints[:1]]
+        dirs = [np.zeros((1, 2))]
+        coef = [np.zeros((1, 4))]
+        offs = [np.zeros(1)]
+        for i, prof in enumerate(self.profiles):
+            a, b = self.waypoints[i], self.waypoints[i + 1]
+            d = (b - a) / prof.length if prof.length > 0 else np.zeros(2)
+            t0.append(self.departures[i] + prof.t0)
+            org.append(np.repeat(a[None], 7, axis=0))
+            dirs.append(np.repeat(d[None], 7, axis=0))
+            coef.append(np.stack([prof.p0, prof.v0, prof.a0, prof.jerk], axis=1))
+            offs.append(np.full(7, self.cumulative[i]))
+            t0.append(np.array([self.arrivals[i]]))
+            org.append(b[None])
+            dirs.append(np.zeros((1, 2)))
+            coef.append(np.zeros((1, 4)))
+            offs.append(np.array([self.cumulative[i + 1]]))
+        return (
+            np.concatenate(t0),
+            np.concatenate(org),
+            np.concatenate(dirs),
+            np.concatenate(coef),
+            np.concatenate(offs),
+        )
+
+    def _eval(self, t: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+        t0, org, dirs, coef, offs = self._phases
+        t = np.asarray(t, dtype=float)
+        i = np.searchsorted(t0, t, side="right") - 1
+        dt = np.where(np.isfinite(t0[i]), t - t0[i], 0.0)
+        p, v, a, j = coef[i, 0], coef[i, 1], coef[i, 2], coef[i, 3]
+        if order == 0:
+            s = p + dt * (v + dt * (a / 2 + dt * j / 6))
+            return org[i] + s[..., None] * dirs[i], offs[i] + s
+        if order == 1:
+            s = v + dt * (a + dt * j / 2)
+        else:
+            s = a + dt * j
+        return s[..., None] * dirs[i], s
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Positions at times ``t`` (T,) → (T, 2) [m]."""
+        return self._eval(t, 0)[0]
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        """Velocities at times ``t`` (T,) → (T, 2) [m/s]."""
+        return self._eval(t, 1)[0]
+
+    def acceleration(self, t: np.ndarray) -> np.ndarray:
+        """Accelerations at times ``t`` (T,) → (T, 2) [m/s^2]."""
+        return self._eval(t, 2)[0]
+
+    def arc(self, t: np.ndarray) -> np.ndarray:
+        """Cumulative arc length travelled at times ``t`` [m] (non-decreasing)."""
+        return self._eval(t, 0)[1]
+
+    @cached_property
+    def arc_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """Dense (times, cumulative arc) table on [0, arrival] at step :data:`TABLE_DT`."""
+        end = self.arrival_time
+        n = max(int(np.ceil(end / TABLE_DT)), 1)
+        t = np.linspace(0.0, end, n + 1)
+        return t, self.arc(t)
+
+    def times_in_arc_range(self, s_lo: np.ndarray, s_hi: np.ndarray) -> np.ndarray:
+        """Conservative time intervals during which the arc length lies in [s_lo, s_hi].
+
+        Args:
+            s_lo: (Q,) lower cumulative arc lengths [m].
+            s_hi: (Q,) upper cumulative arc lengths [m].
+
+        Returns:
+            (Q, 2) intervals [t_first, t_last] [s] that contain the exact ones
+            (widened by at most one table step); ``inf`` when the robot stays
+            in range after arriving.
+        """
+        t, s = self.arc_table
+        lo_i = np.searchsorted(s, s_lo - 1e-12, side="left") - 1
+        hi_i = np.searchsorted(s, s_hi + 1e-12, side="right")
+        t_lo = np.where(lo_i < 0, -np.inf, t[np.clip(lo_i, 0, len(t) - 1)])
+        t_lo = np.where(lo_i < 0, 0.0, t_lo)
+        t_hi = np.where(hi_i >= len(t), np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
+        return np.stack([t_lo, t_hi], axis=-1)

@@ -1,0 +1,58 @@
+import itertools
+import json
+
+from mrpp_mj.cli import main
+
+
+def test_plan_writes_contract_and_figure(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    fig = tmp_path / "plan.png"
+    assert main(["plan", "paper-s1", "--out", str(out), "--figure", str(fig)]) == 0
+    text = capsys.readouterr().out
+    assert "planning order" in text and "Equation (9)" in text and "λ2" in text
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "mrpp-mj/plan/1" and doc["scenario"] == "paper-s1"
+    assert set(doc["metrics"]) >= {
+        "makespan",
+        "sum_of_arrival_times",
+        "total_length",
+        "min_lambda2",
+        "min_separation_slack",
+        "planning_time",
+    }
+    assert sorted(doc["order"]) == ["r1", "r2", "r3"]
+    assert fig.stat().st_size > 10_000
+    assert main(["verify", "paper-s1", str(out)]) == 0
+
+
+def test_plan_json_output_and_order(capsys):
+    assert main(["plan", "paper-s2", "--order", "r3,r1,r2", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["order"] == ["r3", "r1", "r2"]
+    assert main(["plan", "paper-s2", "--order", "r3,r1"]) == 2
+
+
+def test_failed_mission_exit_1_and_record(tmp_path, capsys):
+    sc = tmp_path / "walled.yaml"
+    sc.write_text(
+        "name: walled\nworkspace: {size: [12, 8]}\n"
+        "obstacles: [[[8, 0], [9, 0], [9, 8], [8, 8]]]\n"
+        "robots: [{name: a, start: [1, 4], goal: [11, 4]}]\n"
+    )
+    out = tmp_path / "p.json"
+    assert main(["plan", str(sc), "--out", str(out)]) == 1
+    assert "not reachable" in capsys.readouterr().err
+    doc = json.loads(out.read_text())
+    assert doc["success"] is False and "not reachable" in doc["reason"]
+
+
+def test_orders_and_roadmap(capsys):
+    assert main(["orders", "paper-s1", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert len(rep["orders"]) == 6 and rep["best"] is not None
+    assert main(["roadmap", "paper-s1", "--json"]) == 0
+    steps = json.loads(capsys.readouterr().out)["steps"]
+    lam = [s["lambda2"] for s in steps]
+    assert lam[-1] >= lam[0] and all(b >= a - 1e-9 for a, b in itertools.pairwise(lam))
+    # with every edge added, the lengths are the visibility-graph shortest paths
+    assert all(x is not None for x in steps[-1]["lengths"])

@@ -1,0 +1,122 @@
+import numpy as np
+import pytest
+
+from mrpp_mj.resources import bundled_scenarios
+from mrpp_mj.scenario import load_scenario
+from planner.errors import PlanningFailed
+from planner.geometry import normalize_polygon
+from planner.prioritized import PrioritizedPlanner
+from planner.problem import (
+    CommunicationSpec,
+    KinematicLimits,
+    PlannerSettings,
+    Problem,
+    RobotSpec,
+    World,
+)
+from planner.verify import verify_plan, verify_plan_json
+
+
+def _problem(robots, obstacles=(), size=(12.0, 8.0), comm=8.0, connectivity=False):
+    obs = tuple(normalize_polygon(o, "o") for o in obstacles)
+    return Problem(
+        World(size, obs),
+        tuple(robots),
+        CommunicationSpec(range=comm),
+        PlannerSettings(connectivity=connectivity, order="given"),
+    )
+
+
+def _check(plan):
+    res = verify_plan(plan)
+    assert res.ok, res.violations
+    sep = plan.metrics()["min_separation_slack"]
+    assert sep >= -1e-9
+    return res
+
+
+def test_head_on_swap_in_open_space():
+    p = _problem([RobotSpec("a", (1.0, 4.0), (11.0, 4.0)), RobotSpec("b", (11.0, 4.0), (1.0, 4.0))])
+    plan = PrioritizedPlanner(p).plan()
+    _check(plan)
+    # b cannot drive straight through a: it detours or waits
+    assert len(plan.robot("b").waypoints) > 2 or plan.robot("b").arrival_time > 15
+
+
+def test_crossing_and_following():
+    robots = [
+        RobotSpec("a", (1.0, 4.0), (11.0, 4.0)),
+        RobotSpec("b", (6.0, 1.0), (6.0, 7.0)),  # crosses a's path
+        RobotSpec("c", (2.0, 5.2), (10.0, 5.2)),  # runs beside/behind a
+    ]
+    plan = PrioritizedPlanner(_problem(robots)).plan()
+    _check(plan)
+
+
+def test_corridor_needs_waiting():
+    # a narrow gap between two walls: only one robot fits at a time
+    obstacles = [
+        [[5.0, 0.0], [7.0, 0.0], [7.0, 3.6], [5.0, 3.6]],
+        [[5.0, 4.4], [7.0, 4.4], [7.0, 8.0], [5.0, 8.0]],
+    ]
+    robots = [
+        RobotSpec("a", (1.0, 4.0), (11.0, 4.0), radius=0.2),
+        RobotSpec("b", (11.0, 4.0), (1.0, 4.0), radius=0.2),
+    ]
+    p = _problem(robots, obstacles)
+    p = Problem(
+        p.world,
+        p.robots,
+        p.communication,
+        PlannerSettings(clearance=0.05, order="given", connectivity=False),
+    )
+    plan = PrioritizedPlanner(p).plan()
+    _check(plan)
+    a, b = plan.robot("a"), plan.robot("b")
+    # the second robot enters the corridor only after the first has left it
+    assert b.arrival_time > a.arrival_time
+
+
+def test_connectivity_tether_keeps_team_connected():
+    slow = KinematicLimits(max_velocity=0.3)
+    robots = [
+        RobotSpec("a", (1.0, 1.0), (11.0, 1.0), limits=slow),
+        RobotSpec("b", (1.0, 4.0), (9.0, 4.0)),
+    ]
+    off = PrioritizedPlanner(_problem(robots, comm=4.0)).plan()
+    assert off.metrics()["min_lambda2"] == 0.0  # b races ahead of the slow a
+    on = PrioritizedPlanner(_problem(robots, comm=4.0, connectivity=True)).plan(order="auto")
+    _check(on)
+    assert on.metrics()["min_lambda2"] > 0.0
+    assert on.order[0] == "a"  # the slow robot leads, b waits for it
+    assert on.robot("b").arrival_time > off.robot("b").arrival_time + 5
+
+
+def test_infeasible_is_reported():
+    # goal walled in
+    obstacles = [[[8.0, 0.0], [9.0, 0.0], [9.0, 8.0], [8.0, 8.0]]]
+    p = _problem([RobotSpec("a", (1.0, 4.0), (11.0, 4.0))], obstacles)
+    with pytest.raises(PlanningFailed, match="not reachable"):
+        PrioritizedPlanner(p).plan()
+
+
+@pytest.mark.parametrize("name", sorted(bundled_scenarios()))
+def test_bundled_scenarios_plan_and_verify(name):
+    sc = load_scenario(name)
+    if len(sc.problem.robots) > 12:
+        pytest.skip("large scenario: covered by bench/planner.py")
+    planner = PrioritizedPlanner(sc.problem, sc.name)
+    plan = planner.plan()
+    _check(plan)
+    doc = plan.to_json(0.05)
+    t = np.asarray(doc["robots"][0]["samples"]["t"])
+    assert t[0] == 0.0 and t[-1] == pytest.approx(doc["metrics"]["makespan"], abs=1e-12)
+    assert np.allclose(np.diff(t)[:-1], 0.05)
+    for r in doc["robots"]:
+        assert r["samples"]["t"] == doc["robots"][0]["samples"]["t"]
+        wp = np.asarray(r["waypoints"])
+        assert r["length"] == pytest.approx(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
+        assert [r["samples"]["x"][-1], r["samples"]["y"][-1]] == pytest.approx(r["goal"])
+    assert verify_plan_json(doc, sc.problem).ok
+    if sc.problem.settings.connectivity:
+        assert doc["metrics"]["min_lambda2"] > sc.problem.communication.min_lambda2

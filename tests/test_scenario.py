@@ -1,0 +1,130 @@
+import copy
+
+import pytest
+import yaml
+
+from mrpp_mj.cli import main
+from mrpp_mj.scenario import load_scenario, parse_scenario
+from planner.errors import ScenarioError
+
+BASE = {
+    "name": "t",
+    "workspace": {"size": [10.0, 8.0]},
+    "obstacles": [[[4.0, 3.0], [6.0, 3.0], [6.0, 5.0], [4.0, 5.0]]],
+    "robots": [
+        {"name": "a", "start": [1.0, 1.0], "goal": [9.0, 7.0]},
+        {"name": "b", "start": [1.0, 3.0], "goal": [9.0, 5.0]},
+    ],
+    "communication": {"range": 5.0},
+}
+
+
+def _err(mutate):
+    data = copy.deepcopy(BASE)
+    mutate(data)
+    with pytest.raises(ScenarioError) as ei:
+        parse_scenario(data, "test.yaml")
+    return str(ei.value)
+
+
+def test_valid_base():
+    sc = parse_scenario(copy.deepcopy(BASE), "test.yaml")
+    assert sc.problem.names == ("a", "b")
+    assert sc.problem.robots[0].radius == 0.25
+
+
+def _set(path, value):
+    def f(d):
+        cur = d
+        for k in path[:-1]:
+            cur = cur[k]
+        cur[path[-1]] = value
+
+    return f
+
+
+@pytest.mark.parametrize(
+    ("mutate", "key", "needle"),
+    [
+        (_set(["comunication"], {}), "comunication", "did you mean 'communication'"),
+        (_set(["robots", 0, "strat"], [1, 1]), "robots[0].strat", "did you mean 'start'"),
+        (lambda d: d.pop("workspace"), "workspace", "required key is missing"),
+        (lambda d: d["robots"][1].pop("goal"), "robots[1].goal", "required key is missing"),
+        (_set(["robots", 0, "goal"], [1.0]), "robots[0].goal", "expected a point"),
+        (_set(["robots", 0, "goal"], "x"), "robots[0].goal", "expected a point"),
+        (_set(["workspace", "size"], [10, -1]), "workspace.size[1]", "must be positive"),
+        (
+            _set(["obstacles", 0], [[4, 3], [6, 3], [5, 3.5], [6, 5], [4, 5]]),
+            "obstacles[0]",
+            "non-convex",
+        ),
+        (
+            _set(["obstacles", 0], [[4, 3], [6, 5], [6, 3], [4, 5]]),
+            "obstacles[0]",
+            "self-intersecting",
+        ),
+        (_set(["obstacles", 0], [[4, 3], [5, 4], [6, 5]]), "obstacles[0]", "degenerate"),
+        (_set(["obstacles", 0], [[4, 3], [11, 3], [11, 5]]), "obstacles[0]", "outside the"),
+        (_set(["robots", 1, "name"], "a"), "robots[1].name", "duplicate robot name"),
+        (_set(["robots", 0, "start"], [4.2, 3.1]), "robots[0].start", "inside obstacle 0"),
+        (
+            _set(["robots", 0, "start"], [0.2, 1.0]),
+            "robots[0].start",
+            "from the workspace boundary",
+        ),
+        (_set(["robots", 0, "start"], [-1.0, 1.0]), "robots[0].start", "outside the workspace"),
+        (_set(["robots", 1, "start"], [1.3, 1.2]), "robots[1].start", "overlaps a"),
+        (_set(["robots", 1, "goal"], [9.0, 6.6]), "robots[1].goal", "overlaps a"),
+        (_set(["robots", 0, "radius"], 0), "robots[0].radius", "must be positive"),
+        (_set(["robots", 0, "max_velocity"], -1), "robots[0].max_velocity", "must be positive"),
+        (_set(["robot_defaults"], {"max_jerk": 0}), "robot_defaults.max_jerk", "must be positive"),
+        (_set(["robots", 0, "model"], "holonomc"), "robots[0].model", "did you mean 'holonomic'"),
+        (_set(["communication", "range"], 1.5), "communication.range", "components {a} and {b}"),
+        (_set(["communication", "weight"], "soft"), "communication.weight", "must be one of"),
+        (_set(["planner"], {"order": ["a"]}), "planner.order", "missing b"),
+        (_set(["planner"], {"connectivity": "yes"}), "planner.connectivity", "true or false"),
+        (_set(["faults"], [{"kind": "stall"}]), "faults[0]", "not available"),
+    ],
+)
+def test_bad_input_names_key(mutate, key, needle):
+    msg = _err(mutate)
+    assert msg.startswith(f"test.yaml: {key}:"), msg
+    assert needle in msg
+
+
+def test_malformed_yaml_and_cli_exit_code(tmp_path, capsys):
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: x\nworkspace: {size: [1, 2]\n")
+    assert main(["plan", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "malformed YAML" in err and "Traceback" not in err
+    g = tmp_path / "unknown.yaml"
+    data = copy.deepcopy(BASE)
+    data["robtos"] = []
+    g.write_text(yaml.safe_dump(data))
+    assert main(["plan", str(g)]) == 2
+    assert "did you mean 'robots'" in capsys.readouterr().err
+
+
+def test_unknown_bundled_name():
+    with pytest.raises(ScenarioError, match="did you mean paper-s1"):
+        load_scenario("paper-s11")
+
+
+def test_random_parts_are_deterministic_and_resolve(tmp_path):
+    data = {
+        "name": "rnd",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 8, "seed": 4},
+        "random_robots": {"count": 5, "seed": 9, "connected": True},
+        "communication": {"range": 4.0},
+    }
+    a = parse_scenario(copy.deepcopy(data), "r.yaml")
+    b = parse_scenario(copy.deepcopy(data), "r.yaml")
+    assert a.to_dict() == b.to_dict()
+    assert len(a.problem.world.obstacles) == 8 and len(a.problem.robots) == 5
+    out = tmp_path / "resolved.yaml"
+    a.dump(out)
+    c = load_scenario(out)
+    assert c.to_dict()["robots"] == a.to_dict()["robots"]
+    assert c.problem.names == a.problem.names

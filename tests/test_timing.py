@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from planner.intervals import complement, earliest_free, grouped_gaps, merge
+from planner.problem import KinematicLimits
+from planner.timing import TimedPath, segment_duration, segment_profile
+
+
+@pytest.mark.parametrize("length", [0.01, 0.3, 1.0, 5.0, 23.0])
+@pytest.mark.parametrize("limits", [KinematicLimits(), KinematicLimits(0.5, 2.0, 1.0)])
+def test_segment_respects_limits(length, limits):
+    p = segment_profile(length, limits)
+    t = np.linspace(0, p.duration, 4001)
+    s = p.arc(t)
+    assert s[0] == 0 and s[-1] == pytest.approx(length, abs=1e-9)
+    assert np.all(np.diff(s) >= -1e-12)
+    tp = TimedPath.build(np.array([[0.0, 0.0], [length * 0.6, length * 0.8]]), [0.0], limits)
+    v = np.linalg.norm(tp.velocity(t), axis=1)
+    a = np.linalg.norm(tp.acceleration(t), axis=1)
+    assert v.max() <= limits.max_velocity * (1 + 1e-9)
+    assert a.max() <= limits.max_acceleration * (1 + 1e-9)
+    # velocity is the derivative of position
+    dt = t[1] - t[0]
+    fd = np.diff(tp.position(t), axis=0) / dt
+    mid = tp.velocity(t[:-1] + dt / 2)
+    assert np.abs(fd - mid).max() < 1e-3 * max(1.0, limits.max_velocity)
+
+
+def test_longer_is_slower_and_one_segment_beats_two():
+    lim = KinematicLimits()
+    d = [segment_duration(x, lim) for x in (1, 2, 4, 8)]
+    assert d == sorted(d)
+    assert segment_duration(6, lim) <= segment_duration(2, lim) + segment_duration(4, lim)
+
+
+def test_timed_path_waits_and_arc_inversion():
+    lim = KinematicLimits()
+    wp = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])
+    tp = TimedPath.build(wp, [2.0, 10.0], lim)
+    assert np.allclose(tp.position(np.array([0.0, 1.9])), [[0, 0], [0, 0]])
+    assert np.allclose(tp.position(np.array([tp.arrivals[0] + 0.1, 9.9])), [[4, 0], [4, 0]])
+    assert np.allclose(tp.position(np.array([1e6])), [[4, 3]])
+    t = np.linspace(0, 20, 20001)
+    s = tp.arc(t)
+    iv = tp.times_in_arc_range(np.array([1.0, 4.0]), np.array([2.0, 7.0]))
+    for (lo, hi), (a, b) in zip(iv, [(1.0, 2.0), (4.0, 7.0)], strict=True):
+        inside = t[(s >= a) & (s <= b)]
+        assert lo <= inside.min() + 1e-9 and inside.max() <= hi + 1e-9
+        assert inside.min() - lo <= 0.0125 and (hi - inside.max() <= 0.0125 or np.isinf(hi))
+
+
+def test_interval_algebra_against_brute_force():
+    rng = np.random.default_rng(0)
+    grid = np.linspace(0, 20, 4001)
+    for _ in range(50):
+        iv = np.sort(rng.uniform(0, 18, (6, 2)), axis=1)
+        m = merge(iv)
+        cover = np.any((grid[:, None] >= iv[:, 0]) & (grid[:, None] <= iv[:, 1]), axis=1)
+        mcover = np.any((grid[:, None] >= m[:, 0]) & (grid[:, None] <= m[:, 1]), axis=1)
+        assert np.array_equal(cover, mcover)
+        c = complement(iv, 0, 20)
+        ccover = np.any((grid[:, None] > c[:, 0]) & (grid[:, None] < c[:, 1]), axis=1)
+        assert not np.any(ccover & cover)
+        grp = rng.integers(0, 3, len(iv))
+        gi, gaps = grouped_gaps(grp, iv, 4, 0, 20)
+        for k in range(4):
+            mine = gaps[gi == k]
+            ref = complement(iv[grp == k], 0, 20)
+            assert np.allclose(merge(mine), ref)
+        t = earliest_free(m, 0.0, 20.0)
+        assert t is not None
+        inner = (m[:, 0] < t) & (t < m[:, 1])
+        assert not inner.any()

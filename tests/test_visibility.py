@@ -1,0 +1,64 @@
+import numpy as np
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.geometry import configuration_space
+from planner.visibility import visibility_graph, visibility_matrix
+from planner.worldgen import random_obstacles
+
+from .conftest import free_points
+
+
+def _truth(cs, pts):
+    n = len(pts)
+    iu, ju = np.triu_indices(n, 1)
+    lines = shapely.linestrings(np.stack([pts[iu], pts[ju]], axis=1))
+    ok = ~shapely.relate_pattern(lines, cs.union, "T********")
+    m = np.zeros((n, n), dtype=bool)
+    m[iu, ju] = ok
+    return m | m.T
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    spacing=st.sampled_from([0.0, 0.3, 0.8]),
+    inflation=st.sampled_from([0.2, 0.35, 0.6]),
+)
+def test_graph_matches_exact_shapely_visibility(seed, spacing, inflation):
+    obs = random_obstacles((18.0, 12.0), 7, seed, spacing=spacing)
+    cs = configuration_space((18.0, 12.0), obs, inflation)
+    rng = np.random.default_rng(seed)
+    pts = free_points(cs, rng, 6)
+    g = visibility_graph(cs, pts, ("extra",) * 6, ("",) * 6)
+    truth = _truth(cs, g.points)
+    mine = g.adjacency.toarray() > 0
+    np.fill_diagonal(truth, False)
+    assert np.array_equal(mine, truth)
+
+
+def test_no_edge_crosses_an_interior(small_world):
+    _, cs = small_world
+    g = visibility_graph(cs)
+    e = g.edges
+    lines = shapely.linestrings(np.stack([g.points[e[:, 0]], g.points[e[:, 1]]], axis=1))
+    shrunk = cs.union.buffer(-1e-7)
+    assert not np.any(shapely.intersects(lines, shrunk))
+    # obstacle edges themselves are graph edges (segments may touch boundaries)
+    assert g.n_edges > 2 * len(cs.inflated)
+
+
+def test_collinear_and_touching():
+    # three squares in a row: corners are collinear along their top and bottom edges
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    obs = [sq + [2, 2], sq + [4, 2], sq + [6, 2]]
+    cs = configuration_space((10.0, 6.0), obs, 0.25)
+    g = visibility_graph(cs)
+    truth = _truth(cs, g.points)
+    np.fill_diagonal(truth, False)
+    assert np.array_equal(g.adjacency.toarray() > 0, truth)
+    # a segment grazing a corner is visible, one cutting a corner is not
+    a, b = np.array([[1.0, 3.25]]), np.array([[9.0, 3.25]])
+    assert visibility_matrix(a, b, cs.pieces)[0, 0]
+    assert not visibility_matrix(a, b - [0, 0.01], cs.pieces)[0, 0]
