@@ -1,0 +1,97 @@
+"""Prioritised planner: time and quality on random scenarios, connectivity off and on.
+
+Quality is measured against the lower bound where every robot runs alone on
+its Ruckig-timed shortest path (makespan and sum of arrival times). Also the
+success rate on random connected 5-robot scenarios (24 x 16 m, 8 obstacles,
+range 4 m).
+
+    python bench/planner.py [--teams 3 10 25 50] [--trials 3] [--success 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from mrpp_mj.scenario import parse_scenario
+from planner.errors import PlanningFailed
+from planner.prioritized import PrioritizedPlanner
+
+
+def scenario(n_robots, n_obstacles, size, comm, seed):
+    return parse_scenario(
+        {
+            "name": f"bench-{n_robots}-{seed}",
+            "workspace": {"size": list(size)},
+            "random_obstacles": {"count": n_obstacles, "seed": seed, "spacing": 1.0},
+            "random_robots": {"count": n_robots, "seed": seed + 100, "connected": True},
+            "communication": {"range": comm},
+            "planner": {"order": "auto", "time_budget": 60.0},
+        },
+        "bench",
+    )
+
+
+def measure(sc, connectivity):
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    lb_make = max(pl.solo_plan(r).arrival_time for r in sc.problem.robots)
+    lb_sum = sum(pl.solo_plan(r).arrival_time for r in sc.problem.robots)
+    t0 = time.perf_counter()
+    try:
+        plan = pl.plan(connectivity=connectivity)
+    except PlanningFailed:
+        return None, time.perf_counter() - t0
+    dt = time.perf_counter() - t0
+    return (
+        plan.makespan / lb_make,
+        plan.sum_of_arrival_times / lb_sum,
+        plan.metrics()["min_lambda2"],
+    ), dt
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--teams", type=int, nargs="+", default=[3, 10, 25, 50])
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--success", type=int, default=20, help="5-robot trials for the success rate")
+    args = ap.parse_args()
+    print(
+        f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'plan time [s]':>13} "
+        f"{'makespan/LB':>11} {'sum arr/LB':>10} {'min λ2':>7}"
+    )
+    for n in args.teams:
+        n_obs = 30 if n >= 10 else 6
+        scale = max(1.0, np.sqrt(n / 10))
+        size = (24.0 * scale, 16.0 * scale) if n >= 10 else (18.0, 12.0)
+        for conn in (False, True):
+            res, times = [], []
+            for k in range(args.trials):
+                sc = scenario(n, n_obs, size, 6.0 if n >= 10 else 8.0, 10 * n + k)
+                r, dt = measure(sc, conn)
+                times.append(dt)
+                if r is not None:
+                    res.append(r)
+            ok = f"{len(res)}/{args.trials}"
+            if res:
+                a = np.array(res)
+                print(
+                    f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>13.3f} "
+                    f"{a[:, 0].max():>11.3f} {a[:, 1].max():>10.3f} {a[:, 2].min():>7.3f}"
+                )
+            else:
+                print(f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>13.3f}")
+    wins = 0
+    for k in range(args.success):
+        sc = scenario(5, 8, (24.0, 16.0), 4.0, 1000 + k)
+        r, _ = measure(sc, True)
+        wins += r is not None
+    print(
+        f"success rate, 5 robots, 24 x 16 m, 8 obstacles, range 4 m, connectivity on: "
+        f"{wins}/{args.success}"
+    )
+
+
+if __name__ == "__main__":
+    main()
