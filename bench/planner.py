@@ -11,13 +11,18 @@ range 4 m).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
-import numpy as np
+# this file is called planner.py: keep bench/ off the path so `planner` is the package
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
-from mrpp_mj.scenario import parse_scenario
-from planner.errors import PlanningFailed
-from planner.prioritized import PrioritizedPlanner
+import numpy as np  # noqa: E402
+
+from mrpp_mj.scenario import parse_scenario  # noqa: E402
+from planner.errors import PlanningFailed  # noqa: E402
+from planner.prioritized import PrioritizedPlanner  # noqa: E402
 
 
 def scenario(n_robots, n_obstacles, size, comm, seed):
