@@ -12,15 +12,20 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import sys
 import time
 import warnings
+from pathlib import Path
 
-import numpy as np
+# bench/planner.py would shadow the `planner` package: keep bench/ off the path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
-from planner.geometry import configuration_space
-from planner.search import point_to_point
-from planner.visibility import visibility_graph
-from planner.worldgen import random_obstacles
+import numpy as np  # noqa: E402
+
+from planner.geometry import configuration_space  # noqa: E402
+from planner.search import point_to_point  # noqa: E402
+from planner.visibility import visibility_graph  # noqa: E402
+from planner.worldgen import random_obstacles  # noqa: E402
 
 INFLATION = 0.35
 
