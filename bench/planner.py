@@ -41,8 +41,8 @@ def scenario(n_robots, n_obstacles, size, comm, seed):
 
 def measure(sc, connectivity):
     pl = PrioritizedPlanner(sc.problem, sc.name)
-    lb_make = max(pl.solo_plan(r).arrival_time for r in sc.problem.robots)
-    lb_sum = sum(pl.solo_plan(r).arrival_time for r in sc.problem.robots)
+    solo = [pl.solo_plan(r).arrival_time for r in sc.problem.robots]
+    lb_make, lb_sum = max(solo), sum(solo)
     t0 = time.perf_counter()
     try:
         plan = pl.plan(connectivity=connectivity)
