@@ -20,8 +20,9 @@ $(VENV)/.installed-dev: $(BIN)/python pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/mrpp-mj plan $(DEMO_SCENARIO) --out $(DEMO_OUT)/plan.json --figure $(DEMO_OUT)/plan.png
-	@echo "Outputs are in $(DEMO_OUT)/ (plan.json, plan.png)"
+	$(BIN)/mrpp-mj run $(DEMO_SCENARIO) --out $(DEMO_OUT)
+	$(BIN)/mrpp-mj plan $(DEMO_SCENARIO) --figure $(DEMO_OUT)/plan.png
+	@echo "Outputs are in $(DEMO_OUT)/ (summary.json, trajectory.npz, events.jsonl, plan.json, scenario.yaml, plan.png)"
 
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
@@ -32,6 +33,7 @@ test: $(VENV)/.installed-dev
 bench: $(VENV)/.installed-dev
 	$(BIN)/python bench/visibility.py
 	$(BIN)/python bench/planner.py
+	$(BIN)/python bench/simulation.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -1,4 +1,4 @@
-"""Command line: ``mrpp-mj plan | orders | roadmap | verify``.
+"""Command line: ``mrpp-mj plan | orders | run | export | roadmap | verify``.
 
 Exit codes: 0 success, 1 mission failed (e.g. no plan), 2 bad input.
 """
@@ -17,6 +17,7 @@ from typing import Any
 from planner.errors import InputError, MissionFailed, MrppError, PlanningFailed
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+MODEL_CHOICES = ("holonomic", "diff_drive")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,13 +35,13 @@ def _order_arg(text: str | None) -> Any:
     return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
-def _load(spec: str):  # type: ignore[no-untyped-def]
+def _load(spec: str):
     from mrpp_mj.scenario import load_scenario
 
     return load_scenario(spec)
 
 
-def _validate_order(scenario, order: Any) -> None:  # type: ignore[no-untyped-def]
+def _validate_order(scenario, order: Any) -> None:
     if isinstance(order, tuple) and sorted(order) != sorted(scenario.problem.names):
         raise InputError(
             f"--order: must list every robot exactly once (robots: "
@@ -145,7 +146,7 @@ def cmd_orders(args: argparse.Namespace) -> int:
             f"{'min λ2':>7}  result"
         )
         for r in rows:
-            o = " > ".join(r["order"])
+            o = " > ".join(str(x) for x in r["order"])  # type: ignore[attr-defined]
             if r["success"]:
                 mark = "  <- best" if r is best else ""
                 print(
@@ -235,6 +236,96 @@ def cmd_roadmap(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _with_model(sc, model: str | None):
+    return sc if model is None else sc.with_model(model)
+
+
+def format_run(sc, summary: dict[str, Any], out: Path | None) -> str:
+    """Human-readable run summary."""
+
+    def f(x: Any, fmt: str = ".3f", unit: str = "") -> str:
+        return "n/a" if x is None else f"{x:{fmt}}{unit}"
+
+    models = ", ".join(summary.get("models", [])) or "?"
+    head = "SUCCESS" if summary["success"] else f"FAILED ({summary['reason']})"
+    lines = [f"run {sc.name} ({len(sc.problem.robots)} robots, {models}): {head}"]
+    mk, pm = summary.get("makespan"), summary.get("planned_makespan")
+    rel = f" ({100 * (mk - pm) / pm:+.1f} %)" if mk is not None and pm else ""
+    lines.append(
+        f"  collisions {summary['collisions']}, planned makespan {f(pm, '.2f', ' s')}, "
+        f"executed {f(mk, '.2f', ' s')}{rel}"
+    )
+    lines.append(
+        f"  max tracking error {f(summary.get('max_tracking_error'), '.4f', ' m')}, "
+        f"min separation slack {f(summary.get('min_separation_slack'), '.3f', ' m')}, "
+        f"min λ2 over the run {f(summary.get('min_lambda2'))}, "
+        f"time disconnected {f(summary.get('time_disconnected'), '.2f', ' s')}"
+    )
+    rtf = summary.get("real_time_factor")
+    lines.append(
+        f"  real-time factor {f(rtf, '.0f', '×')} "
+        f"(simulated {f(summary.get('simulated_time'), '.1f', ' s')} "
+        f"in {f(summary.get('simulation_wall_time'), '.2f', ' s')}), "
+        f"planning {f(summary.get('planning_time'), '.2f', ' s')}"
+    )
+    if out is not None:
+        files = [
+            f
+            for f in (
+                "scenario.yaml",
+                "plan.json",
+                "trajectory.npz",
+                "events.jsonl",
+                "summary.json",
+            )
+            if (out / f).exists()
+        ]
+        lines.append(f"outputs in {out}/ ({', '.join(files)})")
+    return "\n".join(lines)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Plan, simulate headless in MuJoCo and record the run directory."""
+    from mrpp_mj.run import run_mission
+
+    sc = _with_model(_load(args.scenario), args.model)
+    order = _order_arg(args.order)
+    _validate_order(sc, order)
+    if args.max_time is not None:
+        if args.max_time <= 0:
+            raise InputError(f"--max-time: must be positive, got {args.max_time}")
+        from dataclasses import replace
+
+        sc = replace(sc, simulation=replace(sc.simulation, max_time=args.max_time))
+    out = Path(args.out)
+    mission = run_mission(sc, out, monitor=not args.no_monitor, order=order)
+    if args.json:
+        print(json.dumps({**mission.summary, "out": str(out)}, indent=1))
+    else:
+        print(format_run(sc, mission.summary, out))
+    if mission.summary.get("reason") == "interrupted":
+        return 130
+    return EXIT_OK if mission.success else EXIT_FAILED
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write the scenario's MuJoCo world as a standalone MJCF file."""
+    from mrpp_mj.world import export_mjcf
+
+    sc = _with_model(_load(args.scenario), args.model)
+    if args.obstacle_height <= 0:
+        raise InputError(f"--obstacle-height: must be positive, got {args.obstacle_height}")
+    path = export_mjcf(sc, args.out, obstacle_height=args.obstacle_height)
+    if args.json:
+        print(json.dumps({"scenario": sc.name, "out": str(path)}))
+    else:
+        print(
+            f"MJCF world of {sc.name} written to {path} "
+            f"(view it with: python -m mujoco.viewer --mjcf {path})"
+        )
+    return EXIT_OK
+
+
 def _write_json(path: Path, doc: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -277,6 +368,25 @@ def build_parser() -> argparse.ArgumentParser:
     sr.add_argument("--json", action="store_true")
     sr.set_defaults(func=cmd_roadmap)
 
+    sx = sub.add_parser("run", help="plan, simulate headless in MuJoCo and record the run")
+    sx.add_argument("scenario", help="scenario file or bundled name (e.g. paper-s1)")
+    sx.add_argument("--out", required=True, help="run directory (created)")
+    sx.add_argument("--model", choices=MODEL_CHOICES, help="use this robot model for every robot")
+    sx.add_argument("--order", help="given | auto | best | comma-separated robot names")
+    sx.add_argument("--no-monitor", action="store_true", help="switch the online monitor off")
+    sx.add_argument("--max-time", type=float, help="override simulation.max_time [s]")
+    sx.add_argument("--json", action="store_true", help="print summary.json")
+    sx.set_defaults(func=cmd_run)
+
+    for name in ("export", "export-mjcf"):
+        se = sub.add_parser(name, help="write the scenario's MuJoCo world as an MJCF file")
+        se.add_argument("scenario")
+        se.add_argument("out", help="output .xml file")
+        se.add_argument("--model", choices=MODEL_CHOICES)
+        se.add_argument("--obstacle-height", type=float, default=0.5, help="[m]")
+        se.add_argument("--json", action="store_true")
+        se.set_defaults(func=cmd_export)
+
     sv = sub.add_parser("verify", help="check a plan JSON against its scenario")
     sv.add_argument("scenario")
     sv.add_argument("plan")
@@ -302,6 +412,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mrpp-mj: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into e.g. `head`
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":  # pragma: no cover

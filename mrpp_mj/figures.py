@@ -11,7 +11,7 @@ from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot():
     try:
         import matplotlib
 

@@ -152,7 +152,13 @@ class Plan:
                     "length": r.length,
                     "arrival_time": r.arrival_time,
                     "departures": r.motion.departures.tolist(),
-                    "samples": {"t": t.tolist(), "x": p[:, 0].tolist(), "y": p[:, 1].tolist()},
+                    "model": spec.model,
+                    "samples": {
+                        "t": t.tolist(),
+                        "x": p[:, 0].tolist(),
+                        "y": p[:, 1].tolist(),
+                        "yaw": r.motion.yaw(t).tolist(),
+                    },
                 }
             )
         return {

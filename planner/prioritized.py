@@ -126,9 +126,8 @@ class PrioritizedPlanner:
         g = self.graph(robot)
         wp = g.points[list(p.vertices)]
         deps = _back_to_back(wp, robot)
-        return RobotPlan(
-            robot.name, robot.radius, p.vertices, TimedPath.build(wp, deps, robot.limits)
-        )
+        motion = TimedPath.build(wp, deps, robot.limits, robot.turn_limits, robot.start_yaw)
+        return RobotPlan(robot.name, robot.radius, p.vertices, motion)
 
     # -- planning ---------------------------------------------------------
     def plan_order(self, order: tuple[str, ...], connectivity: bool | None = None) -> Plan:
@@ -157,7 +156,7 @@ class PrioritizedPlanner:
             paths = [
                 planned[o.name].motion
                 if o.name in planned
-                else TimedPath.stationary(np.array(o.start))
+                else TimedPath.stationary(np.array(o.start), o.start_yaw)
                 for o in others
             ]
             traffic = Traffic.from_paths(paths)
@@ -186,6 +185,8 @@ class PrioritizedPlanner:
                         tether,
                         prob.communication.range,
                         name,
+                        spec.turn_limits,
+                        spec.start_yaw,
                     )
                     try:
                         verts, deps = sipp.plan(
@@ -199,7 +200,9 @@ class PrioritizedPlanner:
                         evaluations += sipp.edge_evaluations
                 if failure is not None:
                     raise PlanningFailed(name, failure.reason, [n for n in planned])
-            motion = TimedPath.build(graph.points[verts], deps, spec.limits)
+            motion = TimedPath.build(
+                graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
+            )
             planned[name] = RobotPlan(name, spec.radius, tuple(verts), motion)
         plan = Plan(
             prob,
@@ -357,10 +360,13 @@ class PrioritizedPlanner:
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:
-    from planner.timing import segment_duration
+    from planner.timing import segment_duration, segment_headings, turn_duration
 
     deps, t = [], 0.0
-    for a, b in itertools.pairwise(wp):
+    yaw = robot.start_yaw
+    for (a, b), hd in zip(itertools.pairwise(wp), segment_headings(wp, yaw), strict=True):
+        t += turn_duration(yaw, float(hd), robot.turn_limits)
+        yaw = float(hd)
         deps.append(t)
         t += segment_duration(float(np.linalg.norm(b - a)), robot.limits)
     return deps

@@ -42,6 +42,11 @@ class RobotSpec:
         radius: disc radius [m].
         model: robot model name (file in ``models/``).
         limits: kinematic limits.
+        turn_limits: limits of in-place turns (yaw rate [rad/s], yaw
+            acceleration [rad/s^2], yaw jerk [rad/s^3]) for robots that must
+            face their direction of travel (``diff_drive``); ``None`` for
+            robots that move in any direction (``holonomic``).
+        start_yaw: heading at the start [rad].
     """
 
     name: str
@@ -50,6 +55,8 @@ class RobotSpec:
     radius: float = 0.25
     model: RobotModel = "holonomic"
     limits: KinematicLimits = field(default_factory=KinematicLimits)
+    turn_limits: KinematicLimits | None = None
+    start_yaw: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from planner.errors import PlanningFailed
 from planner.intervals import complement, earliest_free, grouped_gaps, merge
 from planner.problem import KinematicLimits
 from planner.search import distances_to
-from planner.timing import TABLE_DT, segment_duration, segment_profile
+from planner.timing import TABLE_DT, heading, segment_duration, segment_profile, turn_duration
 from planner.traffic import Traffic
 from planner.visibility import VisibilityGraph
 
@@ -48,6 +48,14 @@ class SafeIntervalPlanner:
             (at least one of them at every instant); all False disables.
         comm_range: communication range [m].
         robot: robot name for error messages.
+        turn_limits: in-place turn limits of a robot that must face its
+            direction of travel (``None``: turns are free).
+        start_yaw: heading at the start [rad].
+
+    With turns, a search state keeps the SIPP key (vertex, safe interval) and
+    the minimum wait before leaving a vertex depends on the heading it was
+    reached with; the search stays sound (every plan is feasible) but is no
+    longer guaranteed earliest-arrival.
     """
 
     graph: VisibilityGraph
@@ -57,6 +65,8 @@ class SafeIntervalPlanner:
     tether: np.ndarray
     comm_range: float
     robot: str = ""
+    turn_limits: KinematicLimits | None = None
+    start_yaw: float = 0.0
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     _ecache: dict[tuple[int, int], np.ndarray] = field(default_factory=dict, repr=False)
     edge_evaluations: int = 0
@@ -118,6 +128,15 @@ class SafeIntervalPlanner:
         self._ecache[key] = forb
         return forb
 
+    def _turn(self, states: list[tuple[int, int, float, int, float]], sid: int, w: int) -> float:
+        """Time to turn at state ``sid``'s vertex towards vertex ``w``."""
+        if self.turn_limits is None:
+            return 0.0
+        u, _, _, parent, _ = states[sid]
+        pts = self.graph.points
+        yaw_in = self.start_yaw if parent < 0 else heading(pts[states[parent][0]], pts[u])
+        return turn_duration(yaw_in, heading(pts[u], pts[w]), self.turn_limits)
+
     # -- search ------------------------------------------------------------
     def plan(
         self, start: int, goal: int, max_states: int = 200_000
@@ -170,7 +189,7 @@ class SafeIntervalPlanner:
                     if dur is None:
                         dur = segment_duration(ln, self.limits)
                         durations[(v, w)] = dur
-                    arr = t_arr + dur
+                    arr = t_arr + self._turn(states, sid, w) + dur
                     heapq.heappush(heap, (arr + h(w), arr, 1, sid, w))
                 continue
             # lazy edge: evaluate the real earliest arrivals now
@@ -178,10 +197,11 @@ class SafeIntervalPlanner:
             e_u = self.vertex_intervals(u)[ivi, 1]
             dur = durations[(u, tgt)]
             forb = self.edge_forbidden(u, tgt)
+            t_ready = t_arr + self._turn(states, sid, tgt)
             for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
                 if (tgt, j) in closed:
                     continue
-                t_dep = earliest_free(forb, max(t_arr, s_v - dur), min(e_u, e_v - dur))
+                t_dep = earliest_free(forb, max(t_ready, s_v - dur), min(e_u, e_v - dur))
                 if t_dep is None:
                     continue
                 arr = t_dep + dur

@@ -10,7 +10,7 @@ segments are computed one by one.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -52,6 +52,16 @@ class SegmentProfile:
         dt = t - self.t0[i]
         s = self.p0[i] + dt * (self.v0[i] + dt * (self.a0[i] / 2 + dt * self.jerk[i] / 6))
         return np.clip(s, 0.0, self.length)
+
+    def speed(self, t: np.ndarray) -> np.ndarray:
+        """Rate of change of the arc length at times ``t`` (0 outside [0, duration])."""
+        t = np.asarray(t, dtype=float)
+        inside = (t >= 0.0) & (t <= self.duration)
+        tc = np.clip(t, 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t0, tc, side="right") - 1, 0, 6)
+        dt = tc - self.t0[i]
+        v = self.v0[i] + dt * (self.a0[i] + dt * self.jerk[i] / 2)
+        return np.where(inside, v, 0.0)
 
 
 @lru_cache(maxsize=65536)
@@ -107,40 +117,139 @@ def segment_duration(length: float, limits: KinematicLimits) -> float:
     return segment_profile(length, limits).duration
 
 
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Angles wrapped to [-π, π)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def heading(a: np.ndarray, b: np.ndarray) -> float:
+    """Direction of travel from ``a`` to ``b`` [rad]."""
+    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    return float(np.arctan2(d[1], d[0]))
+
+
+def turn_duration(from_yaw: float, to_yaw: float, turn_limits: KinematicLimits | None) -> float:
+    """Time of a rest-to-rest in-place turn along the shorter way [s] (0 without limits)."""
+    if turn_limits is None:
+        return 0.0
+    return segment_profile(abs(float(wrap_angle(to_yaw - from_yaw))), turn_limits).duration
+
+
+def segment_headings(waypoints: np.ndarray, start_yaw: float) -> np.ndarray:
+    """(k,) heading of each segment; a zero-length segment keeps the previous heading."""
+    wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    out = np.empty(max(len(wp) - 1, 0))
+    prev = float(start_yaw)
+    for i in range(len(out)):
+        d = wp[i + 1] - wp[i]
+        prev = float(np.arctan2(d[1], d[0])) if np.hypot(d[0], d[1]) > 0 else prev
+        out[i] = prev
+    return out
+
+
 @dataclass(frozen=True)
 class TimedPath:
     """A robot's timed motion: wait, move rest-to-rest along a segment, repeat.
 
     Before its first departure the robot waits at ``waypoints[0]``; after the
-    last arrival it stays at ``waypoints[-1]`` forever.
+    last arrival it stays at ``waypoints[-1]`` forever. A robot that must face
+    its direction of travel (``turns`` given) turns in place, rest to rest,
+    right after arriving at a vertex (at t=0 for the start) to the heading of
+    the next segment; it departs only after the turn has ended.
 
     Attributes:
         waypoints: (k+1, 2) path vertices [m].
         departures: (k,) departure time of each segment [s].
         profiles: k segment profiles.
+        start_yaw: heading at t=0 [rad].
+        turns: k in-place turn profiles (angle as "arc length"), one before
+            each segment, or empty for a robot that never turns.
+        turn_signs: (k,) direction of each turn (+1 counter-clockwise).
     """
 
     waypoints: np.ndarray
     departures: np.ndarray
     profiles: tuple[SegmentProfile, ...]
+    start_yaw: float = 0.0
+    turns: tuple[SegmentProfile, ...] = ()
+    turn_signs: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @staticmethod
     def build(
-        waypoints: np.ndarray, departures: Sequence[float], limits: KinematicLimits
+        waypoints: np.ndarray,
+        departures: Sequence[float],
+        limits: KinematicLimits,
+        turn_limits: KinematicLimits | None = None,
+        start_yaw: float = 0.0,
     ) -> TimedPath:
-        """Time the segments of ``waypoints`` departing at ``departures``."""
+        """Time the segments of ``waypoints`` departing at ``departures``.
+
+        Raises:
+            ValueError: wrong number of departures, or a departure before the
+                in-place turn preceding it has ended.
+        """
         wp = np.asarray(waypoints, dtype=float).reshape(-1, 2)
         lengths = np.linalg.norm(np.diff(wp, axis=0), axis=1)
         profiles = tuple(segment_profile(float(L), limits) for L in lengths)
         dep = np.asarray(departures, dtype=float)
         if len(dep) != len(profiles):
             raise ValueError("one departure time per segment is required")
-        return TimedPath(wp, dep, profiles)
+        if turn_limits is None or not profiles:
+            return TimedPath(wp, dep, profiles, float(start_yaw))
+        hd = segment_headings(wp, start_yaw)
+        delta = wrap_angle(np.diff(np.concatenate([[start_yaw], hd])))
+        turns = tuple(segment_profile(abs(float(d)), turn_limits) for d in delta)
+        path = TimedPath(wp, dep, profiles, float(start_yaw), turns, np.sign(delta))
+        ready = path.turn_starts + np.array([q.duration for q in turns])
+        late = np.flatnonzero(dep < ready - 1e-9)
+        if len(late):
+            i = int(late[0])
+            raise ValueError(
+                f"segment {i} departs at {dep[i]:.6g} s, before its in-place turn ends "
+                f"at {ready[i]:.6g} s"
+            )
+        return path
 
     @staticmethod
-    def stationary(point: np.ndarray) -> TimedPath:
+    def stationary(point: np.ndarray, start_yaw: float = 0.0) -> TimedPath:
         """A robot that never moves."""
-        return TimedPath(np.asarray(point, float).reshape(1, 2), np.zeros(0), ())
+        return TimedPath(np.asarray(point, float).reshape(1, 2), np.zeros(0), (), start_yaw)
+
+    @cached_property
+    def turn_starts(self) -> np.ndarray:
+        """(k,) start time of the turn before each segment (previous arrival, 0 first) [s]."""
+        return np.concatenate([[0.0], self.arrivals[:-1]]) if len(self.profiles) else np.zeros(0)
+
+    @cached_property
+    def _yaw_after(self) -> np.ndarray:
+        """(k+1,) continuous (unwrapped) heading before the first and after each turn."""
+        if not self.turns:
+            return np.full(len(self.profiles) + 1, self.start_yaw)
+        steps = self.turn_signs * np.array([q.length for q in self.turns])
+        return self.start_yaw + np.concatenate([[0.0], np.cumsum(steps)])
+
+    def yaw(self, t: np.ndarray) -> np.ndarray:
+        """Reference heading at times ``t`` [rad], continuous (not wrapped)."""
+        t = np.asarray(t, dtype=float)
+        after = self._yaw_after
+        if not self.turns:
+            return np.full(t.shape, after[0])
+        k = np.searchsorted(self.turn_starts, t, side="right") - 1
+        out = np.where(k < 0, after[0], after[np.clip(k + 1, 0, len(after) - 1)])
+        for j in np.unique(k[k >= 0]).tolist():
+            m = k == j
+            local = t[m] - self.turn_starts[j]
+            out[m] = after[j] + self.turn_signs[j] * self.turns[j].arc(local)
+        return out
+
+    def yaw_rate(self, t: np.ndarray) -> np.ndarray:
+        """Reference yaw rate at times ``t`` [rad/s]."""
+        t = np.asarray(t, dtype=float)
+        out = np.zeros(t.shape)
+        for j, q in enumerate(self.turns):
+            local = t - self.turn_starts[j]
+            out += self.turn_signs[j] * q.speed(local)
+        return out
 
     @cached_property
     def arrivals(self) -> np.ndarray:

@@ -26,6 +26,8 @@ def test_non_editable_install(tmp_path):
         cwd=tmp_path,
     )
     assert (build / "mrpp_mj" / "scenarios" / "paper_s1.yaml").is_file()
+    for model in ("holonomic", "diff_drive"):
+        assert (build / "mrpp_mj" / "models" / f"{model}.xml").is_file()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(build)
     r = subprocess.run(
@@ -42,3 +44,19 @@ def test_non_editable_install(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert str(build) in r.stdout
+    # the installed copy finds its models and runs a mission headless
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from mrpp_mj.cli import main;"
+            f"sys.exit(main(['run', 'paper-s1', '--model', 'diff_drive', '--out', {str(out)!r}]))",
+        ],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "SUCCESS" in r.stdout and (out / "summary.json").is_file()

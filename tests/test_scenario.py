@@ -84,6 +84,22 @@ def _set(path, value):
         (_set(["planner"], {"order": ["a"]}), "planner.order", "missing b"),
         (_set(["planner"], {"connectivity": "yes"}), "planner.connectivity", "true or false"),
         (_set(["faults"], [{"kind": "stall"}]), "faults[0]", "not available"),
+        (
+            _set(["robots", 0, "max_yaw_rate"], 1.0),
+            "robots[0].max_yaw_rate",
+            "not to model holonomic",
+        ),
+        (
+            _set(["robot_defaults"], {"model": "diff_drive", "max_yaw_rate": -1}),
+            "robot_defaults.max_yaw_rate",
+            "must be positive",
+        ),
+        (
+            _set(["robot_defaults"], {"model": "diff_drive", "max_velocity": 2.0}),
+            "robot_defaults.max_velocity",
+            "faster than model diff_drive can drive",
+        ),
+        (_set(["robots", 1, "start_yaw"], "north"), "robots[1].start_yaw", "expected a number"),
     ],
 )
 def test_bad_input_names_key(mutate, key, needle):
@@ -128,3 +144,19 @@ def test_random_parts_are_deterministic_and_resolve(tmp_path):
     c = load_scenario(out)
     assert c.to_dict()["robots"] == a.to_dict()["robots"]
     assert c.problem.names == a.problem.names
+
+
+def test_diff_drive_gets_turn_limits_from_its_model_file():
+    data = copy.deepcopy(BASE)
+    data["robot_defaults"] = {"model": "diff_drive"}
+    data["robots"][1]["max_yaw_rate"] = 0.5
+    sc = parse_scenario(data, "test.yaml")
+    a, b = sc.problem.robots
+    assert a.turn_limits is not None and a.turn_limits.max_velocity == 1.5
+    assert b.turn_limits is not None and b.turn_limits.max_velocity == 0.5
+    # the resolved scenario carries the limits and reads back equal
+    again = parse_scenario(sc.to_dict(), "again.yaml")
+    assert again.problem == sc.problem
+    # switching model re-applies that model's defaults
+    hol = sc.with_model("holonomic")
+    assert all(r.turn_limits is None and r.model == "holonomic" for r in hol.problem.robots)

@@ -71,3 +71,58 @@ def test_interval_algebra_against_brute_force():
         assert t is not None
         inner = (m[:, 0] < t) & (t < m[:, 1])
         assert not inner.any()
+
+
+def test_in_place_turns_before_segments():
+    from planner.timing import turn_duration, wrap_angle
+
+    limits = KinematicLimits(1.0, 1.0, 5.0)
+    turns = KinematicLimits(1.5, 3.0, 15.0)
+    wp = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    t1 = turn_duration(0.3, 0.0, turns)
+    d1 = segment_duration(2.0, limits)
+    t2 = turn_duration(0.0, np.pi / 2, turns)
+    deps = [t1, t1 + d1 + t2 + 0.5, 0.0]
+    deps[2] = deps[1] + d1 + t2
+    path = TimedPath.build(wp, deps, limits, turns, start_yaw=0.3)
+    t = np.linspace(0.0, path.arrival_time + 1.0, 4001)
+    yaw = path.yaw(t)
+    assert yaw[0] == pytest.approx(0.3)
+    assert path.yaw(np.array([t1]))[0] == pytest.approx(0.0, abs=1e-9)
+    assert yaw[-1] == pytest.approx(np.pi, abs=1e-9)  # 0 → π/2 → π, continuous
+    assert np.abs(np.diff(yaw)).max() < 0.01
+    # while moving, the heading is the direction of travel
+    moving = np.linalg.norm(path.velocity(t), axis=1) > 1e-6
+    vel = path.velocity(t)[moving]
+    assert np.allclose(wrap_angle(np.arctan2(vel[:, 1], vel[:, 0]) - yaw[moving]), 0.0, atol=1e-9)
+    # the yaw rate integrates to the yaw and respects the limit
+    rate = path.yaw_rate(t)
+    assert np.abs(rate).max() <= turns.max_velocity + 1e-9
+    integral = np.concatenate([[0.0], np.cumsum((rate[1:] + rate[:-1]) / 2 * np.diff(t))])
+    assert np.allclose(yaw - yaw[0], integral, atol=2e-3)
+    # departing before the turn has ended is refused
+    with pytest.raises(ValueError, match="before its in-place turn ends"):
+        TimedPath.build(wp, [0.0, deps[1], deps[2]], limits, turns, start_yaw=0.3)
+
+
+def test_sipp_plans_respect_turn_time():
+    from mrpp_mj.scenario import parse_scenario
+    from planner.prioritized import PrioritizedPlanner
+
+    doc = {
+        "name": "dd",
+        "workspace": {"size": [18.0, 12.0]},
+        "obstacles": [[[6, 3], [9, 3], [9, 8], [6, 8]]],
+        "robots": [
+            {"name": "a", "start": [2, 2], "goal": [15, 9]},
+            {"name": "b", "start": [2, 5], "goal": [15, 2]},
+        ],
+    }
+    hol = parse_scenario(doc)
+    dd = hol.with_model("diff_drive")
+    p_h = PrioritizedPlanner(hol.problem, "h").plan()
+    p_d = PrioritizedPlanner(dd.problem, "d").plan()
+    # turning in place costs time, and the diff-drive plan's motions carry the turns
+    assert p_d.makespan > p_h.makespan
+    for r in p_d.robots:
+        assert len(r.motion.turns) == len(r.motion.profiles)

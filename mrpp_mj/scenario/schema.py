@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mrpp_mj.modelinfo import MODELS, SPEED_HEADROOM, model_info
 from planner.connectivity import components
 from planner.errors import GeometryError, ScenarioError
 from planner.geometry import configuration_space, normalize_polygon, polygon_outside_workspace
@@ -30,7 +31,6 @@ from planner.problem import (
 from planner.worldgen import random_obstacles, random_robot_positions
 
 SCENARIO_SCHEMA = "mrpp-mj/scenario/1"
-MODELS = ("holonomic", "diff_drive")
 WEIGHTS = ("binary", "smooth")
 ORDER_MODES = ("given", "auto", "best")
 
@@ -58,8 +58,21 @@ ROBOT_KEYS = (
     "max_velocity",
     "max_acceleration",
     "max_jerk",
+    "start_yaw",
+    "max_yaw_rate",
+    "max_yaw_acceleration",
+    "max_yaw_jerk",
 )
-DEFAULT_KEYS = ("radius", "model", "max_velocity", "max_acceleration", "max_jerk")
+TURN_KEYS = ("max_yaw_rate", "max_yaw_acceleration", "max_yaw_jerk")
+DEFAULT_KEYS = (
+    "radius",
+    "model",
+    "max_velocity",
+    "max_acceleration",
+    "max_jerk",
+    "start_yaw",
+    *TURN_KEYS,
+)
 COMM_KEYS = ("range", "min_lambda2", "weight", "smooth_from", "line_of_sight")
 PLANNER_KEYS = ("clearance", "order", "connectivity", "time_budget")
 SIM_KEYS = ("timestep", "control_rate", "monitor_rate", "max_time")
@@ -131,6 +144,16 @@ class Scenario:
                     "max_velocity": r.limits.max_velocity,
                     "max_acceleration": r.limits.max_acceleration,
                     "max_jerk": r.limits.max_jerk,
+                    "start_yaw": r.start_yaw,
+                    **(
+                        {
+                            "max_yaw_rate": r.turn_limits.max_velocity,
+                            "max_yaw_acceleration": r.turn_limits.max_acceleration,
+                            "max_yaw_jerk": r.turn_limits.max_jerk,
+                        }
+                        if r.turn_limits is not None
+                        else {}
+                    ),
                 }
                 for r in p.robots
             ],
@@ -163,6 +186,19 @@ class Scenario:
         tmp = path.with_suffix(path.suffix + ".tmp")
         tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
         tmp.replace(path)
+
+    def with_model(self, model: str) -> Scenario:
+        """A copy with every robot using ``model`` (its defaults re-applied and validated).
+
+        Raises:
+            ScenarioError: the robots' limits do not suit the model.
+        """
+        doc = self.to_dict()
+        for r in doc["robots"]:
+            r["model"] = model
+            for k in TURN_KEYS:
+                r.pop(k, None)
+        return parse_scenario(doc, f"{self.source} (with model {model})")
 
     def with_settings(self, **changes: Any) -> Scenario:
         """A copy with planner settings replaced (e.g. ``connectivity=False``)."""
@@ -498,6 +534,27 @@ def _robot(rd: _Reader, raw: Any, key: str, defaults: dict[str, Any]) -> RobotSp
         ),
         max_jerk=rd.number(merged.get("max_jerk", d.max_jerk), src("max_jerk"), positive=True),
     )
+    model = rd.choice(merged.get("model", "holonomic"), src("model"), MODELS)
+    info = model_info(model)
+    turn_limits = None
+    if info.turns_in_place:
+        vals = [
+            rd.number(merged.get(k, info.numerics[k]), src(k), positive=True) for k in TURN_KEYS
+        ]
+        turn_limits = KinematicLimits(*vals)
+        if limits.max_velocity > info.max_speed + 1e-12:
+            raise rd.fail(
+                src("max_velocity"),
+                f"{limits.max_velocity:g} m/s is faster than model {model} can drive "
+                f"({info.max_speed:g} m/s: {SPEED_HEADROOM:g} of its top wheel speed)",
+            )
+    else:
+        for k in TURN_KEYS:
+            if k in m:
+                raise rd.fail(
+                    f"{key}.{k}", f"applies only to robots that turn in place, not to model {model}"
+                )
+    start_yaw = rd.number(merged.get("start_yaw", 0.0), src("start_yaw"))
     name = m["name"]
     if isinstance(name, int) and not isinstance(name, bool):
         name = str(name)
@@ -506,8 +563,10 @@ def _robot(rd: _Reader, raw: Any, key: str, defaults: dict[str, Any]) -> RobotSp
         start=rd.point(m["start"], f"{key}.start"),
         goal=rd.point(m["goal"], f"{key}.goal"),
         radius=rd.number(merged.get("radius", 0.25), src("radius"), positive=True),
-        model=rd.choice(merged.get("model", "holonomic"), src("model"), MODELS),  # type: ignore[arg-type]
+        model=model,  # type: ignore[arg-type]
         limits=limits,
+        turn_limits=turn_limits,
+        start_yaw=start_yaw,
     )
 
 
@@ -546,7 +605,12 @@ def _random_robots(
         raise rd.fail(key, str(err)) from None
     first = len(existing) + 1
     return [
-        replace(proto, name=f"r{first + i}", start=tuple(map(float, s)), goal=tuple(map(float, g)))
+        replace(
+            proto,
+            name=f"r{first + i}",
+            start=(float(s[0]), float(s[1])),
+            goal=(float(g[0]), float(g[1])),
+        )
         for i, (s, g) in enumerate(zip(starts, goals, strict=True))
     ]
 

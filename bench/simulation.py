@@ -1,0 +1,139 @@
+"""Executor throughput against bare ``mujoco.mj_step`` on the same compiled world.
+
+For each team size, one random world (30 obstacles, 30 x 20 m) is planned
+(connectivity off, one order: the plan only has to be collision-free), then in
+the same run:
+
+* bare: ``mj_step(model, data, nstep=S)`` for the whole simulated duration in
+  one call (pure C), from the start state with zero controls;
+* bare+loop: the same steps as a Python loop of ``mj_step(..., nstep=substeps)``
+  per control tick (the floor of any Python control loop);
+* executor: the full loop (reference lookup, vectorised controllers, monitor
+  hook at its rate, recording, contact checks) with the monitor on and off.
+
+Throughput is simulated seconds per wall second (the real-time factor); the
+ratio column is executor / bare.
+
+    python bench/simulation.py [--robots 3 10 25 50] [--model holonomic] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
+
+import mujoco  # noqa: E402
+
+from mrpp_mj.executor import Executor, ExecutorSettings  # noqa: E402
+from mrpp_mj.scenario import parse_scenario  # noqa: E402
+from mrpp_mj.world import build_world  # noqa: E402
+from planner.errors import PlanningFailed  # noqa: E402
+from planner.prioritized import PrioritizedPlanner  # noqa: E402
+
+
+def scenario(n, model, seed=7):
+    return parse_scenario(
+        {
+            "name": f"sim-{n}",
+            "workspace": {"size": [30.0, 20.0]},
+            "random_obstacles": {
+                "count": 30,
+                "seed": seed,
+                "min_radius": 0.4,
+                "max_radius": 0.9,
+                "spacing": 0.9,
+            },
+            "random_robots": {"count": n, "seed": seed + n, "connected": False},
+            "robot_defaults": {"model": model},
+            "communication": {"range": 8.0},
+            "planner": {"order": "given", "connectivity": False, "time_budget": 120.0},
+        },
+        "bench",
+    )
+
+
+def best_of(repeat, fn):
+    return min(fn() for _ in range(repeat))
+
+
+def run(n, model, repeat):
+    sc = scenario(n, model)
+    t0 = time.perf_counter()
+    try:
+        plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    except PlanningFailed as err:
+        print(f"{n:>6}  planning failed: {err}")
+        return None
+    t_plan = time.perf_counter() - t0
+    world = build_world(sc)
+    m = world.model
+
+    def executor(monitor):
+        ex = Executor(world, plan, ExecutorSettings(monitor=monitor))
+        res = ex.run()
+        assert res.summary["collisions"] == 0, res.reason
+        return ex.wall_time / ex.time, ex
+
+    w_on, ex = min((executor(True) for _ in range(repeat)), key=lambda x: x[0])
+    w_off = best_of(repeat, lambda: executor(False)[0])
+    steps = ex.tick * ex.substeps
+    sim = steps * m.opt.timestep
+
+    def bare():
+        d = mujoco.MjData(m)
+        t = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=steps)
+        return (time.perf_counter() - t) / sim
+
+    def bare_loop():
+        d = mujoco.MjData(m)
+        k = ex.substeps
+        t = time.perf_counter()
+        for _ in range(ex.tick):
+            mujoco.mj_step(m, d, nstep=k)
+        return (time.perf_counter() - t) / sim
+
+    w_bare = best_of(repeat, bare)
+    w_loop = best_of(repeat, bare_loop)
+    return {
+        "n": n,
+        "plan": t_plan,
+        "sim": sim,
+        "bare": 1 / w_bare,
+        "loop": 1 / w_loop,
+        "on": 1 / w_on,
+        "off": 1 / w_off,
+        "tick_us": (w_on - w_bare) * sim / ex.tick * 1e6,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, nargs="+", default=[3, 10, 25, 50])
+    ap.add_argument("--model", default="holonomic", choices=["holonomic", "diff_drive"])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    print(f"model {args.model}; real-time factors (simulated s per wall s), best of {args.repeat}")
+    print(
+        f"{'robots':>6} {'sim [s]':>8} {'bare':>8} {'bare+loop':>10} {'executor':>9} "
+        f"{'ratio':>6} {'no monitor':>11} {'ratio':>6} {'overhead/tick':>14}"
+    )
+    for n in args.robots:
+        r = run(n, args.model, args.repeat)
+        if r is None:
+            continue
+        print(
+            f"{r['n']:>6} {r['sim']:>8.1f} {r['bare']:>7.0f}× {r['loop']:>9.0f}× "
+            f"{r['on']:>8.0f}× {r['on'] / r['bare']:>6.2f} {r['off']:>10.0f}× "
+            f"{r['off'] / r['bare']:>6.2f} {r['tick_us']:>11.1f} µs"
+            f"   (planning {r['plan']:.1f} s)",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

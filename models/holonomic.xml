@@ -1,0 +1,46 @@
+<!-- mrpp-mj holonomic disc robot: driven in x, y and yaw by force/torque actuators.
+     Standalone MJCF; mrpp-mj attaches it with a prefix ("r1/") and resizes it
+     to each robot's radius (mass and force limits scale with the disc area).
+     See holonomic.README.md. -->
+<mujoco model="holonomic">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002"/>
+
+  <custom>
+    <!-- metadata read by mrpp-mj (not by MuJoCo) -->
+    <numeric name="mrpp_nominal_radius" data="0.25"/>
+  </custom>
+
+  <default>
+    <default class="robot">
+      <!-- contact bits: 1 floor, 2 static world (obstacles, walls), 4 robot bodies.
+           The chassis touches static geometry and other robots, never the floor:
+           the slide joints carry it. -->
+      <geom contype="4" conaffinity="6" condim="3" friction="0.6 0.005 0.0001"/>
+      <joint armature="0.0" damping="0.5"/>
+    </default>
+    <default class="visual">
+      <geom contype="0" conaffinity="0" mass="0" group="2"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <body name="base" pos="0 0 0.1" childclass="robot">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="y" type="slide" axis="0 1 0"/>
+      <joint name="yaw" type="hinge" axis="0 0 1" damping="0.05"/>
+      <!-- 0.25 m disc, 0.15 m tall, 10 kg -->
+      <geom name="chassis" type="cylinder" size="0.25 0.075" density="340" rgba="0.2 0.45 0.8 1"/>
+      <geom name="heading" class="visual" type="box" size="0.09 0.02 0.005" pos="0.12 0 0.078"
+            rgba="1 1 1 1"/>
+      <site name="center" pos="0 0 0" size="0.01"/>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <!-- 4 m/s^2 of authority for the nominal 10 kg disc -->
+    <motor name="fx" joint="x" ctrlrange="-40 40"/>
+    <motor name="fy" joint="y" ctrlrange="-40 40"/>
+    <motor name="tz" joint="yaw" ctrlrange="-2 2"/>
+  </actuator>
+</mujoco>

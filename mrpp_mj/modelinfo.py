@@ -1,0 +1,74 @@
+"""Robot model metadata: the MJCF files in ``models/`` and what mrpp-mj reads from them.
+
+Each model file carries ``<custom><numeric name="mrpp_...">`` entries that the
+scenario loader and the world builder use (nominal radius, wheel geometry and
+the in-place turn limits the planner's timing needs). They are read with the
+standard XML parser so that loading a scenario does not import MuJoCo.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from mrpp_mj.resources import models_dir
+
+#: Models shipped in ``models/`` (file stem = model name).
+MODELS = ("holonomic", "diff_drive")
+
+#: Fraction of the wheels' top speed the planner may use for travel; the rest
+#: is headroom for the tracking controller's corrections and turning.
+SPEED_HEADROOM = 0.8
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What mrpp-mj needs to know about a robot model.
+
+    Attributes:
+        name: model name.
+        path: its MJCF file.
+        nominal_radius: chassis radius in the file [m].
+        numerics: every ``mrpp_*`` custom numeric (name without the prefix).
+    """
+
+    name: str
+    path: Path
+    nominal_radius: float
+    numerics: dict[str, float]
+
+    @property
+    def turns_in_place(self) -> bool:
+        """True for models that must face their direction of travel."""
+        return "max_yaw_rate" in self.numerics
+
+    @property
+    def max_speed(self) -> float:
+        """Highest travel speed the planner may ask for [m/s] (inf if unbounded)."""
+        if "max_wheel_speed" not in self.numerics:
+            return float("inf")
+        return SPEED_HEADROOM * self.numerics["max_wheel_speed"] * self.numerics["wheel_radius"]
+
+
+def model_path(name: str) -> Path:
+    """The MJCF file of a bundled model."""
+    return models_dir() / f"{name}.xml"
+
+
+@cache
+def model_info(name: str) -> ModelInfo:
+    """Metadata of a bundled model (read once).
+
+    Raises:
+        FileNotFoundError: no such model file.
+    """
+    path = model_path(name)
+    root = ET.parse(path).getroot()
+    nums: dict[str, float] = {}
+    for el in root.iter("numeric"):
+        key = el.get("name", "")
+        if key.startswith("mrpp_"):
+            nums[key[len("mrpp_") :]] = float(el.get("data", "nan").split()[0])
+    return ModelInfo(name, path, nums.get("nominal_radius", 0.25), nums)

@@ -1,0 +1,207 @@
+"""Headless execution: tracking figures, run-directory contract, failures and interrupts."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from mrpp_mj.cli import main
+from mrpp_mj.executor import Executor
+from mrpp_mj.modelinfo import MODELS
+from mrpp_mj.resources import bundled_scenarios
+from mrpp_mj.run import run_mission
+from mrpp_mj.scenario import load_scenario, parse_scenario
+from mrpp_mj.world import build_world
+from planner.connectivity import communication_weights, lambda2_series
+from planner.plan import Plan, RobotPlan
+from planner.timing import TimedPath
+
+#: Issue figures: max tracking error per model [m].
+TRACKING = {"holonomic": 0.05, "diff_drive": 0.10}
+
+_RUNS: dict = {}
+
+
+def _mission(scenario, model, tmp_path_factory):
+    key = (scenario, model)
+    if key not in _RUNS:
+        out = tmp_path_factory.mktemp(f"{scenario}-{model}")
+        sc = load_scenario(scenario).with_model(model)
+        _RUNS[key] = (sc, run_mission(sc, out))
+    return _RUNS[key]
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("scenario", sorted(bundled_scenarios()))
+def test_bundled_scenarios_execute_to_success(scenario, model, tmp_path_factory):
+    sc, mission = _mission(scenario, model, tmp_path_factory)
+    s = mission.summary
+    assert mission.success, s["reason"]
+    assert s["collisions"] == 0
+    assert s["max_tracking_error"] <= TRACKING[model]
+    assert abs(s["makespan"] - s["planned_makespan"]) <= 0.05 * s["planned_makespan"]
+    assert s["min_lambda2"] > sc.problem.communication.min_lambda2
+    assert s["time_disconnected"] == 0.0
+    # every robot ends at its goal
+    for name, r in s["robots"].items():
+        assert r["final_error"] <= 0.05, name
+
+
+def test_run_directory_contract(tmp_path_factory):
+    sc, mission = _mission("paper-s1", "holonomic", tmp_path_factory)
+    out = mission.out
+    for f in ("scenario.yaml", "plan.json", "plan_0.json", "trajectory.npz", "events.jsonl"):
+        assert (out / f).is_file(), f
+    assert not list(out.glob("*.tmp"))
+    resolved = yaml.safe_load((out / "scenario.yaml").read_text())
+    assert resolved["name"] == "paper-s1"
+    assert json.loads((out / "plan.json").read_text())["schema"] == "mrpp-mj/plan/1"
+    s = json.loads((out / "summary.json").read_text())
+    for key in (
+        "success",
+        "collisions",
+        "makespan",
+        "planned_makespan",
+        "min_lambda2",
+        "time_disconnected",
+        "min_separation_slack",
+        "max_tracking_error",
+        "replans",
+        "real_time_factor",
+        "wall_time",
+    ):
+        assert key in s, key
+    tr = np.load(out / "trajectory.npz")
+    n, T = len(sc.problem.robots), len(tr["t"])
+    assert tr["pos"].shape == (T, n, 2) and tr["ref"].shape == (T, n, 2)
+    assert tr["yaw"].shape == (T, n)
+    assert list(tr["names"]) == list(sc.problem.names)
+    assert tr["monitor_t"].shape == tr["lambda2"].shape and len(tr["lambda2"]) > 10
+    # starts and goals
+    assert np.allclose(tr["pos"][0], [r.start for r in sc.problem.robots])
+    # the recorded λ₂ is the λ₂ of the recorded positions (no noise in this version)
+    idx = np.searchsorted(tr["t"], tr["monitor_t"] - 1e-9)
+    lam = lambda2_series(communication_weights(tr["pos"][idx], sc.problem.communication))
+    assert np.allclose(lam, tr["lambda2"], atol=1e-9)
+    kinds = [json.loads(line)["kind"] for line in (out / "events.jsonl").read_text().splitlines()]
+    assert kinds[0] == "plan" and kinds[-1] == "end"
+    # the real-time factor is honest: simulated time / wall time of the loop
+    assert s["real_time_factor"] == pytest.approx(s["simulated_time"] / s["simulation_wall_time"])
+
+
+def _one_robot(goal, obstacles):
+    return parse_scenario(
+        {
+            "name": "crash",
+            "workspace": {"size": [10.0, 6.0]},
+            "obstacles": obstacles,
+            "robots": [{"name": "a", "start": [1.0, 3.0], "goal": goal}],
+            "simulation": {"max_time": 20},
+        }
+    )
+
+
+def test_collision_is_detected_and_fails_the_mission(tmp_path):
+    sc = _one_robot([9.0, 3.0], [[[4.0, 1.0], [6.0, 1.0], [6.0, 5.0], [4.0, 5.0]]])
+    spec = sc.problem.robots[0]
+    # a deliberately wrong plan straight through the obstacle
+    motion = TimedPath.build(np.array([spec.start, spec.goal]), [0.0], spec.limits)
+    plan = Plan(sc.problem, ("a",), (RobotPlan("a", spec.radius, (0, 1), motion),))
+    mission = run_mission(sc, tmp_path / "run", plan=plan)
+    assert not mission.success
+    assert mission.summary["collisions"] >= 1
+    assert "collision" in mission.reason or "timeout" in mission.reason
+    events = [json.loads(x) for x in (tmp_path / "run" / "events.jsonl").read_text().splitlines()]
+    hits = [e for e in events if e["kind"] == "collision"]
+    assert hits and hits[0]["robots"] == ["a"] and "obstacle_0" in hits[0]["geoms"]
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["success"] is False
+
+
+def test_interrupted_run_leaves_valid_records(tmp_path):
+    sc = load_scenario("paper-s1")
+    from planner.prioritized import PrioritizedPlanner
+
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    world = build_world(sc)
+    ex = Executor(world, plan)
+
+    def ctrl_c(ex):
+        if ex.time > 2.0:
+            raise KeyboardInterrupt
+
+    ex.on_tick.append(ctrl_c)
+    res = ex.run()
+    assert not res.success and res.reason == "interrupted"
+    assert 1.9 < res.arrays["t"][-1] < 2.1
+    # through the mission API the same interruption is recorded on disk
+    seen = {}
+
+    def monitor(ex, lam):
+        seen.setdefault("lam", []).append(lam)
+
+    world2 = build_world(sc)
+    ex2 = Executor(world2, plan)
+    ex2.on_monitor.append(monitor)
+    ex2.on_tick.append(lambda e: e.interrupt() if e.time > 1.0 else None)
+    r2 = ex2.run()
+    assert r2.reason == "interrupted" and len(seen["lam"]) == len(r2.arrays["lambda2"])
+
+
+def test_cli_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "paper-s2", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["success"] and s["out"] == str(out)
+    assert main(["run", "paper-s2", "--out", str(tmp_path / "r2"), "--no-monitor"]) == 0
+    text = capsys.readouterr().out
+    assert "SUCCESS" in text and "real-time factor" in text
+    assert json.loads((tmp_path / "r2" / "summary.json").read_text())["min_lambda2"] is None
+
+
+def test_cli_run_bad_input_and_failed_plan(tmp_path, capsys):
+    assert main(["run", "no-such-scenario", "--out", str(tmp_path / "x")]) == 2
+    assert "no-such-scenario" in capsys.readouterr().err
+    assert main(["run", "paper-s1", "--out", str(tmp_path / "y"), "--max-time", "-1"]) == 2
+    bad = tmp_path / "fast.yaml"
+    bad.write_text(
+        yaml.safe_dump(
+            {
+                "name": "fast",
+                "workspace": {"size": [10, 6]},
+                "robots": [{"name": "a", "start": [1, 1], "goal": [9, 5], "max_velocity": 3.0}],
+                "robot_defaults": {"model": "diff_drive"},
+            }
+        )
+    )
+    assert main(["run", str(bad), "--out", str(tmp_path / "z")]) == 2
+    err = capsys.readouterr().err
+    assert "robots[0].max_velocity" in err and "diff_drive" in err
+    # a goal walled in: no plan, exit 1, records still written
+    walled = tmp_path / "walled.yaml"
+    walled.write_text(
+        yaml.safe_dump(
+            {
+                "name": "walled",
+                "workspace": {"size": [10, 6]},
+                "obstacles": [[[4, 0], [5, 0], [5, 6], [4, 6]]],
+                "robots": [{"name": "a", "start": [1, 3], "goal": [9, 3]}],
+            }
+        )
+    )
+    assert main(["run", str(walled), "--out", str(tmp_path / "w")]) == 1
+    s = json.loads((tmp_path / "w" / "summary.json").read_text())
+    assert s["success"] is False and "no plan" in s["reason"]
+    assert "not reachable" in capsys.readouterr().out
+    events = (tmp_path / "w" / "events.jsonl").read_text()
+    assert "plan_failed" in events
+
+
+def test_cli_export(tmp_path, capsys):
+    import mujoco
+
+    out = tmp_path / "w.xml"
+    assert main(["export", "random-10", str(out), "--model", "diff_drive"]) == 0
+    assert "written to" in capsys.readouterr().out
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nu == 20

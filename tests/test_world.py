@@ -1,0 +1,116 @@
+"""MJCF models and worlds built with MjSpec: compile, place, step without warnings."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from mrpp_mj.modelinfo import MODELS, model_info, model_path
+from mrpp_mj.resources import bundled_scenarios
+from mrpp_mj.scenario import load_scenario, parse_scenario
+from mrpp_mj.team import Team
+from mrpp_mj.world import build_world, export_mjcf
+
+
+def _step_randomly(model, seconds=1.0, seed=0):
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    steps = int(seconds / model.opt.timestep)
+    for _ in range(steps // 10):
+        data.ctrl[:] = 0.1 * rng.uniform(lo, hi)
+        mujoco.mj_step(model, data, nstep=10)
+    warnings = {mujoco.mjtWarning(i).name: w.number for i, w in enumerate(data.warning) if w.number}
+    assert not warnings, warnings
+    assert np.all(np.isfinite(data.qpos))
+    return data
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_every_model_is_standalone_valid_mjcf(name):
+    path = model_path(name)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    assert model.nu >= 2
+    assert (path.parent / f"{name}.README.md").is_file()
+    info = model_info(name)
+    assert info.nominal_radius == pytest.approx(model.geom("chassis").size[0])
+    _step_randomly(model)
+
+
+@pytest.mark.parametrize("model_name", MODELS)
+@pytest.mark.parametrize("scenario", sorted(bundled_scenarios()))
+def test_every_bundled_world_compiles_and_steps(scenario, model_name):
+    sc = load_scenario(scenario).with_model(model_name)
+    world = build_world(sc)
+    m = world.model
+    team = Team.from_world(world)
+    data = mujoco.MjData(m)
+    mujoco.mj_forward(m, data)
+    starts = np.array([r.start for r in sc.problem.robots])
+    assert np.allclose(team.positions(data), starts)
+    assert np.allclose(m.geom_size[team.chassis, 0], [r.radius for r in sc.problem.robots])
+    assert len(world.static_geoms) == 4 + len(sc.problem.world.obstacles)
+    # nothing touches at the start except what rests on the floor
+    data = _step_randomly(m)
+    for c in data.contact[: data.ncon]:
+        names = {m.geom(c.geom[0]).name, m.geom(c.geom[1]).name}
+        assert "floor" in names, names
+
+
+def test_obstacle_prisms_match_polygons():
+    sc = load_scenario("paper-s1")
+    world = build_world(sc, obstacle_height=0.7)
+    m = world.model
+    for i, poly in enumerate(sc.problem.world.obstacles):
+        g = m.geom(f"obstacle_{i}")
+        mesh = m.mesh(int(g.dataid[0]))
+        adr, n = int(mesh.vertadr[0]), int(mesh.vertnum[0])
+        # mesh vertices are stored relative to the mesh frame: map them back to the world
+        verts = m.mesh_vert[adr : adr + n]
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        rot = data.geom_xmat[g.id].reshape(3, 3)
+        world_v = verts @ rot.T + data.geom_xpos[g.id]
+        assert world_v[:, 2].min() == pytest.approx(0.0, abs=1e-6)
+        assert world_v[:, 2].max() == pytest.approx(0.7, abs=1e-6)
+        top = world_v[world_v[:, 2] > 0.35][:, :2]
+        d = np.linalg.norm(top[:, None] - np.asarray(poly)[None], axis=-1)
+        assert d.min(axis=1).max() < 1e-5 and d.min(axis=0).max() < 1e-5
+
+
+@pytest.mark.parametrize("model_name", MODELS)
+def test_start_heading_and_world_readout(model_name):
+    doc = {
+        "name": "yaw",
+        "workspace": {"size": [10.0, 6.0]},
+        "robots": [
+            {"name": "a", "start": [2.0, 2.0], "goal": [8.0, 2.0], "start_yaw": 0.7},
+            {"name": "b", "start": [2.0, 4.0], "goal": [8.0, 4.0], "start_yaw": -2.5},
+        ],
+        "robot_defaults": {"model": model_name},
+    }
+    world = build_world(parse_scenario(doc))
+    data = mujoco.MjData(world.model)
+    mujoco.mj_forward(world.model, data)
+    team = Team.from_world(world)
+    assert np.allclose(team.yaws(data), [0.7, -2.5])
+    assert np.allclose(team.positions(data), [[2.0, 2.0], [2.0, 4.0]])
+    # the chassis frame agrees with what the team reads
+    for i, name in enumerate(["a", "b"]):
+        xmat = data.xmat[world.model.body(f"{name}/base").id].reshape(3, 3)
+        assert np.arctan2(xmat[1, 0], xmat[0, 0]) == pytest.approx(team.yaws(data)[i])
+    if model_name == "holonomic":
+        # pushing along world x moves the robot along world x whatever its heading
+        data.ctrl[team.h_ctrl[:, 0]] = 5.0
+        mujoco.mj_step(world.model, data, nstep=200)
+        p = team.positions(data)
+        assert np.all(p[:, 0] > 2.01) and np.allclose(p[:, 1], [2.0, 4.0], atol=1e-6)
+
+
+def test_export_roundtrip(tmp_path):
+    sc = load_scenario("paper-s2")
+    out = export_mjcf(sc, tmp_path / "world.xml")
+    m2 = mujoco.MjModel.from_xml_path(str(out))
+    m1 = build_world(sc).model
+    assert (m2.nbody, m2.ngeom, m2.nu, m2.nq) == (m1.nbody, m1.ngeom, m1.nu, m1.nq)
+    assert np.allclose(m2.qpos0, m1.qpos0)
+    assert m2.camera("top").id >= 0
