@@ -34,6 +34,7 @@ bench: $(VENV)/.installed-dev
 	$(BIN)/python bench/visibility.py
 	$(BIN)/python bench/planner.py
 	$(BIN)/python bench/simulation.py
+	$(BIN)/python bench/faults.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

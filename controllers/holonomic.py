@@ -3,10 +3,11 @@
 For robot i with mass m_i, reference position p, velocity v and acceleration a
 (the Ruckig plan), and measured position q and velocity q̇, the planar force is
 
-    F = m (a + k_p (p - q) + k_d (v - q̇)),   k_p = ω_n²,  k_d = 2 ζ ω_n,
+    F = m (a + k_p (p - q) + k_d (v - q̇)) + b v,   k_p = ω_n²,  k_d = 2 ζ ω_n,
 
-which makes the tracking error obey ë + k_d ė + k_p e = 0 (a critically damped
-second-order system for ζ = 1) on a frictionless double integrator. The force
+where b is the known viscous damping of the drive (fed forward). On a damped
+double integrator m q̈ = F − b q̇ the tracking error then obeys
+ë + (k_d + b/m) ė + k_p e = 0 (critically damped for ζ = 1 and b = 0). The force
 is saturated by its norm (direction kept). The same law holds the yaw.
 
 Everything is vectorised over the robots: arrays have a leading robot axis.
@@ -50,23 +51,29 @@ class HolonomicPD:
         max_force: (N,) bound on the planar force norm [N].
         natural_frequency: ω_n of the loop [rad/s].
         damping_ratio: ζ of the loop.
+        damping: (N,) or (N, D) viscous damping b fed forward as b v_ref [N s/m].
     """
 
     mass: np.ndarray
     max_force: np.ndarray
     natural_frequency: float = 8.0
     damping_ratio: float = 1.0
+    damping: np.ndarray | float = 0.0
 
     def __post_init__(self) -> None:
         m = np.asarray(self.mass, dtype=float)
         m = np.stack([m, m], axis=1) if m.ndim == 1 else m
         kp, kd = pd_gains(self.natural_frequency, self.damping_ratio)
         fmax2 = np.asarray(self.max_force, dtype=float) ** 2
+        b = np.asarray(self.damping, dtype=float)
+        b = np.stack([b, b], axis=1) if b.ndim == 1 else b
         object.__setattr__(self, "_m", m)
+        object.__setattr__(self, "_b", np.broadcast_to(b, m.shape))
         object.__setattr__(self, "_mkp", m * kp)
         object.__setattr__(self, "_mkd", m * kd)
         object.__setattr__(self, "_fmax2", fmax2)
-        object.__setattr__(self, "_fmax2_min", float(fmax2.min()) if fmax2.size else np.inf)
+        fmin = float(np.sqrt(fmax2.min())) if fmax2.size else np.inf
+        object.__setattr__(self, "_fmin_axis", fmin / np.sqrt(2.0))
 
     @property
     def gains(self) -> tuple[float, float]:
@@ -87,9 +94,10 @@ class HolonomicPD:
     def feedforward(
         self, ref_pos: np.ndarray, ref_vel: np.ndarray, ref_acc: np.ndarray
     ) -> np.ndarray:
-        """Time-varying part M (a + k_p p + k_d v), for arrays (..., N, D)."""
+        """Time-varying part M (a + k_p p + k_d v) + B v, for arrays (..., N, D)."""
         kp, kd = self.gains
-        return self._m * (ref_acc + kp * ref_pos + kd * ref_vel)  # type: ignore[attr-defined]
+        m, b = self._m, self._b  # type: ignore[attr-defined]
+        return m * (ref_acc + kp * ref_pos + kd * ref_vel) + b * ref_vel
 
     def feedback(self, pos: np.ndarray, vel: np.ndarray, feedforward: np.ndarray) -> np.ndarray:
         """Forces (N, D) from the state and one :meth:`feedforward` row.
@@ -98,8 +106,9 @@ class HolonomicPD:
         so that the feed-forward of a whole reference table is computed once.
         """
         u: np.ndarray = feedforward - self._mkp * pos - self._mkd * vel  # type: ignore[attr-defined]
-        f2 = u[:, 0] ** 2 + u[:, 1] ** 2
-        if f2.max(initial=0.0) > self._fmax2_min:  # type: ignore[attr-defined]
+        # cheap test first: no row can exceed the bound if no component exceeds bound/√2
+        if np.abs(u[:, :2]).max(initial=0.0) > self._fmin_axis:  # type: ignore[attr-defined]
+            f2 = u[:, 0] ** 2 + u[:, 1] ** 2
             scale = np.sqrt(np.minimum(1.0, self._fmax2 / np.maximum(f2, 1e-300)))  # type: ignore[attr-defined]
             u[:, :2] *= scale[:, None]
         return u

@@ -17,7 +17,8 @@
            The chassis touches static geometry and other robots, never the floor:
            the slide joints carry it. -->
       <geom contype="4" conaffinity="6" condim="3" friction="0.6 0.005 0.0001"/>
-      <joint armature="0.0" damping="0.5"/>
+      <!-- rolling and drive-train losses: unpowered, it coasts to rest in about 1 s -->
+      <joint armature="0.0" damping="10"/>
     </default>
     <default class="visual">
       <geom contype="0" conaffinity="0" mass="0" group="2"/>
@@ -28,7 +29,7 @@
     <body name="base" pos="0 0 0.1" childclass="robot">
       <joint name="x" type="slide" axis="1 0 0"/>
       <joint name="y" type="slide" axis="0 1 0"/>
-      <joint name="yaw" type="hinge" axis="0 0 1" damping="0.05"/>
+      <joint name="yaw" type="hinge" axis="0 0 1" damping="0.3"/>
       <!-- 0.25 m disc, 0.15 m tall, 10 kg -->
       <geom name="chassis" type="cylinder" size="0.25 0.075" density="340" rgba="0.2 0.45 0.8 1"/>
       <geom name="heading" class="visual" type="box" size="0.09 0.02 0.005" pos="0.12 0 0.078"

@@ -33,11 +33,17 @@ import numpy as np
 
 from controllers.diff_drive import Kanayama, wheel_speeds
 from controllers.holonomic import HolonomicPD
+from mrpp_mj.faults import FaultInjector
 from mrpp_mj.monitor import ConnectivityMonitor
 from mrpp_mj.records import EventLog
+from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
 from mrpp_mj.team import Team
 from mrpp_mj.world import World
+from planner.connectivity import communication_weights, lambda2_series
+from planner.errors import MrppError
 from planner.plan import Plan
+
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,30 @@ class Reference:
     def __len__(self) -> int:
         return len(self.pos)
 
+    def spliced(
+        self,
+        first: int,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        acc: np.ndarray,
+        yaw: np.ndarray,
+        yaw_rate: np.ndarray,
+    ) -> Reference:
+        """Rows before ``first`` from this table, then the given rows."""
+
+        def cat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return np.concatenate([a[:first], b])
+
+        return Reference(
+            self.dt,
+            cat(self.pos, pos),
+            cat(self.vel, vel),
+            cat(self.acc, acc),
+            cat(self.yaw, yaw),
+            cat(self.yaw_rate, yaw_rate),
+            cat(self.speed, np.linalg.norm(vel, axis=-1)),
+        )
+
     def positions_at(self, ticks: np.ndarray) -> np.ndarray:
         """Reference positions at control ticks (held at the end)."""
         return self.pos[np.minimum(ticks, len(self.pos) - 1)]
@@ -146,6 +176,7 @@ class Executor:
             raise ValueError("the plan's robots do not match the world's")
         self.model = world.model
         self.data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, self.data)  # geom poses for ray casts at t = 0
         self.team = Team.from_world(world)
         sim = sc.simulation
         dt = float(self.model.opt.timestep)
@@ -155,10 +186,16 @@ class Executor:
         self.max_ticks = math.ceil(sim.max_time / self.control_dt)
         self.ref = Reference.from_plan(plan, self.control_dt)
         self.goals = np.array([r.goal for r in sc.problem.robots])
-        self.monitor = ConnectivityMonitor(sc.problem.communication, sc.problem.names)
+        self.monitor = ConnectivityMonitor(
+            sc.problem.communication, sc.problem.names, sc.monitor.seed
+        )
+        self.on_replan: list[Callable[[Executor, Replan], None]] = []
+        self.replans: list[Replan] = []
         self._setup_control()
         self._setup_contacts()
         self._setup_record()
+        self.faults = FaultInjector(self, sc.faults)
+        self._setup_triggers()
         self.tick = 0
         self.done = False
         self.reason = ""
@@ -177,6 +214,7 @@ class Executor:
                 tm.h_max_force,
                 s.natural_frequency,
                 s.damping_ratio,
+                tm.h_damping,
             )
             self._h_q = np.concatenate([tm.qxy[h], tm.h_qyaw[:, None]], axis=1)
             self._h_v = np.concatenate([tm.vxy[h], tm.h_vyaw[:, None]], axis=1)
@@ -202,23 +240,35 @@ class Executor:
         self._always_check = len(self.team.diff_drive) > 0
 
     def _setup_record(self) -> None:
-        n = self.team.size
+        tm = self.team
+        # one gather per tick: x, y of every robot, yaw of holonomic ones, quaternions of others
+        parts = [tm.qxy.ravel(), tm.h_qyaw, (tm.d_qquat[:, None] + np.arange(4)).ravel()]
+        self._rec_idx = np.concatenate(parts).astype(int)
         cap = min(self.max_ticks + 1, len(self.ref) + int(10.0 / self.control_dt))
         self._rec_t = np.zeros(cap)
-        self._rec_pos = np.zeros((cap, n, 2))
-        self._rec_yaw = np.zeros((cap, n))
+        self._rec_q = np.zeros((cap, len(self._rec_idx)))
         self._mon_t: list[float] = []
         self._mon_l2: list[float] = []
+        self._nref = len(self.ref)
+        self._has_h = len(tm.holonomic) > 0
+        self._has_d = len(tm.diff_drive) > 0
+        self._h_ctrl = tm.h_ctrl
 
     def _grow(self) -> None:
-        def g(a: np.ndarray) -> np.ndarray:
-            return np.concatenate([a, np.zeros_like(a)])
+        self._rec_t = np.concatenate([self._rec_t, np.zeros_like(self._rec_t)])
+        self._rec_q = np.concatenate([self._rec_q, np.zeros_like(self._rec_q)])
 
-        self._rec_t, self._rec_pos, self._rec_yaw = (
-            g(self._rec_t),
-            g(self._rec_pos),
-            g(self._rec_yaw),
-        )
+    def _decode(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Recorded gathers (T, R) → positions (T, N, 2) and headings (T, N)."""
+        tm = self.team
+        n, h = tm.size, len(tm.holonomic)
+        pos = q[:, : 2 * n].reshape(-1, n, 2)
+        yaw = np.zeros((len(q), n))
+        yaw[:, tm.holonomic] = q[:, 2 * n : 2 * n + h]
+        quat = q[:, 2 * n + h :].reshape(len(q), -1, 4)
+        w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+        yaw[:, tm.diff_drive] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return pos, yaw
 
     # -- running -----------------------------------------------------------
     @property
@@ -228,24 +278,33 @@ class Executor:
 
     def step(self) -> bool:
         """One control tick (record, monitor, control, physics); False once the run is over."""
+        t0 = time.perf_counter()
+        more = self._tick()
+        self.wall_time += time.perf_counter() - t0
+        return more
+
+    def _tick(self) -> bool:
         if self.done:
             return False
-        t0 = time.perf_counter()
-        d, tm, k = self.data, self.team, self.tick
+        d, k = self.data, self.tick
         if k >= len(self._rec_t):
             self._grow()
-        pos = d.qpos[tm.qxy]
+        if d.time >= self.faults.next_time - 1e-9:
+            self._faults(float(d.time))
         self._rec_t[k] = d.time
-        self._rec_pos[k] = pos
-        self._rec_yaw[k] = tm.yaws(d)
-        kk = min(k, len(self.ref) - 1)
+        self._rec_q[k] = d.qpos[self._rec_idx]  # positions and headings, decoded in finish()
+        kk = k if k < self._nref else self._nref - 1
         if k % self.monitor_every == 0:
-            self._monitor(pos, kk)
-        if len(tm.holonomic):
-            u = self._h_law.feedback(d.qpos[self._h_q], d.qvel[self._h_v], self._h_ff[kk])
-            d.ctrl[tm.h_ctrl] = u
-        if len(tm.diff_drive):
+            self._monitor(d.qpos[self.team.qxy], kk)
+            kk = k if k < self._nref else self._nref - 1  # a replan may have extended it
+        if self._has_h:
+            d.ctrl[self._h_ctrl] = self._h_law.feedback(
+                d.qpos[self._h_q], d.qvel[self._h_v], self._h_ff[kk]
+            )
+        if self._has_d:
             self._diff_drive_control(kk)
+        if self.faults.any_stalled:
+            self.faults.silence(d.ctrl)
         mujoco.mj_step(self.model, d, nstep=self.substeps)
         if self._always_check or d.ncon:
             self._check_contacts()
@@ -254,7 +313,6 @@ class Executor:
             self._end("timeout")
         for f in self.on_tick:
             f(self)
-        self.wall_time += time.perf_counter() - t0
         return not self.done
 
     def _diff_drive_control(self, kk: int) -> None:
@@ -268,23 +326,208 @@ class Executor:
         v, w = self.settings.kanayama.command(pose, self._d_ref[kk], self._d_v[kk], self._d_w[kk])
         d.ctrl[tm.d_ctrl] = wheel_speeds(v, w, tm.d_track, tm.d_wheel_radius, tm.d_wheel_limit)
 
+    def _faults(self, t: float) -> None:
+        for f in self.faults.update(t):
+            if f.kind == "robot_failure":
+                self._pending_triggers[f"failure:{f.robots[0]}"] = f"robot_failure of {f.robots[0]}"
+                self._troubled.add(f.robots[0])
+            self._fault_times.append((t, self.faults.alive.copy()))
+
     def _monitor(self, pos: np.ndarray, kk: int) -> None:
         t = float(self.data.time)
+        alive = self.faults.alive
+        if self.data.warning[_BADQACC].number:
+            self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
+            self._end(f"simulation unstable at t = {t:.3f} s (MuJoCo reset the state: bad qacc)")
+            return
         if self.settings.monitor:
-            lam = self.monitor.sample(t, pos)
+            blocked = self._blocked(pos)
+            lam = self.monitor.sample(t, pos, None if alive.all() else alive, blocked)
             self._mon_t.append(t)
             self._mon_l2.append(lam)
             change = self.monitor.transition()
             if change:
                 self.events.log(t, change, lambda2=lam, components=self.monitor.last_components)
+            self._triggers(t, pos, kk, lam)
             for f in self.on_monitor:
                 f(self, lam)
+        else:
+            self._mon_t.append(t)
         if kk >= len(self.ref) - 2:  # at or past the planned makespan
             vel = self.data.qvel[self.team.vxy]
             far = np.linalg.norm(pos - self.goals, axis=1) > self.settings.goal_tolerance
             fast = np.linalg.norm(vel, axis=1) > self.settings.settle_speed
-            if not (far.any() or fast.any()):
+            if not ((far & alive).any() or (fast & alive).any()):
                 self._end("")
+
+    def _blocked(self, pos: np.ndarray) -> np.ndarray | None:
+        """Links that carry nothing now: dropped by a fault or, optionally, out of sight."""
+        blocked = self.faults.dropped if self.faults.dropped.any() else None
+        if self.world.scenario.problem.communication.line_of_sight:
+            los = self._line_of_sight_blocked(pos)
+            blocked = los if blocked is None else (blocked | los)
+        return blocked
+
+    def _line_of_sight_blocked(self, pos: np.ndarray) -> np.ndarray:
+        """(N, N) True where the segment between two robots hits an obstacle or wall (ray casts)."""
+        n = self.team.size
+        out = np.zeros((n, n), dtype=bool)
+        rng = self.world.scenario.problem.communication.range
+        z = 0.5 * self.world.obstacle_height
+        geomid = np.zeros(max(n - 1, 1), dtype=np.int32)
+        for i in range(n - 1):
+            vec = np.zeros((n - 1 - i, 3))
+            vec[:, :2] = pos[i + 1 :] - pos[i]
+            length = np.linalg.norm(vec, axis=1)
+            dist = np.zeros(n - 1 - i)
+            gid = geomid[: n - 1 - i]
+            mujoco.mj_multiRay(
+                self.model,
+                self.data,
+                np.array([pos[i, 0], pos[i, 1], z]),
+                (vec / np.maximum(length, 1e-12)[:, None]).ravel(),
+                self._static_group,
+                1,
+                -1,
+                gid,
+                dist,
+                None,
+                n - 1 - i,
+                rng,
+            )
+            hit = (dist >= 0) & (dist < length)
+            out[i, i + 1 :] = hit
+        return out | out.T
+
+    # -- triggers and replanning ----------------------------------------------
+    def _setup_triggers(self) -> None:
+        self._active: set[str] = set()
+        self._pending_triggers: dict[str, str] = {}
+        self._troubled: set[str] = set()
+        self._last_replan = -np.inf
+        self._attempts = 0
+        self._last_progress = np.zeros(self.team.size)
+        self._last_predict = -np.inf
+        self._fault_times: list[tuple[float, np.ndarray]] = []
+        self._static_group = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
+        iu = np.triu_indices(self.team.size, 1)
+        self._pairs = iu
+        c = self.world.scenario.problem.settings.clearance
+        self._need = self.team.radius[iu[0]] + self.team.radius[iu[1]] + c
+
+    def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
+        mon = self.world.scenario.monitor
+        sc = self.world.scenario
+        alive = self.faults.alive
+        names = self.team.names
+        conds: dict[str, str] = {}
+        troubled: set[str] = set()
+        thr = sc.problem.communication.min_lambda2 + mon.lambda2_margin
+        if alive.sum() >= 2 and lam <= thr + self.monitor.connected_above:
+            conds["lambda2"] = f"λ₂ {lam:.3f} ≤ {thr:g}"
+        err = np.linalg.norm(pos - self.ref.pos[kk], axis=1)
+        for i in np.flatnonzero((err > mon.tracking_tolerance) & alive).tolist():
+            conds[f"tracking:{names[i]}"] = f"{names[i]} is {err[i]:.2f} m off its reference"
+            troubled.add(names[i])
+        iu, ju = self._pairs
+        if len(iu):
+            slack = np.linalg.norm(pos[iu] - pos[ju], axis=1) - self._need
+            both = alive[iu] | alive[ju]
+            for p in np.flatnonzero((slack < mon.slack_threshold) & both).tolist():
+                a, b = names[iu[p]], names[ju[p]]
+                conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack[p]:.3f} m"
+        speed = np.linalg.norm(self.data.qvel[self.team.vxy], axis=1)
+        at_goal = np.linalg.norm(pos - self.goals, axis=1) <= self.settings.goal_tolerance
+        waiting = err < 0.1  # on its reference: standing still is the plan
+        moving = (speed > 0.02) | at_goal | waiting | ~alive
+        self._last_progress[moving] = t
+        for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():
+            conds[f"no_progress:{names[i]}"] = (
+                f"{names[i]} has not moved for {t - self._last_progress[i]:.1f} s"
+            )
+            troubled.add(names[i])
+        if mon.horizon > 0 and t - self._last_predict >= 0.5 and alive.sum() >= 2:
+            self._last_predict = t
+            steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
+            rows = np.minimum(kk + steps, len(self.ref) - 1)
+            future = self.ref.pos[rows] + (pos - self.ref.pos[kk])[None]
+            keep = np.flatnonzero(alive)
+            w = communication_weights(future[:, keep], sc.problem.communication)
+            lam_f = lambda2_series(w)
+            if lam_f.min() <= thr + self.monitor.connected_above:
+                j = int(np.argmin(lam_f))
+                conds["prediction"] = (
+                    f"λ₂ predicted {lam_f[j]:.3f} in {steps[j] * self.control_dt:.1f} s"
+                )
+        # edge-triggered: a condition fires when it appears, re-arms when it clears
+        fired = {k: conds[k] for k in conds if k not in self._active}
+        self._active = set(conds)
+        for why in fired.values():
+            self.events.log(t, "trigger", reason=why, lambda2=lam)
+        self._troubled |= troubled
+        self._pending_triggers.update(fired)
+        # a deferred trigger whose condition has cleared meanwhile no longer asks for a replan
+        self._pending_triggers = {
+            k: v
+            for k, v in self._pending_triggers.items()
+            if k in self._active or k.startswith("failure:") or k == "hold"
+        }
+        if self._pending_triggers and mon.replan:
+            if t - self._last_replan >= mon.min_replan_interval:
+                self._replan(t, lam)
+
+    def _replan(self, t: float, lam: float) -> None:
+        mon = self.world.scenario.monitor
+        held = self._pending_triggers.pop("hold", None)
+        reason = "; ".join(self._pending_triggers.values()) or held or "retry"
+        self._pending_triggers = {}
+        if self._attempts >= mon.max_replans:
+            self.events.log(t, "give_up", reason=reason, attempts=self._attempts, lambda2=lam)
+            self._end(
+                f"gave up after {self._attempts} replanning attempts (monitor.max_replans, "
+                f"{len(self.replans)} succeeded); last trigger: {reason}"
+            )
+            return
+        self._attempts += 1
+        self._last_replan = t
+        troubled = sorted(
+            self._troubled
+            | {n for n, s in zip(self.team.names, self.faults.stalled, strict=True) if s}
+        )
+        self._troubled = set()
+        try:
+            rp = replan_from_state(self, reason, troubled)
+        except MrppError as err:
+            # safe fallback: everyone brakes to rest and holds; the trigger stays pending
+            self.events.log(
+                t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="hold"
+            )
+            self.ref = self.ref.spliced(self.tick, *hold_rows(self, self.tick))
+            self._nref = len(self.ref)
+            self._setup_control()
+            self._pending_triggers["hold"] = reason
+            return
+        rows = splice_rows(self, rp, self.tick)
+        self.ref = self.ref.spliced(self.tick, *rows)
+        self._nref = len(self.ref)
+        self._setup_control()
+        self.replans.append(rp)
+        self._last_progress[:] = t
+        self.events.log(
+            t,
+            "replan",
+            index=len(self.replans),
+            reason=reason,
+            lambda2=lam,
+            start_time=rp.start_time,
+            makespan=rp.plan.makespan,
+            order=list(rp.plan.order),
+            robots=list(rp.plan.problem.names),
+            notes=rp.notes,
+            planning_time=rp.plan.planning_time,
+        )
+        for f in self.on_replan:
+            f(self, rp)
 
     def _check_contacts(self) -> None:
         d = self.data
@@ -316,11 +559,15 @@ class Executor:
 
     def run(self) -> RunResult:
         """Step to the end; a Ctrl-C ends the run as ``interrupted`` (records stay valid)."""
+        t0 = time.perf_counter()
+        tick = self._tick
         try:
-            while self.step():
+            while tick():
                 pass
         except KeyboardInterrupt:
             self._end("interrupted")
+        finally:
+            self.wall_time += time.perf_counter() - t0
         return self.finish()
 
     def interrupt(self) -> None:
@@ -332,22 +579,23 @@ class Executor:
         """Summary and arrays of the run so far (valid also for a failed or cut-short run)."""
         n = self.tick
         t = self._rec_t[:n]
-        pos = self._rec_pos[:n]
-        yaw = self._rec_yaw[:n]
+        pos, yaw = self._decode(self._rec_q[:n])
         ref = self.ref.positions_at(np.arange(n))
         names = self.team.names
+        alive = self.faults.alive
         err = np.linalg.norm(pos - ref, axis=-1) if n else np.zeros((0, len(names)))
         tol = self.settings.goal_tolerance
         arrivals = _arrival_times(t, pos, self.goals, tol)
-        arrived = np.isfinite(arrivals)
+        arrived = np.isfinite(arrivals) | ~alive
         slack = _min_separation_slack(
             pos, self.team.radius, self.world.scenario.problem.settings.clearance
         )
-        lam = np.array(self._mon_l2)
         mon_t = np.array(self._mon_t)
+        lam_true = self._true_lambda2(t, pos, mon_t)
+        lam = np.array(self._mon_l2) if self.settings.monitor else lam_true
         period = self.monitor_every * self.control_dt
-        if self.reason == "" and self.done and self.collisions:
-            self.reason = "collision"
+        with np.errstate(invalid="ignore"):
+            disconnected = lam_true <= self.monitor.connected_above  # NaN (one robot): False
         reason = self.reason if self.done else "interrupted"
         if reason == "timeout":
             missing = [names[i] for i in np.flatnonzero(~arrived)]
@@ -363,24 +611,38 @@ class Executor:
         sim_time = float(self.data.time)
         per_robot = {
             nm: {
-                "arrival_time": float(arrivals[i]) if arrived[i] else None,
+                "arrival_time": float(arrivals[i]) if np.isfinite(arrivals[i]) else None,
                 "planned_arrival_time": self.plan.robots[i].arrival_time,
                 "max_tracking_error": float(err[:, i].max()) if n else 0.0,
                 "final_error": float(np.linalg.norm(pos[-1, i] - self.goals[i])) if n else None,
+                "failed": not bool(alive[i]),
             }
             for i, nm in enumerate(names)
         }
+        done_at = arrivals[alive]
+        # tracking error of the healthy motion: while a fault acts on a robot, or a replan
+        # brings it back, its error says nothing about the controller
         summary = {
             "success": success,
             "reason": reason,
             "collisions": self.collisions,
-            "makespan": float(arrivals.max()) if arrived.all() and n else None,
+            "makespan": float(done_at.max()) if arrived.all() and n and len(done_at) else None,
             "planned_makespan": self.plan.makespan,
-            "min_lambda2": float(lam.min()) if len(lam) else None,
-            "time_disconnected": float(np.sum(lam <= self.monitor.connected_above) * period),
+            "final_planned_makespan": (
+                self.replans[-1].start_time + self.replans[-1].plan.makespan
+                if self.replans
+                else self.plan.makespan
+            ),
+            "min_lambda2": _nanmin(lam),
+            "min_lambda2_true": _nanmin(lam_true),
+            "time_disconnected": float(disconnected.sum() * period),
+            "reconnect_times": _reconnect_times(mon_t, disconnected, self._fault_starts()),
             "min_separation_slack": slack,
             "max_tracking_error": float(err.max()) if err.size else 0.0,
-            "replans": 0,
+            "replans": len(self.replans),
+            "failed_robots": [names[i] for i in np.flatnonzero(~alive)],
+            "faults": len(self.world.scenario.faults),
+            "monitor": self.settings.monitor,
             "real_time_factor": sim_time / self.wall_time if self.wall_time > 0 else None,
             "wall_time": self.wall_time,
             "simulated_time": sim_time,
@@ -397,8 +659,67 @@ class Executor:
             "names": np.array(names),
             "monitor_t": mon_t,
             "lambda2": lam,
+            "lambda2_true": lam_true,
         }
         return RunResult(success, reason, summary, arrays)
+
+    def _fault_starts(self) -> list[float]:
+        return [f.at for f in self.world.scenario.faults if f.at <= self.time]
+
+    def _true_lambda2(self, t: np.ndarray, pos: np.ndarray, mon_t: np.ndarray) -> np.ndarray:
+        """λ₂ of the surviving team from the recorded positions at the monitor samples.
+
+        True ranges (no noise, no random dropout), minus the links a ``link_drop``
+        fault had cut at that time. Line-of-sight blocking is not included.
+        """
+        if len(mon_t) == 0 or len(t) == 0:
+            return np.zeros(0)
+        idx = np.clip(np.searchsorted(t, mon_t - 1e-9), 0, len(t) - 1)
+        comm = self.world.scenario.problem.communication
+        w = communication_weights(pos[idx], comm)
+        index = {nm: i for i, nm in enumerate(self.team.names)}
+        for f in self.world.scenario.faults:
+            if f.kind == "link_drop":
+                a, b = index[f.robots[0]], index[f.robots[1]]
+                sel = (mon_t >= f.at - 1e-9) & (mon_t < f.end - 1e-9)
+                w[sel, a, b] = w[sel, b, a] = 0.0
+        out = np.full(len(mon_t), np.nan)  # undefined for a team of fewer than two
+        # alive mask per sample (robots fail at known times)
+        marks = [(-np.inf, np.ones(self.team.size, dtype=bool)), *self._fault_times]
+        for j, (start, alive) in enumerate(marks):
+            end = marks[j + 1][0] if j + 1 < len(marks) else np.inf
+            sel = (mon_t >= start - 1e-9) & (mon_t < end - 1e-9)
+            keep = np.flatnonzero(alive)
+            if sel.any() and len(keep) >= 2:
+                out[sel] = lambda2_series(w[sel][:, keep][:, :, keep])
+        return out
+
+
+def _nanmin(x: np.ndarray) -> float | None:
+    """Minimum over the defined (finite) values, None if there is none."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.min()) if len(x) else None
+
+
+def _reconnect_times(
+    mon_t: np.ndarray, disconnected: np.ndarray, fault_times: list[float]
+) -> list[float | None]:
+    """Per fault: time from the fault until the team is connected again (None: never)."""
+    out: list[float | None] = []
+    for ft in fault_times:
+        after = mon_t >= ft - 1e-9
+        if not after.any():
+            out.append(None)
+            continue
+        seq_t, seq_d = mon_t[after], disconnected[after]
+        if not seq_d.any():
+            out.append(0.0)
+            continue
+        first_bad = int(np.argmax(seq_d))
+        back = np.flatnonzero(~seq_d[first_bad:])
+        out.append(float(seq_t[first_bad + back[0]] - ft) if len(back) else None)
+    return out
 
 
 def _arrival_times(t: np.ndarray, pos: np.ndarray, goals: np.ndarray, tol: float) -> np.ndarray:

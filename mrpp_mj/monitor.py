@@ -1,17 +1,22 @@
 """Online connectivity monitor: λ₂ of the communication graph from simulated ranges.
 
-At every monitor sample the executor hands the measured robot positions to
-:meth:`ConnectivityMonitor.sample`, which builds the weighted communication
-graph (DESIGN.md weights), computes λ₂ and the Fiedler vector and tracks
-connectivity transitions (logged as ``connectivity_lost`` /
-``connectivity_restored`` events).
+At every monitor sample the executor hands the robot positions read from the
+simulation to :meth:`ConnectivityMonitor.sample`, which measures every
+pairwise range (optionally with Gaussian noise ``communication.range_noise``
+and per-link dropout ``communication.dropout``; links blocked by obstacles
+(MuJoCo ray casts, ``communication.line_of_sight``) or dropped by a
+``link_drop`` fault carry nothing), builds the weighted communication graph
+of the robots still alive (DESIGN.md weights), computes λ₂ and, on demand,
+the Fiedler vector, and tracks connectivity transitions (logged as
+``connectivity_lost`` / ``connectivity_restored`` events).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dsyevr
 
-from planner.connectivity import communication_weights, components, laplacian
+from planner.connectivity import communication_weights, components, link_weights
 from planner.problem import CommunicationSpec
 
 #: λ₂ at or below this counts as disconnected (round-off of a zero eigenvalue).
@@ -25,42 +30,118 @@ class ConnectivityMonitor:
         comm: communication model.
         names: robot names.
         lambda2: last λ₂.
-        fiedler: last unit Fiedler vector (N,).
         connected: whether the last sample was connected.
         last_components: components (names) at the last transition.
     """
 
     connected_above = CONNECTED_ABOVE
 
-    def __init__(self, comm: CommunicationSpec, names: tuple[str, ...]) -> None:
+    def __init__(self, comm: CommunicationSpec, names: tuple[str, ...], seed: int = 0) -> None:
         self.comm = comm
         self.names = names
+        self.rng = np.random.default_rng(seed)
+        self._exact = comm.range_noise == 0.0 and comm.dropout == 0.0
+        self._iu = np.triu_indices(len(names), 1)
         self.lambda2 = float("nan")
-        self.fiedler = np.zeros(len(names))
+        self._r2 = float(comm.range) ** 2
+        self._lap = np.zeros((len(names), len(names)))
+        self._fiedler: np.ndarray | None = None
         self.connected: bool | None = None
         self._changed: str | None = None
         self.last_components: list[list[str]] = []
         self._diag = np.arange(len(names))
 
+    def measured_weights(
+        self,
+        positions: np.ndarray,
+        blocked: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(N, N) weights from measured ranges: true ranges + noise, minus dropped links."""
+        if self._exact and blocked is None:
+            return self.weights(positions)
+        n = len(positions)
+        diff = positions[:, None, :] - positions[None, :, :]
+        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        if self.comm.range_noise > 0:
+            noise = np.zeros((n, n))
+            noise[self._iu] = self.rng.normal(0.0, self.comm.range_noise, len(self._iu[0]))
+            dist = np.abs(dist + noise + noise.T)
+        w = link_weights(dist, self.comm.range, self.comm.weight, self.comm.smooth_from)
+        lost = np.zeros((n, n), dtype=bool)
+        if self.comm.dropout > 0:
+            lost[self._iu] = self.rng.random(len(self._iu[0])) < self.comm.dropout
+            lost |= lost.T
+        if blocked is not None:
+            lost |= blocked
+        w = np.where(lost, 0.0, w)
+        w[self._diag, self._diag] = 0.0
+        return w
+
     def weights(self, positions: np.ndarray) -> np.ndarray:
-        """(N, N) link weights from (N, 2) positions."""
+        """(N, N) link weights from (N, 2) positions (DESIGN.md weights)."""
+        if self.comm.weight == "binary":
+            # fast path, equal to communication_weights: 1 within range, 0 on the diagonal
+            diff = positions[:, None, :] - positions[None, :, :]
+            w = (np.einsum("ijk,ijk->ij", diff, diff) <= self._r2).astype(float)
+            w[self._diag, self._diag] = 0.0
+            return w
         return communication_weights(positions, self.comm)
 
-    def sample(self, t: float, positions: np.ndarray) -> float:
-        """λ₂ of the graph at measured ``positions`` (N, 2); updates the state."""
+    @property
+    def fiedler(self) -> np.ndarray:
+        """Unit Fiedler vector (N,) of the last sample (computed on demand)."""
+        if self._fiedler is None:
+            self._fiedler = np.linalg.eigh(self._lap)[1][:, 1] if len(self.names) >= 2 else None
+        return self._fiedler if self._fiedler is not None else np.zeros(len(self.names))
+
+    def sample(
+        self,
+        t: float,
+        positions: np.ndarray,
+        alive: np.ndarray | None = None,
+        blocked: np.ndarray | None = None,
+    ) -> float:
+        """λ₂ of the graph of the ``alive`` robots at ``positions`` (N, 2); updates the state.
+
+        Args:
+            t: time [s].
+            positions: (N, 2) robot centres [m].
+            alive: (N,) robots still in the team (default all).
+            blocked: (N, N) links that carry nothing (line of sight, link faults).
+        """
         n = len(self.names)
-        if n < 2:
-            self.lambda2 = 0.0
-            return 0.0
-        w = self.weights(positions)
-        vals, vecs = np.linalg.eigh(laplacian(w))
-        lam = max(float(vals[1]), 0.0)
+        if n < 2:  # λ₂ is undefined for a single robot
+            self.lambda2 = float("nan")
+            return self.lambda2
+        w = self.measured_weights(positions, blocked)
+        self.last_weights = w
+        if alive is not None and not alive.all():
+            keep = np.flatnonzero(alive)
+            if len(keep) < 2:
+                self.lambda2 = float("nan")
+                return self.lambda2
+            w = w[np.ix_(keep, keep)]
+            diag = np.arange(len(keep))
+            lap = -w
+            lap[diag, diag] = w.sum(axis=1)
+            vals = np.linalg.eigvalsh(lap)
+            lam = max(float(vals[1]), 0.0)
+            self._lap, self._fiedler = lap, None
+            return self._update(lam, w, [self.names[i] for i in keep])
+        lap = -w
+        lap[self._diag, self._diag] = w.sum(axis=1)
+        # only the second-smallest eigenvalue: LAPACK's dsyevr with an index range
+        vals, _, _, _, info = dsyevr(lap, compute_v=0, range="I", il=2, iu=2)
+        lam = max(float(vals[0] if info == 0 else np.linalg.eigvalsh(lap)[1]), 0.0)
+        self._lap, self._fiedler = lap, None
+        return self._update(lam, w, self.names)
+
+    def _update(self, lam: float, w: np.ndarray, names: list[str] | tuple[str, ...]) -> float:
         self.lambda2 = lam
-        self.fiedler = vecs[:, 1]
         now = lam > CONNECTED_ABOVE
         if self.connected is not None and now != self.connected:
             self._changed = "connectivity_restored" if now else "connectivity_lost"
-            self.last_components = components(w > 0, self.names)
+            self.last_components = components(w > 0, tuple(names))
         self.connected = now
         return lam
 

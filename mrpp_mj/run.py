@@ -3,7 +3,8 @@
 Run directory (DESIGN.md, contract 3)::
 
     DIR/scenario.yaml     the resolved scenario
-    DIR/plan.json         the executed plan (plan_0.json, plan_1.json, ... every plan executed)
+    DIR/plan.json         the executed plan: the last one (plan_0.json, plan_1.json, ... every
+                          plan executed; a replan's file has its start_time and reason)
     DIR/trajectory.npz    t, pos, yaw, ref, names, monitor_t, lambda2
     DIR/events.jsonl      one JSON object per event
     DIR/summary.json      success, collisions, makespan, ...
@@ -22,6 +23,7 @@ from typing import Any
 
 from mrpp_mj.executor import Executor, ExecutorSettings, RunResult
 from mrpp_mj.records import EventLog, write_json_atomic, write_npz_atomic
+from mrpp_mj.replan import Replan
 from mrpp_mj.scenario import Scenario
 from mrpp_mj.world import build_world
 from planner.errors import PlanningFailed
@@ -116,8 +118,10 @@ def run_mission(
                 save_summary()
                 return Mission(False, summary["reason"], summary, out_dir, None, None)
         if out_dir is not None:
-            plan.write(out_dir / "plan_0.json")
-            plan.write(out_dir / "plan.json")
+            doc = plan.to_json(0.05)
+            doc.update(success=True, start_time=0.0)
+            write_json_atomic(out_dir / "plan_0.json", doc)
+            write_json_atomic(out_dir / "plan.json", doc)
         events.log(
             0.0,
             "plan",
@@ -128,6 +132,23 @@ def run_mission(
         )
         world = build_world(scenario)
         ex = Executor(world, plan, replace_monitor(settings, monitor), events)
+
+        def keep_plan(ex: Executor, rp: Replan) -> None:
+            if out_dir is None:
+                return
+            i = len(ex.replans)
+            doc = rp.plan.to_json(0.05)
+            doc.update(
+                success=True,
+                start_time=rp.start_time,
+                trigger_time=rp.trigger_time,
+                reason=rp.reason,
+                notes=rp.notes,
+            )
+            write_json_atomic(out_dir / f"plan_{i}.json", doc)
+            write_json_atomic(out_dir / "plan.json", doc)
+
+        ex.on_replan.append(keep_plan)
         events.log(0.0, "start", robots=list(scenario.problem.names))
         result: RunResult | None = None
         try:

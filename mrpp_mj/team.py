@@ -39,6 +39,7 @@ class Team:
         h_qyaw, h_vyaw: qpos/qvel addresses of the holonomic robots' yaw.
         h_ctrl: (H, 3) actuator ids (force x, force y, torque z).
         h_mass, h_inertia: masses [kg] and yaw inertias [kg m^2].
+        h_damping: (H, 3) joint damping of x, y, yaw [N s/m, N m s/rad].
         h_max_force, h_max_torque: actuator bounds [N], [N m].
         d_qquat: (D,) qpos address of each free joint's quaternion.
         d_vyaw: (D,) qvel address of its z angular velocity (body frame).
@@ -58,6 +59,7 @@ class Team:
     h_ctrl: np.ndarray
     h_mass: np.ndarray
     h_inertia: np.ndarray
+    h_damping: np.ndarray
     h_max_force: np.ndarray
     h_max_torque: np.ndarray
     d_qquat: np.ndarray
@@ -81,7 +83,7 @@ class Team:
         qxy, vxy, chassis = [], [], []
         hol, dd = [], []
         h: dict[str, list[Any]] = {
-            k: [] for k in ("qyaw", "vyaw", "ctrl", "mass", "inertia", "force", "torque")
+            k: [] for k in ("qyaw", "vyaw", "ctrl", "mass", "inertia", "damping", "force", "torque")
         }
         d: dict[str, list[Any]] = {k: [] for k in ("qquat", "vyaw", "ctrl", "track", "wr", "lim")}
         for i, r in enumerate(robots):
@@ -99,6 +101,7 @@ class Team:
                 h["ctrl"].append(ids)
                 h["mass"].append(m.body_subtreemass[base])
                 h["inertia"].append(m.body_inertia[base][2])
+                h["damping"].append([m.dof_damping[m.jnt_dofadr[j]] for j in (jx, jy, jz)])
                 h["force"].append(min(abs(m.actuator_ctrlrange[k]).min() for k in ids[:2]))
                 h["torque"].append(abs(m.actuator_ctrlrange[ids[2]]).min())
             else:
@@ -132,6 +135,7 @@ class Team:
             h_ctrl=arr(h["ctrl"], int, (0, 3)),
             h_mass=arr(h["mass"]),
             h_inertia=arr(h["inertia"]),
+            h_damping=arr(h["damping"], float, (0, 3)),
             h_max_force=arr(h["force"]),
             h_max_torque=arr(h["torque"]),
             d_qquat=arr(d["qquat"], int),

@@ -30,6 +30,8 @@ OBSTACLE_HEIGHT = 0.5
 WALL_THICKNESS = 0.2
 
 FLOOR_BIT, STATIC_BIT, ROBOT_BIT = 1, 2, 4
+#: Geom group of obstacles and walls (line-of-sight ray casts see only this group).
+STATIC_GROUP = 3
 
 _PALETTE = np.array(
     [
@@ -185,6 +187,7 @@ def build_world(
             rgba=[0.45, 0.45, 0.5, 1.0],
             contype=STATIC_BIT,
             conaffinity=ROBOT_BIT,
+            group=STATIC_GROUP,
         )
         static.append(name)
     for i, poly in enumerate(prob.world.obstacles):
@@ -201,6 +204,7 @@ def build_world(
             rgba=[0.35, 0.35, 0.4, 1.0],
             contype=STATIC_BIT,
             conaffinity=ROBOT_BIT,
+            group=STATIC_GROUP,
         )
         static.append(f"obstacle_{i}")
     world.add_light(

@@ -69,6 +69,8 @@ class CommunicationSpec:
         weight: ``binary`` (1 inside range) or ``smooth`` (falls to 0 at R).
         smooth_from: fraction of R where the smooth weight starts to fall.
         line_of_sight: links also need a segment free of obstacles.
+        range_noise: standard deviation of measured ranges [m] (monitor only).
+        dropout: probability that a link is lost at one monitor sample (monitor only).
     """
 
     range: float = 8.0
@@ -76,6 +78,8 @@ class CommunicationSpec:
     weight: WeightKind = "binary"
     smooth_from: float = 0.8
     line_of_sight: bool = False
+    range_noise: float = 0.0
+    dropout: float = 0.0
 
 
 @dataclass(frozen=True)

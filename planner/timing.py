@@ -363,3 +363,81 @@ class TimedPath:
         t_lo = np.where(lo_i < 0, 0.0, t_lo)
         t_hi = np.where(hi_i >= len(t), np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
         return np.stack([t_lo, t_hi], axis=-1)
+
+
+@dataclass(frozen=True)
+class Brake:
+    """A jerk-limited stop from a moving state along the current direction of travel.
+
+    Attributes:
+        origin: (2,) position where braking starts [m].
+        direction: (2,) unit direction of travel (zero when at rest).
+        duration: time to come to rest [s].
+        samples: (S, 4) table of (t, arc, speed, acceleration) along ``direction``.
+    """
+
+    origin: np.ndarray
+    direction: np.ndarray
+    duration: float
+    samples: np.ndarray
+
+    @property
+    def stop(self) -> np.ndarray:
+        """(2,) position at rest [m]."""
+        return self.origin + self.samples[-1, 1] * self.direction
+
+    def state(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration (T, 2) at times ``t`` since braking started."""
+        t = np.asarray(t, dtype=float)
+        tab = self.samples
+        s = np.interp(t, tab[:, 0], tab[:, 1])
+        v = np.interp(t, tab[:, 0], tab[:, 2], right=0.0)
+        a = np.interp(t, tab[:, 0], tab[:, 3], right=0.0)
+        d = self.direction
+        return self.origin + s[:, None] * d, v[:, None] * d, a[:, None] * d
+
+
+def brake(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    limits: KinematicLimits,
+    dt: float = 0.01,
+) -> Brake:
+    """Time-optimal jerk-limited stop (Ruckig, velocity interface) along the velocity.
+
+    The acceleration component along the velocity is kept (clipped to the
+    limit); the perpendicular one is dropped, so the stop is straight.
+
+    Raises:
+        TimingError: ruckig returned an error.
+    """
+    p = np.asarray(position, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    speed = float(np.hypot(v[0], v[1]))
+    if speed < 1e-6:
+        return Brake(p, np.zeros(2), 0.0, np.zeros((1, 4)))
+    d = v / speed
+    a0 = float(np.clip(np.dot(acceleration, d), -limits.max_acceleration, limits.max_acceleration))
+    otg = ruckig.Ruckig(1)
+    inp = ruckig.InputParameter(1)
+    inp.control_interface = ruckig.ControlInterface.Velocity
+    inp.current_position = [0.0]
+    inp.current_velocity = [min(speed, 1.5 * limits.max_velocity)]
+    inp.current_acceleration = [a0]
+    inp.target_velocity = [0.0]
+    inp.target_acceleration = [0.0]
+    inp.max_velocity = [max(limits.max_velocity, speed)]
+    inp.max_acceleration = [limits.max_acceleration]
+    inp.max_jerk = [limits.max_jerk]
+    traj = ruckig.Trajectory(1)
+    result = otg.calculate(inp, traj)
+    if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+        raise TimingError(f"ruckig could not brake from {speed:.3g} m/s: {result}")
+    dur = float(traj.duration)
+    ts = np.append(np.arange(0.0, dur, dt), dur)
+    rows = []
+    for t in ts.tolist():
+        pos, vel, acc = traj.at_time(t)
+        rows.append((t, pos[0], vel[0], acc[0]))
+    return Brake(p, d, dur, np.array(rows))

@@ -32,8 +32,12 @@ def _mission(scenario, model, tmp_path_factory):
     return _RUNS[key]
 
 
+#: fault scenarios are covered (with their own figures) in test_faults.py
+NOMINAL = sorted(n for n in bundled_scenarios() if not n.startswith("faults-"))
+
+
 @pytest.mark.parametrize("model", MODELS)
-@pytest.mark.parametrize("scenario", sorted(bundled_scenarios()))
+@pytest.mark.parametrize("scenario", NOMINAL)
 def test_bundled_scenarios_execute_to_success(scenario, model, tmp_path_factory):
     sc, mission = _mission(scenario, model, tmp_path_factory)
     s = mission.summary
@@ -108,7 +112,8 @@ def test_collision_is_detected_and_fails_the_mission(tmp_path):
     # a deliberately wrong plan straight through the obstacle
     motion = TimedPath.build(np.array([spec.start, spec.goal]), [0.0], spec.limits)
     plan = Plan(sc.problem, ("a",), (RobotPlan("a", spec.radius, (0, 1), motion),))
-    mission = run_mission(sc, tmp_path / "run", plan=plan)
+    # with the monitor off the wrong plan is executed blindly and hits the obstacle
+    mission = run_mission(sc, tmp_path / "run", plan=plan, monitor=False)
     assert not mission.success
     assert mission.summary["collisions"] >= 1
     assert "collision" in mission.reason or "timeout" in mission.reason
@@ -156,7 +161,9 @@ def test_cli_run(tmp_path, capsys):
     assert main(["run", "paper-s2", "--out", str(tmp_path / "r2"), "--no-monitor"]) == 0
     text = capsys.readouterr().out
     assert "SUCCESS" in text and "real-time factor" in text
-    assert json.loads((tmp_path / "r2" / "summary.json").read_text())["min_lambda2"] is None
+    s2 = json.loads((tmp_path / "r2" / "summary.json").read_text())
+    assert s2["monitor"] is False and s2["replans"] == 0
+    assert s2["min_lambda2"] == s2["min_lambda2_true"]  # without the monitor: from positions
 
 
 def test_cli_run_bad_input_and_failed_plan(tmp_path, capsys):
@@ -205,3 +212,15 @@ def test_cli_export(tmp_path, capsys):
     assert "written to" in capsys.readouterr().out
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.nu == 20
+
+
+def test_monitor_recovers_a_plan_that_runs_into_an_obstacle(tmp_path):
+    sc = _one_robot([9.0, 3.0], [[[4.0, 1.0], [6.0, 1.0], [6.0, 5.0], [4.0, 5.0]]])
+    spec = sc.problem.robots[0]
+    motion = TimedPath.build(np.array([spec.start, spec.goal]), [0.0], spec.limits)
+    plan = Plan(sc.problem, ("a",), (RobotPlan("a", spec.radius, (0, 1), motion),))
+    mission = run_mission(sc, tmp_path / "run", plan=plan)
+    # blocked by the obstacle, the robot falls behind its reference: the monitor replans
+    assert mission.summary["replans"] >= 1
+    assert mission.summary["robots"]["a"]["final_error"] <= 0.05
+    assert mission.summary["min_lambda2"] is None  # one robot: λ₂ is undefined

@@ -83,7 +83,60 @@ def _set(path, value):
         (_set(["communication", "weight"], "soft"), "communication.weight", "must be one of"),
         (_set(["planner"], {"order": ["a"]}), "planner.order", "missing b"),
         (_set(["planner"], {"connectivity": "yes"}), "planner.connectivity", "true or false"),
-        (_set(["faults"], [{"kind": "stall"}]), "faults[0]", "not available"),
+        (_set(["faults"], [{"kind": "stall"}]), "faults[0].robot", "required key is missing"),
+        (_set(["faults"], [{"kind": "stal"}]), "faults[0].kind", "did you mean 'stall'"),
+        (_set(["faults"], {"kind": "stall"}), "faults", "expected a list"),
+        (
+            _set(["faults"], [{"kind": "stall", "robot": "c", "at": 1, "duration": 2}]),
+            "faults[0].robot",
+            "no robot named 'c'",
+        ),
+        (
+            _set(["faults"], [{"kind": "stall", "robot": "a", "at": -1, "duration": 2}]),
+            "faults[0].at",
+            "must not be negative",
+        ),
+        (
+            _set(["faults"], [{"kind": "stall", "robot": "a", "at": 1, "duration": 0}]),
+            "faults[0].duration",
+            "must be positive",
+        ),
+        (
+            _set(["faults"], [{"kind": "push", "robot": "a", "at": 1, "impulse": [1]}]),
+            "faults[0].impulse",
+            "expected a point",
+        ),
+        (
+            _set(["faults"], [{"kind": "link_drop", "robots": ["a", "a"], "at": 1, "duration": 1}]),
+            "faults[0].robots",
+            "two different robots",
+        ),
+        (
+            _set(["faults"], [{"kind": "robot_failure", "robot": "a", "at": 1, "duraton": 1}]),
+            "faults[0].duraton",
+            "unknown key",
+        ),
+        (
+            _set(["faults"], [{"kind": "robot_failure", "robot": "a", "at": 1e6}]),
+            "faults[0].at",
+            "not before simulation.max_time",
+        ),
+        (
+            _set(
+                ["faults"],
+                [
+                    {"kind": "robot_failure", "robot": "a", "at": 1},
+                    {"kind": "robot_failure", "robot": "b", "at": 2},
+                ],
+            ),
+            "faults",
+            "every robot fails",
+        ),
+        (_set(["communication", "dropout"], 1.0), "communication.dropout", "probability below 1"),
+        (_set(["communication", "range_noise"], -0.1), "communication.range_noise", "must not be"),
+        (_set(["monitor"], {"tracking_tolerance": 0}), "monitor.tracking_tolerance", "positive"),
+        (_set(["monitor"], {"replan": 1}), "monitor.replan", "true or false"),
+        (_set(["monitor"], {"horizn": 1}), "monitor.horizn", "did you mean 'horizon'"),
         (
             _set(["robots", 0, "max_yaw_rate"], 1.0),
             "robots[0].max_yaw_rate",
@@ -160,3 +213,23 @@ def test_diff_drive_gets_turn_limits_from_its_model_file():
     # switching model re-applies that model's defaults
     hol = sc.with_model("holonomic")
     assert all(r.turn_limits is None and r.model == "holonomic" for r in hol.problem.robots)
+
+
+def test_faults_parse_and_resolve():
+    data = copy.deepcopy(BASE)
+    data["faults"] = [
+        {"kind": "robot_failure", "robot": "b", "at": 9.0},
+        {"kind": "push", "robot": "a", "at": 2.0, "impulse": [3.0, -1.0]},
+        {"kind": "link_drop", "robots": ["a", "b"], "at": 1.0, "duration": 4.0},
+        {"kind": "stall", "robot": "a", "at": 5.0, "duration": 2.0},
+    ]
+    data["communication"]["range_noise"] = 0.05
+    data["monitor"] = {"horizon": 0, "max_replans": 3}
+    sc = parse_scenario(data, "test.yaml")
+    assert [f.kind for f in sc.faults] == ["link_drop", "push", "stall", "robot_failure"]
+    assert sc.faults[1].impulse == (3.0, -1.0) and sc.faults[2].end == 7.0
+    assert sc.problem.communication.range_noise == 0.05
+    assert sc.monitor.horizon == 0 and sc.monitor.max_replans == 3
+    again = parse_scenario(sc.to_dict(), "again.yaml")
+    assert again.faults == sc.faults and again.monitor == sc.monitor
+    assert again.problem == sc.problem

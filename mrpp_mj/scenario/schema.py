@@ -47,6 +47,7 @@ TOP_KEYS = (
     "communication",
     "planner",
     "simulation",
+    "monitor",
     "faults",
 )
 ROBOT_KEYS = (
@@ -73,7 +74,33 @@ DEFAULT_KEYS = (
     "start_yaw",
     *TURN_KEYS,
 )
-COMM_KEYS = ("range", "min_lambda2", "weight", "smooth_from", "line_of_sight")
+COMM_KEYS = (
+    "range",
+    "min_lambda2",
+    "weight",
+    "smooth_from",
+    "line_of_sight",
+    "range_noise",
+    "dropout",
+)
+MONITOR_KEYS = (
+    "lambda2_margin",
+    "horizon",
+    "tracking_tolerance",
+    "stall_time",
+    "slack_threshold",
+    "replan",
+    "min_replan_interval",
+    "max_replans",
+    "seed",
+)
+FAULT_KINDS = ("stall", "push", "link_drop", "robot_failure")
+FAULT_KEYS = {
+    "stall": (("kind", "robot", "at", "duration"), ("kind", "robot", "at", "duration")),
+    "push": (("kind", "robot", "at", "impulse"), ("kind", "robot", "at", "impulse")),
+    "link_drop": (("kind", "robots", "at", "duration"), ("kind", "robots", "at", "duration")),
+    "robot_failure": (("kind", "robot", "at"), ("kind", "robot", "at")),
+}
 PLANNER_KEYS = ("clearance", "order", "connectivity", "time_budget")
 SIM_KEYS = ("timestep", "control_rate", "monitor_rate", "max_time")
 RANDOM_OBS_KEYS = (
@@ -106,6 +133,72 @@ class SimulationSpec:
 
 
 @dataclass(frozen=True)
+class MonitorSpec:
+    """Online monitor triggers and replanning limits (top-level ``monitor:`` key).
+
+    Attributes:
+        lambda2_margin: trigger when λ₂ ≤ ``communication.min_lambda2`` + this.
+        horizon: look-ahead for a predicted loss of connectivity along the
+            current plan [s] (0 disables the prediction).
+        tracking_tolerance: trigger when a robot is this far from its reference [m].
+        stall_time: trigger when a robot away from its goal has not moved for this long [s].
+        slack_threshold: trigger when the separation slack (distance − r_i − r_j −
+            clearance) drops below this [m].
+        replan: replan on a trigger (otherwise triggers are only logged).
+        min_replan_interval: at least this long between replans [s].
+        max_replans: give up (mission failed) when a trigger fires after this many replans.
+        seed: seed of the range noise and dropout.
+    """
+
+    lambda2_margin: float = 0.0
+    horizon: float = 3.0
+    tracking_tolerance: float = 0.3
+    stall_time: float = 3.0
+    slack_threshold: float = -0.05
+    replan: bool = True
+    min_replan_interval: float = 2.0
+    max_replans: int = 10
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One injected fault (``faults:`` entries).
+
+    Attributes:
+        kind: ``stall`` | ``push`` | ``link_drop`` | ``robot_failure``.
+        at: start time [s].
+        robots: the robot (or, for ``link_drop``, the two robots).
+        duration: how long it lasts [s] (``stall``, ``link_drop``; inf otherwise).
+        impulse: (2,) impulse [N s] (``push``).
+    """
+
+    kind: str
+    at: float
+    robots: tuple[str, ...]
+    duration: float = float("inf")
+    impulse: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def end(self) -> float:
+        """End time [s] (inf for permanent faults, ``at`` for a push)."""
+        return self.at if self.kind == "push" else self.at + self.duration
+
+    def to_dict(self) -> dict[str, Any]:
+        """The entry as written in a scenario."""
+        out: dict[str, Any] = {"kind": self.kind, "at": self.at}
+        if self.kind == "link_drop":
+            out["robots"] = list(self.robots)
+        else:
+            out["robot"] = self.robots[0]
+        if self.kind in ("stall", "link_drop"):
+            out["duration"] = self.duration
+        if self.kind == "push":
+            out["impulse"] = list(self.impulse)
+        return out
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated, fully resolved scenario.
 
@@ -115,6 +208,8 @@ class Scenario:
         problem: world, robots, communication and planner settings.
         simulation: simulation settings.
         source: file it was read from (for messages).
+        monitor: online monitor settings.
+        faults: injected faults, by start time.
     """
 
     name: str
@@ -122,6 +217,8 @@ class Scenario:
     description: str = ""
     simulation: SimulationSpec = field(default_factory=SimulationSpec)
     source: str = "<scenario>"
+    monitor: MonitorSpec = field(default_factory=MonitorSpec)
+    faults: tuple[Fault, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario (random parts expanded) as plain YAML-able data."""
@@ -163,6 +260,8 @@ class Scenario:
                 "weight": c.weight,
                 "smooth_from": c.smooth_from,
                 "line_of_sight": c.line_of_sight,
+                "range_noise": c.range_noise,
+                "dropout": c.dropout,
             },
             "planner": {
                 "clearance": s.clearance,
@@ -176,7 +275,8 @@ class Scenario:
                 "monitor_rate": self.simulation.monitor_rate,
                 "max_time": self.simulation.max_time,
             },
-            "faults": [],
+            "monitor": {k: getattr(self.monitor, k) for k in MONITOR_KEYS},
+            "faults": [f.to_dict() for f in self.faults],
         }
 
     def dump(self, path: str | Path) -> None:
@@ -339,15 +439,7 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
     comm = _communication(rd, top.get("communication", {}))
     settings, order_names = _planner(rd, top.get("planner", {}))
     simulation = _simulation(rd, top.get("simulation", {}))
-    faults = top.get("faults", [])
-    if faults is None:
-        faults = []
-    if not isinstance(faults, list):
-        raise rd.fail("faults", f"expected a list, got {_kind(faults)}")
-    if faults:
-        raise rd.fail(
-            "faults[0]", "fault injection is not available in this version; remove the entries"
-        )
+    monitor = _monitor(rd, top.get("monitor", {}))
 
     obstacles = _obstacles(rd, top.get("obstacles", []), size)
     if "random_obstacles" in top:
@@ -385,7 +477,8 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
                 "planner.order", "must list every robot exactly once: " + "; ".join(parts)
             )
     problem = Problem(world, tuple(robots), comm, settings)
-    return Scenario(name, problem, description, simulation, source)
+    faults = _faults(rd, top.get("faults", []), [r.name for r in robots], simulation)
+    return Scenario(name, problem, description, simulation, source, monitor, faults)
 
 
 def _communication(rd: _Reader, raw: Any) -> CommunicationSpec:
@@ -404,7 +497,91 @@ def _communication(rd: _Reader, raw: Any) -> CommunicationSpec:
     )
     if not 0.0 <= spec.smooth_from < 1.0:
         raise rd.fail("communication.smooth_from", f"must be in [0, 1), got {spec.smooth_from}")
-    return spec
+    noise = rd.number(m.get("range_noise", 0.0), "communication.range_noise", nonneg=True)
+    dropout = rd.number(m.get("dropout", 0.0), "communication.dropout", nonneg=True)
+    if dropout >= 1.0:
+        raise rd.fail("communication.dropout", f"must be a probability below 1, got {dropout}")
+    return replace(spec, range_noise=noise, dropout=dropout)
+
+
+def _monitor(rd: _Reader, raw: Any) -> MonitorSpec:
+    m = rd.mapping(raw if raw is not None else {}, "monitor", MONITOR_KEYS)
+    d = MonitorSpec()
+
+    def num(k: str, **kw: bool) -> float:
+        return rd.number(m.get(k, getattr(d, k)), f"monitor.{k}", **kw)
+
+    return MonitorSpec(
+        lambda2_margin=num("lambda2_margin", nonneg=True),
+        horizon=num("horizon", nonneg=True),
+        tracking_tolerance=num("tracking_tolerance", positive=True),
+        stall_time=num("stall_time", positive=True),
+        slack_threshold=num("slack_threshold"),
+        replan=rd.boolean(m.get("replan", d.replan), "monitor.replan"),
+        min_replan_interval=num("min_replan_interval", nonneg=True),
+        max_replans=rd.integer(m.get("max_replans", d.max_replans), "monitor.max_replans"),
+        seed=rd.integer(m.get("seed", d.seed), "monitor.seed"),
+    )
+
+
+def _faults(rd: _Reader, raw: Any, names: list[str], sim: SimulationSpec) -> tuple[Fault, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        raise rd.fail("faults", f"expected a list of faults, got {_kind(raw)}")
+    out = []
+    for i, entry in enumerate(raw):
+        key = f"faults[{i}]"
+        if not isinstance(entry, Mapping):
+            raise rd.fail(key, f"expected a mapping with a kind, got {_kind(entry)}")
+        if "kind" not in entry:
+            raise rd.fail(
+                f"{key}.kind", f"required key is missing (one of {', '.join(FAULT_KINDS)})"
+            )
+        kind = rd.choice(entry["kind"], f"{key}.kind", FAULT_KINDS)
+        allowed, required = FAULT_KEYS[kind]
+        m = rd.mapping(entry, key, allowed, required)
+
+        def robot(value: Any, k: str) -> str:
+            name = str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+            name = rd.string(name, k)
+            if name not in names:
+                hint = difflib.get_close_matches(name, names, n=1)
+                extra = f"; did you mean {hint[0]!r}?" if hint else ""
+                raise rd.fail(k, f"no robot named {name!r}{extra}")
+            return name
+
+        at = rd.number(m["at"], f"{key}.at", nonneg=True)
+        if at >= sim.max_time:
+            raise rd.fail(
+                f"{key}.at", f"{at:g} s is not before simulation.max_time {sim.max_time:g} s"
+            )
+        if kind == "link_drop":
+            pair = m["robots"]
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise rd.fail(f"{key}.robots", f"expected two robot names, got {_short(pair)}")
+            robots = tuple(robot(x, f"{key}.robots[{j}]") for j, x in enumerate(pair))
+            if robots[0] == robots[1]:
+                raise rd.fail(
+                    f"{key}.robots", f"a link needs two different robots, got {robots[0]} twice"
+                )
+        else:
+            robots = (robot(m["robot"], f"{key}.robot"),)
+        fault = Fault(kind, at, robots)
+        if "duration" in m:
+            fault = replace(
+                fault, duration=rd.number(m["duration"], f"{key}.duration", positive=True)
+            )
+        if kind == "push":
+            fault = replace(fault, impulse=rd.point(m["impulse"], f"{key}.impulse"))
+        out.append(fault)
+    failed = [f.robots[0] for f in out if f.kind == "robot_failure"]
+    dup = sorted({n for n in failed if failed.count(n) > 1})
+    if dup:
+        raise rd.fail("faults", f"robot {dup[0]} fails more than once")
+    if failed and len(set(failed)) >= len(names):
+        raise rd.fail("faults", "every robot fails: no team is left to complete the mission")
+    return tuple(sorted(out, key=lambda f: f.at))
 
 
 def _planner(rd: _Reader, raw: Any) -> tuple[PlannerSettings, list[str] | None]:

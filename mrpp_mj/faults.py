@@ -1,0 +1,138 @@
+"""Fault injection during execution (the scenario's ``faults:`` entries).
+
+* ``stall``: the robot's actuators are off for ``duration`` (it coasts on its
+  drive losses and cannot act).
+* ``push``: an impulse [N s] on the robot's base at ``at`` (a velocity jump
+  J / m on its planar joints).
+* ``link_drop``: the two robots cannot communicate for ``duration``.
+* ``robot_failure``: the robot stops for good (actuators off, drive locked by
+  a large joint damping) and becomes an obstacle for the others; it leaves
+  the communication graph and the mission.
+
+Every start and end is logged as an event.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from mrpp_mj.scenario import Fault
+
+if TYPE_CHECKING:
+    from mrpp_mj.executor import Executor
+
+#: Joint damping that locks a failed robot's drive: per unit of the robot's mass for the
+#: planar joints of a holonomic robot [N s/m per kg], and for wheel hinges [N m s/rad].
+LOCK_DAMPING_PER_KG = 20.0
+LOCK_DAMPING_WHEEL = 1.0
+
+
+class FaultInjector:
+    """Applies the scenario's faults to a running executor.
+
+    Attributes:
+        stalled: (N,) robots whose actuators are currently off (stall or failure).
+        alive: (N,) robots that have not failed.
+        dropped: (N, N) links currently dropped.
+    """
+
+    def __init__(self, ex: Executor, faults: tuple[Fault, ...]) -> None:
+        self.ex = ex
+        self.pending = sorted(faults, key=lambda f: f.at)
+        self.active: list[Fault] = []
+        n = ex.team.size
+        self.index = {name: i for i, name in enumerate(ex.team.names)}
+        self.stalled = np.zeros(n, dtype=bool)
+        self.alive = np.ones(n, dtype=bool)
+        self.dropped = np.zeros((n, n), dtype=bool)
+        m = ex.model
+        tm = ex.team
+        self._ctrl: list[np.ndarray] = [np.zeros(0, dtype=int)] * n
+        self._dofs: list[np.ndarray] = [np.zeros(0, dtype=int)] * n
+        for k, i in enumerate(tm.holonomic.tolist()):
+            self._ctrl[i] = tm.h_ctrl[k]
+        for k, i in enumerate(tm.diff_drive.tolist()):
+            self._ctrl[i] = tm.d_ctrl[k]
+        for i, name in enumerate(tm.names):
+            # slide and hinge joints (one dof each): the planar drive or the wheels
+            dofs = [
+                int(m.jnt_dofadr[j])
+                for j in range(m.njnt)
+                if m.joint(j).name.startswith(f"{name}/")
+                and m.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE
+            ]
+            self._dofs[i] = np.array(dofs, dtype=int)
+        self.next_time = self.pending[0].at if self.pending else np.inf
+
+    @property
+    def any_stalled(self) -> bool:
+        """Whether some robot's actuators are off."""
+        return bool(self.stalled.any())
+
+    def update(self, t: float) -> list[Fault]:
+        """Start and end faults due at time ``t``; returns the faults that started."""
+        started = []
+        while self.pending and self.pending[0].at <= t + 1e-12:
+            f = self.pending.pop(0)
+            self._start(f, t)
+            started.append(f)
+        for f in [f for f in self.active if f.end <= t + 1e-12]:
+            self.active.remove(f)
+            self._end(f, t)
+        times = [f.end for f in self.active] + ([self.pending[0].at] if self.pending else [])
+        self.next_time = min(times, default=np.inf)
+        return started
+
+    def _start(self, f: Fault, t: float) -> None:
+        ex = self.ex
+        idx = [self.index[r] for r in f.robots]
+        details: dict[str, object] = {"fault": f.kind, "robots": list(f.robots)}
+        if f.kind == "stall":
+            self.stalled[idx[0]] = True
+            details["duration"] = f.duration
+            self.active.append(f)
+        elif f.kind == "push":
+            i = idx[0]
+            mass = float(ex.model.body_subtreemass[ex.model.body(f"{f.robots[0]}/base").id])
+            dv = np.asarray(f.impulse) / mass
+            ex.data.qvel[ex.team.vxy[i]] += dv
+            details["impulse"] = list(f.impulse)
+            details["velocity_change"] = dv.tolist()
+        elif f.kind == "link_drop":
+            a, b = idx
+            self.dropped[a, b] = self.dropped[b, a] = True
+            details["duration"] = f.duration
+            self.active.append(f)
+        elif f.kind == "robot_failure":
+            i = idx[0]
+            self.alive[i] = False
+            self.stalled[i] = True
+            name = f.robots[0]
+            if ex.world.scenario.problem.robots[i].model == "holonomic":
+                mass = float(ex.model.body_subtreemass[ex.model.body(f"{name}/base").id])
+                ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_PER_KG * mass
+            else:
+                ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_WHEEL
+        ex.events.log(t, "fault", **details)
+
+    def _end(self, f: Fault, t: float) -> None:
+        idx = [self.index[r] for r in f.robots]
+        if f.kind == "stall":
+            self.stalled[idx[0]] = (not self.alive[idx[0]]) or any(
+                g.kind == "stall" and g.robots == f.robots for g in self.active
+            )
+        elif f.kind == "link_drop":
+            a, b = idx
+            still = any(
+                g.kind == "link_drop" and set(g.robots) == set(f.robots) for g in self.active
+            )
+            self.dropped[a, b] = self.dropped[b, a] = still
+        self.ex.events.log(t, "fault_end", fault=f.kind, robots=list(f.robots))
+
+    def silence(self, ctrl: np.ndarray) -> None:
+        """Zero the controls of robots whose actuators are off."""
+        for i in np.flatnonzero(self.stalled).tolist():
+            ctrl[self._ctrl[i]] = 0.0

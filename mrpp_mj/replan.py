@@ -1,0 +1,268 @@
+"""Replanning from the current state of a run.
+
+Every surviving robot first stops along its current direction of travel with
+a jerk-limited Ruckig brake from its *measured* position, velocity and
+acceleration (so the reference starts where the robot is, without a jump).
+The team then re-plans, with the same planner and constraints, from the stop
+points to the remaining goals, starting once the last robot is at rest.
+Failed robots are obstacles (an octagon around the disc) and leave the
+communication graph. Robots that are in trouble (stalled, off track) are
+planned last, so every other robot avoids their current position for good
+and they may depart late without risk.
+
+A stop point touching an obstacle (a robot resting against it) is moved out
+onto free space by at most 2 cm (the only place the reference may step). If
+the separation at the stop points is below the nominal clearance (after a
+push, say), the clearance of this plan is reduced to what is available; if
+the survivors cannot stay connected (a failed robot was their only link),
+the plan is made without the connectivity constraint and that is reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner.errors import PlanningFailed
+from planner.geometry import configuration_space
+from planner.plan import Plan
+from planner.prioritized import PrioritizedPlanner
+from planner.problem import Problem, World
+from planner.timing import Brake, brake
+
+if TYPE_CHECKING:
+    from mrpp_mj.executor import Executor
+
+
+@dataclass
+class Replan:
+    """A new plan spliced into a run.
+
+    Attributes:
+        plan: the plan of the surviving robots (its time 0 is ``start_time``).
+        alive: (N,) robots in the plan (the others have failed).
+        trigger_time: when the replan was triggered [s].
+        start_time: when the new plan starts (all robots at rest) [s].
+        brakes: robot index → its stop.
+        reason: what triggered it.
+        notes: what had to be relaxed (clearance, connectivity).
+    """
+
+    plan: Plan
+    alive: np.ndarray
+    trigger_time: float
+    start_time: float
+    brakes: dict[int, Brake]
+    reason: str
+    notes: list[str] = field(default_factory=list)
+
+
+def _octagon(centre: np.ndarray, radius: float) -> np.ndarray:
+    """Regular octagon with circumradius ``radius``.
+
+    Its edges cut up to radius (1 - cos π/8) ≈ 7.6 % inside the disc; the
+    planning clearance absorbs that (0.019 m for a 0.25 m robot).
+    """
+    ang = np.arange(8) * np.pi / 4 + np.pi / 8
+    return centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+#: A stop point this close to (or this deep inside) an inflated obstacle at zero
+#: clearance, e.g. a robot resting against an obstacle, is moved out onto free space [m].
+NUDGE = 0.02
+
+
+def _nudge_free(world: World, robots: list) -> list:
+    """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE)."""
+    from shapely.geometry import Point
+    from shapely.ops import nearest_points
+
+    out = []
+    for r in robots:
+        cs = configuration_space(world.size, world.obstacles, r.radius)
+        clear = float(cs.point_clearance(np.array([r.start]))[0])
+        if -NUDGE <= clear <= 1e-4:
+            free = cs.free.buffer(-2e-3)
+            q = nearest_points(free, Point(r.start))[0]
+            if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= NUDGE + 2e-3:
+                r = replace(r, start=(float(q.x), float(q.y)))
+        out.append(r)
+    return out
+
+
+def _usable_clearance(world: World, robots: list, nominal: float) -> float:
+    """Largest clearance ≤ nominal at which every stop point is a valid start.
+
+    Raises:
+        PlanningFailed: a stop point is in collision even with zero clearance.
+    """
+    stops = np.array([r.start for r in robots])
+    radii = np.array([r.radius for r in robots])
+    c = nominal
+    if len(robots) >= 2:
+        iu, ju = np.triu_indices(len(robots), 1)
+        gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju]
+        c = min(c, max(0.0, float(gap.min()) - 1e-3))
+    for r in robots:
+        for trial in (c, c / 2, 0.0):
+            cs = configuration_space(world.size, world.obstacles, r.radius + trial)
+            if float(cs.point_clearance(np.array([r.start]))[0]) > 1e-6:
+                c = trial
+                break
+        else:
+            cs = configuration_space(world.size, world.obstacles, r.radius)
+            depth = -float(cs.point_clearance(np.array([r.start]))[0])
+            raise PlanningFailed(
+                r.name,
+                f"its stop point {np.round(r.start, 3).tolist()} overlaps an obstacle or a "
+                f"failed robot ({depth:.3f} m deep)",
+            )
+    return c
+
+
+def replan_from_state(ex: Executor, reason: str, troubled: list[str]) -> Replan:
+    """Plan the surviving team from its current state (see the module docstring).
+
+    Raises:
+        PlanningFailed: no plan, even with relaxed constraints.
+    """
+    sc = ex.world.scenario
+    prob = sc.problem
+    d, tm = ex.data, ex.team
+    t = float(d.time)
+    alive = ex.faults.alive.copy()
+    pos = d.qpos[tm.qxy]
+    vel = d.qvel[tm.vxy]
+    acc = d.qacc[tm.vxy]
+    yaw = tm.yaws(d)
+    brakes = {
+        i: brake(pos[i], vel[i], acc[i], prob.robots[i].limits) for i in np.flatnonzero(alive)
+    }
+    dt = ex.control_dt
+    t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
+    start_time = math.ceil((t_rest + dt) / dt - 1e-9) * dt
+    notes: list[str] = []
+
+    dead = [
+        _octagon(pos[i], prob.robots[i].radius + 0.005) for i in np.flatnonzero(~alive).tolist()
+    ]
+    world = World(prob.world.size, tuple(prob.world.obstacles) + tuple(dead))
+    robots = []
+    for i in np.flatnonzero(alive).tolist():
+        spec = prob.robots[i]
+        stop = brakes[i].stop
+        if np.linalg.norm(stop - np.asarray(spec.goal)) <= ex.settings.goal_tolerance:
+            stop = np.asarray(spec.goal, dtype=float)
+        start_yaw = float(yaw[i]) if spec.turn_limits is not None else spec.start_yaw
+        robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
+    robots = _nudge_free(world, robots)
+    c = _usable_clearance(world, robots, prob.settings.clearance)
+    if c < prob.settings.clearance:
+        notes.append(
+            f"clearance reduced from {prob.settings.clearance:g} to {c:.3f} m at the stop points"
+        )
+    settings = replace(prob.settings, clearance=c, time_budget=min(prob.settings.time_budget, 10.0))
+    problem = Problem(world, tuple(robots), prob.communication, settings)
+    planner = PrioritizedPlanner(problem, sc.name)
+    names = [r.name for r in robots]
+    late = [n for n in troubled if n in names]
+    order = tuple([n for n in ex.plan.order if n in names and n not in late] + late)
+    plan: Plan | None = None
+    err: PlanningFailed | None = None
+    for attempt in (order, "auto"):
+        try:
+            plan = planner.plan(attempt)
+            break
+        except PlanningFailed as e:
+            err = e
+    if plan is None and settings.connectivity:
+        try:
+            plan = planner.plan("auto", connectivity=False)
+            notes.append(f"connectivity could not be kept ({err}); planned without it")
+        except PlanningFailed as e:
+            err = e
+    if plan is None:
+        assert err is not None
+        raise err
+    return Replan(plan, alive, t, start_time, brakes, reason, notes)
+
+
+def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, ...]:
+    """Reference rows (pos, vel, acc, yaw, yaw_rate) from ``first_tick`` on for the whole team."""
+    dt = ex.control_dt
+    end = rp.start_time + rp.plan.makespan
+    k_end = math.ceil(end / dt) + 2
+    ticks = np.arange(first_tick, max(k_end, first_tick + 2))
+    t = ticks * dt
+    n = ex.team.size
+    k = len(t)
+    pos = np.zeros((k, n, 2))
+    vel = np.zeros((k, n, 2))
+    acc = np.zeros((k, n, 2))
+    yaw = np.zeros((k, n))
+    rate = np.zeros((k, n))
+    d, tm = ex.data, ex.team
+    now_pos = d.qpos[tm.qxy]
+    now_yaw = tm.yaws(d)
+    old_yaw = ex.ref.yaw[min(first_tick, len(ex.ref) - 1)]
+    motions = {r.name: r.motion for r in rp.plan.robots}
+    before = t < rp.start_time - 1e-9
+    for i, name in enumerate(tm.names):
+        if not rp.alive[i]:
+            pos[:, i] = now_pos[i]
+            yaw[:, i] = now_yaw[i]
+            continue
+        spec = ex.world.scenario.problem.robots[i]
+        hold_yaw = now_yaw[i] if spec.turn_limits is not None else old_yaw[i]
+        b = rp.brakes[i]
+        p, v, a = b.state(t[before] - rp.trigger_time)
+        pos[before, i], vel[before, i], acc[before, i] = p, v, a
+        yaw[before, i] = hold_yaw
+        m = motions[name]
+        tau = t[~before] - rp.start_time
+        pos[~before, i] = m.position(tau)
+        vel[~before, i] = m.velocity(tau)
+        acc[~before, i] = m.acceleration(tau)
+        y = m.yaw(tau)
+        if spec.turn_limits is not None:
+            # continue the heading continuously from the current one (no 2π jump)
+            y = y - m.start_yaw + hold_yaw
+        else:
+            y = np.full(len(tau), hold_yaw)
+        yaw[~before, i] = y
+        rate[~before, i] = m.yaw_rate(tau) if spec.turn_limits is not None else 0.0
+    return pos, vel, acc, yaw, rate
+
+
+def hold_rows(ex: Executor, first_tick: int) -> tuple[np.ndarray, ...]:
+    """Reference rows that brake every robot to rest from its current state and hold there."""
+    d, tm = ex.data, ex.team
+    prob = ex.world.scenario.problem
+    pos = d.qpos[tm.qxy]
+    vel = d.qvel[tm.vxy]
+    acc = d.qacc[tm.vxy]
+    alive = ex.faults.alive
+    brakes = {
+        i: brake(pos[i], vel[i], acc[i], prob.robots[i].limits) for i in np.flatnonzero(alive)
+    }
+    t_now = float(d.time)
+    dt = ex.control_dt
+    t_rest = t_now + max((b.duration for b in brakes.values()), default=0.0)
+    k_end = math.ceil((t_rest + 1.0) / dt) + 2
+    ticks = np.arange(first_tick, max(k_end, first_tick + 2))
+    t = ticks * dt
+    n = tm.size
+    out_pos = np.repeat(pos[None], len(t), axis=0)
+    out_vel = np.zeros((len(t), n, 2))
+    out_acc = np.zeros((len(t), n, 2))
+    yaw_now = tm.yaws(d)
+    old_yaw = ex.ref.yaw[min(first_tick, len(ex.ref) - 1)]
+    turns = np.array([r.turn_limits is not None for r in prob.robots])
+    yaw = np.repeat(np.where(turns, yaw_now, old_yaw)[None], len(t), axis=0)
+    for i, b in brakes.items():
+        p, v, a = b.state(t - t_now)
+        out_pos[:, i], out_vel[:, i], out_acc[:, i] = p, v, a
+    return out_pos, out_vel, out_acc, yaw, np.zeros((len(t), n))

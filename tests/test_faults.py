@@ -1,0 +1,114 @@
+"""Faults, the online monitor's triggers and replanning during execution."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mrpp_mj.modelinfo import MODELS
+from mrpp_mj.resources import bundled_scenarios
+from mrpp_mj.run import run_mission
+from mrpp_mj.scenario import load_scenario, parse_scenario
+from planner.connectivity import communication_weights, lambda2_series
+
+FAULT_SCENARIOS = sorted(n for n in bundled_scenarios() if n.startswith("faults-"))
+
+
+def test_fault_scenarios_are_bundled():
+    assert FAULT_SCENARIOS == [
+        "faults-failure",
+        "faults-link-drop",
+        "faults-push",
+        "faults-stall",
+    ]
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("scenario", FAULT_SCENARIOS)
+def test_fault_scenarios_complete_without_collisions(scenario, model, tmp_path):
+    sc = load_scenario(scenario).with_model(model)
+    mission = run_mission(sc, tmp_path)
+    s = mission.summary
+    assert mission.success, s["reason"]
+    assert s["collisions"] == 0
+    # every surviving robot ends at its goal; a failed robot is reported
+    for name, r in s["robots"].items():
+        if not r["failed"]:
+            assert r["final_error"] <= 0.05, name
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    assert "fault" in kinds
+    # the team is connected again within a bounded time after every fault
+    assert all(r is not None and r <= 5.0 for r in s["reconnect_times"]), s["reconnect_times"]
+    # every executed plan is kept, and every replan is an event with time, reason and λ₂
+    replans = [e for e in events if e["kind"] == "replan"]
+    assert len(replans) == s["replans"]
+    for i, e in enumerate(replans, start=1):
+        assert e["reason"] and "lambda2" in e and e["t"] <= e["start_time"]
+        doc = json.loads((tmp_path / f"plan_{i}.json").read_text())
+        assert doc["start_time"] == pytest.approx(e["start_time"])
+    if scenario in ("faults-stall", "faults-push", "faults-failure"):
+        assert s["replans"] >= 1
+    if scenario == "faults-failure":
+        assert s["failed_robots"] == ["r4"]
+        last = json.loads((tmp_path / "plan.json").read_text())
+        assert sorted(r["name"] for r in last["robots"]) == ["r1", "r2", "r3"]
+    if scenario == "faults-link-drop":
+        # cut off for at most the 3 s the link is down (exactly that when r1 is a leaf then)
+        assert s["time_disconnected"] <= 3.0 + 0.1
+        if model == "holonomic":
+            assert s["time_disconnected"] == pytest.approx(3.0, abs=0.1)
+
+
+def _two_robots(**comm):
+    return parse_scenario(
+        {
+            "name": "los",
+            "workspace": {"size": [12.0, 6.0]},
+            "obstacles": [[[5.0, 1.0], [7.0, 1.0], [7.0, 5.0], [5.0, 5.0]]],
+            "robots": [
+                {"name": "a", "start": [2.0, 3.0], "goal": [2.0, 3.0]},
+                {"name": "b", "start": [10.0, 3.0], "goal": [10.0, 3.0]},
+            ],
+            "communication": {"range": 9.0, **comm},
+            "planner": {"connectivity": False},
+            "simulation": {"max_time": 2.0},
+        }
+    )
+
+
+def test_line_of_sight_blocking_by_ray_casts(tmp_path):
+    clear = run_mission(_two_robots(), tmp_path / "clear")
+    blocked = run_mission(_two_robots(line_of_sight=True), tmp_path / "blocked")
+    assert clear.summary["min_lambda2"] == pytest.approx(2.0)
+    # the obstacle between them hides each from the other: the measured graph is cut
+    assert blocked.summary["min_lambda2"] == 0.0
+    tr = np.load(tmp_path / "blocked" / "trajectory.npz")
+    assert np.all(tr["lambda2"] == 0.0) and np.all(tr["lambda2_true"] > 1.9)
+
+
+def test_range_noise_and_dropout_change_only_the_measurement(tmp_path):
+    sc = load_scenario("paper-s1")
+    from dataclasses import replace
+
+    noisy = replace(
+        sc,
+        problem=replace(
+            sc.problem,
+            communication=replace(sc.problem.communication, range_noise=0.5, dropout=0.2),
+        ),
+    )
+    mission = run_mission(noisy, tmp_path, plan=None)
+    tr = np.load(tmp_path / "trajectory.npz")
+    idx = np.searchsorted(tr["t"], tr["monitor_t"] - 1e-9)
+    exact = lambda2_series(communication_weights(tr["pos"][idx], sc.problem.communication))
+    assert np.allclose(tr["lambda2_true"], exact, atol=1e-9)
+    assert not np.allclose(tr["lambda2"], exact)  # noise and dropout show in the measurement
+    assert mission.summary["collisions"] == 0
+
+
+def test_monitor_off_runs_the_faults_without_replanning(tmp_path):
+    mission = run_mission(load_scenario("faults-push"), tmp_path, monitor=False)
+    s = mission.summary
+    assert s["replans"] == 0 and s["monitor"] is False
+    assert s["min_lambda2"] is not None  # λ₂ from positions is still reported
