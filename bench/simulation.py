@@ -9,7 +9,8 @@ the same run:
 * bare+loop: the same steps as a Python loop of ``mj_step(..., nstep=substeps)``
   per control tick (the floor of any Python control loop);
 * executor: the full loop (reference lookup, vectorised controllers, monitor
-  hook at its rate, recording, contact checks) with the monitor on and off.
+  at its rate with its triggers, recording, contact checks) with the monitor
+  on and off; replanning is switched off (``monitor.replan: false``).
 
 Throughput is simulated seconds per wall second (the real-time factor); the
 ratio column is executor / bare.
@@ -51,6 +52,9 @@ def scenario(n, model, seed=7):
             "robot_defaults": {"model": model},
             "communication": {"range": 8.0},
             "planner": {"order": "given", "connectivity": False, "time_budget": 120.0},
+            # the monitor samples and evaluates its triggers, but does not replan: this
+            # measures the loop, not the planner (the random team need not be connected)
+            "monitor": {"replan": False},
         },
         "bench",
     )
