@@ -48,7 +48,7 @@ def scenario(n, model, seed=7):
                 "max_radius": 0.9,
                 "spacing": 0.9,
             },
-            "random_robots": {"count": n, "seed": seed + n, "connected": False},
+            "random_robots": {"count": n, "seed": seed + n, "connected": True},
             "robot_defaults": {"model": model},
             "communication": {"range": 8.0},
             "planner": {"order": "given", "connectivity": False, "time_budget": 120.0},

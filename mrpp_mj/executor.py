@@ -33,17 +33,21 @@ import numpy as np
 
 from controllers.diff_drive import Kanayama, wheel_speeds
 from controllers.holonomic import HolonomicPD
+from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.faults import FaultInjector
 from mrpp_mj.monitor import ConnectivityMonitor
 from mrpp_mj.records import EventLog
 from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
 from mrpp_mj.team import Team
 from mrpp_mj.world import World
-from planner.connectivity import communication_weights, lambda2_series
+from planner.connectivity import communication_weights, connected_stack, lambda2_series
 from planner.errors import MrppError
 from planner.plan import Plan
 
 _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+#: The no-progress and predicted-disconnection triggers are evaluated this often [s].
+SLOW_TRIGGER_PERIOD = 1.0
 
 
 @dataclass(frozen=True)
@@ -196,6 +200,13 @@ class Executor:
         self._setup_record()
         self.faults = FaultInjector(self, sc.faults)
         self._setup_triggers()
+        self._los = sc.problem.communication.line_of_sight
+        rate = sc.monitor.decentralised_rate
+        self._dec_period = 1.0 / rate if rate > 0 else 0.0
+        self._dec_last = -np.inf
+        self._dec: DistributedLambda2 | None = None
+        self._dec_rows: list[tuple[float, float, float, np.ndarray]] = []
+        self._bad_qacc = self.data.warning[_BADQACC]  # a live view of the warning counter
         self.tick = 0
         self.done = False
         self.reason = ""
@@ -336,18 +347,20 @@ class Executor:
     def _monitor(self, pos: np.ndarray, kk: int) -> None:
         t = float(self.data.time)
         alive = self.faults.alive
-        if self.data.warning[_BADQACC].number:
+        if self._bad_qacc.number:
             self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
             self._end(f"simulation unstable at t = {t:.3f} s (MuJoCo reset the state: bad qacc)")
             return
         if self.settings.monitor:
-            blocked = self._blocked(pos)
-            lam = self.monitor.sample(t, pos, None if alive.all() else alive, blocked)
+            blocked = self._blocked(pos) if self._may_block else None
+            lam = self.monitor.sample(t, pos, None if self.faults.all_alive else alive, blocked)
             self._mon_t.append(t)
             self._mon_l2.append(lam)
             change = self.monitor.transition()
             if change:
                 self.events.log(t, change, lambda2=lam, components=self.monitor.last_components)
+            if self._dec_period and t - self._dec_last >= self._dec_period - 1e-9:
+                self._decentralised(t, alive)
             self._triggers(t, pos, kk, lam)
             for f in self.on_monitor:
                 f(self, lam)
@@ -360,10 +373,26 @@ class Executor:
             if not ((far & alive).any() or (fast & alive).any()):
                 self._end("")
 
+    def _decentralised(self, t: float, alive: np.ndarray) -> None:
+        """One update of the decentralised λ₂ estimate on the measured graph."""
+        self._dec_last = t
+        keep = np.flatnonzero(alive)
+        if self._dec is None or self._dec.n != len(keep):
+            self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
+        w = self.monitor.last_weights[np.ix_(keep, keep)]
+        est = np.full(self.team.size, np.nan)
+        est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
+        changed = self.monitor.graph_changed_at
+        self._dec_rows.append((t, self.monitor.lambda2, t - changed, est))
+
+    @property
+    def _may_block(self) -> bool:
+        return self._los or self.faults.any_dropped
+
     def _blocked(self, pos: np.ndarray) -> np.ndarray | None:
         """Links that carry nothing now: dropped by a fault or, optionally, out of sight."""
-        blocked = self.faults.dropped if self.faults.dropped.any() else None
-        if self.world.scenario.problem.communication.line_of_sight:
+        blocked = self.faults.dropped if self.faults.any_dropped else None
+        if self._los:
             los = self._line_of_sight_blocked(pos)
             blocked = los if blocked is None else (blocked | los)
         return blocked
@@ -410,10 +439,18 @@ class Executor:
         self._last_predict = -np.inf
         self._fault_times: list[tuple[float, np.ndarray]] = []
         self._static_group = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
-        iu = np.triu_indices(self.team.size, 1)
-        self._pairs = iu
+        mon = self.world.scenario.monitor
         c = self.world.scenario.problem.settings.clearance
-        self._need = self.team.radius[iu[0]] + self.team.radius[iu[1]] + c
+        r = self.team.radius
+        n = self.team.size
+        self._need = r[:, None] + r[None, :] + c  # (N, N) required centre distance
+        # squared distance below which a pair's slack is under the threshold (upper triangle)
+        sep = np.maximum(self._need + mon.slack_threshold, 0.0)
+        self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
+        self._tol2 = mon.tracking_tolerance**2
+        self._last_slow = -np.inf
+        self._predict_steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
+        self._slow_conds: dict[str, str] = {}
 
     def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
         mon = self.world.scenario.monitor
@@ -423,42 +460,31 @@ class Executor:
         conds: dict[str, str] = {}
         troubled: set[str] = set()
         thr = sc.problem.communication.min_lambda2 + mon.lambda2_margin
-        if alive.sum() >= 2 and lam <= thr + self.monitor.connected_above:
+        if lam <= thr + self.monitor.connected_above and alive.sum() >= 2:
             conds["lambda2"] = f"λ₂ {lam:.3f} ≤ {thr:g}"
-        err = np.linalg.norm(pos - self.ref.pos[kk], axis=1)
-        for i in np.flatnonzero((err > mon.tracking_tolerance) & alive).tolist():
-            conds[f"tracking:{names[i]}"] = f"{names[i]} is {err[i]:.2f} m off its reference"
-            troubled.add(names[i])
-        iu, ju = self._pairs
-        if len(iu):
-            slack = np.linalg.norm(pos[iu] - pos[ju], axis=1) - self._need
-            both = alive[iu] | alive[ju]
-            for p in np.flatnonzero((slack < mon.slack_threshold) & both).tolist():
-                a, b = names[iu[p]], names[ju[p]]
-                conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack[p]:.3f} m"
-        speed = np.linalg.norm(self.data.qvel[self.team.vxy], axis=1)
-        at_goal = np.linalg.norm(pos - self.goals, axis=1) <= self.settings.goal_tolerance
-        waiting = err < 0.1  # on its reference: standing still is the plan
-        moving = (speed > 0.02) | at_goal | waiting | ~alive
-        self._last_progress[moving] = t
-        for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():
-            conds[f"no_progress:{names[i]}"] = (
-                f"{names[i]} has not moved for {t - self._last_progress[i]:.1f} s"
-            )
-            troubled.add(names[i])
-        if mon.horizon > 0 and t - self._last_predict >= 0.5 and alive.sum() >= 2:
-            self._last_predict = t
-            steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
-            rows = np.minimum(kk + steps, len(self.ref) - 1)
-            future = self.ref.pos[rows] + (pos - self.ref.pos[kk])[None]
-            keep = np.flatnonzero(alive)
-            w = communication_weights(future[:, keep], sc.problem.communication)
-            lam_f = lambda2_series(w)
-            if lam_f.min() <= thr + self.monitor.connected_above:
-                j = int(np.argmin(lam_f))
-                conds["prediction"] = (
-                    f"λ₂ predicted {lam_f[j]:.3f} in {steps[j] * self.control_dt:.1f} s"
-                )
+        # cheap vectorised tests first; names and messages only when something is wrong
+        dev = pos - self.ref.pos[kk]
+        err2 = np.einsum("ij,ij->i", dev, dev)
+        if err2.max() > self._tol2:
+            for i in np.flatnonzero((err2 > self._tol2) & alive).tolist():
+                e = float(np.sqrt(err2[i]))
+                conds[f"tracking:{names[i]}"] = f"{names[i]} is {e:.2f} m off its reference"
+                troubled.add(names[i])
+        d2 = self.monitor.last_d2
+        if (d2 < self._sep2).any():
+            iu, ju = np.nonzero(d2 < self._sep2)
+            for a_, b_ in zip(iu.tolist(), ju.tolist(), strict=True):
+                if alive[a_] or alive[b_]:
+                    a, b = names[a_], names[b_]
+                    slack = float(np.sqrt(d2[a_, b_])) - self._need[a_, b_]
+                    conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack:.3f} m"
+        if t - self._last_slow >= SLOW_TRIGGER_PERIOD - 1e-9:  # progress and prediction
+            self._last_slow = t
+            self._slow_triggers(t, pos, kk, err2, thr, conds, troubled)
+        else:
+            conds.update({k: v for k, v in self._slow_conds.items()})
+        if not (conds or self._active or self._pending_triggers or troubled):
+            return  # the common case: nothing is wrong and nothing is pending
         # edge-triggered: a condition fires when it appears, re-arms when it clears
         fired = {k: conds[k] for k in conds if k not in self._active}
         self._active = set(conds)
@@ -475,6 +501,56 @@ class Executor:
         if self._pending_triggers and mon.replan:
             if t - self._last_replan >= mon.min_replan_interval:
                 self._replan(t, lam)
+
+    def _slow_triggers(
+        self,
+        t: float,
+        pos: np.ndarray,
+        kk: int,
+        err2: np.ndarray,
+        thr: float,
+        conds: dict[str, str],
+        troubled: set[str],
+    ) -> None:
+        """No-progress and predicted-disconnection conditions (every SLOW_TRIGGER_PERIOD)."""
+        mon = self.world.scenario.monitor
+        sc = self.world.scenario
+        alive = self.faults.alive
+        names = self.team.names
+        slow: dict[str, str] = {}
+        vel = self.data.qvel[self.team.vxy]
+        speed2 = np.einsum("ij,ij->i", vel, vel)
+        to_goal = pos - self.goals
+        at_goal = np.einsum("ij,ij->i", to_goal, to_goal) <= self.settings.goal_tolerance**2
+        waiting = err2 < 0.01  # on its reference: standing still is the plan
+        moving = (speed2 > 4e-4) | at_goal | waiting | ~alive
+        self._last_progress[moving] = t
+        for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():
+            slow[f"no_progress:{names[i]}"] = (
+                f"{names[i]} has not moved for {t - self._last_progress[i]:.1f} s"
+            )
+            troubled.add(names[i])
+        if mon.horizon > 0 and alive.sum() >= 2:
+            # the current deviation carried along the plan, at 4 instants within the horizon
+            steps = self._predict_steps
+            rows = np.minimum(kk + steps, len(self.ref) - 1)
+            future = self.ref.pos[rows] + (pos - self.ref.pos[kk])[None]
+            keep = np.flatnonzero(alive)
+            if thr == 0.0:
+                # "λ₂ ≤ 0" is "disconnected": a boolean connectivity test, no eigenvalues
+                bad = np.flatnonzero(~connected_stack(self.monitor.in_range(future[:, keep])))
+                lam_f = np.zeros(len(steps))
+            else:
+                w = communication_weights(future[:, keep], sc.problem.communication)
+                lam_f = lambda2_series(w)
+                bad = np.flatnonzero(lam_f <= thr + self.monitor.connected_above)
+            if len(bad):
+                j = int(bad[0])
+                slow["prediction"] = (
+                    f"λ₂ predicted {lam_f[j]:.3f} in {steps[j] * self.control_dt:.1f} s"
+                )
+        self._slow_conds = slow
+        conds.update(slow)
 
     def _replan(self, t: float, lam: float) -> None:
         mon = self.world.scenario.monitor
@@ -651,6 +727,12 @@ class Executor:
             "control_rate": 1.0 / self.control_dt,
             "goal_tolerance": tol,
         }
+        dec = self._dec_rows
+        dec_t = np.array([r[0] for r in dec])
+        dec_exact = np.array([r[1] for r in dec])
+        dec_age = np.array([r[2] for r in dec])
+        dec_est = np.array([r[3] for r in dec]).reshape(len(dec), len(names))
+        summary["decentralised"] = _decentralised_error(dec_exact, dec_age, dec_est)
         arrays = {
             "t": t,
             "pos": pos,
@@ -660,6 +742,9 @@ class Executor:
             "monitor_t": mon_t,
             "lambda2": lam,
             "lambda2_true": lam_true,
+            "decentralised_t": dec_t,
+            "lambda2_decentralised": dec_est,
+            "lambda2_at_decentralised": dec_exact,
         }
         return RunResult(success, reason, summary, arrays)
 
@@ -693,6 +778,32 @@ class Executor:
             if sel.any() and len(keep) >= 2:
                 out[sel] = lambda2_series(w[sel][:, keep][:, :, keep])
         return out
+
+
+#: The decentralised estimate counts as settled this long after the graph last changed [s].
+SETTLED_GRAPH = 2.0
+
+
+def _decentralised_error(
+    exact: np.ndarray, age: np.ndarray, est: np.ndarray
+) -> dict[str, float | int | None]:
+    """Relative error of the decentralised λ₂ estimates (all robots, all samples).
+
+    Reported over every sample with a connected graph, and over the *settled*
+    samples: the graph unchanged for :data:`SETTLED_GRAPH` seconds before.
+    """
+    out: dict[str, float | int | None] = {"samples": len(exact)}
+    for label, sel in (
+        ("", exact > 1e-9),
+        ("settled_", (exact > 1e-9) & (age >= SETTLED_GRAPH)),
+    ):
+        rel = (np.abs(est[sel] - exact[sel, None]) / exact[sel, None]) if len(exact) else est
+        rel = rel[np.isfinite(rel)] if len(exact) else np.zeros(0)
+        out[f"{label}count"] = int(sel.sum()) if len(exact) else 0
+        out[f"{label}median_rel_error"] = float(np.median(rel)) if len(rel) else None
+        out[f"{label}p90_rel_error"] = float(np.percentile(rel, 90)) if len(rel) else None
+        out[f"{label}max_rel_error"] = float(rel.max()) if len(rel) else None
+    return out
 
 
 def _nanmin(x: np.ndarray) -> float | None:

@@ -46,6 +46,11 @@ class FaultInjector:
         n = ex.team.size
         self.index = {name: i for i, name in enumerate(ex.team.names)}
         self.stalled = np.zeros(n, dtype=bool)
+        #: whether some robot's actuators are off (kept in step with ``stalled``)
+        self.any_stalled = False
+        #: whether every robot is alive / some link is dropped (kept in step)
+        self.all_alive = True
+        self.any_dropped = False
         self.alive = np.ones(n, dtype=bool)
         self.dropped = np.zeros((n, n), dtype=bool)
         m = ex.model
@@ -67,11 +72,6 @@ class FaultInjector:
             self._dofs[i] = np.array(dofs, dtype=int)
         self.next_time = self.pending[0].at if self.pending else np.inf
 
-    @property
-    def any_stalled(self) -> bool:
-        """Whether some robot's actuators are off."""
-        return bool(self.stalled.any())
-
     def update(self, t: float) -> list[Fault]:
         """Start and end faults due at time ``t``; returns the faults that started."""
         started = []
@@ -82,6 +82,9 @@ class FaultInjector:
         for f in [f for f in self.active if f.end <= t + 1e-12]:
             self.active.remove(f)
             self._end(f, t)
+        self.any_stalled = bool(self.stalled.any())
+        self.all_alive = bool(self.alive.all())
+        self.any_dropped = bool(self.dropped.any())
         times = [f.end for f in self.active] + ([self.pending[0].at] if self.pending else [])
         self.next_time = min(times, default=np.inf)
         return started

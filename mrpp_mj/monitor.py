@@ -41,6 +41,12 @@ class ConnectivityMonitor:
         self.names = names
         self.rng = np.random.default_rng(seed)
         self._exact = comm.range_noise == 0.0 and comm.dropout == 0.0
+        self._fast = self._exact and comm.weight == "binary"
+        self._last_adj: np.ndarray | None = None
+        self.last_d2 = np.zeros((len(names), len(names)))
+        self.last_weights = np.zeros((len(names), len(names)))
+        #: time of the last sample at which the measured graph changed
+        self.graph_changed_at = 0.0
         self._iu = np.triu_indices(len(names), 1)
         self.lambda2 = float("nan")
         self._r2 = float(comm.range) ** 2
@@ -87,6 +93,11 @@ class ConnectivityMonitor:
             return w
         return communication_weights(positions, self.comm)
 
+    def in_range(self, positions: np.ndarray) -> np.ndarray:
+        """(..., N, N) links within range (true ranges, diagonal True) of stacked positions."""
+        diff = positions[..., :, None, :] - positions[..., None, :, :]
+        return np.einsum("...ijk,...ijk->...ij", diff, diff) <= self._r2
+
     @property
     def fiedler(self) -> np.ndarray:
         """Unit Fiedler vector (N,) of the last sample (computed on demand)."""
@@ -113,7 +124,30 @@ class ConnectivityMonitor:
         if n < 2:  # λ₂ is undefined for a single robot
             self.lambda2 = float("nan")
             return self.lambda2
+        diff = positions[:, None, :] - positions[None, :, :]
+        self.last_d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        if self._fast and blocked is None and (alive is None or alive.all()):
+            # binary weights from exact ranges: λ₂ depends on the adjacency only, and the
+            # adjacency rarely changes between samples, so the eigenvalue is reused
+            adj = self.last_d2 <= self._r2
+            if self._last_adj is not None and not np.not_equal(adj, self._last_adj).any():
+                self._changed = None
+                return self.lambda2
+            self._last_adj = adj
+            self.graph_changed_at = t
+            w = adj.astype(float)
+            w[self._diag, self._diag] = 0.0
+            self.last_weights = w
+            lap = -w
+            lap[self._diag, self._diag] = w.sum(axis=1)
+            vals, _, _, _, info = dsyevr(lap, compute_v=0, range="I", il=2, iu=2)
+            lam = max(float(vals[0] if info == 0 else np.linalg.eigvalsh(lap)[1]), 0.0)
+            self._lap, self._fiedler = lap, None
+            return self._update(lam, w, self.names)
+        self._last_adj = None
         w = self.measured_weights(positions, blocked)
+        if not np.array_equal(w, self.last_weights):
+            self.graph_changed_at = t
         self.last_weights = w
         if alive is not None and not alive.all():
             keep = np.flatnonzero(alive)

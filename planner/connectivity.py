@@ -135,11 +135,11 @@ def lambda2_series(weights: np.ndarray) -> np.ndarray:
     vals = np.linalg.eigvalsh(laplacian(w))
     lam = np.maximum(vals[..., 1], 0.0)
     # eigvalsh leaves ~1e-15 noise on disconnected graphs: make λ₂ = 0 exact there
-    connected = _connected_stack(w > 0)
+    connected = connected_stack(w > 0)
     return np.where(connected, lam, 0.0)
 
 
-def _connected_stack(adj: np.ndarray) -> np.ndarray:
+def connected_stack(adj: np.ndarray) -> np.ndarray:
     """Connectivity of each (N, N) boolean adjacency in a stack, by repeated squaring."""
     n = adj.shape[-1]
     reach = adj | np.eye(n, dtype=bool)

@@ -112,3 +112,46 @@ def test_monitor_off_runs_the_faults_without_replanning(tmp_path):
     s = mission.summary
     assert s["replans"] == 0 and s["monitor"] is False
     assert s["min_lambda2"] is not None  # λ₂ from positions is still reported
+
+
+def test_decentralised_estimate_converges_to_exact_lambda2():
+    import networkx as nx
+
+    from mrpp_mj.decentralised import DistributedLambda2, metropolis
+    from planner.connectivity import algebraic_connectivity
+
+    for n, seed in ((4, 0), (10, 1), (25, 2)):
+        g = nx.connected_watts_strogatz_graph(n, 2 if n < 5 else 4, 0.3, seed=seed)
+        w = nx.to_numpy_array(g)
+        m = metropolis(w)
+        assert np.allclose(m.sum(axis=0), 1) and np.allclose(m.sum(axis=1), 1)
+        assert np.all(m[(w == 0) & ~np.eye(n, dtype=bool)] == 0)  # only neighbours talk
+        est = DistributedLambda2(n, seed=seed)
+        for _ in range(30):
+            e = est.update(w)
+        # exact up to the finite consensus (4 N rounds per average)
+        assert np.allclose(e, algebraic_connectivity(w), rtol=1e-3)
+        assert est.exchanges > 0
+
+
+def test_decentralised_estimate_sees_only_its_component():
+    from mrpp_mj.decentralised import DistributedLambda2
+
+    # two disjoint triangles: every robot estimates its triangle's λ₂ (3), not 0
+    w = np.zeros((6, 6))
+    for a, b in ((0, 1), (1, 2), (0, 2), (3, 4), (4, 5), (3, 5)):
+        w[a, b] = w[b, a] = 1.0
+    est = DistributedLambda2(6)
+    for _ in range(30):
+        e = est.update(w)
+    assert np.allclose(e, 3.0, rtol=1e-6)
+
+
+def test_decentralised_estimate_is_recorded(tmp_path):
+    mission = run_mission(load_scenario("paper-s1"), tmp_path)
+    tr = np.load(tmp_path / "trajectory.npz")
+    n = len(tr["names"])
+    assert tr["lambda2_decentralised"].shape == (len(tr["decentralised_t"]), n)
+    d = mission.summary["decentralised"]
+    assert d["samples"] == len(tr["decentralised_t"]) > 10
+    assert d["settled_count"] > 0 and d["settled_max_rel_error"] < 1e-6

@@ -93,6 +93,7 @@ MONITOR_KEYS = (
     "min_replan_interval",
     "max_replans",
     "seed",
+    "decentralised_rate",
 )
 FAULT_KINDS = ("stall", "push", "link_drop", "robot_failure")
 FAULT_KEYS = {
@@ -148,6 +149,7 @@ class MonitorSpec:
         min_replan_interval: at least this long between replans [s].
         max_replans: give up (mission failed) when a trigger fires after this many replans.
         seed: seed of the range noise and dropout.
+        decentralised_rate: rate of the decentralised λ₂ estimate [Hz] (0: off).
     """
 
     lambda2_margin: float = 0.0
@@ -159,6 +161,7 @@ class MonitorSpec:
     min_replan_interval: float = 2.0
     max_replans: int = 10
     seed: int = 0
+    decentralised_rate: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -521,6 +524,7 @@ def _monitor(rd: _Reader, raw: Any) -> MonitorSpec:
         min_replan_interval=num("min_replan_interval", nonneg=True),
         max_replans=rd.integer(m.get("max_replans", d.max_replans), "monitor.max_replans"),
         seed=rd.integer(m.get("seed", d.seed), "monitor.seed"),
+        decentralised_rate=num("decentralised_rate", nonneg=True),
     )
 
 
