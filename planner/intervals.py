@@ -70,7 +70,9 @@ def grouped_gaps(
         np.stack([np.full(int(first.sum()), lo), a[first]], axis=1),
         np.stack([run_hi[last], np.full(int(last.sum()), hi)], axis=1),
     ]
-    empty_groups = np.setdiff1d(np.arange(n_groups), g)
+    present = np.zeros(n_groups, dtype=bool)
+    present[g] = True
+    empty_groups = np.flatnonzero(~present)
     gaps_g.append(empty_groups)
     gaps.append(np.tile([lo, hi], (len(empty_groups), 1)))
     gg = np.concatenate(gaps_g)

@@ -12,7 +12,8 @@ evaluations close to the number of states on the final path.
 
 Continuous-time guarantee: the moving robot is sampled every ``dtau`` along
 its segment; between samples it is within ``vmax * dtau / 2`` of a sample,
-which is added to the separation (and subtracted from the range); the other
+which is added to the separation (the tether is sampled more coarsely, with
+its own bound ``TETHER_MARGIN`` subtracted from the range); the other
 robots are handled exactly up to one arc-table step, absorbed in the same way.
 """
 
@@ -33,6 +34,8 @@ from planner.visibility import VisibilityGraph
 
 #: Extra distance covering motion between samples of the planned robot [m].
 SAMPLE_MARGIN = 0.01
+#: The same for the communication tether (range is subtracted by it) [m].
+TETHER_MARGIN = 0.1
 
 
 @dataclass
@@ -114,16 +117,23 @@ class SafeIntervalPlanner:
         pts = pu + prof.arc(tau)[:, None] * e
         parts = []
         dist = np.where(self.separation > 0, self.separation + margin, 0.0)
-        near = self.traffic.near_segments(pu, pv, dist)
+        seg_d = self.traffic.segment_distances(pu, pv) if len(self.traffic.seg_len) else None
+        near = self.traffic.near_segments(pu, pv, dist, seg_d)
         if len(near):
             pi, _, occ = self.traffic.occupancy(pts, dist, near)
             parts.append(occ - tau[pi, None] + np.array([-dtau / 2, dtau / 2]))
         if self._tethered:
-            reach = np.where(self.tether, self.comm_range - margin, 0.0)
-            near_t = self.traffic.near_segments(pu, pv, reach)
-            pi, _, inr = self.traffic.occupancy(pts, reach, near_t)
-            gi, gaps = grouped_gaps(pi, inr, len(pts), lo=0.0)
-            parts.append(gaps - tau[gi, None] + np.array([-dtau / 2, dtau / 2]))
+            # range is metres, not centimetres: a coarser sampling with its own margin
+            n_t = max(int(np.ceil(prof.duration * vmax / (2 * TETHER_MARGIN))), 1)
+            tau_t = np.linspace(0.0, prof.duration, n_t + 1)
+            dtau_t = prof.duration / n_t
+            margin_t = vmax * dtau_t / 2 + self._table_margin
+            pts_t = pu + prof.arc(tau_t)[:, None] * e
+            reach = np.where(self.tether, self.comm_range - margin_t, 0.0)
+            near_t = self.traffic.near_segments(pu, pv, reach, seg_d)
+            pi, _, inr = self.traffic.occupancy(pts_t, reach, near_t)
+            gi, gaps = grouped_gaps(pi, inr, len(pts_t), lo=0.0)
+            parts.append(gaps - tau_t[gi, None] + np.array([-dtau_t / 2, dtau_t / 2]))
         forb = merge(np.concatenate(parts)) if parts else np.zeros((0, 2))
         self._ecache[key] = forb
         return forb

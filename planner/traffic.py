@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -70,12 +71,21 @@ class Traffic:
     def __len__(self) -> int:
         return len(self.paths)
 
-    def near_segments(self, p: np.ndarray, q: np.ndarray, dist: np.ndarray) -> np.ndarray:
-        """Indices of segments closer than ``dist[robot]`` to the segment p→q."""
+    def near_segments(
+        self, p: np.ndarray, q: np.ndarray, dist: np.ndarray, seg_dist: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Indices of segments closer than ``dist[robot]`` to the segment p→q.
+
+        ``seg_dist`` (from :meth:`segment_distances`) avoids recomputing the distances.
+        """
         if len(self.seg_len) == 0:
             return np.zeros(0, dtype=int)
-        d = segment_segment_distance(p, q, self.seg_a, self.seg_b)
+        d = self.segment_distances(p, q) if seg_dist is None else seg_dist
         return np.flatnonzero(d < dist[self.seg_robot])
+
+    def segment_distances(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(S,) distance from the segment p→q to every traffic segment [m]."""
+        return segment_segment_distance(p, q, self.seg_a, self.seg_b)
 
     def occupancy(
         self, points: np.ndarray, dist: np.ndarray, segments: np.ndarray | None = None
@@ -115,11 +125,46 @@ class Traffic:
         s_lo = s0 + lo[pi, si]
         s_hi = s0 + hi[pi, si]
         ri = rob[si]
-        out = np.empty((len(pi), 2))
-        for r in np.unique(ri):
-            m = ri == r
-            out[m] = self.paths[r].times_in_arc_range(s_lo[m], s_hi[m])
-        return pi, ri, out
+        return pi, ri, self.times_in_arc_range(ri, s_lo, s_hi)
+
+    @cached_property
+    def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """All robots' arc tables in one array, arc lengths shifted apart per robot.
+
+        Returns (times, shifted arcs, shift per robot, first row, end row per robot).
+        """
+        ts, ss, off, first, end = [], [], [], [], []
+        shift, row = 0.0, 0
+        for p in self.paths:
+            t, s = p.arc_table
+            ts.append(t)
+            ss.append(s + shift)
+            off.append(shift)
+            first.append(row)
+            row += len(t)
+            end.append(row)
+            shift += float(s[-1]) + 1.0  # queries never reach the next robot's range
+        if not ts:
+            z = np.zeros(0)
+            return z, z, z, np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        return (
+            np.concatenate(ts),
+            np.concatenate(ss),
+            np.array(off),
+            np.array(first),
+            np.array(end),
+        )
+
+    def times_in_arc_range(
+        self, robot: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`TimedPath.times_in_arc_range` for many robots at once (one searchsorted)."""
+        t, s, off, first, end = self._tables
+        lo_i = np.searchsorted(s, s_lo + off[robot] - 1e-12, side="left") - 1
+        hi_i = np.searchsorted(s, s_hi + off[robot] + 1e-12, side="right")
+        t_lo = np.where(lo_i < first[robot], 0.0, t[np.clip(lo_i, 0, len(t) - 1)])
+        t_hi = np.where(hi_i >= end[robot], np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
+        return np.stack([t_lo, t_hi], axis=-1)
 
 
 def segment_segment_distance(
@@ -133,7 +178,8 @@ def segment_segment_distance(
         d = s1 - s0
         dd = np.einsum("...d,...d->...", d, d)
         t = np.clip(np.einsum("...d,...d->...", x - s0, d) / np.where(dd > 0, dd, 1.0), 0, 1)
-        return np.linalg.norm(x - (s0 + t[..., None] * d), axis=-1)
+        r = x - (s0 + t[..., None] * d)
+        return np.sqrt(np.einsum("...d,...d->...", r, r))
 
     dist = np.minimum.reduce(
         [
