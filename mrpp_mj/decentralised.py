@@ -55,7 +55,7 @@ class DistributedLambda2:
         exchanges: neighbour exchanges per robot so far.
     """
 
-    def __init__(self, n: int, iterations: int = 10, rounds: int | None = None, seed: int = 0):
+    def __init__(self, n: int, iterations: int = 5, rounds: int | None = None, seed: int = 0):
         self.n = n
         self.iterations = iterations
         self.rounds = rounds if rounds is not None else max(4 * n, 16)

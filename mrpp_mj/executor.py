@@ -48,6 +48,8 @@ _BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 #: The no-progress and predicted-disconnection triggers are evaluated this often [s].
 SLOW_TRIGGER_PERIOD = 1.0
+#: A robot within this distance of its reference is on track [m].
+ON_TRACK = 0.1
 
 
 @dataclass(frozen=True)
@@ -478,7 +480,13 @@ class Executor:
                     a, b = names[a_], names[b_]
                     slack = float(np.sqrt(d2[a_, b_])) - self._need[a_, b_]
                     conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack:.3f} m"
-        if t - self._last_slow >= SLOW_TRIGGER_PERIOD - 1e-9:  # progress and prediction
+        if err2.max() < ON_TRACK**2 and self.faults.all_alive:
+            # every robot is on its reference, so it makes the planned progress, and the
+            # plan's connectivity is predicted by the plan itself (the measured λ₂ above still
+            # catches a real loss)
+            self._last_progress[:] = t
+            self._slow_conds = {}
+        elif t - self._last_slow >= SLOW_TRIGGER_PERIOD - 1e-9:  # progress and prediction
             self._last_slow = t
             self._slow_triggers(t, pos, kk, err2, thr, conds, troubled)
         else:
@@ -522,7 +530,7 @@ class Executor:
         speed2 = np.einsum("ij,ij->i", vel, vel)
         to_goal = pos - self.goals
         at_goal = np.einsum("ij,ij->i", to_goal, to_goal) <= self.settings.goal_tolerance**2
-        waiting = err2 < 0.01  # on its reference: standing still is the plan
+        waiting = err2 < ON_TRACK**2  # on its reference: standing still is the plan
         moving = (speed2 > 4e-4) | at_goal | waiting | ~alive
         self._last_progress[moving] = t
         for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():

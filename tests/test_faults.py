@@ -127,7 +127,7 @@ def test_decentralised_estimate_converges_to_exact_lambda2():
         assert np.allclose(m.sum(axis=0), 1) and np.allclose(m.sum(axis=1), 1)
         assert np.all(m[(w == 0) & ~np.eye(n, dtype=bool)] == 0)  # only neighbours talk
         est = DistributedLambda2(n, seed=seed)
-        for _ in range(30):
+        for _ in range(60):  # 300 power iterations from a random start
             e = est.update(w)
         # exact up to the finite consensus (4 N rounds per average)
         assert np.allclose(e, algebraic_connectivity(w), rtol=1e-3)

@@ -161,7 +161,7 @@ class MonitorSpec:
     min_replan_interval: float = 2.0
     max_replans: int = 10
     seed: int = 0
-    decentralised_rate: float = 2.0
+    decentralised_rate: float = 1.0
 
 
 @dataclass(frozen=True)
