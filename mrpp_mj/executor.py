@@ -562,6 +562,7 @@ class Executor:
 
     def _replan(self, t: float, lam: float) -> None:
         mon = self.world.scenario.monitor
+        pending_keys = list(self._pending_triggers)
         held = self._pending_triggers.pop("hold", None)
         reason = "; ".join(self._pending_triggers.values()) or held or "retry"
         self._pending_triggers = {}
@@ -579,14 +580,15 @@ class Executor:
             | {n for n, s in zip(self.team.names, self.faults.stalled, strict=True) if s}
         )
         self._troubled = set()
+        urgent = any(k.startswith(("failure:", "separation:")) for k in pending_keys)
         try:
-            rp = replan_from_state(self, reason, troubled)
+            rp = replan_from_state(self, reason, troubled, urgent)
         except MrppError as err:
             # safe fallback: everyone brakes to rest and holds; the trigger stays pending
             self.events.log(
                 t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="hold"
             )
-            self.ref = self.ref.spliced(self.tick, *hold_rows(self, self.tick))
+            self.ref = self.ref.spliced(self.tick, *hold_rows(self, self.tick, urgent))
             self._nref = len(self.ref)
             self._setup_control()
             self._pending_triggers["hold"] = reason

@@ -5,13 +5,13 @@ a jerk-limited Ruckig brake from its *measured* position, velocity and
 acceleration (so the reference starts where the robot is, without a jump).
 The team then re-plans, with the same planner and constraints, from the stop
 points to the remaining goals, starting once the last robot is at rest.
-Failed robots are obstacles (an octagon around the disc) and leave the
+Failed robots are obstacles (a 16-gon around the disc) and leave the
 communication graph. Robots that are in trouble (stalled, off track) are
 planned last, so every other robot avoids their current position for good
 and they may depart late without risk.
 
 A stop point touching an obstacle (a robot resting against it) is moved out
-onto free space by at most 2 cm (the only place the reference may step). If
+onto free space by at most 5 cm (the only place the reference may step). If
 the separation at the stop points is below the nominal clearance (after a
 push, say), the clearance of this plan is reduced to what is available; if
 the survivors cannot stay connected (a failed robot was their only link),
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,7 +30,7 @@ from planner.errors import PlanningFailed
 from planner.geometry import configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
-from planner.problem import Problem, World
+from planner.problem import KinematicLimits, Problem, World
 from planner.timing import Brake, brake
 
 if TYPE_CHECKING:
@@ -60,19 +60,23 @@ class Replan:
     notes: list[str] = field(default_factory=list)
 
 
-def _octagon(centre: np.ndarray, radius: float) -> np.ndarray:
-    """Regular octagon with circumradius ``radius``.
+#: Sides of the polygon that stands for a failed robot.
+FAILED_SIDES = 16
 
-    Its edges cut up to radius (1 - cos π/8) ≈ 7.6 % inside the disc; the
-    planning clearance absorbs that (0.019 m for a 0.25 m robot).
+
+def _disc_polygon(centre: np.ndarray, radius: float) -> np.ndarray:
+    """Regular 16-gon with circumradius ``radius`` standing for a failed robot's disc.
+
+    Its edges cut up to radius (1 − cos π/16) ≈ 1.9 % inside the disc (5 mm for
+    a 0.25 m robot); the planning clearance absorbs that.
     """
-    ang = np.arange(8) * np.pi / 4 + np.pi / 8
+    ang = (np.arange(FAILED_SIDES) + 0.5) * 2 * np.pi / FAILED_SIDES
     return centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
 
 
 #: A stop point this close to (or this deep inside) an inflated obstacle at zero
 #: clearance, e.g. a robot resting against an obstacle, is moved out onto free space [m].
-NUDGE = 0.02
+NUDGE = 0.05
 
 
 def _nudge_free(world: World, robots: list) -> list:
@@ -123,8 +127,31 @@ def _usable_clearance(world: World, robots: list, nominal: float) -> float:
     return c
 
 
-def replan_from_state(ex: Executor, reason: str, troubled: list[str]) -> Replan:
+#: Emergency braking (a robot failed, or two robots are too close): this many times the
+#: planning acceleration and jerk limits. Both models have the authority: the holonomic
+#: actuators give 4 m/s², the diff-drive wheels about 7 m/s² before they slip.
+EMERGENCY_ACCELERATION = 3.0
+EMERGENCY_JERK = 6.0
+
+
+def _brake_limits(spec: Any, urgent: bool) -> KinematicLimits:
+    lim = spec.limits
+    if not urgent:
+        return lim
+    return KinematicLimits(
+        lim.max_velocity,
+        lim.max_acceleration * EMERGENCY_ACCELERATION,
+        lim.max_jerk * EMERGENCY_JERK,
+    )
+
+
+def replan_from_state(
+    ex: Executor, reason: str, troubled: list[str], urgent: bool = False
+) -> Replan:
     """Plan the surviving team from its current state (see the module docstring).
+
+    With ``urgent`` (a robot failed, or a separation trigger) the robots brake
+    with the emergency limits (:data:`EMERGENCY_ACCELERATION`, :data:`EMERGENCY_JERK`).
 
     Raises:
         PlanningFailed: no plan, even with relaxed constraints.
@@ -139,7 +166,8 @@ def replan_from_state(ex: Executor, reason: str, troubled: list[str]) -> Replan:
     acc = d.qacc[tm.vxy]
     yaw = tm.yaws(d)
     brakes = {
-        i: brake(pos[i], vel[i], acc[i], prob.robots[i].limits) for i in np.flatnonzero(alive)
+        i: brake(pos[i], vel[i], acc[i], _brake_limits(prob.robots[i], urgent))
+        for i in np.flatnonzero(alive)
     }
     dt = ex.control_dt
     t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
@@ -147,7 +175,8 @@ def replan_from_state(ex: Executor, reason: str, troubled: list[str]) -> Replan:
     notes: list[str] = []
 
     dead = [
-        _octagon(pos[i], prob.robots[i].radius + 0.005) for i in np.flatnonzero(~alive).tolist()
+        _disc_polygon(pos[i], prob.robots[i].radius + 0.005)
+        for i in np.flatnonzero(~alive).tolist()
     ]
     world = World(prob.world.size, tuple(prob.world.obstacles) + tuple(dead))
     robots = []
@@ -237,7 +266,7 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
     return pos, vel, acc, yaw, rate
 
 
-def hold_rows(ex: Executor, first_tick: int) -> tuple[np.ndarray, ...]:
+def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.ndarray, ...]:
     """Reference rows that brake every robot to rest from its current state and hold there."""
     d, tm = ex.data, ex.team
     prob = ex.world.scenario.problem
@@ -246,7 +275,8 @@ def hold_rows(ex: Executor, first_tick: int) -> tuple[np.ndarray, ...]:
     acc = d.qacc[tm.vxy]
     alive = ex.faults.alive
     brakes = {
-        i: brake(pos[i], vel[i], acc[i], prob.robots[i].limits) for i in np.flatnonzero(alive)
+        i: brake(pos[i], vel[i], acc[i], _brake_limits(prob.robots[i], urgent))
+        for i in np.flatnonzero(alive)
     }
     t_now = float(d.time)
     dt = ex.control_dt

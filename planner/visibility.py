@@ -109,11 +109,19 @@ def _blocked_chunk(
     q_row = np.concatenate([rows[valid], rows[valid & (a1 > np.pi)]])
     q_pid = np.concatenate([pid[valid], pid[valid & (a1 > np.pi)]])
     q_lo = np.concatenate([a0[valid], np.full(int((valid & (a1 > np.pi)).sum()), -np.pi)])
-    q_hi = np.concatenate([np.minimum(a1[valid], np.pi), (a1 - 2.0 * np.pi)[valid & (a1 > np.pi)]])
+    # a cone that wraps past π keeps π itself in its first part (targets at exactly π, i.e.
+    # straight to the left at the same height, would otherwise fall between the two parts)
+    q_hi = np.concatenate(
+        [
+            np.where(a1[valid] > np.pi, np.pi + 0.5 * ANGLE_EPS, a1[valid]),
+            (a1 - 2.0 * np.pi)[valid & (a1 > np.pi)],
+        ]
+    )
 
     # Angles of every target seen from every source, sorted per source.
     rel = targets[None] - src[:, None]  # (B, T, 2)
     theta = np.arctan2(rel[..., 1], rel[..., 0])
+    theta[theta <= -np.pi] = np.pi  # arctan2(-0.0, x < 0) = -π: one representative of ±π
     same = np.einsum("btd,btd->bt", rel, rel) <= EPS * EPS
     theta[same] = 3.5  # beyond π: never inside a cone, still sorted within its row
     order = np.argsort(theta, axis=1)

@@ -62,3 +62,22 @@ def test_collinear_and_touching():
     a, b = np.array([[1.0, 3.25]]), np.array([[9.0, 3.25]])
     assert visibility_matrix(a, b, cs.pieces)[0, 0]
     assert not visibility_matrix(a, b - [0, 0.01], cs.pieces)[0, 0]
+
+
+def test_targets_straight_left_at_the_same_height_are_tested():
+    """Regression: a cone wrapping past ±π must contain a target at exactly π."""
+    from planner.geometry import ConvexPieces
+
+    # regular 16-gon; its two corners at the same height see each other only through it
+    ang = (np.arange(16) + 0.5) * 2 * np.pi / 16
+    poly = np.stack([np.cos(ang), np.sin(ang)], axis=1) + [5.0, 5.0]
+    pieces = ConvexPieces.from_polygons([poly])
+    a, b = poly[1], poly[6]  # same y up to rounding: make it exact
+    b = np.array([b[0], a[1]])
+    a = np.array([a[0], a[1]])
+    for src, tgt in ((a, b), (b, a)):
+        assert not visibility_matrix(src[None], tgt[None], pieces)[0, 0]
+    # and a target at exactly π outside the obstacle's shadow stays visible
+    free = np.array([[8.0, 9.0]])
+    far = np.array([[2.0, 9.0]])
+    assert visibility_matrix(free, far, pieces)[0, 0]
