@@ -42,6 +42,26 @@ def wheel_speeds(
     return w * scale[..., None]
 
 
+def wheel_speeds_fast(
+    v: np.ndarray,
+    omega: np.ndarray,
+    half_track_over_r: np.ndarray,
+    inv_r: np.ndarray,
+    limit: np.ndarray,
+    limit_min: float,
+) -> np.ndarray:
+    """:func:`wheel_speeds` with precomputed geometry (b / 2 r_w, 1 / r_w); same result."""
+    base = v * inv_r
+    delta = omega * half_track_over_r
+    out = np.empty((len(v), 2))
+    out[:, 0] = base - delta
+    out[:, 1] = base + delta
+    peak = np.abs(base) + np.abs(delta)  # the larger of the two wheel speeds' magnitudes
+    if peak.max(initial=0.0) > limit_min:
+        out *= np.minimum(1.0, limit / np.maximum(peak, 1e-12))[:, None]
+    return out
+
+
 def body_speeds(
     wheels: np.ndarray, track: np.ndarray, wheel_radius: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -75,6 +95,31 @@ class Kanayama:
         c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
         eth = (ref_pose[:, 2] - pose[:, 2] + np.pi) % (2 * np.pi) - np.pi
         return c * dx + s * dy, -s * dx + c * dy, eth
+
+    def command_cs(
+        self,
+        xy: np.ndarray,
+        cos_sin: np.ndarray,
+        ref_xy: np.ndarray,
+        ref_cos_sin: np.ndarray,
+        ref_v: np.ndarray,
+        ref_omega: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`command` with headings given as (cos θ, sin θ) rows: no trigonometry.
+
+        sin e_θ and cos e_θ follow from the angle-difference identities, which
+        is what the law needs (it uses e_θ only through them).
+        """
+        d = ref_xy - xy
+        c, s = cos_sin[:, 0], cos_sin[:, 1]
+        cr, sr = ref_cos_sin[:, 0], ref_cos_sin[:, 1]
+        ex = c * d[:, 0] + s * d[:, 1]
+        ey = c * d[:, 1] - s * d[:, 0]
+        se = sr * c - cr * s
+        ce = cr * c + sr * s
+        v = ref_v * ce + self.k_x * ex
+        omega = ref_omega + ref_v * (self.k_y * ey + self.k_theta * se) + self.k_s * se
+        return v, omega
 
     def command(
         self, pose: np.ndarray, ref_pose: np.ndarray, ref_v: np.ndarray, ref_omega: np.ndarray

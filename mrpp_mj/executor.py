@@ -31,7 +31,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from controllers.diff_drive import Kanayama, wheel_speeds
+from controllers.diff_drive import Kanayama, wheel_speeds_fast
 from controllers.holonomic import HolonomicPD
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.faults import FaultInjector
@@ -240,9 +240,13 @@ class Executor:
         if len(d):
             self._d_qxy = tm.qxy[d]
             self._d_quat = tm.d_qquat[:, None] + np.arange(4)
-            self._d_ref = np.concatenate([ref.pos[:, d], ref.yaw[:, d, None]], axis=2)
+            self._d_ref_xy = np.ascontiguousarray(ref.pos[:, d])
+            self._d_ref_cs = np.stack([np.cos(ref.yaw[:, d]), np.sin(ref.yaw[:, d])], axis=2)
             self._d_v = ref.speed[:, d]
             self._d_w = ref.yaw_rate[:, d]
+            self._d_inv_r = 1.0 / tm.d_wheel_radius
+            self._d_half = tm.d_track / 2.0 / tm.d_wheel_radius
+            self._d_lim_min = float(tm.d_wheel_limit.min())
 
     def _setup_contacts(self) -> None:
         m = self.model
@@ -251,6 +255,7 @@ class Executor:
         self._static = np.zeros(m.ngeom, dtype=bool)
         self._static[self.world.static_geoms] = True
         self._always_check = len(self.team.diff_drive) > 0
+        self._is_chassis = self._owner >= 0
 
     def _setup_record(self) -> None:
         tm = self.team
@@ -331,13 +336,23 @@ class Executor:
     def _diff_drive_control(self, kk: int) -> None:
         d, tm = self.data, self.team
         q = d.qpos[self._d_quat]
-        pose = np.empty((len(tm.diff_drive), 3))
-        pose[:, :2] = d.qpos[self._d_qxy]
-        pose[:, 2] = np.arctan2(
-            2 * (q[:, 0] * q[:, 3] + q[:, 1] * q[:, 2]), 1 - 2 * (q[:, 2] ** 2 + q[:, 3] ** 2)
+        # heading vector of the chassis x axis from its quaternion (no arctan2 / cos / sin)
+        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        cs = np.empty((len(q), 2))
+        cs[:, 0] = 1.0 - 2.0 * (y * y + z * z)
+        cs[:, 1] = 2.0 * (x * y + w * z)
+        cs /= np.sqrt(cs[:, 0] ** 2 + cs[:, 1] ** 2)[:, None]
+        v, om = self.settings.kanayama.command_cs(
+            d.qpos[self._d_qxy],
+            cs,
+            self._d_ref_xy[kk],
+            self._d_ref_cs[kk],
+            self._d_v[kk],
+            self._d_w[kk],
         )
-        v, w = self.settings.kanayama.command(pose, self._d_ref[kk], self._d_v[kk], self._d_w[kk])
-        d.ctrl[tm.d_ctrl] = wheel_speeds(v, w, tm.d_track, tm.d_wheel_radius, tm.d_wheel_limit)
+        d.ctrl[tm.d_ctrl] = wheel_speeds_fast(
+            v, om, self._d_half, self._d_inv_r, tm.d_wheel_limit, self._d_lim_min
+        )
 
     def _faults(self, t: float) -> None:
         for f in self.faults.update(t):
@@ -621,6 +636,8 @@ class Executor:
         current: set[tuple[int, int]] = set()
         if n:
             g = d.contact.geom[:n]
+            if not self._is_chassis[g].any() and not self._contacts:
+                return  # wheels and casters on the floor only: the common case
             o1, o2 = self._owner[g[:, 0]], self._owner[g[:, 1]]
             s1, s2 = self._static[g[:, 0]], self._static[g[:, 1]]
             hit = ((o1 >= 0) & (s2 | (o2 >= 0))) | ((o2 >= 0) & s1)

@@ -108,3 +108,23 @@ def test_wheel_speeds_roundtrip_and_keep_curvature_when_saturated():
     assert np.isclose(v2[0], 0.5) and np.isclose(w2[0], 0.3)
     assert np.abs(ws[1]).max() == pytest.approx(30.0)
     assert w2[1] / v2[1] == pytest.approx(w[1] / v[1])
+
+
+def test_trigonometry_free_forms_equal_the_reference_laws():
+    from controllers.diff_drive import wheel_speeds_fast
+
+    rng = np.random.default_rng(3)
+    law = Kanayama()
+    pose = rng.uniform(-3, 3, (20, 3))
+    ref = rng.uniform(-3, 3, (20, 3))
+    v_r, w_r = rng.uniform(0, 1, 20), rng.uniform(-1, 1, 20)
+    cs = np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)
+    cs_r = np.stack([np.cos(ref[:, 2]), np.sin(ref[:, 2])], axis=1)
+    v1, w1 = law.command(pose, ref, v_r, w_r)
+    v2, w2 = law.command_cs(pose[:, :2], cs, ref[:, :2], cs_r, v_r, w_r)
+    assert np.allclose(v1, v2) and np.allclose(w1, w2)
+    track, r = rng.uniform(0.3, 0.5, 20), rng.uniform(0.04, 0.06, 20)
+    lim = np.full(20, 30.0)
+    a = wheel_speeds(v1 * 20, w1 * 20, track, r, lim)  # scaled up: some saturate
+    b = wheel_speeds_fast(v1 * 20, w1 * 20, track / 2 / r, 1 / r, lim, 30.0)
+    assert np.allclose(a, b)
