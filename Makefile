@@ -20,9 +20,9 @@ $(VENV)/.installed-dev: $(BIN)/python pyproject.toml
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/mrpp-mj run $(DEMO_SCENARIO) --out $(DEMO_OUT)
+	$(BIN)/mrpp-mj run $(DEMO_SCENARIO) --out $(DEMO_OUT) --figure $(DEMO_OUT)/run.png
 	$(BIN)/mrpp-mj plan $(DEMO_SCENARIO) --figure $(DEMO_OUT)/plan.png
-	@echo "Outputs are in $(DEMO_OUT)/ (summary.json, trajectory.npz, events.jsonl, plan.json, scenario.yaml, plan.png)"
+	@echo "Outputs are in $(DEMO_OUT)/ (summary.json, trajectory.npz, events.jsonl, plan.json, scenario.yaml, run.png, plan.png)"
 
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

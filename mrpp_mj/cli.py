@@ -299,10 +299,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         sc = replace(sc, simulation=replace(sc.simulation, max_time=args.max_time))
     out = Path(args.out)
     mission = run_mission(sc, out, monitor=not args.no_monitor, order=order)
+    if args.figure and (out / "trajectory.npz").is_file():
+        from mrpp_mj.figures import run_figure
+
+        mission.summary["figure"] = str(run_figure(out, args.figure))
     if args.json:
         print(json.dumps({**mission.summary, "out": str(out)}, indent=1))
     else:
         print(format_run(sc, mission.summary, out))
+        if "figure" in mission.summary:
+            print(f"figure written to {mission.summary['figure']}")
     if mission.summary.get("reason") == "interrupted":
         return 130
     return EXIT_OK if mission.success else EXIT_FAILED
@@ -375,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     sx.add_argument("--order", help="given | auto | best | comma-separated robot names")
     sx.add_argument("--no-monitor", action="store_true", help="switch the online monitor off")
     sx.add_argument("--max-time", type=float, help="override simulation.max_time [s]")
+    sx.add_argument("--figure", help="draw executed paths and λ2 over time (PNG)")
     sx.add_argument("--json", action="store_true", help="print summary.json")
     sx.set_defaults(func=cmd_run)
 

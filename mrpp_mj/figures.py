@@ -103,3 +103,116 @@ def lambda2_figure(plan: Plan, path: str | Path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
+
+
+def run_figure(run_dir: str | Path, path: str | Path) -> Path:
+    """Two panels from a run directory: executed vs planned paths, and λ₂ over time.
+
+    The map shows the obstacles, each robot's executed trace (solid) over its
+    reference (dashed), starts (red), goals (green), failed robots (black x)
+    and collision points. The λ₂ panel shows the monitor's λ₂, λ₂ from the
+    recorded positions, the decentralised estimates (min–max band over the
+    robots) and vertical lines at faults and replans.
+    """
+    import json
+
+    import yaml
+
+    plt = _pyplot()
+    run = Path(run_dir)
+    tr = np.load(run / "trajectory.npz")
+    sc = yaml.safe_load((run / "scenario.yaml").read_text())
+    events = [json.loads(x) for x in (run / "events.jsonl").read_text().splitlines() if x]
+    summary = json.loads((run / "summary.json").read_text())
+    w, h = sc["workspace"]["size"]
+    fig, (ax, bx) = plt.subplots(
+        1, 2, figsize=(14, 5.2), dpi=110, gridspec_kw={"width_ratios": [1.35, 1]}
+    )
+    for o in sc.get("obstacles", []):
+        o = np.asarray(o)
+        ax.fill(o[:, 0], o[:, 1], facecolor="#3566b5", edgecolor="#1c3f7a", lw=1.0)
+    names = [str(n) for n in tr["names"]]
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    pos, ref = tr["pos"], tr["ref"]
+    robots = {r["name"]: r for r in sc["robots"]}
+    failed = set(summary.get("failed_robots", []))
+    for k, nm in enumerate(names):
+        col = cmap(k % cmap.N)
+        ax.plot(ref[:, k, 0], ref[:, k, 1], "--", color=col, lw=0.9, alpha=0.7)
+        ax.plot(pos[:, k, 0], pos[:, k, 1], "-", color=col, lw=1.8, label=nm)
+        r = robots[nm]
+        ax.add_patch(plt.Circle(r["start"], r["radius"], color="#d62728", alpha=0.8, zorder=4))
+        ax.add_patch(plt.Circle(r["goal"], r["radius"], color="#2ca02c", alpha=0.8, zorder=4))
+        if nm in failed:
+            ax.plot(pos[-1, k, 0], pos[-1, k, 1], "kx", ms=12, mew=2.5, zorder=5)
+    t = tr["t"]
+    for e in events:
+        if e["kind"] == "collision" and e.get("robots"):
+            k = names.index(e["robots"][0])
+            i = min(int(np.searchsorted(t, e["t"])), len(t) - 1)
+            ax.plot(pos[i, k, 0], pos[i, k, 1], "o", mfc="none", mec="k", ms=9, zorder=6)
+    ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], "k-", lw=1.2)
+    ax.set_xlim(-0.3, w + 0.3)
+    ax.set_ylim(-0.3, h + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    head = "success" if summary["success"] else f"FAILED: {summary['reason'][:60]}"
+    mk = summary.get("makespan")
+    ax.set_title(
+        f"{sc['name']} — {head}; makespan "
+        + (f"{mk:.1f} s" if mk is not None else "n/a")
+        + f", {summary['collisions']} collisions, {summary['replans']} replans",
+        fontsize=9,
+    )
+    if len(names) <= 12:
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+    mt = tr["monitor_t"]
+    if len(mt) and "lambda2_true" in tr:
+        bx.plot(mt, tr["lambda2_true"], color="#444444", lw=1.0, label="λ2 from positions")
+    if len(mt) and summary.get("monitor", True):
+        bx.plot(mt, tr["lambda2"], color="#1f77b4", lw=1.6, label="λ2 measured (monitor)")
+    if "decentralised_t" in tr and len(tr["decentralised_t"]):
+        est = tr["lambda2_decentralised"]
+        with np.errstate(all="ignore"):
+            lo, hi = np.nanmin(est, axis=1), np.nanmax(est, axis=1)
+        bx.fill_between(
+            tr["decentralised_t"],
+            lo,
+            hi,
+            color="#ff7f0e",
+            alpha=0.35,
+            step="post",
+            label="decentralised estimates (min–max)",
+        )
+    for e in events:
+        if e["kind"] in ("fault", "replan"):
+            col = "#d62728" if e["kind"] == "fault" else "#2ca02c"
+            bx.axvline(e["t"], color=col, ls=":", lw=1.2)
+            label = e.get("fault", "replan")
+            y = 0.02 if e["kind"] == "fault" else 0.75  # faults low, replans high: no overlap
+            bx.annotate(
+                label,
+                (e["t"], y),
+                xycoords=bx.get_xaxis_transform(),
+                fontsize=7,
+                color=col,
+                rotation=90,
+                xytext=(2, 0),
+                textcoords="offset points",
+            )
+    bx.axhline(sc["communication"].get("min_lambda2", 0.0), color="r", ls="--", lw=0.8)
+    bx.set_xlabel("t [s]")
+    bx.set_ylabel("λ2")
+    bx.set_title(
+        f"time disconnected {summary.get('time_disconnected', 0.0):.2f} s "
+        "(red: faults, green: replans)",
+        fontsize=9,
+    )
+    bx.legend(loc="upper right", fontsize=7)
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out

@@ -155,9 +155,11 @@ def test_interrupted_run_leaves_valid_records(tmp_path):
 
 def test_cli_run(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["run", "paper-s2", "--out", str(out), "--json"]) == 0
+    fig = tmp_path / "run.png"
+    assert main(["run", "paper-s2", "--out", str(out), "--json", "--figure", str(fig)]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["success"] and s["out"] == str(out)
+    assert s["figure"] == str(fig) and fig.stat().st_size > 20_000
     assert main(["run", "paper-s2", "--out", str(tmp_path / "r2"), "--no-monitor"]) == 0
     text = capsys.readouterr().out
     assert "SUCCESS" in text and "real-time factor" in text
