@@ -65,16 +65,21 @@ class DistributedLambda2:
         self.x = x / np.sqrt(np.mean(x * x))
         self.estimate = np.zeros(n)
         self.exchanges = 0
+        self._graph: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
 
     def update(self, weights: np.ndarray) -> np.ndarray:
         """Run the iterations on the current graph (N, N weights); return the estimates."""
         w = np.asarray(weights, dtype=float)
-        deg = (w > 0).sum(axis=1)
-        alpha = 1.0 / (2.0 * max(int(deg.max()), 1))  # after max-consensus on the degree
-        lap = -w
-        lap[np.diag_indices_from(lap)] = w.sum(axis=1)
-        # consensus over `rounds` exchanges: applying M that often is M^rounds
-        avg = np.linalg.matrix_power(metropolis(w), self.rounds)
+        if self._graph is not None and np.array_equal(w, self._graph[0]):
+            _, lap, avg, alpha = self._graph  # the same graph: the same local operators
+        else:
+            deg = (w > 0).sum(axis=1)
+            alpha = 1.0 / (2.0 * max(int(deg.max()), 1))  # after max-consensus on the degree
+            lap = -w
+            lap[np.diag_indices_from(lap)] = w.sum(axis=1)
+            # consensus over `rounds` exchanges: applying M that often is M^rounds
+            avg = np.linalg.matrix_power(metropolis(w), self.rounds)
+            self._graph = (w.copy(), lap, avg, alpha)
         x = self.x
         est = self.estimate
         for _ in range(self.iterations):

@@ -35,7 +35,7 @@ from controllers.diff_drive import Kanayama, wheel_speeds_fast
 from controllers.holonomic import HolonomicPD
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.faults import FaultInjector
-from mrpp_mj.monitor import ConnectivityMonitor
+from mrpp_mj.monitor import CONNECTED_ABOVE, ConnectivityMonitor
 from mrpp_mj.records import EventLog
 from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
 from mrpp_mj.team import Team
@@ -368,7 +368,9 @@ class Executor:
             self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
             self._end(f"simulation unstable at t = {t:.3f} s (MuJoCo reset the state: bad qacc)")
             return
-        if self.settings.monitor:
+        if self.settings.monitor and self._monitor_quiet(t, pos, kk):
+            pass
+        elif self.settings.monitor:
             blocked = self._blocked(pos) if self._may_block else None
             lam = self.monitor.sample(t, pos, None if self.faults.all_alive else alive, blocked)
             self._mon_t.append(t)
@@ -389,6 +391,48 @@ class Executor:
             fast = np.linalg.norm(vel, axis=1) > self.settings.settle_speed
             if not ((far & alive).any() or (fast & alive).any()):
                 self._end("")
+
+    def _monitor_quiet(self, t: float, pos: np.ndarray, kk: int) -> bool:
+        """The common monitor sample in one pass; False when the full path is needed.
+
+        Applies when nothing can change: binary weights from exact ranges, the whole team
+        alive, no blocked link, no trigger active or pending, the same communication graph
+        as at the last sample (so the same λ₂, no transition), every robot on track, no
+        separation problem and λ₂ above its threshold. The result is the one the full
+        path would give.
+        """
+        mon = self.monitor
+        if not (
+            mon._fast
+            and self.faults.all_alive
+            and not self._may_block
+            and not self._active
+            and not self._pending_triggers
+            and mon._last_adj is not None
+        ):
+            return False
+        diff = pos[:, None, :] - pos[None, :, :]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        if np.not_equal(d2 <= mon._r2, mon._last_adj).any():
+            return False
+        dev = pos - self.ref.pos[kk]
+        lam = mon.lambda2
+        if (
+            np.einsum("ij,ij->i", dev, dev).max() >= ON_TRACK**2
+            or (d2 < self._sep2).any()
+            or lam <= self._lambda2_trigger
+        ):
+            return False
+        mon.last_d2 = d2
+        self._mon_t.append(t)
+        self._mon_l2.append(lam)
+        self._last_progress[:] = t
+        self._slow_conds.clear()
+        if self._dec_period and t - self._dec_last >= self._dec_period - 1e-9:
+            self._decentralised(t, self.faults.alive)
+        for f in self.on_monitor:
+            f(self, lam)
+        return True
 
     def _decentralised(self, t: float, alive: np.ndarray) -> None:
         """One update of the decentralised λ₂ estimate on the measured graph."""
@@ -466,6 +510,8 @@ class Executor:
         self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
         self._tol2 = mon.tracking_tolerance**2
         self._last_slow = -np.inf
+        comm = self.world.scenario.problem.communication
+        self._lambda2_trigger = comm.min_lambda2 + mon.lambda2_margin + CONNECTED_ABOVE
         self._predict_steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
         self._slow_conds: dict[str, str] = {}
 
