@@ -226,3 +226,28 @@ def test_monitor_recovers_a_plan_that_runs_into_an_obstacle(tmp_path):
     assert mission.summary["replans"] >= 1
     assert mission.summary["robots"]["a"]["final_error"] <= 0.05
     assert mission.summary["min_lambda2"] is None  # one robot: λ₂ is undefined
+
+
+def test_quiet_monitor_path_changes_nothing(monkeypatch):
+    from planner.prioritized import PrioritizedPlanner
+
+    sc = load_scenario("random-10")
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan(order=sc.problem.names)
+    world = build_world(sc)
+    fast = Executor(world, plan)
+    hits = []
+    quiet = Executor._monitor_quiet
+
+    def counted(self, t, pos, kk):
+        hits.append(quiet(self, t, pos, kk))
+        return hits[-1]
+
+    monkeypatch.setattr(Executor, "_monitor_quiet", counted)
+    a = fast.run()
+    assert sum(hits) > 0.5 * len(hits)  # the quiet path is the common case
+    monkeypatch.setattr(Executor, "_monitor_quiet", lambda self, t, pos, kk: False)
+    slow = Executor(build_world(sc), plan)
+    b = slow.run()
+    for key in ("t", "pos", "lambda2", "lambda2_decentralised", "monitor_t"):
+        assert np.array_equal(a.arrays[key], b.arrays[key], equal_nan=True), key
+    assert [e["kind"] for e in fast.events.events] == [e["kind"] for e in slow.events.events]
