@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +21,16 @@ def _pyplot():
     except ImportError:  # pragma: no cover - depends on the install
         raise InputError("figures need matplotlib: pip install 'mrpp-mj[viz]'") from None
     return plt
+
+
+def _frame_workspace(ax: Any, w: float, h: float) -> None:
+    """Workspace outline, limits, equal aspect and axis labels."""
+    ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], "k-", lw=1.2)
+    ax.set_xlim(-0.3, w + 0.3)
+    ax.set_ylim(-0.3, h + 0.3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
 
 
 def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title: str = "") -> None:
@@ -66,12 +77,7 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
         ax.add_patch(plt.Circle(spec.start, spec.radius, color="#d62728", zorder=4))
         ax.add_patch(plt.Circle(spec.goal, spec.radius, color="#2ca02c", zorder=4))
         ax.annotate(r.name, spec.start, fontsize=7, xytext=(4, -9), textcoords="offset points")
-    ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], "k-", lw=1.2)
-    ax.set_xlim(-0.3, w + 0.3)
-    ax.set_ylim(-0.3, h + 0.3)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    _frame_workspace(ax, w, h)
     m = plan.metrics()
     ax.set_title(
         (title or plan.problem_name)
@@ -151,12 +157,7 @@ def run_figure(run_dir: str | Path, path: str | Path) -> Path:
             k = names.index(e["robots"][0])
             i = min(int(np.searchsorted(t, e["t"])), len(t) - 1)
             ax.plot(pos[i, k, 0], pos[i, k, 1], "o", mfc="none", mec="k", ms=9, zorder=6)
-    ax.plot([0, w, w, 0, 0], [0, 0, h, h, 0], "k-", lw=1.2)
-    ax.set_xlim(-0.3, w + 0.3)
-    ax.set_ylim(-0.3, h + 0.3)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    _frame_workspace(ax, w, h)
     head = "success" if summary["success"] else f"FAILED: {summary['reason'][:60]}"
     mk = summary.get("makespan")
     ax.set_title(
