@@ -35,6 +35,13 @@ from controllers.diff_drive import Kanayama, wheel_speeds_fast
 from controllers.holonomic import HolonomicPD
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.faults import FaultInjector
+from mrpp_mj.metrics import (
+    arrival_times,
+    decentralised_error,
+    min_separation_slack,
+    nanmin,
+    reconnect_times,
+)
 from mrpp_mj.monitor import CONNECTED_ABOVE, ConnectivityMonitor
 from mrpp_mj.records import EventLog
 from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
@@ -734,9 +741,9 @@ class Executor:
         alive = self.faults.alive
         err = np.linalg.norm(pos - ref, axis=-1) if n else np.zeros((0, len(names)))
         tol = self.settings.goal_tolerance
-        arrivals = _arrival_times(t, pos, self.goals, tol)
+        arrivals = arrival_times(t, pos, self.goals, tol)
         arrived = np.isfinite(arrivals) | ~alive
-        slack = _min_separation_slack(
+        slack = min_separation_slack(
             pos, self.team.radius, self.world.scenario.problem.settings.clearance
         )
         mon_t = np.array(self._mon_t)
@@ -782,10 +789,10 @@ class Executor:
                 if self.replans
                 else self.plan.makespan
             ),
-            "min_lambda2": _nanmin(lam),
-            "min_lambda2_true": _nanmin(lam_true),
+            "min_lambda2": nanmin(lam),
+            "min_lambda2_true": nanmin(lam_true),
             "time_disconnected": float(disconnected.sum() * period),
-            "reconnect_times": _reconnect_times(mon_t, disconnected, self._fault_starts()),
+            "reconnect_times": reconnect_times(mon_t, disconnected, self._fault_starts()),
             "min_separation_slack": slack,
             "max_tracking_error": float(err.max()) if err.size else 0.0,
             "replans": len(self.replans),
@@ -805,7 +812,7 @@ class Executor:
         dec_exact = np.array([r[1] for r in dec])
         dec_age = np.array([r[2] for r in dec])
         dec_est = np.array([r[3] for r in dec]).reshape(len(dec), len(names))
-        summary["decentralised"] = _decentralised_error(dec_exact, dec_age, dec_est)
+        summary["decentralised"] = decentralised_error(dec_exact, dec_age, dec_est)
         arrays = {
             "t": t,
             "pos": pos,
@@ -851,83 +858,3 @@ class Executor:
             if sel.any() and len(keep) >= 2:
                 out[sel] = lambda2_series(w[sel][:, keep][:, :, keep])
         return out
-
-
-#: The decentralised estimate counts as settled this long after the graph last changed [s].
-SETTLED_GRAPH = 2.0
-
-
-def _decentralised_error(
-    exact: np.ndarray, age: np.ndarray, est: np.ndarray
-) -> dict[str, float | int | None]:
-    """Relative error of the decentralised λ₂ estimates (all robots, all samples).
-
-    Reported over every sample with a connected graph, and over the *settled*
-    samples: the graph unchanged for :data:`SETTLED_GRAPH` seconds before.
-    """
-    out: dict[str, float | int | None] = {"samples": len(exact)}
-    for label, sel in (
-        ("", exact > 1e-9),
-        ("settled_", (exact > 1e-9) & (age >= SETTLED_GRAPH)),
-    ):
-        rel = (np.abs(est[sel] - exact[sel, None]) / exact[sel, None]) if len(exact) else est
-        rel = rel[np.isfinite(rel)] if len(exact) else np.zeros(0)
-        out[f"{label}count"] = int(sel.sum()) if len(exact) else 0
-        out[f"{label}median_rel_error"] = float(np.median(rel)) if len(rel) else None
-        out[f"{label}p90_rel_error"] = float(np.percentile(rel, 90)) if len(rel) else None
-        out[f"{label}max_rel_error"] = float(rel.max()) if len(rel) else None
-    return out
-
-
-def _nanmin(x: np.ndarray) -> float | None:
-    """Minimum over the defined (finite) values, None if there is none."""
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    return float(x.min()) if len(x) else None
-
-
-def _reconnect_times(
-    mon_t: np.ndarray, disconnected: np.ndarray, fault_times: list[float]
-) -> list[float | None]:
-    """Per fault: time from the fault until the team is connected again (None: never)."""
-    out: list[float | None] = []
-    for ft in fault_times:
-        after = mon_t >= ft - 1e-9
-        if not after.any():
-            out.append(None)
-            continue
-        seq_t, seq_d = mon_t[after], disconnected[after]
-        if not seq_d.any():
-            out.append(0.0)
-            continue
-        first_bad = int(np.argmax(seq_d))
-        back = np.flatnonzero(~seq_d[first_bad:])
-        out.append(float(seq_t[first_bad + back[0]] - ft) if len(back) else None)
-    return out
-
-
-def _arrival_times(t: np.ndarray, pos: np.ndarray, goals: np.ndarray, tol: float) -> np.ndarray:
-    """(N,) first time after which each robot stays within ``tol`` of its goal (inf: never)."""
-    if len(t) == 0:
-        return np.full(len(goals), np.inf)
-    out = np.linalg.norm(pos - goals[None], axis=-1) > tol  # (T, N)
-    last_out = np.where(out.any(axis=0), len(t) - 1 - np.argmax(out[::-1], axis=0), -1)
-    res = np.full(len(goals), np.inf)
-    ok = last_out < len(t) - 1
-    res[ok] = t[last_out[ok] + 1]
-    return res
-
-
-def _min_separation_slack(pos: np.ndarray, radius: np.ndarray, clearance: float) -> float | None:
-    """Minimum over time and pairs of centre distance − (r_i + r_j + clearance) [m]."""
-    n = pos.shape[1] if pos.ndim == 3 else 0
-    if n < 2 or len(pos) == 0:
-        return None
-    iu, ju = np.triu_indices(n, 1)
-    need = radius[iu] + radius[ju] + clearance
-    best = np.inf
-    for c in range(0, len(pos), 2000):
-        p = pos[c : c + 2000]
-        dist = np.linalg.norm(p[:, iu] - p[:, ju], axis=-1)
-        best = min(best, float((dist - need).min()))
-    return best
