@@ -29,6 +29,7 @@ works the planner says so.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -340,8 +341,15 @@ class PrioritizedPlanner:
                 break
         if best is None:
             rng = np.random.default_rng(0)
+            seen = {o for o, _ in tried}
+            n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
             while time.perf_counter() - t0 < budget and not exhaustive:
+                if n_orders is not None and len(seen) >= n_orders:
+                    break  # every order has been tried
                 o = tuple(rng.permutation(list(prob.names)).tolist())
+                if o in seen:
+                    continue
+                seen.add(o)
                 try:
                     best = self.plan_order(o, connectivity)
                     tried.append((o, "ok"))

@@ -163,6 +163,9 @@ class SafeIntervalPlanner:
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
             raise PlanningFailed(self.robot, "its start is not safe (or not connected) at t=0")
+        goal_iv = self.vertex_intervals(goal)
+        if not (len(goal_iv) and np.isinf(goal_iv[-1, 1])):
+            raise PlanningFailed(self.robot, self._why_goal_unsafe(goal))
         dist_goal = distances_to(g, goal)
         if not np.isfinite(dist_goal[start]):
             raise PlanningFailed(self.robot, "the goal is not reachable in the free space")
@@ -224,6 +227,22 @@ class SafeIntervalPlanner:
             "no collision-free"
             + (" and connected" if self._tethered else "")
             + " path to the goal exists on the visibility graph given the robots planned before it",
+        )
+
+    def _why_goal_unsafe(self, goal: int) -> str:
+        """Why the robot can never stay at its goal for good (for the error message)."""
+        pt = self.graph.points[goal][None]
+        _, _, occ = self.traffic.occupancy(pt, self.separation)
+        safe = complement(occ)
+        if not (len(safe) and np.isinf(safe[-1, 1])):
+            return (
+                "its goal is occupied for good by a robot planned before it (or waiting at "
+                "its start)"
+            )
+        return (
+            f"its goal is out of communication range of every robot planned before it once "
+            f"they are at their goals, counting the planner's {self._table_margin:.3f} m "
+            f"safety margin on the range {self.comm_range:g} m; place the goals closer together"
         )
 
     @staticmethod

@@ -56,3 +56,28 @@ def test_orders_and_roadmap(capsys):
     assert lam[-1] >= lam[0] and all(b >= a - 1e-9 for a, b in itertools.pairwise(lam))
     # with every edge added, the lengths are the visibility-graph shortest paths
     assert all(x is not None for x in steps[-1]["lengths"])
+
+
+def test_goals_exactly_at_range_fail_fast_with_a_reason(tmp_path, capsys):
+    import time
+
+    import yaml
+
+    f = tmp_path / "at_range.yaml"
+    f.write_text(
+        yaml.safe_dump(
+            {
+                "name": "at-range",
+                "workspace": {"size": [18.0, 12.0]},
+                "robots": [
+                    {"name": "a", "start": [2, 2], "goal": [15, 10]},
+                    {"name": "b", "start": [2, 5], "goal": [15, 2]},
+                ],
+            }
+        )
+    )
+    t0 = time.perf_counter()
+    assert main(["plan", str(f)]) == 1
+    assert time.perf_counter() - t0 < 5.0  # both orders tried once, not the whole budget
+    err = capsys.readouterr().err
+    assert "2 tried" in err and "out of communication range" in err and "margin" in err
