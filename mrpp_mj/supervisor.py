@@ -1,0 +1,399 @@
+"""The executor's supervision: faults, the online monitor, triggers and replanning.
+
+:class:`Supervisor` is a mixin of :class:`mrpp_mj.executor.Executor`; it owns the
+decisions taken at the monitor rate (measure λ₂, evaluate the triggers, replan)
+and leaves stepping, control and recording to the executor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+
+from mrpp_mj.decentralised import DistributedLambda2
+from mrpp_mj.monitor import CONNECTED_ABOVE
+from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
+from planner.connectivity import communication_weights, connected_stack, lambda2_series
+from planner.errors import MrppError
+
+if TYPE_CHECKING:
+    from mrpp_mj.executor import Executor, ExecutorSettings, Reference
+    from mrpp_mj.faults import FaultInjector
+    from mrpp_mj.monitor import ConnectivityMonitor
+    from mrpp_mj.records import EventLog
+    from mrpp_mj.team import Team
+    from mrpp_mj.world import World
+    from planner.plan import Plan
+
+#: The no-progress and predicted-disconnection triggers are evaluated this often [s].
+SLOW_TRIGGER_PERIOD = 1.0
+#: A robot within this distance of its reference is on track [m].
+ON_TRACK = 0.1
+
+
+class Supervisor:
+    """Monitor, triggers, faults and replanning (mixed into the executor)."""
+
+    if TYPE_CHECKING:  # provided by the executor
+        world: World
+        plan: Plan
+        settings: ExecutorSettings
+        events: EventLog
+        model: mujoco.MjModel
+        data: mujoco.MjData
+        team: Team
+        ref: Reference
+        monitor: ConnectivityMonitor
+        faults: FaultInjector
+        goals: np.ndarray
+        control_dt: float
+        tick: int
+        replans: list[Replan]
+        on_monitor: list[Callable[[Any, float], None]]
+        on_replan: list[Callable[[Any, Replan], None]]
+        _mon_t: list[float]
+        _mon_l2: list[float]
+        _nref: int
+        _los: bool
+        _bad_qacc: Any
+        _dec_period: float
+        _dec_last: float
+        _dec: DistributedLambda2 | None
+        _dec_rows: list[tuple[float, float, float, np.ndarray]]
+
+        def _end(self, reason: str) -> None: ...
+        def _setup_control(self) -> None: ...
+
+    def _as_executor(self) -> Executor:
+        """This object as the executor it is mixed into (for the replanning helpers)."""
+        from mrpp_mj.executor import Executor
+
+        assert isinstance(self, Executor)
+        return self
+
+    def _faults(self, t: float) -> None:
+        for f in self.faults.update(t):
+            if f.kind == "robot_failure":
+                self._pending_triggers[f"failure:{f.robots[0]}"] = f"robot_failure of {f.robots[0]}"
+                self._troubled.add(f.robots[0])
+            self._fault_times.append((t, self.faults.alive.copy()))
+
+    def _monitor(self, pos: np.ndarray, kk: int) -> None:
+        t = float(self.data.time)
+        alive = self.faults.alive
+        if self._bad_qacc.number:
+            self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
+            self._end(f"simulation unstable at t = {t:.3f} s (MuJoCo reset the state: bad qacc)")
+            return
+        if self.settings.monitor and self._monitor_quiet(t, pos, kk):
+            pass
+        elif self.settings.monitor:
+            blocked = self._blocked(pos) if self._may_block else None
+            lam = self.monitor.sample(t, pos, None if self.faults.all_alive else alive, blocked)
+            self._mon_t.append(t)
+            self._mon_l2.append(lam)
+            change = self.monitor.transition()
+            if change:
+                self.events.log(t, change, lambda2=lam, components=self.monitor.last_components)
+            if self._dec_period and t - self._dec_last >= self._dec_period - 1e-9:
+                self._decentralised(t, alive)
+            self._triggers(t, pos, kk, lam)
+            for f in self.on_monitor:
+                f(self, lam)
+        else:
+            self._mon_t.append(t)
+        if kk >= len(self.ref) - 2:  # at or past the planned makespan
+            vel = self.data.qvel[self.team.vxy]
+            far = np.linalg.norm(pos - self.goals, axis=1) > self.settings.goal_tolerance
+            fast = np.linalg.norm(vel, axis=1) > self.settings.settle_speed
+            if not ((far & alive).any() or (fast & alive).any()):
+                self._end("")
+
+    def _monitor_quiet(self, t: float, pos: np.ndarray, kk: int) -> bool:
+        """The common monitor sample in one pass; False when the full path is needed.
+
+        Applies when nothing can change: binary weights from exact ranges, the whole team
+        alive, no blocked link, no trigger active or pending, the same communication graph
+        as at the last sample (so the same λ₂, no transition), every robot on track, no
+        separation problem and λ₂ above its threshold. The result is the one the full
+        path would give.
+        """
+        mon = self.monitor
+        if not (
+            mon._fast
+            and self.faults.all_alive
+            and not self._may_block
+            and not self._active
+            and not self._pending_triggers
+            and mon._last_adj is not None
+        ):
+            return False
+        diff = pos[:, None, :] - pos[None, :, :]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        if np.not_equal(d2 <= mon._r2, mon._last_adj).any():
+            return False
+        dev = pos - self.ref.pos[kk]
+        lam = mon.lambda2
+        if (
+            np.einsum("ij,ij->i", dev, dev).max() >= ON_TRACK**2
+            or (d2 < self._sep2).any()
+            or lam <= self._lambda2_trigger
+        ):
+            return False
+        mon.last_d2 = d2
+        self._mon_t.append(t)
+        self._mon_l2.append(lam)
+        self._last_progress[:] = t
+        self._slow_conds.clear()
+        if self._dec_period and t - self._dec_last >= self._dec_period - 1e-9:
+            self._decentralised(t, self.faults.alive)
+        for f in self.on_monitor:
+            f(self, lam)
+        return True
+
+    def _decentralised(self, t: float, alive: np.ndarray) -> None:
+        """One update of the decentralised λ₂ estimate on the measured graph."""
+        self._dec_last = t
+        keep = np.flatnonzero(alive)
+        if self._dec is None or self._dec.n != len(keep):
+            self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
+        w = self.monitor.last_weights[np.ix_(keep, keep)]
+        est = np.full(self.team.size, np.nan)
+        est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
+        changed = self.monitor.graph_changed_at
+        self._dec_rows.append((t, self.monitor.lambda2, t - changed, est))
+
+    @property
+    def _may_block(self) -> bool:
+        return self._los or self.faults.any_dropped
+
+    def _blocked(self, pos: np.ndarray) -> np.ndarray | None:
+        """Links that carry nothing now: dropped by a fault or, optionally, out of sight."""
+        blocked = self.faults.dropped if self.faults.any_dropped else None
+        if self._los:
+            los = self._line_of_sight_blocked(pos)
+            blocked = los if blocked is None else (blocked | los)
+        return blocked
+
+    def _line_of_sight_blocked(self, pos: np.ndarray) -> np.ndarray:
+        """(N, N) True where the segment between two robots hits an obstacle or wall (ray casts)."""
+        n = self.team.size
+        out = np.zeros((n, n), dtype=bool)
+        rng = self.world.scenario.problem.communication.range
+        z = 0.5 * self.world.obstacle_height
+        geomid = np.zeros(max(n - 1, 1), dtype=np.int32)
+        for i in range(n - 1):
+            vec = np.zeros((n - 1 - i, 3))
+            vec[:, :2] = pos[i + 1 :] - pos[i]
+            length = np.linalg.norm(vec, axis=1)
+            dist = np.zeros(n - 1 - i)
+            gid = geomid[: n - 1 - i]
+            mujoco.mj_multiRay(
+                self.model,
+                self.data,
+                np.array([pos[i, 0], pos[i, 1], z]),
+                (vec / np.maximum(length, 1e-12)[:, None]).ravel(),
+                self._static_group,
+                1,
+                -1,
+                gid,
+                dist,
+                None,
+                n - 1 - i,
+                rng,
+            )
+            hit = (dist >= 0) & (dist < length)
+            out[i, i + 1 :] = hit
+        return out | out.T
+
+    # -- triggers and replanning ----------------------------------------------
+    def _setup_triggers(self) -> None:
+        self._active: set[str] = set()
+        self._pending_triggers: dict[str, str] = {}
+        self._troubled: set[str] = set()
+        self._last_replan = -np.inf
+        self._attempts = 0
+        self._last_progress = np.zeros(self.team.size)
+        self._last_predict = -np.inf
+        self._fault_times: list[tuple[float, np.ndarray]] = []
+        self._static_group = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
+        mon = self.world.scenario.monitor
+        c = self.world.scenario.problem.settings.clearance
+        r = self.team.radius
+        n = self.team.size
+        self._need = r[:, None] + r[None, :] + c  # (N, N) required centre distance
+        # squared distance below which a pair's slack is under the threshold (upper triangle)
+        sep = np.maximum(self._need + mon.slack_threshold, 0.0)
+        self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
+        self._tol2 = mon.tracking_tolerance**2
+        self._last_slow = -np.inf
+        comm = self.world.scenario.problem.communication
+        self._lambda2_trigger = comm.min_lambda2 + mon.lambda2_margin + CONNECTED_ABOVE
+        self._predict_steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
+        self._slow_conds: dict[str, str] = {}
+
+    def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
+        mon = self.world.scenario.monitor
+        sc = self.world.scenario
+        alive = self.faults.alive
+        names = self.team.names
+        conds: dict[str, str] = {}
+        troubled: set[str] = set()
+        thr = sc.problem.communication.min_lambda2 + mon.lambda2_margin
+        if lam <= thr + self.monitor.connected_above and alive.sum() >= 2:
+            conds["lambda2"] = f"λ₂ {lam:.3f} ≤ {thr:g}"
+        # cheap vectorised tests first; names and messages only when something is wrong
+        dev = pos - self.ref.pos[kk]
+        err2 = np.einsum("ij,ij->i", dev, dev)
+        if err2.max() > self._tol2:
+            for i in np.flatnonzero((err2 > self._tol2) & alive).tolist():
+                e = float(np.sqrt(err2[i]))
+                conds[f"tracking:{names[i]}"] = f"{names[i]} is {e:.2f} m off its reference"
+                troubled.add(names[i])
+        d2 = self.monitor.last_d2
+        if (d2 < self._sep2).any():
+            iu, ju = np.nonzero(d2 < self._sep2)
+            for a_, b_ in zip(iu.tolist(), ju.tolist(), strict=True):
+                if alive[a_] or alive[b_]:
+                    a, b = names[a_], names[b_]
+                    slack = float(np.sqrt(d2[a_, b_])) - self._need[a_, b_]
+                    conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack:.3f} m"
+        if err2.max() < ON_TRACK**2 and self.faults.all_alive:
+            # every robot is on its reference, so it makes the planned progress, and the
+            # plan's connectivity is predicted by the plan itself (the measured λ₂ above still
+            # catches a real loss)
+            self._last_progress[:] = t
+            self._slow_conds = {}
+        elif t - self._last_slow >= SLOW_TRIGGER_PERIOD - 1e-9:  # progress and prediction
+            self._last_slow = t
+            self._slow_triggers(t, pos, kk, err2, thr, conds, troubled)
+        else:
+            conds.update({k: v for k, v in self._slow_conds.items()})
+        if not (conds or self._active or self._pending_triggers or troubled):
+            return  # the common case: nothing is wrong and nothing is pending
+        # edge-triggered: a condition fires when it appears, re-arms when it clears
+        fired = {k: conds[k] for k in conds if k not in self._active}
+        self._active = set(conds)
+        for why in fired.values():
+            self.events.log(t, "trigger", reason=why, lambda2=lam)
+        self._troubled |= troubled
+        self._pending_triggers.update(fired)
+        # a deferred trigger whose condition has cleared meanwhile no longer asks for a replan
+        self._pending_triggers = {
+            k: v
+            for k, v in self._pending_triggers.items()
+            if k in self._active or k.startswith("failure:") or k == "hold"
+        }
+        if self._pending_triggers and mon.replan:
+            if t - self._last_replan >= mon.min_replan_interval:
+                self._replan(t, lam)
+
+    def _slow_triggers(
+        self,
+        t: float,
+        pos: np.ndarray,
+        kk: int,
+        err2: np.ndarray,
+        thr: float,
+        conds: dict[str, str],
+        troubled: set[str],
+    ) -> None:
+        """No-progress and predicted-disconnection conditions (every SLOW_TRIGGER_PERIOD)."""
+        mon = self.world.scenario.monitor
+        sc = self.world.scenario
+        alive = self.faults.alive
+        names = self.team.names
+        slow: dict[str, str] = {}
+        vel = self.data.qvel[self.team.vxy]
+        speed2 = np.einsum("ij,ij->i", vel, vel)
+        to_goal = pos - self.goals
+        at_goal = np.einsum("ij,ij->i", to_goal, to_goal) <= self.settings.goal_tolerance**2
+        waiting = err2 < ON_TRACK**2  # on its reference: standing still is the plan
+        moving = (speed2 > 4e-4) | at_goal | waiting | ~alive
+        self._last_progress[moving] = t
+        for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():
+            slow[f"no_progress:{names[i]}"] = (
+                f"{names[i]} has not moved for {t - self._last_progress[i]:.1f} s"
+            )
+            troubled.add(names[i])
+        if mon.horizon > 0 and alive.sum() >= 2:
+            # the current deviation carried along the plan, at 4 instants within the horizon
+            steps = self._predict_steps
+            rows = np.minimum(kk + steps, len(self.ref) - 1)
+            future = self.ref.pos[rows] + (pos - self.ref.pos[kk])[None]
+            keep = np.flatnonzero(alive)
+            if thr == 0.0:
+                # "λ₂ ≤ 0" is "disconnected": a boolean connectivity test, no eigenvalues
+                bad = np.flatnonzero(~connected_stack(self.monitor.in_range(future[:, keep])))
+                lam_f = np.zeros(len(steps))
+            else:
+                w = communication_weights(future[:, keep], sc.problem.communication)
+                lam_f = lambda2_series(w)
+                bad = np.flatnonzero(lam_f <= thr + self.monitor.connected_above)
+            if len(bad):
+                j = int(bad[0])
+                slow["prediction"] = (
+                    f"λ₂ predicted {lam_f[j]:.3f} in {steps[j] * self.control_dt:.1f} s"
+                )
+        self._slow_conds = slow
+        conds.update(slow)
+
+    def _replan(self, t: float, lam: float) -> None:
+        mon = self.world.scenario.monitor
+        pending_keys = list(self._pending_triggers)
+        held = self._pending_triggers.pop("hold", None)
+        reason = "; ".join(self._pending_triggers.values()) or held or "retry"
+        self._pending_triggers = {}
+        if self._attempts >= mon.max_replans:
+            self.events.log(t, "give_up", reason=reason, attempts=self._attempts, lambda2=lam)
+            self._end(
+                f"gave up after {self._attempts} replanning attempts (monitor.max_replans, "
+                f"{len(self.replans)} succeeded); last trigger: {reason}"
+            )
+            return
+        self._attempts += 1
+        self._last_replan = t
+        troubled = sorted(
+            self._troubled
+            | {n for n, s in zip(self.team.names, self.faults.stalled, strict=True) if s}
+        )
+        self._troubled = set()
+        urgent = any(k.startswith(("failure:", "separation:")) for k in pending_keys)
+        try:
+            rp = replan_from_state(self._as_executor(), reason, troubled, urgent)
+        except MrppError as err:
+            # safe fallback: everyone brakes to rest and holds; the trigger stays pending
+            self.events.log(
+                t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="hold"
+            )
+            self.ref = self.ref.spliced(
+                self.tick, *hold_rows(self._as_executor(), self.tick, urgent)
+            )
+            self._nref = len(self.ref)
+            self._setup_control()
+            self._pending_triggers["hold"] = reason
+            return
+        rows = splice_rows(self._as_executor(), rp, self.tick)
+        self.ref = self.ref.spliced(self.tick, *rows)
+        self._nref = len(self.ref)
+        self._setup_control()
+        self.replans.append(rp)
+        self._last_progress[:] = t
+        self.events.log(
+            t,
+            "replan",
+            index=len(self.replans),
+            reason=reason,
+            lambda2=lam,
+            start_time=rp.start_time,
+            makespan=rp.plan.makespan,
+            order=list(rp.plan.order),
+            robots=list(rp.plan.problem.names),
+            notes=rp.notes,
+            planning_time=rp.plan.planning_time,
+        )
+        for f in self.on_replan:
+            f(self, rp)
