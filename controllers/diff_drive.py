@@ -35,11 +35,16 @@ def wheel_speeds(
     Both wheels of a robot are scaled by the same factor when one would exceed
     ``limit``, so the commanded curvature is kept.
     """
-    half = np.asarray(track) / 2
-    w = np.stack([(v - omega * half) / wheel_radius, (v + omega * half) / wheel_radius], axis=-1)
-    peak = np.max(np.abs(w), axis=-1)
-    scale = np.minimum(1.0, np.asarray(limit) / np.maximum(peak, 1e-12))
-    return w * scale[..., None]
+    r = np.asarray(wheel_radius, dtype=float)
+    lim = np.broadcast_to(np.asarray(limit, dtype=float), np.shape(v))
+    return wheel_speeds_fast(
+        np.asarray(v, dtype=float),
+        np.asarray(omega, dtype=float),
+        np.asarray(track) / 2 / r,
+        1 / r,
+        lim,
+        float(lim.min(initial=np.inf)),
+    )
 
 
 def wheel_speeds_fast(
@@ -125,8 +130,15 @@ class Kanayama:
         self, pose: np.ndarray, ref_pose: np.ndarray, ref_v: np.ndarray, ref_omega: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Body speeds (v, ω), each (N,), from the pose, reference pose and reference speeds."""
-        ex, ey, eth = self.errors(pose, ref_pose)
-        se = np.sin(eth)
-        v = ref_v * np.cos(eth) + self.k_x * ex
-        omega = ref_omega + ref_v * (self.k_y * ey + self.k_theta * se) + self.k_s * se
-        return v, omega
+
+        def cos_sin(a: np.ndarray) -> np.ndarray:
+            return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+        return self.command_cs(
+            pose[:, :2],
+            cos_sin(pose[:, 2]),
+            ref_pose[:, :2],
+            cos_sin(ref_pose[:, 2]),
+            ref_v,
+            ref_omega,
+        )

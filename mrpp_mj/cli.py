@@ -333,10 +333,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def _write_json(path: Path, doc: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(path)
+    from mrpp_mj.records import write_json_atomic
+
+    write_json_atomic(path, doc)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -46,7 +46,7 @@ from mrpp_mj.monitor import ConnectivityMonitor
 from mrpp_mj.records import EventLog
 from mrpp_mj.replan import Replan
 from mrpp_mj.supervisor import Supervisor
-from mrpp_mj.team import Team
+from mrpp_mj.team import Team, yaw_from_quat
 from mrpp_mj.world import World
 from planner.connectivity import communication_weights, lambda2_series
 from planner.plan import Plan
@@ -288,9 +288,7 @@ class Executor(Supervisor):
         pos = q[:, : 2 * n].reshape(-1, n, 2)
         yaw = np.zeros((len(q), n))
         yaw[:, tm.holonomic] = q[:, 2 * n : 2 * n + h]
-        quat = q[:, 2 * n + h :].reshape(len(q), -1, 4)
-        w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-        yaw[:, tm.diff_drive] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw[:, tm.diff_drive] = yaw_from_quat(q[:, 2 * n + h :].reshape(len(q), -1, 4))
         return pos, yaw
 
     # -- running -----------------------------------------------------------

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.lapack import dsyevr
 
-from planner.connectivity import communication_weights, components, link_weights
+from planner.connectivity import components, link_weights
 from planner.problem import CommunicationSpec
 
 #: λ₂ at or below this counts as disconnected (round-off of a zero eigenvalue).
@@ -40,8 +40,8 @@ class ConnectivityMonitor:
         self.comm = comm
         self.names = names
         self.rng = np.random.default_rng(seed)
-        self._exact = comm.range_noise == 0.0 and comm.dropout == 0.0
-        self._fast = self._exact and comm.weight == "binary"
+        exact = comm.range_noise == 0.0 and comm.dropout == 0.0
+        self._fast = exact and comm.weight == "binary"
         self._last_adj: np.ndarray | None = None
         self.last_d2 = np.zeros((len(names), len(names)))
         self.last_weights = np.zeros((len(names), len(names)))
@@ -57,17 +57,10 @@ class ConnectivityMonitor:
         self.last_components: list[list[str]] = []
         self._diag = np.arange(len(names))
 
-    def measured_weights(
-        self,
-        positions: np.ndarray,
-        blocked: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """(N, N) weights from measured ranges: true ranges + noise, minus dropped links."""
-        if self._exact and blocked is None:
-            return self.weights(positions)
-        n = len(positions)
-        diff = positions[:, None, :] - positions[None, :, :]
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    def measured_weights(self, d2: np.ndarray, blocked: np.ndarray | None = None) -> np.ndarray:
+        """(N, N) weights from squared true ranges ``d2``: + noise, − dropped/blocked links."""
+        n = len(d2)
+        dist = np.sqrt(d2)
         if self.comm.range_noise > 0:
             noise = np.zeros((n, n))
             noise[self._iu] = self.rng.normal(0.0, self.comm.range_noise, len(self._iu[0]))
@@ -82,16 +75,6 @@ class ConnectivityMonitor:
         w = np.where(lost, 0.0, w)
         w[self._diag, self._diag] = 0.0
         return w
-
-    def weights(self, positions: np.ndarray) -> np.ndarray:
-        """(N, N) link weights from (N, 2) positions (DESIGN.md weights)."""
-        if self.comm.weight == "binary":
-            # fast path, equal to communication_weights: 1 within range, 0 on the diagonal
-            diff = positions[:, None, :] - positions[None, :, :]
-            w = (np.einsum("ijk,ijk->ij", diff, diff) <= self._r2).astype(float)
-            w[self._diag, self._diag] = 0.0
-            return w
-        return communication_weights(positions, self.comm)
 
     def in_range(self, positions: np.ndarray) -> np.ndarray:
         """(..., N, N) links within range (true ranges, diagonal True) of stacked positions."""
@@ -125,50 +108,36 @@ class ConnectivityMonitor:
             self.lambda2 = float("nan")
             return self.lambda2
         diff = positions[:, None, :] - positions[None, :, :]
-        self.last_d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        self.last_d2 = d2 = np.einsum("ijk,ijk->ij", diff, diff)
         if self._fast and blocked is None and (alive is None or alive.all()):
             # binary weights from exact ranges: λ₂ depends on the adjacency only, and the
             # adjacency rarely changes between samples, so the eigenvalue is reused
-            adj = self.last_d2 <= self._r2
+            adj = d2 <= self._r2
             if self._last_adj is not None and not np.not_equal(adj, self._last_adj).any():
                 self._changed = None
                 return self.lambda2
             self._last_adj = adj
-            self.graph_changed_at = t
-            w = adj.astype(float)
-            w[self._diag, self._diag] = 0.0
-            self.last_weights = w
-            lap = -w
-            lap[self._diag, self._diag] = w.sum(axis=1)
-            vals, _, _, _, info = dsyevr(lap, compute_v=0, range="I", il=2, iu=2)
-            lam = max(float(vals[0] if info == 0 else np.linalg.eigvalsh(lap)[1]), 0.0)
-            self._lap, self._fiedler = lap, None
-            return self._update(lam, w, self.names)
-        self._last_adj = None
-        w = self.measured_weights(positions, blocked)
+        else:
+            self._last_adj = None
+        w = self.measured_weights(d2, blocked)
         if not np.array_equal(w, self.last_weights):
             self.graph_changed_at = t
         self.last_weights = w
+        names: list[str] | tuple[str, ...] = self.names
         if alive is not None and not alive.all():
             keep = np.flatnonzero(alive)
             if len(keep) < 2:
                 self.lambda2 = float("nan")
                 return self.lambda2
             w = w[np.ix_(keep, keep)]
-            diag = np.arange(len(keep))
-            lap = -w
-            lap[diag, diag] = w.sum(axis=1)
-            vals = np.linalg.eigvalsh(lap)
-            lam = max(float(vals[1]), 0.0)
-            self._lap, self._fiedler = lap, None
-            return self._update(lam, w, [self.names[i] for i in keep])
+            names = [self.names[i] for i in keep]
         lap = -w
-        lap[self._diag, self._diag] = w.sum(axis=1)
+        lap[np.diag_indices_from(lap)] = w.sum(axis=1)
         # only the second-smallest eigenvalue: LAPACK's dsyevr with an index range
         vals, _, _, _, info = dsyevr(lap, compute_v=0, range="I", il=2, iu=2)
         lam = max(float(vals[0] if info == 0 else np.linalg.eigvalsh(lap)[1]), 0.0)
         self._lap, self._fiedler = lap, None
-        return self._update(lam, w, self.names)
+        return self._update(lam, w, names)
 
     def _update(self, lam: float, w: np.ndarray, names: list[str] | tuple[str, ...]) -> float:
         self.lambda2 = lam

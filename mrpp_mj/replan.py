@@ -145,6 +145,17 @@ def _brake_limits(spec: Any, urgent: bool) -> KinematicLimits:
     )
 
 
+def _brake_alive(ex: Executor, urgent: bool) -> dict[int, Brake]:
+    """A stop from the measured position, velocity and acceleration for every live robot."""
+    d, tm = ex.data, ex.team
+    robots = ex.world.scenario.problem.robots
+    pos, vel, acc = d.qpos[tm.qxy], d.qvel[tm.vxy], d.qacc[tm.vxy]
+    return {
+        i: brake(pos[i], vel[i], acc[i], _brake_limits(robots[i], urgent))
+        for i in np.flatnonzero(ex.faults.alive).tolist()
+    }
+
+
 def replan_from_state(
     ex: Executor, reason: str, troubled: list[str], urgent: bool = False
 ) -> Replan:
@@ -162,13 +173,8 @@ def replan_from_state(
     t = float(d.time)
     alive = ex.faults.alive.copy()
     pos = d.qpos[tm.qxy]
-    vel = d.qvel[tm.vxy]
-    acc = d.qacc[tm.vxy]
     yaw = tm.yaws(d)
-    brakes = {
-        i: brake(pos[i], vel[i], acc[i], _brake_limits(prob.robots[i], urgent))
-        for i in np.flatnonzero(alive)
-    }
+    brakes = _brake_alive(ex, urgent)
     dt = ex.control_dt
     t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
     start_time = math.ceil((t_rest + dt) / dt - 1e-9) * dt
@@ -271,13 +277,7 @@ def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.n
     d, tm = ex.data, ex.team
     prob = ex.world.scenario.problem
     pos = d.qpos[tm.qxy]
-    vel = d.qvel[tm.vxy]
-    acc = d.qacc[tm.vxy]
-    alive = ex.faults.alive
-    brakes = {
-        i: brake(pos[i], vel[i], acc[i], _brake_limits(prob.robots[i], urgent))
-        for i in np.flatnonzero(alive)
-    }
+    brakes = _brake_alive(ex, urgent)
     t_now = float(d.time)
     dt = ex.control_dt
     t_rest = t_now + max((b.duration for b in brakes.values()), default=0.0)

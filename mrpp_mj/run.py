@@ -17,7 +17,7 @@ still leaves a valid record saying what happened.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -131,7 +131,7 @@ def run_mission(
             planning_time=plan.planning_time,
         )
         world = build_world(scenario)
-        ex = Executor(world, plan, replace_monitor(settings, monitor), events)
+        ex = Executor(world, plan, replace(settings or ExecutorSettings(), monitor=monitor), events)
 
         def keep_plan(ex: Executor, rp: Replan) -> None:
             if out_dir is None:
@@ -177,10 +177,3 @@ def run_mission(
         raise
     finally:
         events.close()
-
-
-def replace_monitor(settings: ExecutorSettings | None, monitor: bool) -> ExecutorSettings:
-    """``settings`` with the monitor switched on or off."""
-    from dataclasses import replace
-
-    return replace(settings or ExecutorSettings(), monitor=monitor)

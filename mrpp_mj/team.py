@@ -24,6 +24,12 @@ def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return int(i)
 
 
+def yaw_from_quat(q: np.ndarray) -> np.ndarray:
+    """Heading of the body x axis from (..., 4) quaternions (w, x, y, z) [rad]."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 @dataclass
 class Team:
     """Where each robot lives in ``qpos``/``qvel``/``ctrl`` and its physical parameters.
@@ -165,7 +171,5 @@ class Team:
         if len(self.holonomic):
             out[self.holonomic] = data.qpos[self.h_qyaw]
         if len(self.diff_drive):
-            q = data.qpos[self.d_qquat[:, None] + np.arange(4)]
-            w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-            out[self.diff_drive] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            out[self.diff_drive] = yaw_from_quat(data.qpos[self.d_qquat[:, None] + np.arange(4)])
         return out

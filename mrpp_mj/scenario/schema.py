@@ -9,7 +9,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -83,18 +83,6 @@ COMM_KEYS = (
     "range_noise",
     "dropout",
 )
-MONITOR_KEYS = (
-    "lambda2_margin",
-    "horizon",
-    "tracking_tolerance",
-    "stall_time",
-    "slack_threshold",
-    "replan",
-    "min_replan_interval",
-    "max_replans",
-    "seed",
-    "decentralised_rate",
-)
 FAULT_KINDS = ("stall", "push", "link_drop", "robot_failure")
 FAULT_KEYS = {
     "stall": (("kind", "robot", "at", "duration"), ("kind", "robot", "at", "duration")),
@@ -162,6 +150,10 @@ class MonitorSpec:
     max_replans: int = 10
     seed: int = 0
     decentralised_rate: float = 1.0
+
+
+#: Keys of the ``monitor:`` mapping: the fields of :class:`MonitorSpec`.
+MONITOR_KEYS = tuple(f.name for f in fields(MonitorSpec))
 
 
 @dataclass(frozen=True)
@@ -284,11 +276,10 @@ class Scenario:
 
     def dump(self, path: str | Path) -> None:
         """Write the resolved scenario as YAML (atomically)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None))
-        tmp.replace(path)
+        from mrpp_mj.records import write_text_atomic
+
+        doc = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+        write_text_atomic(path, doc)
 
     def with_model(self, model: str) -> Scenario:
         """A copy with every robot using ``model`` (its defaults re-applied and validated).
