@@ -97,3 +97,37 @@ def earliest_free(forbidden: np.ndarray, lo: float, hi: float) -> float | None:
         if i >= 0 and forbidden[i, 0] < t < forbidden[i, 1]:
             t = float(forbidden[i, 1])
     return t if t <= hi else None
+
+
+def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`merge` within each group, all groups at once.
+
+    Returns:
+        (group index (m,), merged intervals (m, 2)), sorted by group then start.
+    """
+    group = np.asarray(group, dtype=np.int64)
+    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
+    keep = iv[:, 1] >= iv[:, 0]
+    group, iv = group[keep], iv[keep]
+    if len(iv) == 0:
+        return group, iv
+    order = np.lexsort((iv[:, 0], group))
+    g, a, b = group[order], iv[order, 0], iv[order, 1]
+    # running max of the ends within each group, via ranks so groups never mix
+    rank_vals, rank = np.unique(b, return_inverse=True)
+    width = np.int64(len(rank_vals) + 1)
+    run = np.maximum.accumulate(g * width + rank)
+    run_hi = rank_vals[run - g * width]
+    first = np.concatenate([[True], g[1:] != g[:-1]])
+    new_block = first.copy()
+    new_block[1:] |= a[1:] > run_hi[:-1]
+    block = np.cumsum(new_block) - 1
+    ends = np.full(int(new_block.sum()), -np.inf)
+    np.maximum.at(ends, block, b)
+    return g[new_block], np.stack([a[new_block], ends], axis=1)
+
+
+def split_groups(group: np.ndarray, iv: np.ndarray, n_groups: int) -> list[np.ndarray]:
+    """Intervals sorted by ``group`` split into one (k, 2) array per group 0..n_groups-1."""
+    cut = np.searchsorted(group, np.arange(n_groups + 1))
+    return [iv[cut[i] : cut[i + 1]] for i in range(n_groups)]

@@ -39,15 +39,17 @@ from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import InputError, PlanningFailed
 from planner.geometry import ConfigurationSpace, configuration_space
 from planner.plan import Plan, RobotPlan
-from planner.problem import Problem, RobotSpec
+from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
-from planner.sipp import SafeIntervalPlanner
+from planner.sipp import EdgeProfiles, SafeIntervalPlanner
 from planner.timing import TimedPath
 from planner.traffic import Traffic
 from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
 DETOUR_POINTS = 8
+#: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
+COARSE_DT = 0.05
 MAX_BEST_ROBOTS = 7
 
 
@@ -64,6 +66,9 @@ class PrioritizedPlanner:
     scenario: str = ""
     _cspaces: dict[float, ConfigurationSpace] = field(default_factory=dict, repr=False)
     _graphs: dict[tuple[float, bool], VisibilityGraph] = field(default_factory=dict, repr=False)
+    _profiles: dict[tuple[int, KinematicLimits], EdgeProfiles] = field(
+        default_factory=dict, repr=False
+    )
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
@@ -113,6 +118,13 @@ class PrioritizedPlanner:
         pts = (centres[:, None] + ring[None]).reshape(-1, 2)
         return pts[cs.point_clearance(pts) > 1e-6]
 
+    def _edge_profiles(self, graph: VisibilityGraph, limits: KinematicLimits) -> EdgeProfiles:
+        key = (id(graph), limits)
+        got = self._profiles.get(key)
+        if got is None:
+            got = self._profiles[key] = EdgeProfiles(graph, limits)
+        return got
+
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
         """The robot's shortest path alone (Dijkstra on its visibility graph)."""
         g = self.graph(robot)
@@ -131,8 +143,17 @@ class PrioritizedPlanner:
         return RobotPlan(robot.name, robot.radius, p.vertices, motion)
 
     # -- planning ---------------------------------------------------------
-    def plan_order(self, order: tuple[str, ...], connectivity: bool | None = None) -> Plan:
+    def plan_order(
+        self, order: tuple[str, ...], connectivity: bool | None = None, check: bool = True
+    ) -> Plan:
         """Plan robots in the given priority order.
+
+        Args:
+            order: robot names, highest priority first.
+            connectivity: override ``planner.connectivity``.
+            check: run the independent checker (:func:`planner.verify.verify_plan`)
+                on the plan; without it only the λ₂ threshold is checked, on a
+                coarser grid (the order search checks the plan it returns).
 
         Raises:
             PlanningFailed: some robot has no plan, or the finished plan breaks
@@ -188,6 +209,7 @@ class PrioritizedPlanner:
                         name,
                         spec.turn_limits,
                         spec.start_yaw,
+                        self._edge_profiles(graph, spec.limits),
                     )
                     try:
                         verts, deps = sipp.plan(
@@ -213,20 +235,32 @@ class PrioritizedPlanner:
             connectivity=conn,
             info={"scenario": self.scenario, "edge_evaluations": evaluations},
         )
+        if check:
+            return self._checked(plan)
+        if conn and len(prob.robots) > 1 and prob.communication.min_lambda2 > 0:
+            lam = float(np.min(plan.lambda2(plan.time_grid(COARSE_DT))))
+            self._lambda2_ok(plan, lam)
+        return plan
+
+    def _checked(self, plan: Plan) -> Plan:
+        """The plan, after the independent checker passed it (with the λ₂ threshold)."""
         check = verify_plan(plan)
         if not check.ok:
             bad = [v for v in check.violations if "λ₂" not in v]
             if bad:  # a planner bug: never hand out a plan that fails the checker
                 raise PlanningFailed(None, "plan failed the independent check: " + "; ".join(bad))
-        if conn and len(prob.robots) > 1:
-            lam = check.min_lambda2
-            if lam <= prob.communication.min_lambda2:
-                raise PlanningFailed(
-                    None,
-                    f"order {' > '.join(order)}: λ₂ falls to {lam:.4g}, not above "
-                    f"communication.min_lambda2 = {prob.communication.min_lambda2}",
-                )
+        if plan.connectivity and len(plan.robots) > 1:
+            self._lambda2_ok(plan, check.min_lambda2)
         return plan
+
+    def _lambda2_ok(self, plan: Plan, lam: float) -> None:
+        threshold = self.problem.communication.min_lambda2
+        if lam <= threshold:
+            raise PlanningFailed(
+                None,
+                f"order {' > '.join(plan.order)}: λ₂ falls to {lam:.4g}, not above "
+                f"communication.min_lambda2 = {threshold}",
+            )
 
     def candidate_orders(self) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates."""
@@ -320,43 +354,43 @@ class PrioritizedPlanner:
             cands = self.candidate_orders()
             exhaustive = False
         tried: list[tuple[tuple[str, ...], str]] = []
-        best: Plan | None = None
+        found: list[Plan] = []
         last_error: PlanningFailed | None = None
-        for i, o in enumerate(cands):
-            if i > 0 and time.perf_counter() - t0 > budget:
-                break
+
+        def attempt(o: tuple[str, ...]) -> None:
+            nonlocal last_error
             try:
-                p = self.plan_order(o, connectivity)
+                found.append(self.plan_order(o, connectivity, check=False))
+                tried.append((o, "ok"))
             except PlanningFailed as err:
                 tried.append((o, f"failed: {err}"))
                 last_error = err
-                continue
-            tried.append((o, "ok"))
-            if best is None or (p.makespan, p.sum_of_arrival_times) < (
-                best.makespan,
-                best.sum_of_arrival_times,
-            ):
-                best = p
-            if not exhaustive and mode == "auto" and best is not None and i >= 2:
+
+        for i, o in enumerate(cands):
+            if i > 0 and time.perf_counter() - t0 > budget:
                 break
-        if best is None:
+            attempt(o)
+            if not exhaustive and mode == "auto" and found and i >= 2:
+                break
+        if not found and not exhaustive:
             rng = np.random.default_rng(0)
             seen = {o for o, _ in tried}
             n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
-            while time.perf_counter() - t0 < budget and not exhaustive:
+            while time.perf_counter() - t0 < budget and not found:
                 if n_orders is not None and len(seen) >= n_orders:
                     break  # every order has been tried
                 o = tuple(rng.permutation(list(prob.names)).tolist())
-                if o in seen:
-                    continue
-                seen.add(o)
-                try:
-                    best = self.plan_order(o, connectivity)
-                    tried.append((o, "ok"))
-                    break
-                except PlanningFailed as err:
-                    tried.append((o, f"failed: {err}"))
-                    last_error = err
+                if o not in seen:
+                    seen.add(o)
+                    attempt(o)
+        best: Plan | None = None
+        for p in sorted(found, key=lambda p: (p.makespan, p.sum_of_arrival_times)):
+            try:
+                best = self._checked(p)
+                break
+            except PlanningFailed as err:  # λ₂ dips between the screening samples
+                tried.append((p.order, f"failed the final check: {err}"))
+                last_error = err
         if best is None:
             reason = (
                 f"no priority order gave a valid plan ({len(tried)} tried"

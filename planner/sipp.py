@@ -23,12 +23,25 @@ import heapq
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
 
 from planner.errors import PlanningFailed
-from planner.intervals import complement, earliest_free, grouped_gaps, merge
+from planner.intervals import (
+    complement,
+    earliest_free,
+    grouped_gaps,
+    grouped_merge,
+    split_groups,
+)
 from planner.problem import KinematicLimits
-from planner.search import distances_to
-from planner.timing import TABLE_DT, heading, segment_duration, segment_profile, turn_duration
+from planner.timing import (
+    TABLE_DT,
+    ProfileTable,
+    heading,
+    rest_to_rest_durations,
+    turn_duration,
+)
 from planner.traffic import Traffic
 from planner.visibility import VisibilityGraph
 
@@ -36,6 +49,37 @@ from planner.visibility import VisibilityGraph
 SAMPLE_MARGIN = 0.01
 #: The same for the communication tether (range is subtracted by it) [m].
 TETHER_MARGIN = 0.1
+#: Edges evaluated together in one vectorised batch.
+BATCH = 24
+#: Consecutive samples meeting the same traffic segment share one interval over
+#: this much motion time [s]: it may delay a departure by up to this, never
+#: brings robots closer.
+BLOCK_TIME = 0.1
+
+
+@dataclass
+class EdgeProfiles:
+    """Closed-form motion profiles of a graph's edges under one set of limits, lazily."""
+
+    graph: VisibilityGraph
+    limits: KinematicLimits
+    _rows: dict[int, ProfileTable] = field(default_factory=dict, repr=False)
+    _durations: sp.csr_matrix | None = field(default=None, repr=False)
+
+    def row(self, u: int) -> ProfileTable:
+        """Profiles of the edges out of ``u``, in neighbour order."""
+        got = self._rows.get(u)
+        if got is None:
+            got = self._rows[u] = ProfileTable.build(self.graph.neighbors(u)[1], self.limits)
+        return got
+
+    def durations_graph(self) -> sp.csr_matrix:
+        """The graph weighted by motion time, shrunk by 1e-9 (a safe heuristic) [s]."""
+        if self._durations is None:
+            adj = self.graph.adjacency.copy()
+            adj.data = rest_to_rest_durations(adj.data, self.limits) * (1.0 - 1e-9)
+            self._durations = adj
+        return self._durations
 
 
 @dataclass
@@ -54,6 +98,8 @@ class SafeIntervalPlanner:
         turn_limits: in-place turn limits of a robot that must face its
             direction of travel (``None``: turns are free).
         start_yaw: heading at the start [rad].
+        profiles: the graph's edge profiles under ``limits`` (robots sharing the
+            graph and the limits can share them); made if not given.
 
     With turns, a search state keeps the SIPP key (vertex, safe interval) and
     the minimum wait before leaving a vertex depends on the heading it was
@@ -70,73 +116,132 @@ class SafeIntervalPlanner:
     robot: str = ""
     turn_limits: KinematicLimits | None = None
     start_yaw: float = 0.0
+    profiles: EdgeProfiles | None = field(default=None, repr=False)
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     _ecache: dict[tuple[int, int], np.ndarray] = field(default_factory=dict, repr=False)
     edge_evaluations: int = 0
 
     def __post_init__(self) -> None:
+        self._profiles = self.profiles or EdgeProfiles(self.graph, self.limits)
         self._tethered = bool(np.any(self.tether)) and len(self.traffic) > 0
         vmax_others = max(
             (float(np.max(q.v0)) for p in self.traffic.paths for q in p.profiles), default=0.0
         )
         # arc-table widening of other robots' intervals, expressed as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
+        # robots that never move block every edge passing near them, for all time
+        still = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], dtype=bool)
+        self._still = np.flatnonzero(still & (self.separation > 0))
+        self._still_traffic = Traffic.from_paths([self.traffic.paths[i] for i in self._still])
+        self._moving_sep = np.where(still, 0.0, self.separation)
+        self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
 
     # -- safe intervals -------------------------------------------------
     def vertex_intervals(self, v: int) -> np.ndarray:
         """Safe (and, with a tether, connected) intervals of standing at vertex ``v``."""
-        got = self._vcache.get(v)
-        if got is not None:
-            return got
-        pt = self.graph.points[v][None]
-        _, _, occ = self.traffic.occupancy(pt, self.separation)
-        safe = complement(occ)
+        if not self._vcache:
+            self._all_vertex_intervals()
+        return self._vcache[v]
+
+    def _all_vertex_intervals(self) -> None:
+        """Safe intervals of every vertex, in one vectorised pass."""
+        pts = self.graph.points
+        n = len(pts)
+        pi, _, occ = self.traffic.occupancy(pts, self.separation)
+        groups, bad = [pi], [occ]
         if self._tethered:
             reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
-            _, _, near = self.traffic.occupancy(pt, reach)
-            safe = _intersect(safe, merge(near))
-        self._vcache[v] = safe
-        return safe
+            ni, _, near = self.traffic.occupancy(pts, reach)
+            gi, gaps = grouped_gaps(ni, near, n, lo=0.0)
+            groups.append(gi)
+            bad.append(gaps)
+        gi, safe = grouped_gaps(np.concatenate(groups), np.concatenate(bad), n, lo=0.0)
+        order = np.lexsort((safe[:, 0], gi))
+        parts = split_groups(gi[order], safe[order], n)
+        self._vcache.update(enumerate(parts))
 
     def edge_forbidden(self, u: int, v: int) -> np.ndarray:
-        """Merged departure times from ``u`` at which moving to ``v`` is not allowed."""
-        key = (u, v)
-        got = self._ecache.get(key)
-        if got is not None:
-            return got
-        self.edge_evaluations += 1
-        pu, pv = self.graph.points[u], self.graph.points[v]
-        length = float(np.linalg.norm(pv - pu))
-        prof = segment_profile(length, self.limits)
+        """Merged departure times from ``u`` at which moving to ``v`` is not allowed.
+
+        A query evaluates, in one vectorised batch, up to :data:`BATCH` edges
+        out of ``u`` not yet evaluated: ``u → v`` and those most likely to be
+        needed next (least time via them to the goal).
+        """
+        got = self._ecache.get((u, v))
+        if got is None:
+            self._evaluate_from(u, v)
+            got = self._ecache[(u, v)]
+        return got
+
+    def durations_from(self, u: int) -> np.ndarray:
+        """Motion time of every edge out of ``u`` (in neighbour order) [s]."""
+        return self.profiles_from(u).duration
+
+    def profiles_from(self, u: int) -> ProfileTable:
+        """Closed-form motion profiles of every edge out of ``u`` (neighbour order)."""
+        return self._profiles.row(u)
+
+    def time_to_go(self, goal: int) -> np.ndarray:
+        """(n,) least motion time from each vertex to ``goal`` alone, stops at vertices [s]."""
+        adj = self._profiles.durations_graph()
+        return np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
+
+    def _evaluate_from(self, u: int, v: int) -> None:
+        nbr, lens = self.graph.neighbors(u)
+        todo = np.array([(u, w) not in self._ecache for w in nbr.tolist()], dtype=bool)
+        idx = np.flatnonzero(todo)
+        if len(idx) > BATCH:
+            key = self.durations_from(u)[idx] + self._h[nbr[idx]]
+            key[nbr[idx] == v] = -np.inf
+            idx = idx[np.argsort(key, kind="stable")[:BATCH]]
+        ws, lengths = nbr[idx], lens[idx]
+        self.edge_evaluations += len(ws)
+        pts = self.graph.points
+        origins = np.repeat(pts[u][None], len(ws), axis=0)
+        dirs = (pts[ws] - origins) / np.maximum(lengths, 1e-300)[:, None]
+        table = self.profiles_from(u).subset(idx)
         vmax = self.limits.max_velocity
-        n = max(int(np.ceil(prof.duration * vmax / (2 * SAMPLE_MARGIN))), 1)
-        tau = np.linspace(0.0, prof.duration, n + 1)
-        dtau = prof.duration / n
-        margin = vmax * dtau / 2 + self._table_margin
-        e = (pv - pu) / length if length > 0 else np.zeros(2)
-        pts = pu + prof.arc(tau)[:, None] * e
-        parts = []
-        dist = np.where(self.separation > 0, self.separation + margin, 0.0)
-        seg_d = self.traffic.segment_distances(pu, pv) if len(self.traffic.seg_len) else None
-        near = self.traffic.near_segments(pu, pv, dist, seg_d)
-        if len(near):
-            pi, _, occ = self.traffic.occupancy(pts, dist, near)
-            parts.append(occ - tau[pi, None] + np.array([-dtau / 2, dtau / 2]))
+        groups, parts = [], []
+        blocked = np.zeros(len(ws), dtype=bool)
+        if len(self.traffic.seg_len):
+            edge, tau, dtau, arc = _samples(table, vmax, SAMPLE_MARGIN)
+            margin = vmax * dtau / 2 + self._table_margin
+            sep = self._moving_sep[None]
+            dist = np.where(sep > 0, sep + margin[:, None], 0.0)
+            if len(self._still):
+                d_still = self.separation[self._still][None] + margin[:, None]
+                lo, hi = self._still_traffic.line_intervals(origins, dirs, lengths, d_still)
+                blocked = np.any(lo <= hi, axis=1)
+                dist[blocked] = 0.0
+            block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
+            k, kl, _, occ = self.traffic.edge_occupancy(
+                origins, dirs, lengths, edge, arc, dist, block
+            )
+            half = dtau[edge[k]] / 2
+            groups.append(edge[k])
+            parts.append(occ - np.stack([tau[kl] + half, tau[k] - half], axis=1))
         if self._tethered:
             # range is metres, not centimetres: a coarser sampling with its own margin
-            n_t = max(int(np.ceil(prof.duration * vmax / (2 * TETHER_MARGIN))), 1)
-            tau_t = np.linspace(0.0, prof.duration, n_t + 1)
-            dtau_t = prof.duration / n_t
-            margin_t = vmax * dtau_t / 2 + self._table_margin
-            pts_t = pu + prof.arc(tau_t)[:, None] * e
-            reach = np.where(self.tether, self.comm_range - margin_t, 0.0)
-            near_t = self.traffic.near_segments(pu, pv, reach, seg_d)
-            pi, _, inr = self.traffic.occupancy(pts_t, reach, near_t)
-            gi, gaps = grouped_gaps(pi, inr, len(pts_t), lo=0.0)
-            parts.append(gaps - tau_t[gi, None] + np.array([-dtau_t / 2, dtau_t / 2]))
-        forb = merge(np.concatenate(parts)) if parts else np.zeros((0, 2))
-        self._ecache[key] = forb
-        return forb
+            edge, tau, dtau, arc = _samples(table, vmax, TETHER_MARGIN)
+            margin = vmax * dtau / 2 + self._table_margin
+            reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
+            reach[blocked] = 0.0
+            k, _, _, inr = self.traffic.edge_occupancy(origins, dirs, lengths, edge, arc, reach)
+            keep = ~blocked[edge]
+            gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
+            gi, gaps = gi[keep[gi]], gaps[keep[gi]]
+            half = dtau[edge[gi]] / 2
+            groups.append(edge[gi])
+            parts.append(gaps - tau[gi, None] + np.stack([-half, half], axis=1))
+        if blocked.any():
+            groups.append(np.flatnonzero(blocked))
+            parts.append(np.tile([-np.inf, np.inf], (int(blocked.sum()), 1)))
+        if parts:
+            g, forb = grouped_merge(np.concatenate(groups), np.concatenate(parts))
+        else:
+            g, forb = np.zeros(0, int), np.zeros((0, 2))
+        for w, f in zip(ws.tolist(), split_groups(g, forb, len(ws)), strict=True):
+            self._ecache[(u, w)] = f
 
     def _turn(self, states: list[tuple[int, int, float, int, float]], sid: int, w: int) -> float:
         """Time to turn at state ``sid``'s vertex towards vertex ``w``."""
@@ -166,25 +271,21 @@ class SafeIntervalPlanner:
         goal_iv = self.vertex_intervals(goal)
         if not (len(goal_iv) and np.isinf(goal_iv[-1, 1])):
             raise PlanningFailed(self.robot, self._why_goal_unsafe(goal))
-        dist_goal = distances_to(g, goal)
-        if not np.isfinite(dist_goal[start]):
+        # time-to-go alone on the graph (rest-to-rest segments, no waits): admissible
+        # and consistent, and much tighter than the straight-line time
+        hv = self._h = self.time_to_go(goal)
+        if not np.isfinite(hv[start]):
             raise PlanningFailed(self.robot, "the goal is not reachable in the free space")
-        h_cache: dict[int, float] = {}
 
         def h(v: int) -> float:
-            got = h_cache.get(v)
-            if got is None:
-                got = segment_duration(float(dist_goal[v]), self.limits)
-                h_cache[v] = got
-            return got
+            return float(hv[v])
 
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
         best: dict[tuple[int, int], float] = {(start, 0): 0.0}
         heap: list[tuple[float, float, int, int, int]] = [(h(start), 0.0, 0, 0, -1)]
-        # heap item: (f, g, kind, state id or parent id, target vertex for lazy edges)
+        # heap item: (f, g, kind, state id or parent id, neighbour position for lazy edges)
         closed: set[tuple[int, int]] = set()
-        durations: dict[tuple[int, int], float] = {}
         while heap:
             if len(states) > max_states:
                 break
@@ -196,19 +297,19 @@ class SafeIntervalPlanner:
                 closed.add((v, ivi))
                 if v == goal and np.isinf(self.vertex_intervals(v)[ivi, 1]):
                     return self._reconstruct(states, sid)
-                nbr, lens = g.neighbors(v)
-                for w, ln in zip(nbr.tolist(), lens.tolist(), strict=True):
-                    dur = durations.get((v, w))
-                    if dur is None:
-                        dur = segment_duration(ln, self.limits)
-                        durations[(v, w)] = dur
-                    arr = t_arr + self._turn(states, sid, w) + dur
-                    heapq.heappush(heap, (arr + h(w), arr, 1, sid, w))
+                nbr, _ = g.neighbors(v)
+                arr_all = t_arr + self.durations_from(v)
+                if self.turn_limits is not None:
+                    arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
+                f_all = arr_all + hv[nbr]
+                for pos, (f, arr) in enumerate(zip(f_all.tolist(), arr_all.tolist(), strict=True)):
+                    heapq.heappush(heap, (f, arr, 1, sid, pos))
                 continue
             # lazy edge: evaluate the real earliest arrivals now
             u, ivi, t_arr, _, _ = states[sid]
             e_u = self.vertex_intervals(u)[ivi, 1]
-            dur = durations[(u, tgt)]
+            dur = float(self.durations_from(u)[tgt])
+            tgt = int(g.neighbors(u)[0][tgt])
             forb = self.edge_forbidden(u, tgt)
             t_ready = t_arr + self._turn(states, sid, tgt)
             for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
@@ -260,12 +361,19 @@ class SafeIntervalPlanner:
         return verts[::-1], deps[::-1]
 
 
-def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Intersection of two merged interval sets."""
-    if len(a) == 0 or len(b) == 0:
-        return np.zeros((0, 2))
-    lo = np.maximum(a[:, None, 0], b[None, :, 0])
-    hi = np.minimum(a[:, None, 1], b[None, :, 1])
-    keep = hi > lo
-    out = np.stack([lo[keep], hi[keep]], axis=1)
-    return out[np.argsort(out[:, 0])]
+def _samples(
+    table: ProfileTable, vmax: float, margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Samples along edges, spaced so that the robot moves at most ``margin`` from one.
+
+    Returns:
+        (edge of each sample (K,), time since departure (K,), sample step per
+        edge (E,), arc length (K,)).
+    """
+    dur = table.duration
+    n = np.maximum(np.ceil(dur * vmax / (2 * margin)).astype(int), 1)
+    dtau = dur / n
+    edge = np.repeat(np.arange(len(n)), n + 1)
+    first = np.cumsum(n + 1) - (n + 1)
+    tau = (np.arange(len(edge)) - first[edge]) * dtau[edge]
+    return edge, tau, dtau, table.arc(edge, tau)

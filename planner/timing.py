@@ -117,6 +117,95 @@ def segment_duration(length: float, limits: KinematicLimits) -> float:
     return segment_profile(length, limits).duration
 
 
+@dataclass(frozen=True)
+class ProfileTable:
+    """Time-optimal rest-to-rest profiles of many straight segments, in closed form.
+
+    The optimal jerk-limited profile is symmetric, with phases of jerk
+    (+j, 0, -j, 0, -j, 0, +j); which phases are empty depends on whether it
+    reaches the speed and the acceleration limits. Equal to Ruckig's profiles
+    to rounding (a test checks); used where thousands are needed at once (the
+    search), never for the timing a plan is built with.
+
+    Attributes:
+        length: (E,) segment lengths [m].
+        duration: (E,) motion times [s].
+        t0, p0, v0, a0, jerk: (E, 7) phase start time, arc, speed, acceleration
+            and the phase's constant jerk.
+    """
+
+    length: np.ndarray
+    duration: np.ndarray
+    t0: np.ndarray
+    p0: np.ndarray
+    v0: np.ndarray
+    a0: np.ndarray
+    jerk: np.ndarray
+
+    @staticmethod
+    def build(lengths: np.ndarray, limits: KinematicLimits) -> ProfileTable:
+        """Profiles of segments of ``lengths`` under ``limits``."""
+        L = np.maximum(np.asarray(lengths, dtype=float), 0.0)
+        v, a, j = limits.max_velocity, limits.max_acceleration, limits.max_jerk
+        c = a / j
+        # reaching speed v: jerk time, constant-acceleration time, distance
+        tj_v = c if v >= a * c else np.sqrt(v / j)
+        ta_v = v / a - c if v >= a * c else 0.0
+        d_v = v * (2 * tj_v + ta_v)  # accelerating to v and back to rest
+        cruise = L >= d_v
+        x = (-3.0 * c + np.sqrt(c * c + 4.0 * L / a)) / 2.0
+        reach_a = x >= 0.0
+        tj = np.where(cruise, tj_v, np.where(reach_a, c, np.cbrt(L / (2.0 * j))))
+        ta = np.where(cruise, ta_v, np.where(reach_a, np.maximum(x, 0.0), 0.0))
+        tv = np.where(cruise, (L - d_v) / v, 0.0)
+        dt = np.stack([tj, ta, tj, tv, tj, ta, tj], axis=1)
+        dt = np.where(L[:, None] > 0, dt, 0.0)
+        jerk = np.array([j, 0.0, -j, 0.0, -j, 0.0, j])[None] * np.ones_like(dt)
+        e = len(L)
+        t0, p0, v0, a0 = (np.zeros((e, 7)) for _ in range(4))
+        t, p, vel, acc = np.zeros(e), np.zeros(e), np.zeros(e), np.zeros(e)
+        for k in range(7):
+            t0[:, k], p0[:, k], v0[:, k], a0[:, k] = t, p, vel, acc
+            h, jk = dt[:, k], jerk[:, k]
+            p = p + h * (vel + h * (acc / 2 + h * jk / 6))
+            vel = vel + h * (acc + h * jk / 2)
+            acc = acc + h * jk
+            t = t + h
+        return ProfileTable(L, t, t0, p0, v0, a0, jerk)
+
+    def arc(self, which: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Arc length of segment ``which[k]`` at time ``t[k]`` after departure [m]."""
+        which = np.asarray(which)
+        tt = np.clip(np.asarray(t, dtype=float), 0.0, self.duration[which])
+        # phase of each query: one searchsorted on all segments' phase starts,
+        # offset per segment so that segments never mix
+        span = float(self.duration.max(initial=0.0)) + 1.0
+        starts = (self.t0 + span * np.arange(len(self.t0))[:, None]).ravel()
+        row = np.searchsorted(starts, tt + span * which, side="right") - 1
+        row = np.clip(row, 7 * which, 7 * which + 6)
+        d = tt - self.t0.ravel()[row]
+        p0, v0, a0, jk = (x.ravel()[row] for x in (self.p0, self.v0, self.a0, self.jerk))
+        s = p0 + d * (v0 + d * (a0 / 2 + d * jk / 6))
+        return np.clip(s, 0.0, self.length[which])
+
+    def subset(self, idx: np.ndarray) -> ProfileTable:
+        """The profiles of segments ``idx``."""
+        return ProfileTable(
+            self.length[idx],
+            self.duration[idx],
+            self.t0[idx],
+            self.p0[idx],
+            self.v0[idx],
+            self.a0[idx],
+            self.jerk[idx],
+        )
+
+
+def rest_to_rest_durations(lengths: np.ndarray, limits: KinematicLimits) -> np.ndarray:
+    """Closed-form time-optimal rest-to-rest durations of straight segments [s]."""
+    return ProfileTable.build(np.asarray(lengths, dtype=float).reshape(-1), limits).duration
+
+
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Angles wrapped to [-π, π)."""
     return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi

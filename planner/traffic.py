@@ -127,6 +127,165 @@ class Traffic:
         ri = rob[si]
         return pi, ri, self.times_in_arc_range(ri, s_lo, s_hi)
 
+    def _line_geometry(
+        self, origins: np.ndarray, dirs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per (edge, segment): the point ``origins + σ dirs`` relative to the segment.
+
+        With w(σ) = origins + σ dirs - seg_a and u the segment's unit direction:
+        along(σ) = al0 + σ al1, across(σ) = ac0 + σ ac1, |w(σ)|² = c0 + 2σ c1 + σ².
+        Each (E, S).
+        """
+        u = self._seg_dirs
+        w0 = origins[:, None] - self.seg_a[None]  # (E, S, 2)
+        al0 = w0[..., 0] * u[None, :, 0] + w0[..., 1] * u[None, :, 1]
+        al1 = dirs @ u.T
+        ac0 = w0[..., 0] * u[None, :, 1] - w0[..., 1] * u[None, :, 0]
+        ac1 = dirs[:, None, 0] * u[None, :, 1] - dirs[:, None, 1] * u[None, :, 0]
+        c0 = w0[..., 0] ** 2 + w0[..., 1] ** 2
+        c1 = w0[..., 0] * dirs[:, None, 0] + w0[..., 1] * dirs[:, None, 1]
+        return al0, al1, ac0, ac1, c0, c1
+
+    @cached_property
+    def _seg_dirs(self) -> np.ndarray:
+        """(S, 2) unit direction of each segment (zero for a point)."""
+        ln = self.seg_len
+        return np.where(
+            ln[:, None] > 0, (self.seg_b - self.seg_a) / np.maximum(ln, 1e-300)[:, None], 0.0
+        )
+
+    def line_intervals(
+        self,
+        origins: np.ndarray,
+        dirs: np.ndarray,
+        lengths: np.ndarray,
+        dist: np.ndarray,
+        geometry: tuple[np.ndarray, ...] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Where straight edges pass closer than a distance to each traffic segment.
+
+        The points of edge j, ``origins[j] + σ dirs[j]`` with σ in [0, lengths[j]],
+        within ``dist[j, robot]`` of segment s form one interval of σ (the
+        segment's capsule is convex).
+
+        Args:
+            origins: (E, 2) edge starts [m].
+            dirs: (E, 2) unit directions.
+            lengths: (E,) edge lengths [m].
+            dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
+            geometry: :meth:`_line_geometry` of the edges, if already computed.
+
+        Returns:
+            (lo, hi), each (E, S) [m]; empty where lo > hi.
+        """
+        al0, al1, ac0, ac1, c0, c1 = geometry or self._line_geometry(origins, dirs)
+        ln = self.seg_len[None]
+        d = dist[:, self.seg_robot]
+        d2 = d * d
+        inf = np.inf
+
+        def disc(sc: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            h2 = d2 - (w2 - sc * sc)
+            h = np.sqrt(np.maximum(h2, 0.0))
+            ok = h2 >= 0
+            return np.where(ok, sc - h, inf), np.where(ok, sc + h, -inf)
+
+        # the discs around both ends (σ of the closest approach, squared distance at σ=0)
+        lo_a, hi_a = disc(-c1, c0)
+        lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)
+        # the rectangle swept by the segment: 0 ≤ along ≤ length and |across| ≤ d
+        lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
+        lo_c, hi_c = _linear_range(ac0, ac1, -d, d)
+        lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
+        rect = (hi_r >= lo_r) & (ln > 0)
+        lo_r, hi_r = np.where(rect, lo_r, inf), np.where(rect, hi_r, -inf)
+        lo = np.minimum(np.minimum(lo_a, lo_b), lo_r)
+        hi = np.maximum(np.maximum(hi_a, hi_b), hi_r)
+        on = d > 0
+        lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
+        hi = np.where(on, np.minimum(hi + 1e-9, lengths[:, None]), -inf)
+        return lo, hi
+
+    def edge_occupancy(
+        self,
+        origins: np.ndarray,
+        dirs: np.ndarray,
+        lengths: np.ndarray,
+        sample_edge: np.ndarray,
+        sample_arc: np.ndarray,
+        dist: np.ndarray,
+        block: int = 1,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`occupancy` for sample points along many straight edges at once.
+
+        Only (sample, segment) pairs that can be closer than the distance are
+        evaluated (from :meth:`line_intervals`), so the cost grows with the
+        number of encounters, not with samples × segments. With ``block`` > 1,
+        runs of up to ``block`` consecutive samples meeting the same traffic
+        segment share one interval: the union of their arc ranges on that
+        segment, mapped to time (a superset of each sample's interval).
+
+        Args:
+            origins: (E, 2) edge starts [m].
+            dirs: (E, 2) unit directions.
+            lengths: (E,) edge lengths [m].
+            sample_edge: (K,) edge of each sample, non-decreasing.
+            sample_arc: (K,) arc length of each sample on its edge, non-decreasing
+                within an edge [m].
+            dist: (E, R) distance per edge and traffic robot [m].
+            block: samples per run.
+
+        Returns:
+            (first sample index (n,), last sample index (n,), robot index (n,),
+            intervals (n, 2) [s]).
+        """
+        z = np.zeros(0, int)
+        empty = z, z, z, np.zeros((0, 2))
+        if len(self.seg_len) == 0 or len(sample_edge) == 0:
+            return empty
+        geo = self._line_geometry(origins, dirs)
+        lo, hi = self.line_intervals(origins, dirs, lengths, dist, geo)
+        ej, si = np.nonzero(lo <= hi)
+        if len(ej) == 0:
+            return empty
+        span = float(np.max(lengths)) + 1.0
+        key = sample_edge * span + sample_arc
+        k0 = np.searchsorted(key, ej * span + lo[ej, si], side="left")
+        k1 = np.searchsorted(key, ej * span + hi[ej, si], side="right")
+        cnt = np.maximum(k1 - k0, 0)
+        total = int(cnt.sum())
+        if total == 0:
+            return empty
+        starts = np.cumsum(cnt) - cnt
+        pk = np.repeat(k0 - starts, cnt) + np.arange(total)
+        al0, al1, _, _, c0, c1 = (np.repeat(g[ej, si], cnt) for g in geo)
+        ln = np.repeat(self.seg_len[si], cnt)
+        rob_p = self.seg_robot[si]
+        dd = np.repeat(dist[ej, rob_p], cnt)
+        sig = sample_arc[pk]
+        along = al0 + sig * al1
+        half2 = dd * dd - (c0 + sig * (2 * c1 + sig) - along * along)
+        half = np.sqrt(np.maximum(half2, 0.0))
+        s_lo = np.maximum(along - half, 0.0)
+        s_hi = np.minimum(along + half, ln)
+        hit = (half2 > 0) & (s_lo <= s_hi)
+        if not hit.any():
+            return empty
+        pair = np.repeat(np.arange(len(cnt)), cnt)[hit]
+        pk, s_lo, s_hi = pk[hit], s_lo[hit], s_hi[hit]
+        k_last = pk
+        if block > 1:
+            local = (np.arange(total) - np.repeat(starts, cnt))[hit]
+            run = pair * (int(cnt.max()) // block + 1) + local // block
+            first = np.concatenate([[0], np.flatnonzero(np.diff(run)) + 1])
+            s_lo = np.minimum.reduceat(s_lo, first)
+            s_hi = np.maximum.reduceat(s_hi, first)
+            k_last = pk[np.concatenate([first[1:], [len(pk)]]) - 1]
+            pk, pair = pk[first], pair[first]
+        rob = rob_p[pair]
+        s0 = self.seg_s0[si[pair]]
+        return pk, k_last, rob, self.times_in_arc_range(rob, s0 + s_lo, s0 + s_hi)
+
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """All robots' arc tables in one array, arc lengths shifted apart per robot.
@@ -198,3 +357,17 @@ def segment_segment_distance(
     c4 = d2[:, 0] * (q[1] - a[:, 1]) - d2[:, 1] * (q[0] - a[:, 0])
     crossing = (c1 * c2 < 0) & (c3 * c4 < 0)
     return np.where(crossing, 0.0, dist)
+
+
+def _linear_range(
+    f0: np.ndarray, f1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Interval of x where lo ≤ f0 + f1 x ≤ hi (elementwise; empty as (inf, -inf))."""
+    flat = np.abs(f1) < 1e-12
+    safe = np.where(flat, 1.0, f1)
+    x1 = (lo - f0) / safe
+    x2 = (hi - f0) / safe
+    inside = (f0 >= lo) & (f0 <= hi)
+    xlo = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(x1, x2))
+    xhi = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(x1, x2))
+    return xlo, xhi

@@ -5,6 +5,8 @@ shapely, samples the motion and checks every constraint directly. Between two
 samples a robot moves at most ``v_max * dt``, so a sampled distance is turned
 into a continuous-time bound by subtracting the motion allowance
 ``(v_i + v_j) * dt / 2``; the checker reports the certified minimum slack.
+Connectivity is certified the same way on a coarser grid: distances are
+raised by the allowance, which can only lower the weights and so λ₂.
 """
 
 from __future__ import annotations
@@ -15,12 +17,17 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon, box
+from shapely.geometry import Polygon
 
-from planner.connectivity import communication_weights, lambda2_series
+from planner.connectivity import lambda2_series, link_weights
 from planner.problem import Problem
 
 TOL = 1e-6
+#: Pairs certainly farther apart than this slack are not sampled [m] (the
+#: reported minimum slack is exact below it, a lower bound above).
+SLACK_EXACT = 1.0
+#: Time step of the certified λ₂ check [s].
+LAMBDA2_DT = 0.05
 
 
 @dataclass(frozen=True)
@@ -70,14 +77,19 @@ def verify_samples(
     w, h = problem.world.size
     dt = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
     vmax = np.array([r.limits.max_velocity for r in robots])
+    regions: dict[float, Any] = {}
     for i, r in enumerate(robots):
         infl = r.radius + c
-        forbidden = shapely.union_all(
-            [
-                Polygon(o).buffer(infl, join_style="mitre", mitre_limit=2.0).buffer(-TOL * 10)
-                for o in problem.world.obstacles
-            ]
-        )
+        forbidden = regions.get(infl)
+        if forbidden is None:
+            forbidden = shapely.union_all(
+                [
+                    Polygon(o).buffer(infl, join_style="mitre", mitre_limit=2.0).buffer(-TOL * 10)
+                    for o in problem.world.obstacles
+                ]
+            )
+            shapely.prepare(forbidden)
+            regions[infl] = forbidden
         wp = np.asarray(waypoints[i])
         if np.linalg.norm(wp[0] - r.start) > TOL or np.linalg.norm(wp[-1] - r.goal) > TOL:
             out.append(f"{r.name}: path does not run from its start to its goal")
@@ -88,14 +100,16 @@ def verify_samples(
             bad = np.flatnonzero(shapely.intersects(segs, forbidden))
             for k in bad[:3]:
                 out.append(f"{r.name}: segment {k} crosses an inflated obstacle")
-        inside = box(infl - TOL, infl - TOL, w - infl + TOL, h - infl + TOL)
-        pts = shapely.points(pos[:, i])
-        if not np.all(shapely.covers(inside, pts)):
-            k = int(np.flatnonzero(~shapely.covers(inside, pts))[0])
-            out.append(f"{r.name}: leaves the workspace margin at t={t[k]:.3f}s")
-        if not forbidden.is_empty and np.any(shapely.intersects(pts, forbidden)):
-            k = int(np.flatnonzero(shapely.intersects(pts, forbidden))[0])
-            out.append(f"{r.name}: inside an inflated obstacle at t={t[k]:.3f}s")
+        p = pos[:, i]
+        lo, hi = infl - TOL, np.array([w, h]) - infl + TOL
+        outside = np.flatnonzero(np.any((p < lo) | (p > hi), axis=1))
+        if len(outside):
+            out.append(f"{r.name}: leaves the workspace margin at t={t[outside[0]]:.3f}s")
+        if not forbidden.is_empty:
+            hit = shapely.intersects_xy(forbidden, p[:, 0], p[:, 1])
+            if np.any(hit):
+                k = int(np.flatnonzero(hit)[0])
+                out.append(f"{r.name}: inside an inflated obstacle at t={t[k]:.3f}s")
     speed_ratio = 0.0
     if len(t) > 1:
         v = np.linalg.norm(np.diff(pos, axis=0), axis=-1) / np.diff(t)[:, None]
@@ -104,30 +118,47 @@ def verify_samples(
             out.append(f"speed limit exceeded: {speed_ratio:.4f} x max_velocity")
     slack = np.inf
     n = len(robots)
+    allow = (vmax[:, None] + vmax[None]) / 2 if continuous else np.zeros((n, n))
     if n >= 2:
         rad = np.array([r.radius for r in robots])
-        need = rad[:, None] + rad[None] + c
-        if continuous:
-            need = need + (vmax[:, None] + vmax[None]) * dt / 2
+        need = rad[:, None] + rad[None] + c + allow * dt
         iu = np.triu_indices(n, 1)
-        d = np.linalg.norm(pos[:, iu[0]] - pos[:, iu[1]], axis=-1)
-        s = d - need[iu]
-        slack = float(s.min())
-        if slack < -TOL:
-            k, p = np.unravel_index(int(np.argmin(s)), s.shape)
-            out.append(
-                f"{names[iu[0][p]]} and {names[iu[1][p]]} closer than r_i + r_j + clearance "
-                f"at t={t[k]:.3f}s (slack {slack:.4f} m)"
-            )
+        # pairs whose motions' bounding boxes stay SLACK_EXACT apart need no samples
+        lo, hi = pos.min(axis=0), pos.max(axis=0)
+        gap = np.maximum(np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]), 0.0)
+        bound = np.hypot(gap[..., 0], gap[..., 1])[iu] - need[iu]
+        near = bound < SLACK_EXACT
+        slack = float(bound[~near].min()) if (~near).any() else np.inf
+        if near.any():
+            a, b = iu[0][near], iu[1][near]
+            s = np.hypot(*np.moveaxis(pos[:, a] - pos[:, b], -1, 0)) - need[a, b]
+            slack = min(slack, float(s.min()))
+            if slack < -TOL:
+                k, q = np.unravel_index(int(np.argmin(s)), s.shape)
+                out.append(
+                    f"{names[a[q]]} and {names[b[q]]} closer than r_i + r_j + clearance "
+                    f"at t={t[k]:.3f}s (slack {slack:.4f} m)"
+                )
     lam_min = 0.0
     if n >= 2:
-        lam = lambda2_series(communication_weights(pos, problem.communication))
+        # λ₂ on a coarser grid, certified for the instants between: every distance
+        # is raised by the most it can shrink meanwhile, and weights never grow
+        # with distance, so λ₂ (monotone in the weights) is a lower bound
+        m = max(round(LAMBDA2_DT / dt), 1) if continuous and dt > 0 else 1
+        idx = np.unique(np.append(np.arange(0, len(t), m), len(t) - 1))
+        dt_c = float(np.max(np.diff(t[idx]))) if len(idx) > 1 else 0.0
+        p = pos[idx]
+        d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + allow * dt_c
+        comm = problem.communication
+        weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+        weights[:, np.arange(n), np.arange(n)] = 0.0
+        lam = lambda2_series(weights)
         lam_min = float(lam.min())
-        if connectivity and lam_min <= problem.communication.min_lambda2:
-            k = int(np.argmin(lam))
+        if connectivity and lam_min <= comm.min_lambda2:
+            k = int(idx[int(np.argmin(lam))])
             out.append(
                 f"communication graph λ₂ = {lam_min:.4g} at t={t[k]:.3f}s, not above "
-                f"{problem.communication.min_lambda2}"
+                f"{comm.min_lambda2}"
             )
     return Verification(not out, tuple(out), slack, lam_min, speed_ratio)
 

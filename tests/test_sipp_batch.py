@@ -1,0 +1,108 @@
+"""The vectorised pieces of the search against references: Ruckig, brute force, dense sampling."""
+
+import numpy as np
+import pytest
+
+from planner.intervals import grouped_merge, merge, split_groups
+from planner.problem import KinematicLimits
+from planner.sipp import SafeIntervalPlanner
+from planner.timing import ProfileTable, TimedPath, segment_profile
+from planner.traffic import Traffic
+
+
+def test_closed_form_profiles_equal_ruckig():
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        lim = KinematicLimits(rng.uniform(0.1, 3), rng.uniform(0.1, 5), rng.uniform(0.2, 30))
+        lengths = np.concatenate([rng.uniform(0, 0.05, 3), rng.uniform(0, 20, 8), [0.0]])
+        tab = ProfileTable.build(lengths, lim)
+        for k, length in enumerate(lengths):
+            ref = segment_profile(float(length), lim)
+            assert tab.duration[k] == pytest.approx(ref.duration, rel=1e-12, abs=1e-12)
+            t = np.linspace(-0.1, ref.duration + 0.1, 40)
+            assert np.allclose(tab.arc(np.full(len(t), k), t), ref.arc(t), atol=1e-10)
+
+
+def test_grouped_merge_equals_merge_per_group():
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        iv = np.sort(rng.uniform(-5, 18, (30, 2)), axis=1)
+        iv[rng.random(30) < 0.1, 1] = np.inf
+        grp = rng.integers(0, 5, len(iv))
+        g, m = grouped_merge(grp, iv)
+        parts = split_groups(g, m, 5)
+        for k in range(5):
+            assert np.array_equal(parts[k], merge(iv[grp == k]))
+
+
+def _random_traffic(rng, n=4):
+    lim = KinematicLimits(1.0, 1.0, 5.0)
+    paths = []
+    for _ in range(n):
+        wp = rng.uniform(0, 8, (int(rng.integers(1, 4)), 2))
+        deps = np.cumsum(rng.uniform(0, 3, len(wp) - 1)) + np.arange(len(wp) - 1) * 12.0
+        paths.append(TimedPath.build(wp, deps, lim) if len(wp) > 1 else TimedPath.stationary(wp[0]))
+    return Traffic.from_paths(paths), lim
+
+
+def test_line_intervals_against_dense_points():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        traffic, _ = _random_traffic(rng)
+        origins = rng.uniform(0, 8, (5, 2))
+        ends = rng.uniform(0, 8, (5, 2))
+        lengths = np.linalg.norm(ends - origins, axis=1)
+        dirs = (ends - origins) / lengths[:, None]
+        dist = rng.uniform(0.2, 1.5, (5, len(traffic)))
+        lo, hi = traffic.line_intervals(origins, dirs, lengths, dist)
+        sig = np.linspace(0, 1, 801)
+        for j in range(5):
+            pts = origins[j] + np.outer(sig * lengths[j], dirs[j])
+            for s in range(len(traffic.seg_len)):
+                a, b = traffic.seg_a[s], traffic.seg_b[s]
+                ab = b - a
+                u = np.clip(((pts - a) @ ab) / max(ab @ ab, 1e-300), 0, 1)
+                d = np.linalg.norm(pts - (a + u[:, None] * ab), axis=1)
+                near = sig[d < dist[j, traffic.seg_robot[s]] - 1e-9] * lengths[j]
+                if len(near):
+                    assert lo[j, s] <= near.min() + 1e-6 and near.max() <= hi[j, s] + 1e-6
+                    # and tight: the interval is the capsule's chord, no more
+                    step = lengths[j] / 800
+                    assert lo[j, s] >= near.min() - step - 1e-6
+                    assert hi[j, s] <= near.max() + step + 1e-6
+                else:
+                    assert not lo[j, s] < hi[j, s] - lengths[j] / 400
+
+
+def test_edge_forbidden_is_sound_and_tight():
+    """Departing outside the forbidden set keeps separation at every instant
+    (dense check); departing well inside it does not."""
+    from planner.geometry import configuration_space
+    from planner.visibility import visibility_graph
+
+    rng = np.random.default_rng(4)
+    cs = configuration_space((10.0, 10.0), [], 0.3)
+    for _ in range(6):
+        traffic, lim = _random_traffic(rng, 5)
+        pts = rng.uniform(1, 9, (12, 2))
+        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        sep = np.full(len(traffic), 0.6)
+        sipp = SafeIntervalPlanner(g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0)
+        for u in range(3):
+            nbr, _ = g.neighbors(u)
+            for v in nbr[:6].tolist():
+                forb = sipp.edge_forbidden(u, v)
+                seg = TimedPath.build(g.points[[u, v]], [0.0], lim)
+                tau = np.linspace(0, seg.arrival_time, 600)
+                for t_dep in np.linspace(0, 40, 161):
+                    mine = seg.position(tau)
+                    others = np.stack([p.position(t_dep + tau) for p in traffic.paths], axis=1)
+                    d = np.linalg.norm(others - mine[:, None], axis=-1).min()
+                    inside = np.any((forb[:, 0] < t_dep) & (t_dep < forb[:, 1]))
+                    if not inside:
+                        assert d >= 0.6 - 1e-6, (u, v, t_dep, d)
+                    # deep inside a forbidden interval the motion really conflicts,
+                    # up to the margins (sample spacing, table step, blocks)
+                    deep = np.any((forb[:, 0] + 0.25 < t_dep) & (t_dep < forb[:, 1] - 0.25))
+                    if deep:
+                        assert d < 0.6 + 0.05, (u, v, t_dep, d)
