@@ -25,7 +25,7 @@ from planner.errors import PlanningFailed  # noqa: E402
 from planner.prioritized import PrioritizedPlanner  # noqa: E402
 
 
-def scenario(n_robots, n_obstacles, size, comm, seed):
+def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
     return parse_scenario(
         {
             "name": f"bench-{n_robots}-{seed}",
@@ -33,27 +33,40 @@ def scenario(n_robots, n_obstacles, size, comm, seed):
             "random_obstacles": {"count": n_obstacles, "seed": seed, "spacing": 1.0},
             "random_robots": {"count": n_robots, "seed": seed + 100, "connected": True},
             "communication": {"range": comm},
-            "planner": {"order": "auto", "time_budget": 60.0},
+            "planner": {"order": "auto", "time_budget": budget},
         },
         "bench",
     )
 
 
 def measure(sc, connectivity):
+    """(makespan/LB, sum/LB, min λ2) of ``auto`` or None, its time, and the time of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = [pl.solo_plan(r).arrival_time for r in sc.problem.robots]
     lb_make, lb_sum = max(solo), sum(solo)
+    first = pl.candidate_orders()[0]
+    t0 = time.perf_counter()
+    try:
+        pl.plan(order=first, connectivity=connectivity)
+    except PlanningFailed:
+        pass
+    one = time.perf_counter() - t0
+    pl = PrioritizedPlanner(sc.problem, sc.name)  # cold caches, like a user's first call
     t0 = time.perf_counter()
     try:
         plan = pl.plan(connectivity=connectivity)
     except PlanningFailed:
-        return None, time.perf_counter() - t0
+        return None, time.perf_counter() - t0, one
     dt = time.perf_counter() - t0
     return (
-        plan.makespan / lb_make,
-        plan.sum_of_arrival_times / lb_sum,
-        plan.metrics()["min_lambda2"],
-    ), dt
+        (
+            plan.makespan / lb_make,
+            plan.sum_of_arrival_times / lb_sum,
+            plan.metrics()["min_lambda2"],
+        ),
+        dt,
+        one,
+    )
 
 
 def main():
@@ -61,36 +74,47 @@ def main():
     ap.add_argument("--teams", type=int, nargs="+", default=[3, 10, 25, 50])
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--success", type=int, default=20, help="5-robot trials for the success rate")
+    ap.add_argument(
+        "--budget", type=float, default=10.0, help="planner.time_budget of auto [s] (default 10)"
+    )
     args = ap.parse_args()
     print(
-        f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'plan time [s]':>13} "
-        f"{'makespan/LB':>11} {'sum arr/LB':>10} {'min λ2':>7}"
+        f"auto: heuristic orders + repair rounds within time_budget {args.budget:g} s; one order:\n"
+        "the first heuristic order alone. Times are medians; ratios median / max over trials.\n"
+    )
+    print(
+        f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>9} {'1 order [s]':>11} "
+        f"{'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7}"
     )
     for n in args.teams:
         n_obs = 30 if n >= 10 else 6
         scale = max(1.0, np.sqrt(n / 10))
         size = (24.0 * scale, 16.0 * scale) if n >= 10 else (18.0, 12.0)
         for conn in (False, True):
-            res, times = [], []
+            res, times, ones = [], [], []
             for k in range(args.trials):
-                sc = scenario(n, n_obs, size, 6.0 if n >= 10 else 8.0, 10 * n + k)
-                r, dt = measure(sc, conn)
+                sc = scenario(n, n_obs, size, 6.0 if n >= 10 else 8.0, 10 * n + k, args.budget)
+                r, dt, one = measure(sc, conn)
                 times.append(dt)
+                ones.append(one)
                 if r is not None:
                     res.append(r)
             ok = f"{len(res)}/{args.trials}"
+            head = (
+                f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>9.3f} "
+                f"{np.median(ones):>11.3f}"
+            )
             if res:
                 a = np.array(res)
-                print(
-                    f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>13.3f} "
-                    f"{a[:, 0].max():>11.3f} {a[:, 1].max():>10.3f} {a[:, 2].min():>7.3f}"
-                )
+                mk = f"{np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}"
+                sm = f"{np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f}"
+                print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f}", flush=True)
             else:
-                print(f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>13.3f}")
+                print(head, flush=True)
     wins = 0
     for k in range(args.success):
         sc = scenario(5, 8, (24.0, 16.0), 4.0, 1000 + k)
-        r, _ = measure(sc, True)
+        r, _, _ = measure(sc, True)
         wins += r is not None
     print(
         f"success rate, 5 robots, 24 x 16 m, 8 obstacles, range 4 m, connectivity on: "

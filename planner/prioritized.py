@@ -31,6 +31,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,13 @@ from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
 DETOUR_POINTS = 8
+#: Heuristic orders tried by ``auto`` before the repair rounds.
+AUTO_CANDIDATES = 4
+#: Repair rounds of ``auto`` and robots moved up per round.
+REPAIR_ROUNDS = 6
+REPAIR_VICTIMS = 2
+#: At most this many orders are planned by the repair rounds.
+REPAIR_EVALS = 12
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 MAX_BEST_ROBOTS = 7
@@ -69,6 +77,7 @@ class PrioritizedPlanner:
     _profiles: dict[tuple[int, KinematicLimits], EdgeProfiles] = field(
         default_factory=dict, repr=False
     )
+    _solo: dict[str, float] = field(default_factory=dict, repr=False)
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
@@ -210,6 +219,7 @@ class PrioritizedPlanner:
                         spec.turn_limits,
                         spec.start_yaw,
                         self._edge_profiles(graph, spec.limits),
+                        prob.settings.headway,
                     )
                     try:
                         verts, deps = sipp.plan(
@@ -262,20 +272,87 @@ class PrioritizedPlanner:
                 f"communication.min_lambda2 = {threshold}",
             )
 
+    def score(self, plan: Plan) -> float:
+        """Order-search objective: makespan and sum of arrivals, each over its lower bound."""
+        lb_make, lb_sum = self._lower_bounds()
+        return plan.makespan / lb_make + plan.sum_of_arrival_times / lb_sum
+
+    def _lower_bounds(self) -> tuple[float, float]:
+        solo = list(self.solo_arrivals().values())
+        return max(max(solo), 1e-9), max(sum(solo), 1e-9)
+
+    def solo_arrivals(self) -> dict[str, float]:
+        """Each robot's arrival time alone on its timed shortest path [s] (cached)."""
+        if not self._solo:
+            self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
+        return self._solo
+
+    def _improve(
+        self,
+        found: list[Plan],
+        tried: list[tuple[tuple[str, ...], str]],
+        attempt: Callable[[tuple[str, ...]], None],
+        room: Callable[[], bool],
+    ) -> None:
+        """Delay-directed order repair: move the most delayed robots up the order.
+
+        Each round takes the best plan so far and, for its :data:`REPAIR_VICTIMS`
+        robots delayed most against their solo arrival, tries them at the
+        front, half-way up and one place up; the first order that scores better
+        starts the next round. Stops after a round without improvement, after
+        :data:`REPAIR_ROUNDS` rounds or :data:`REPAIR_EVALS` orders, or when the
+        time budget has no room for another order.
+        """
+        solo = self.solo_arrivals()
+        seen = {o for o, _ in tried}
+        evals = 0
+        for _ in range(REPAIR_ROUNDS):
+            best = min(found, key=self.score)
+            order = list(best.order)
+            delay = {r.name: r.motion.arrival_time - solo[r.name] for r in best.robots}
+            victims = sorted(order[1:], key=lambda n: -delay[n])[:REPAIR_VICTIMS]
+            improved = False
+            for victim in victims:
+                k = order.index(victim)
+                rest = order[:k] + order[k + 1 :]
+                for pos in dict.fromkeys((0, k // 2, k - 1)):
+                    o = tuple(rest[:pos] + [victim] + rest[pos:])
+                    if o in seen:
+                        continue
+                    if not room() or evals >= REPAIR_EVALS:
+                        return
+                    evals += 1
+                    seen.add(o)
+                    n_found = len(found)
+                    attempt(o)
+                    if len(found) > n_found and self.score(found[-1]) < self.score(best) - 1e-9:
+                        improved = True
+                        break
+                if improved:
+                    break
+            if not improved:
+                return
+
     def candidate_orders(self) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates."""
         prob = self.problem
         names = list(prob.names)
-        solo = {r.name: self.solo_plan(r).arrival_time for r in prob.robots}
+        solo = self.solo_arrivals()
         cands: list[tuple[str, ...]] = []
         slow_first = tuple(sorted(names, key=lambda n: -solo[n]))
+        fast_first = slow_first[::-1]
         if prob.settings.connectivity:
-            for root in slow_first:
-                o = self._connected_order(root, solo)
+            # greedy tether-compatible orders: slowest first (a follower can wait
+            # for a leader), then shortest trips first (they clear the way early)
+            roots = [(r, True) for r in slow_first]
+            roots.insert(1, (fast_first[0], False))
+            for root, slow in roots:
+                o = self._connected_order(root, solo, slow)
                 if o is not None:
                     cands.append(o)
         cands.append(self.paper_order(solo))
         cands.append(slow_first)
+        cands.append(fast_first)
         cands.append(tuple(names))
         seen: set[tuple[str, ...]] = set()
         return [o for o in cands if not (o in seen or seen.add(o))]  # type: ignore[func-returns-value]
@@ -287,7 +364,7 @@ class PrioritizedPlanner:
         communication graphs drops without it; ties go to the longer path.
         """
         prob = self.problem
-        solo = solo or {r.name: self.solo_plan(r).arrival_time for r in prob.robots}
+        solo = solo or self.solo_arrivals()
         starts = np.array([r.start for r in prob.robots])
         goals = np.array([r.goal for r in prob.robots])
         full = [
@@ -304,8 +381,10 @@ class PrioritizedPlanner:
             score[r.name] = (round(drop, 9), solo[r.name])
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
 
-    def _connected_order(self, root: str, solo: dict[str, float]) -> tuple[str, ...] | None:
-        """Greedy tether-compatible order from ``root``, slowest first.
+    def _connected_order(
+        self, root: str, solo: dict[str, float], slow: bool = True
+    ) -> tuple[str, ...] | None:
+        """Greedy tether-compatible order from ``root``, slowest (or fastest) next.
 
         Each next robot is in range of an earlier one at start and at goal;
         ``None`` if no robot qualifies at some step.
@@ -324,7 +403,7 @@ class PrioritizedPlanner:
             ]
             if not ok:
                 return None
-            nxt = max(ok, key=lambda n: solo[n])
+            nxt = max(ok, key=lambda n: solo[n] if slow else -solo[n])
             order.append(nxt)
             left.remove(nxt)
         return tuple(order)
@@ -357,26 +436,37 @@ class PrioritizedPlanner:
         found: list[Plan] = []
         last_error: PlanningFailed | None = None
 
+        spent: list[float] = []
+
         def attempt(o: tuple[str, ...]) -> None:
             nonlocal last_error
+            t_a = time.perf_counter()
             try:
                 found.append(self.plan_order(o, connectivity, check=False))
                 tried.append((o, "ok"))
             except PlanningFailed as err:
                 tried.append((o, f"failed: {err}"))
                 last_error = err
+            spent.append(time.perf_counter() - t_a)
+
+        def room() -> bool:
+            """Whether one more order (of the mean time so far) fits in the budget."""
+            expect = sum(spent) / len(spent) if spent else 0.0
+            return time.perf_counter() - t0 + expect <= budget
 
         for i, o in enumerate(cands):
-            if i > 0 and time.perf_counter() - t0 > budget:
+            if i > 0 and not room():
                 break
             attempt(o)
-            if not exhaustive and mode == "auto" and found and i >= 2:
+            if not exhaustive and mode == "auto" and found and i >= AUTO_CANDIDATES - 1:
                 break
+        if found and mode == "auto" and not exhaustive:
+            self._improve(found, tried, attempt, room)
         if not found and not exhaustive:
             rng = np.random.default_rng(0)
             seen = {o for o, _ in tried}
             n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
-            while time.perf_counter() - t0 < budget and not found:
+            while room() and not found:
                 if n_orders is not None and len(seen) >= n_orders:
                     break  # every order has been tried
                 o = tuple(rng.permutation(list(prob.names)).tolist())
@@ -384,7 +474,7 @@ class PrioritizedPlanner:
                     seen.add(o)
                     attempt(o)
         best: Plan | None = None
-        for p in sorted(found, key=lambda p: (p.makespan, p.sum_of_arrival_times)):
+        for p in sorted(found, key=self.score):
             try:
                 best = self._checked(p)
                 break

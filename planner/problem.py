@@ -91,12 +91,16 @@ class PlannerSettings:
         order: ``given``, ``auto``, ``best`` or an explicit list of names.
         connectivity: keep the communication graph connected while moving.
         time_budget: wall-clock budget for order search [s].
+        headway: time headway [s]: a moving robot keeps ``headway * speed``
+            more than the required separation from the others, so that it can
+            brake for a robot that stops dead ahead of it (0: off).
     """
 
     clearance: float = 0.1
     order: OrderMode | tuple[str, ...] = "auto"
     connectivity: bool = True
     time_budget: float = 10.0
+    headway: float = 0.0
 
 
 @dataclass(frozen=True)

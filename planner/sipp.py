@@ -100,6 +100,9 @@ class SafeIntervalPlanner:
         start_yaw: heading at the start [rad].
         profiles: the graph's edge profiles under ``limits`` (robots sharing the
             graph and the limits can share them); made if not given.
+        headway: time headway [s]: while moving at speed v the robot keeps
+            ``separation + headway * v`` from the others (a robot that stops
+            dead ahead can then be avoided by braking); 0 disables.
 
     With turns, a search state keeps the SIPP key (vertex, safe interval) and
     the minimum wait before leaving a vertex depends on the heading it was
@@ -117,6 +120,7 @@ class SafeIntervalPlanner:
     turn_limits: KinematicLimits | None = None
     start_yaw: float = 0.0
     profiles: EdgeProfiles | None = field(default=None, repr=False)
+    headway: float = 0.0
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     _ecache: dict[tuple[int, int], np.ndarray] = field(default_factory=dict, repr=False)
     edge_evaluations: int = 0
@@ -214,8 +218,9 @@ class SafeIntervalPlanner:
                 blocked = np.any(lo <= hi, axis=1)
                 dist[blocked] = 0.0
             block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
+            extra = self.headway * table.speed(edge, tau) if self.headway > 0 else None
             k, kl, _, occ = self.traffic.edge_occupancy(
-                origins, dirs, lengths, edge, arc, dist, block
+                origins, dirs, lengths, edge, arc, dist, block, extra
             )
             half = dtau[edge[k]] / 2
             groups.append(edge[k])

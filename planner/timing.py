@@ -175,6 +175,13 @@ class ProfileTable:
 
     def arc(self, which: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Arc length of segment ``which[k]`` at time ``t[k]`` after departure [m]."""
+        return self._eval(which, t, 0)
+
+    def speed(self, which: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Speed along segment ``which[k]`` at time ``t[k]`` after departure [m/s]."""
+        return self._eval(which, t, 1)
+
+    def _eval(self, which: np.ndarray, t: np.ndarray, order: int) -> np.ndarray:
         which = np.asarray(which)
         tt = np.clip(np.asarray(t, dtype=float), 0.0, self.duration[which])
         # phase of each query: one searchsorted on all segments' phase starts,
@@ -185,6 +192,8 @@ class ProfileTable:
         row = np.clip(row, 7 * which, 7 * which + 6)
         d = tt - self.t0.ravel()[row]
         p0, v0, a0, jk = (x.ravel()[row] for x in (self.p0, self.v0, self.a0, self.jerk))
+        if order == 1:
+            return np.maximum(v0 + d * (a0 + d * jk / 2), 0.0)
         s = p0 + d * (v0 + d * (a0 / 2 + d * jk / 6))
         return np.clip(s, 0.0, self.length[which])
 

@@ -215,6 +215,7 @@ class Traffic:
         sample_arc: np.ndarray,
         dist: np.ndarray,
         block: int = 1,
+        extra: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`occupancy` for sample points along many straight edges at once.
 
@@ -234,6 +235,8 @@ class Traffic:
                 within an edge [m].
             dist: (E, R) distance per edge and traffic robot [m].
             block: samples per run.
+            extra: optional (K,) distance added per sample [m] (pruning uses
+                ``dist`` plus the largest ``extra`` of each edge).
 
         Returns:
             (first sample index (n,), last sample index (n,), robot index (n,),
@@ -244,7 +247,13 @@ class Traffic:
         if len(self.seg_len) == 0 or len(sample_edge) == 0:
             return empty
         geo = self._line_geometry(origins, dirs)
-        lo, hi = self.line_intervals(origins, dirs, lengths, dist, geo)
+        if extra is not None:
+            most = np.zeros(len(origins))
+            np.maximum.at(most, sample_edge, extra)
+            reach = np.where(dist > 0, dist + most[:, None], 0.0)
+        else:
+            reach = dist
+        lo, hi = self.line_intervals(origins, dirs, lengths, reach, geo)
         ej, si = np.nonzero(lo <= hi)
         if len(ej) == 0:
             return empty
@@ -263,6 +272,8 @@ class Traffic:
         rob_p = self.seg_robot[si]
         dd = np.repeat(dist[ej, rob_p], cnt)
         sig = sample_arc[pk]
+        if extra is not None:
+            dd = dd + extra[pk]
         along = al0 + sig * al1
         half2 = dd * dd - (c0 + sig * (2 * c1 + sig) - along * along)
         half = np.sqrt(np.maximum(half2, 0.0))

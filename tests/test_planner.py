@@ -120,3 +120,30 @@ def test_bundled_scenarios_plan_and_verify(name):
     assert verify_plan_json(doc, sc.problem).ok
     if sc.problem.settings.connectivity:
         assert doc["metrics"]["min_lambda2"] > sc.problem.communication.min_lambda2
+
+
+@pytest.mark.parametrize("headway", [0.0, 0.6])
+def test_time_headway_grows_the_gap_with_speed(headway):
+    """A follower keeps separation + headway * speed behind its leader."""
+    from dataclasses import replace
+
+    slow = KinematicLimits(max_velocity=0.4)
+    robots = [
+        RobotSpec("lead", (3.0, 4.0), (15.0, 4.0), limits=slow),
+        RobotSpec("follow", (1.5, 4.0), (13.5, 4.0)),
+    ]
+    p = _problem(robots, size=(17.0, 8.0))
+    p = replace(p, settings=replace(p.settings, headway=headway))
+    plan = PrioritizedPlanner(p).plan()
+    _check(plan)
+    t = plan.time_grid(0.01)
+    lead, follow = (r.motion for r in plan.robots)
+    gap = np.linalg.norm(lead.position(t) - follow.position(t), axis=1)
+    speed = np.linalg.norm(follow.velocity(t), axis=1)
+    need = 2 * 0.25 + p.settings.clearance
+    assert speed.max() > 0.35  # it does drive at speed
+    excess = gap - need - headway * speed
+    if headway:
+        assert excess.min() >= -1e-6
+    else:  # without headway it tails as closely as the separation allows
+        assert (gap - need - 0.6 * speed).min() < -0.1

@@ -90,7 +90,7 @@ FAULT_KEYS = {
     "link_drop": (("kind", "robots", "at", "duration"), ("kind", "robots", "at", "duration")),
     "robot_failure": (("kind", "robot", "at"), ("kind", "robot", "at")),
 }
-PLANNER_KEYS = ("clearance", "order", "connectivity", "time_budget")
+PLANNER_KEYS = ("clearance", "order", "connectivity", "time_budget", "headway")
 SIM_KEYS = ("timestep", "control_rate", "monitor_rate", "max_time")
 RANDOM_OBS_KEYS = (
     "count",
@@ -263,6 +263,7 @@ class Scenario:
                 "order": order,
                 "connectivity": s.connectivity,
                 "time_budget": s.time_budget,
+                "headway": s.headway,
             },
             "simulation": {
                 "timestep": self.simulation.timestep,
@@ -597,6 +598,7 @@ def _planner(rd: _Reader, raw: Any) -> tuple[PlannerSettings, list[str] | None]:
         time_budget=rd.number(
             m.get("time_budget", d.time_budget), "planner.time_budget", positive=True
         ),
+        headway=rd.number(m.get("headway", d.headway), "planner.headway", nonneg=True),
     )
     return settings, names
 
