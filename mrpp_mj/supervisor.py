@@ -37,6 +37,12 @@ ON_TRACK = 0.1
 class Supervisor:
     """Monitor, triggers, faults and replanning (mixed into the executor)."""
 
+    # set by _setup_triggers
+    _lambda2_trigger: float
+    _quiet_adj: np.ndarray | None
+    _quiet_lo: np.ndarray
+    _quiet_hi: np.ndarray
+
     if TYPE_CHECKING:  # provided by the executor
         world: World
         plan: Plan
@@ -129,20 +135,24 @@ class Supervisor:
             and not self._active
             and not self._pending_triggers
             and mon._last_adj is not None
+            and mon.lambda2 > self._lambda2_trigger
         ):
+            return False
+        dev = pos - self.ref.pos[kk]
+        if np.einsum("ij,ij->i", dev, dev).max() >= ON_TRACK**2:
             return False
         diff = pos[:, None, :] - pos[None, :, :]
         d2 = np.einsum("ijk,ijk->ij", diff, diff)
-        if np.not_equal(d2 <= mon._r2, mon._last_adj).any():
+        # one test for "the same links, no separation problem": every squared
+        # distance inside its pair's band (sep², R²] when linked, (R², ∞) when not
+        adj = mon._last_adj
+        if adj is not self._quiet_adj:
+            self._quiet_adj = adj
+            self._quiet_lo = np.where(adj, self._sep2, np.maximum(self._sep2, mon._r2))
+            self._quiet_hi = np.where(adj, mon._r2, np.inf)
+        if not ((d2 > self._quiet_lo) & (d2 <= self._quiet_hi)).all():
             return False
-        dev = pos - self.ref.pos[kk]
         lam = mon.lambda2
-        if (
-            np.einsum("ij,ij->i", dev, dev).max() >= ON_TRACK**2
-            or (d2 < self._sep2).any()
-            or lam <= self._lambda2_trigger
-        ):
-            return False
         mon.last_d2 = d2
         self._mon_t.append(t)
         self._mon_l2.append(lam)
@@ -228,6 +238,9 @@ class Supervisor:
         # squared distance below which a pair's slack is under the threshold (upper triangle)
         sep = np.maximum(self._need + mon.slack_threshold, 0.0)
         self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
+        # quiet monitor samples: squared-distance bands per pair, for one adjacency
+        self._quiet_adj = None
+        self._quiet_lo = self._quiet_hi = self._sep2
         self._tol2 = mon.tracking_tolerance**2
         self._last_slow = -np.inf
         comm = self.world.scenario.problem.communication

@@ -48,7 +48,7 @@ from planner.visibility import VisibilityGraph
 #: Extra distance covering motion between samples of the planned robot [m].
 SAMPLE_MARGIN = 0.01
 #: The same for the communication tether (range is subtracted by it) [m].
-TETHER_MARGIN = 0.1
+TETHER_MARGIN = 0.15
 #: Edges evaluated together in one vectorised batch.
 BATCH = 24
 #: Consecutive samples meeting the same traffic segment share one interval over
