@@ -82,11 +82,16 @@ class DistributedLambda2:
             self._graph = (w.copy(), lap, avg, alpha)
         x = self.x
         est = self.estimate
+        step = np.eye(self.n) - alpha * lap  # one exchange: y = x - α L x
+        centre: np.ndarray = step - avg @ step  # ... then the consensus mean removed
+        both = np.empty((self.n, 2))
         for _ in range(self.iterations):
-            y = x - alpha * (lap @ x)
-            y = y - avg @ y
-            sq = np.maximum(avg @ (y * y), 1e-300)
-            est = (avg @ (y * (lap @ y))) / sq
+            y = centre @ x
+            both[:, 0] = y * y
+            both[:, 1] = y * (lap @ y)
+            means = avg @ both  # the two averages share their consensus rounds
+            sq = np.maximum(means[:, 0], 1e-300)
+            est = means[:, 1] / sq
             x = y / np.sqrt(sq)
         self.x = x
         self.exchanges += (self.n - 1) + self.iterations * (2 + 3 * self.rounds)

@@ -11,6 +11,7 @@ import numpy as np
 
 from planner.connectivity import communication_weights, lambda2_series
 from planner.problem import Problem
+from planner.sight import links_blocked
 from planner.timing import TimedPath
 
 PLAN_SCHEMA = "mrpp-mj/plan/1"
@@ -103,17 +104,23 @@ class Plan:
         return np.stack([r.motion.position(t) for r in self.robots], axis=1)
 
     def lambda2(self, t: np.ndarray, names: tuple[str, ...] | None = None) -> np.ndarray:
-        """λ₂ of the communication graph (range only) at times ``t`` (T,)."""
+        """λ₂ of the communication graph at times ``t`` (T,)."""
         idx = (
             list(range(len(self.robots)))
             if names is None
             else [self.problem.names.index(n) for n in names]
         )
         pos = self.positions(t)[:, idx]
-        return lambda2_series(communication_weights(pos, self.problem.communication))
+        return lambda2_series(self._weights(pos))
+
+    def _weights(self, pos: np.ndarray) -> np.ndarray:
+        """Communication weights of stacked positions (line of sight when it is on)."""
+        comm = self.problem.communication
+        blocked = links_blocked(pos, self.problem.world.obstacles) if comm.line_of_sight else None
+        return communication_weights(pos, comm, blocked)
 
     def metrics(self, dt: float = 0.01) -> dict[str, float]:
-        """Contract-2 metrics on a fine grid (``min_lambda2`` is range-only)."""
+        """Contract-2 metrics on a fine grid."""
         t = self.time_grid(dt)
         pos = self.positions(t)
         n = len(self.robots)
@@ -124,7 +131,7 @@ class Plan:
             d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
             iu = np.triu_indices(n, 1)
             slack = float((d[:, iu[0], iu[1]] - need[iu]).min())
-        lam = lambda2_series(communication_weights(pos, self.problem.communication))
+        lam = lambda2_series(self._weights(pos))
         return {
             "makespan": self.makespan,
             "sum_of_arrival_times": self.sum_of_arrival_times,

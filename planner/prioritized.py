@@ -37,12 +37,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.connectivity import algebraic_connectivity, communication_weights
-from planner.errors import InputError, PlanningFailed
+from planner.errors import PlanningFailed
 from planner.geometry import ConfigurationSpace, configuration_space
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
-from planner.sipp import EdgeProfiles, SafeIntervalPlanner
+from planner.sight import Sight, links_blocked
+from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath
 from planner.traffic import Traffic
 from planner.verify import verify_plan
@@ -78,6 +79,7 @@ class PrioritizedPlanner:
         default_factory=dict, repr=False
     )
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
+    _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
@@ -134,6 +136,32 @@ class PrioritizedPlanner:
             got = self._profiles[key] = EdgeProfiles(graph, limits)
         return got
 
+    def _sight(self) -> tuple[Sight, Sight] | tuple[None, None]:
+        """Obstacles blocking communication (moving, standing), when ``line_of_sight`` is on."""
+        prob = self.problem
+        if not prob.communication.line_of_sight:
+            return None, None
+        if self._sight_model is None:
+            vmax = max(r.limits.max_velocity for r in prob.robots)
+            self._sight_model = sight_model(list(prob.world.obstacles), vmax)
+        return self._sight_model
+
+    def _weights(self, points: np.ndarray) -> np.ndarray:
+        comm = self.problem.communication
+        blocked = (
+            links_blocked(points, self.problem.world.obstacles) if comm.line_of_sight else None
+        )
+        return communication_weights(points, comm, blocked)
+
+    def links(self, points: np.ndarray) -> np.ndarray:
+        """(N, N) communication links at positions (range, and line of sight if on)."""
+        prob = self.problem
+        d = np.linalg.norm(points[:, None] - points[None], axis=-1)
+        ok = d <= prob.communication.range
+        if prob.communication.line_of_sight:
+            ok &= ~links_blocked(points, prob.world.obstacles)
+        return ok
+
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
         """The robot's shortest path alone (Dijkstra on its visibility graph)."""
         g = self.graph(robot)
@@ -171,11 +199,6 @@ class PrioritizedPlanner:
         t0 = time.perf_counter()
         prob = self.problem
         conn = prob.settings.connectivity if connectivity is None else connectivity
-        if conn and prob.communication.line_of_sight:
-            raise InputError(
-                "communication.line_of_sight: true is not supported by the planner yet "
-                "(connectivity is planned on range only); set it to false"
-            )
         if sorted(order) != sorted(prob.names):
             raise ValueError(f"order {order} must name every robot exactly once")
         c = prob.settings.clearance
@@ -220,6 +243,7 @@ class PrioritizedPlanner:
                         spec.start_yaw,
                         self._edge_profiles(graph, spec.limits),
                         prob.settings.headway,
+                        *(self._sight() if conn else (None, None)),
                     )
                     try:
                         verts, deps = sipp.plan(
@@ -367,16 +391,14 @@ class PrioritizedPlanner:
         solo = solo or self.solo_arrivals()
         starts = np.array([r.start for r in prob.robots])
         goals = np.array([r.goal for r in prob.robots])
-        full = [
-            algebraic_connectivity(communication_weights(p, prob.communication))
-            for p in (starts, goals)
-        ]
+        weights = [self._weights(p) for p in (starts, goals)]
+        full = [algebraic_connectivity(w) for w in weights]
         score = {}
         for i, r in enumerate(prob.robots):
             keep = [j for j in range(len(prob.robots)) if j != i]
             drop = 0.0
-            for p, lam in zip((starts, goals), full, strict=True):
-                sub = communication_weights(p[keep], prob.communication)
+            for w, lam in zip(weights, full, strict=True):
+                sub = w[np.ix_(keep, keep)]
                 drop += lam - (algebraic_connectivity(sub) if len(keep) > 1 else 0.0)
             score[r.name] = (round(drop, 9), solo[r.name])
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
@@ -386,20 +408,21 @@ class PrioritizedPlanner:
     ) -> tuple[str, ...] | None:
         """Greedy tether-compatible order from ``root``, slowest (or fastest) next.
 
-        Each next robot is in range of an earlier one at start and at goal;
+        Each next robot is linked to an earlier one at start and at goal;
         ``None`` if no robot qualifies at some step.
         """
         prob = self.problem
-        pos = {r.name: (np.array(r.start), np.array(r.goal)) for r in prob.robots}
-        rng = prob.communication.range
+        idx = {n: i for i, n in enumerate(prob.names)}
+        at_start = self.links(np.array([r.start for r in prob.robots]))
+        at_goal = self.links(np.array([r.goal for r in prob.robots]))
         order = [root]
         left = set(prob.names) - {root}
         while left:
             ok = [
                 n
                 for n in left
-                if any(np.linalg.norm(pos[n][0] - pos[m][0]) <= rng for m in order)
-                and any(np.linalg.norm(pos[n][1] - pos[m][1]) <= rng for m in order)
+                if any(at_start[idx[n], idx[m]] for m in order)
+                and any(at_goal[idx[n], idx[m]] for m in order)
             ]
             if not ok:
                 return None

@@ -35,6 +35,7 @@ from planner.intervals import (
     split_groups,
 )
 from planner.problem import KinematicLimits
+from planner.sight import Sight
 from planner.timing import (
     TABLE_DT,
     ProfileTable,
@@ -49,6 +50,9 @@ from planner.visibility import VisibilityGraph
 SAMPLE_MARGIN = 0.01
 #: The same for the communication tether (range is subtracted by it) [m].
 TETHER_MARGIN = 0.15
+#: Obstacles blocking communication are inflated by this much for a moving robot's
+#: tether, plus twice the arc-table step times the fastest speed (:func:`sight_model`) [m].
+SIGHT_MARGIN = TETHER_MARGIN + 1e-6
 #: Edges evaluated together in one vectorised batch.
 BATCH = 24
 #: Consecutive samples meeting the same traffic segment share one interval over
@@ -103,6 +107,11 @@ class SafeIntervalPlanner:
         headway: time headway [s]: while moving at speed v the robot keeps
             ``separation + headway * v`` from the others (a robot that stops
             dead ahead can then be avoided by braking); 0 disables.
+        sight: obstacles that block communication (``line_of_sight``), inflated
+            for the motion between samples (:func:`sight_model`); the tether
+            then needs range and line of sight.
+        sight_standing: the same for a robot standing at a vertex (inflated
+            for the other robots' motion only); ``sight`` if not given.
 
     With turns, a search state keeps the SIPP key (vertex, safe interval) and
     the minimum wait before leaving a vertex depends on the heading it was
@@ -121,6 +130,8 @@ class SafeIntervalPlanner:
     start_yaw: float = 0.0
     profiles: EdgeProfiles | None = field(default=None, repr=False)
     headway: float = 0.0
+    sight: Sight | None = field(default=None, repr=False)
+    sight_standing: Sight | None = field(default=None, repr=False)
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     _ecache: dict[tuple[int, int], np.ndarray] = field(default_factory=dict, repr=False)
     edge_evaluations: int = 0
@@ -155,7 +166,12 @@ class SafeIntervalPlanner:
         groups, bad = [pi], [occ]
         if self._tethered:
             reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
-            ni, _, near = self.traffic.occupancy(pts, reach)
+            ni, seg, a_lo, a_hi = self.traffic.point_arc_ranges(pts, reach)
+            standing = self.sight_standing or self.sight
+            if standing is not None:
+                vis, a_lo, a_hi = self._visible(pts[ni], seg, a_lo, a_hi, standing)
+                ni, seg = ni[vis], seg[vis]
+            near = self.traffic.arc_times(seg, a_lo, a_hi)
             gi, gaps = grouped_gaps(ni, near, n, lo=0.0)
             groups.append(gi)
             bad.append(gaps)
@@ -231,7 +247,14 @@ class SafeIntervalPlanner:
             margin = vmax * dtau / 2 + self._table_margin
             reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
             reach[blocked] = 0.0
-            k, _, _, inr = self.traffic.edge_occupancy(origins, dirs, lengths, edge, arc, reach)
+            k, _, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
+                origins, dirs, lengths, edge, arc, reach
+            )
+            if self.sight is not None and len(k):
+                at = origins[edge[k]] + arc[k, None] * dirs[edge[k]]
+                vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight)
+                k, seg = k[vis], seg[vis]
+            inr = self.traffic.arc_times(seg, a_lo, a_hi)
             keep = ~blocked[edge]
             gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
             gi, gaps = gi[keep[gi]], gaps[keep[gi]]
@@ -247,6 +270,51 @@ class SafeIntervalPlanner:
             g, forb = np.zeros(0, int), np.zeros((0, 2))
         for w, f in zip(ws.tolist(), split_groups(g, forb, len(ws)), strict=True):
             self._ecache[(u, w)] = f
+
+    def _visible(
+        self, p: np.ndarray, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, sight: Sight
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The parts of arc ranges [lo, hi] on traffic segments seen from points ``p``.
+
+        Returns:
+            (index of the input row of each piece, piece lo, piece hi).
+        """
+        tr = self.traffic
+        a, u = tr.seg_a[seg], tr._seg_dirs[seg]
+        x0, x1 = a + lo[:, None] * u, a + hi[:, None] * u
+        box_lo = np.minimum(np.minimum(x0, x1), p)
+        box_hi = np.maximum(np.maximum(x0, x1), p)
+        qi, oi = sight.near(box_lo, box_hi)
+        n = len(p)
+        if len(qi) == 0:
+            return np.arange(n), lo, hi
+        b_lo, b_hi = sight.shadow(p[qi], a[qi], u[qi], tr.seg_len[seg[qi]], oi)
+        hidden = b_hi >= b_lo
+        qi, b_lo, b_hi = qi[hidden], b_lo[hidden], b_hi[hidden]
+        rows = np.arange(n)
+        # a range that is one point (a robot standing) is seen unless a shadow covers it
+        point = hi - lo <= 1e-12
+        covered = np.zeros(n, dtype=bool)
+        covered[qi[(b_lo <= lo[qi]) & (lo[qi] <= b_hi)]] = True
+        seen_points = np.flatnonzero(point & ~covered)
+        # longer ranges: what the shadows leave of them (a part of zero length is dropped)
+        ranges = ~point
+        groups = np.concatenate([qi[ranges[qi]], rows[ranges], rows[ranges]])
+        iv = np.concatenate(
+            [
+                np.stack([b_lo, b_hi], axis=1)[ranges[qi]],
+                np.stack([np.full(n, -np.inf), lo], axis=1)[ranges],
+                np.stack([hi, np.full(n, np.inf)], axis=1)[ranges],
+            ]
+        )
+        gi, gaps = grouped_gaps(groups, iv, n, lo=-np.inf, hi=np.inf)
+        keep = ranges[gi]  # rows without a range give one whole gap: not pieces
+        gi, gaps = gi[keep], gaps[keep]
+        return (
+            np.concatenate([gi, seen_points]),
+            np.concatenate([gaps[:, 0], lo[seen_points]]),
+            np.concatenate([gaps[:, 1], hi[seen_points]]),
+        )
 
     def _turn(self, states: list[tuple[int, int, float, int, float]], sid: int, w: int) -> float:
         """Time to turn at state ``sid``'s vertex towards vertex ``w``."""
@@ -345,9 +413,10 @@ class SafeIntervalPlanner:
                 "its goal is occupied for good by a robot planned before it (or waiting at "
                 "its start)"
             )
+        sight = " or line of sight" if self.sight is not None else ""
         return (
-            f"its goal is out of communication range of every robot planned before it once "
-            f"they are at their goals, counting the planner's {self._table_margin:.3f} m "
+            f"its goal is out of communication range{sight} of every robot planned before it "
+            f"once they are at their goals, counting the planner's {self._table_margin:.3f} m "
             f"safety margin on the range {self.comm_range:g} m; place the goals closer together"
         )
 
@@ -382,3 +451,14 @@ def _samples(
     first = np.cumsum(n + 1) - (n + 1)
     tau = (np.arange(len(edge)) - first[edge]) * dtau[edge]
     return edge, tau, dtau, table.arc(edge, tau)
+
+
+def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:
+    """Obstacles for line-of-sight tethers: (moving, standing).
+
+    A link clear of these from the sampled positions is clear from wherever
+    the two robots are between samples (moving only) and arc-table steps
+    (the other robot, at most ``vmax``).
+    """
+    table = 2.0 * vmax * TABLE_DT + 1e-6
+    return Sight.build(obstacles, SIGHT_MARGIN + table), Sight.build(obstacles, table)

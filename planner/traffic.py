@@ -100,15 +100,27 @@ class Traffic:
         Returns:
             (point index (n,), robot index (n,), intervals (n, 2) [s]).
         """
+        pi, si, lo, hi = self.point_arc_ranges(points, dist, segments)
+        return pi, self.seg_robot[si], self.arc_times(si, lo, hi)
+
+    def point_arc_ranges(
+        self, points: np.ndarray, dist: np.ndarray, segments: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Where on each segment robots are closer than ``dist`` to points.
+
+        Returns:
+            (point index (n,), segment index (n,), arc range on the segment
+            lo (n,), hi (n,) [m]).
+        """
+        z = np.zeros(0, int)
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         seg = np.arange(len(self.seg_len)) if segments is None else np.asarray(segments)
         if len(seg) == 0 or len(pts) == 0:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2))
+            return z, z, np.zeros(0), np.zeros(0)
         a = self.seg_a[seg]
         ln = self.seg_len[seg]
-        e = np.where(ln[:, None] > 0, (self.seg_b[seg] - a) / np.maximum(ln, 1e-300)[:, None], 0.0)
-        rob = self.seg_robot[seg]
-        dd = dist[rob]
+        e = self._seg_dirs[seg]
+        dd = dist[self.seg_robot[seg]]
         w = pts[:, None, :] - a[None]  # (P, S, 2)
         along = np.einsum("psd,sd->ps", w, e)
         perp2 = np.einsum("psd,psd->ps", w, w) - along * along
@@ -119,13 +131,12 @@ class Traffic:
         hi = np.minimum(along + half, ln[None])
         hit &= (lo <= hi) & (dd[None] > 0)
         pi, si = np.nonzero(hit)
-        if len(pi) == 0:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2))
-        s0 = self.seg_s0[seg][si]
-        s_lo = s0 + lo[pi, si]
-        s_hi = s0 + hi[pi, si]
-        ri = rob[si]
-        return pi, ri, self.times_in_arc_range(ri, s_lo, s_hi)
+        return pi, seg[si], lo[pi, si], hi[pi, si]
+
+    def arc_times(self, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(n, 2) conservative times at which a robot is in arc range [lo, hi] of a segment."""
+        s0 = self.seg_s0[seg]
+        return self.times_in_arc_range(self.seg_robot[seg], s0 + lo, s0 + hi)
 
     def _line_geometry(
         self, origins: np.ndarray, dirs: np.ndarray
@@ -217,7 +228,29 @@ class Traffic:
         block: int = 1,
         extra: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`occupancy` for sample points along many straight edges at once.
+        """:meth:`edge_arc_ranges` mapped to time.
+
+        Returns:
+            (first sample index (n,), last sample index (n,), robot index (n,),
+            intervals (n, 2) [s]).
+        """
+        k, k_last, seg, lo, hi = self.edge_arc_ranges(
+            origins, dirs, lengths, sample_edge, sample_arc, dist, block, extra
+        )
+        return k, k_last, self.seg_robot[seg], self.arc_times(seg, lo, hi)
+
+    def edge_arc_ranges(
+        self,
+        origins: np.ndarray,
+        dirs: np.ndarray,
+        lengths: np.ndarray,
+        sample_edge: np.ndarray,
+        sample_arc: np.ndarray,
+        dist: np.ndarray,
+        block: int = 1,
+        extra: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`point_arc_ranges` for sample points along many straight edges at once.
 
         Only (sample, segment) pairs that can be closer than the distance are
         evaluated (from :meth:`line_intervals`), so the cost grows with the
@@ -239,11 +272,11 @@ class Traffic:
                 ``dist`` plus the largest ``extra`` of each edge).
 
         Returns:
-            (first sample index (n,), last sample index (n,), robot index (n,),
-            intervals (n, 2) [s]).
+            (first sample index (n,), last sample index (n,), segment index (n,),
+            arc range lo (n,), hi (n,) on the segment [m]).
         """
         z = np.zeros(0, int)
-        empty = z, z, z, np.zeros((0, 2))
+        empty = z, z, z, np.zeros(0), np.zeros(0)
         if len(self.seg_len) == 0 or len(sample_edge) == 0:
             return empty
         geo = self._line_geometry(origins, dirs)
@@ -293,9 +326,7 @@ class Traffic:
             s_hi = np.maximum.reduceat(s_hi, first)
             k_last = pk[np.concatenate([first[1:], [len(pk)]]) - 1]
             pk, pair = pk[first], pair[first]
-        rob = rob_p[pair]
-        s0 = self.seg_s0[si[pair]]
-        return pk, k_last, rob, self.times_in_arc_range(rob, s0 + s_lo, s0 + s_hi)
+        return pk, k_last, si[pair], s_lo, s_hi
 
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

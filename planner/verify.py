@@ -21,6 +21,7 @@ from shapely.geometry import Polygon
 
 from planner.connectivity import lambda2_series, link_weights
 from planner.problem import Problem
+from planner.sight import Sight, links_blocked
 
 TOL = 1e-6
 #: Pairs certainly farther apart than this slack are not sampled [m] (the
@@ -151,6 +152,13 @@ def verify_samples(
         d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + allow * dt_c
         comm = problem.communication
         weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+        if comm.line_of_sight:
+            # a link clear of obstacles grown by the motion allowance is clear in between
+            grow = float(allow.max()) * dt_c
+            obstacles = [np.asarray(o) for o in problem.world.obstacles]
+            if grow > 0:
+                obstacles = Sight.build(obstacles, grow).polygons()
+            weights[links_blocked(p, obstacles)] = 0.0
         weights[:, np.arange(n), np.arange(n)] = 0.0
         lam = lambda2_series(weights)
         lam_min = float(lam.min())

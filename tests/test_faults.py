@@ -155,3 +155,16 @@ def test_decentralised_estimate_is_recorded(tmp_path):
     d = mission.summary["decentralised"]
     assert d["samples"] == len(tr["decentralised_t"]) > 10
     assert d["settled_count"] > 0 and d["settled_max_rel_error"] < 1e-6
+
+
+def test_line_of_sight_plan_stays_connected_under_ray_casts(tmp_path):
+    """Planned with line of sight, the team measured by MuJoCo ray casts never
+    loses connectivity and needs no replan."""
+    from tests.test_planner import _sight_scenario
+
+    mission = run_mission(_sight_scenario(True), tmp_path)
+    s = mission.summary
+    assert s["success"] and s["collisions"] == 0
+    assert s["replans"] == 0 and s["time_disconnected"] == 0.0
+    tr = np.load(tmp_path / "trajectory.npz")
+    assert tr["lambda2"].min() > 0.5  # measured with the obstacle blocking rays

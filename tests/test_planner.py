@@ -147,3 +147,80 @@ def test_time_headway_grows_the_gap_with_speed(headway):
         assert excess.min() >= -1e-6
     else:  # without headway it tails as closely as the separation allows
         assert (gap - need - 0.6 * speed).min() < -0.1
+
+
+def _sight_scenario(line_of_sight):
+    from mrpp_mj.scenario import parse_scenario
+
+    return parse_scenario(
+        {
+            "name": "los-plan",
+            "workspace": {"size": [14.0, 9.0]},
+            "obstacles": [[[5.0, 2.5], [9.0, 2.5], [9.0, 6.5], [5.0, 6.5]]],
+            "robots": [
+                {"name": "a", "start": [3.0, 4.5], "goal": [11.0, 4.5]},
+                {"name": "b", "start": [2.0, 6.0], "goal": [12.0, 3.0]},
+                {"name": "c", "start": [2.0, 3.0], "goal": [12.0, 6.0]},
+            ],
+            "communication": {"range": 7.0, "line_of_sight": line_of_sight},
+            "planner": {"connectivity": True, "order": "given"},
+        },
+        "test",
+    )
+
+
+def test_line_of_sight_tether_keeps_links_unblocked():
+    """With line_of_sight the team stays connected counting only unblocked links;
+    planned on range alone, the same team loses line-of-sight connectivity."""
+    from planner.connectivity import connected_stack
+    from planner.sight import links_blocked
+
+    def los_disconnected(plan, problem):
+        pos = plan.positions(plan.time_grid(0.01))
+        d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+        linked = (d <= problem.communication.range) & ~links_blocked(pos, problem.world.obstacles)
+        return int((~connected_stack(linked)).sum())
+
+    for los in (False, True):
+        sc = _sight_scenario(los)
+        plan = PrioritizedPlanner(sc.problem).plan()
+        _check(plan)
+        if los:
+            assert los_disconnected(plan, sc.problem) == 0
+            assert plan.metrics()["min_lambda2"] > 0
+        else:
+            assert los_disconnected(plan, sc.problem) > 50
+
+
+def test_shadow_of_a_convex_obstacle_matches_shapely():
+    from shapely.geometry import LineString, Point, Polygon
+
+    from planner.sight import Sight, links_blocked
+
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(40):
+        ang = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 8))))
+        poly = Polygon(rng.uniform(4, 6, 2) + np.stack([np.cos(ang), np.sin(ang)], 1)).convex_hull
+        if poly.area < 0.1:
+            continue
+        sight = Sight.build([np.asarray(poly.exterior.coords)[:-1]])
+        p = rng.uniform(0, 10, 2)
+        if poly.buffer(1e-6).contains(Point(p)):
+            continue
+        a, b = rng.uniform(0, 10, (2, 2))
+        length = float(np.linalg.norm(b - a))
+        u = (b - a) / length
+        lo, hi = sight.shadow(p[None], a[None], u[None], np.array([length]), np.array([0]))
+        for s in np.linspace(0, length, 200):
+            x = a + s * u
+            hidden = LineString([p, x]).intersection(poly).length > 1e-9
+            if hidden:
+                assert lo[0] - 1e-6 <= s <= hi[0] + 1e-6
+            elif lo[0] + 1e-6 < s < hi[0] - 1e-6:
+                raise AssertionError(f"{s} reported hidden but visible")
+            checked += 1
+        ends = np.array([[p, x] for x in (a, b)])
+        ref = [LineString(e).intersection(poly).length > 1e-9 for e in ends]
+        assert [bool(links_blocked(e, sight.polygons())[0, 1]) for e in ends] == ref
+    assert checked > 4000

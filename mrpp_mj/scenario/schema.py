@@ -28,6 +28,7 @@ from planner.problem import (
     RobotSpec,
     World,
 )
+from planner.sight import links_blocked
 from planner.worldgen import random_obstacles, random_robot_positions
 
 SCENARIO_SCHEMA = "mrpp-mj/scenario/1"
@@ -846,13 +847,17 @@ def _check_robots(
                 "(r_i + r_j + clearance)",
             )
         if settings.connectivity and len(robots) > 1:
-            comps = components(d <= comm.range, [r.name for r in robots])
+            linked = d <= comm.range
+            if comm.line_of_sight:
+                linked &= ~links_blocked(pts, world.obstacles)
+            comps = components(linked, [r.name for r in robots])
             if len(comps) > 1:
                 text = " and ".join("{" + ", ".join(c) + "}" for c in comps)
+                sight = " with line of sight" if comm.line_of_sight else ""
                 raise rd.fail(
                     "communication.range",
                     f"connectivity is required but the {which} configuration is "
-                    f"disconnected under range {comm.range:g} m: components {text}",
+                    f"disconnected under range {comm.range:g} m{sight}: components {text}",
                 )
 
 
