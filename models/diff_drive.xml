@@ -57,13 +57,15 @@
       <site name="center" pos="0 0 0" size="0.01"/>
       <body name="left_wheel" pos="0 0.2 0">
         <joint name="left" class="wheel"/>
-        <geom name="left_tyre" class="wheel" type="cylinder" size="0.05 0.015" zaxis="0 1 0"
-              mass="0.4"/>
+        <geom name="left_tyre" class="wheel" type="sphere" size="0.05" mass="0.4"/>
+        <geom name="left_rim" class="visual" type="cylinder" size="0.05 0.015" zaxis="0 1 0"
+              rgba="0.1 0.1 0.1 1"/>
       </body>
       <body name="right_wheel" pos="0 -0.2 0">
         <joint name="right" class="wheel"/>
-        <geom name="right_tyre" class="wheel" type="cylinder" size="0.05 0.015" zaxis="0 1 0"
-              mass="0.4"/>
+        <geom name="right_tyre" class="wheel" type="sphere" size="0.05" mass="0.4"/>
+        <geom name="right_rim" class="visual" type="cylinder" size="0.05 0.015" zaxis="0 1 0"
+              rgba="0.1 0.1 0.1 1"/>
       </body>
     </body>
   </worldbody>
