@@ -37,6 +37,7 @@ def visibility_matrix(
     targets: np.ndarray,
     pieces: ConvexPieces,
     chunk: int = 128,
+    symmetric: bool = False,
 ) -> np.ndarray:
     """Mutual visibility of points among convex obstacles.
 
@@ -45,6 +46,8 @@ def visibility_matrix(
         targets: (T, 2) points in the closed free space [m].
         pieces: convex obstacles (already inflated).
         chunk: number of sources processed per vectorised batch.
+        symmetric: sources and targets are the same points: each pair is
+            tested once, from its lower-index end, and mirrored (half the work).
 
     Returns:
         (S, T) boolean; True where the open segment source→target crosses no
@@ -60,7 +63,12 @@ def visibility_matrix(
     centre = verts.mean(axis=1)  # inside each convex piece, (K, 2)
     for c0 in range(0, n_s, chunk):
         src = sources[c0 : c0 + chunk]
-        visible[c0 : c0 + chunk] = ~_blocked_chunk(src, targets, pieces, verts, centre)
+        t0 = c0 if symmetric else 0
+        visible[c0 : c0 + chunk, t0:] = ~_blocked_chunk(src, targets[t0:], pieces, verts, centre)
+    if symmetric:
+        upper = np.triu(visible, 1)
+        visible = upper | upper.T
+        np.fill_diagonal(visible, True)
     return visible
 
 
@@ -274,7 +282,7 @@ def visibility_graph(
     all_labels = tuple(labels) + ("",) * (len(corners) + len(extra))
     if len(all_kinds) != len(pts) or len(all_labels) != len(pts):
         raise ValueError("kinds and labels must describe every special point")
-    vis = visibility_matrix(pts, pts, cspace.pieces)
+    vis = visibility_matrix(pts, pts, cspace.pieces, symmetric=True)
     iu, ju = np.nonzero(np.triu(vis, k=1))
     if cspace.merged_groups:
         bad = segments_blocked_by_groups(pts[iu], pts[ju], cspace.merged_groups)
