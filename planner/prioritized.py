@@ -44,7 +44,7 @@ from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
 from planner.sight import Sight, links_blocked
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
-from planner.timing import TimedPath
+from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
 from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
@@ -79,6 +79,10 @@ class PrioritizedPlanner:
         default_factory=dict, repr=False
     )
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
+    _straight: dict[str, float] = field(default_factory=dict, repr=False)
+    _prefix: dict[tuple[bool, tuple[str, ...]], RobotPlan | PlanningFailed] = field(
+        default_factory=dict, repr=False
+    )
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
 
     # -- graphs ---------------------------------------------------------------
@@ -181,9 +185,17 @@ class PrioritizedPlanner:
 
     # -- planning ---------------------------------------------------------
     def plan_order(
-        self, order: tuple[str, ...], connectivity: bool | None = None, check: bool = True
+        self,
+        order: tuple[str, ...],
+        connectivity: bool | None = None,
+        check: bool = True,
+        bound: float | None = None,
     ) -> Plan:
         """Plan robots in the given priority order.
+
+        A robot's plan depends only on the robots before it, so plans of order
+        prefixes are cached and shared between orders (the repair rounds move
+        one robot and keep most of the prefix).
 
         Args:
             order: robot names, highest priority first.
@@ -191,76 +203,42 @@ class PrioritizedPlanner:
             check: run the independent checker (:func:`planner.verify.verify_plan`)
                 on the plan; without it only the λ₂ threshold is checked, on a
                 coarser grid (the order search checks the plan it returns).
+            bound: give up as soon as the order provably cannot reach a
+                :meth:`score` below this (the robots still to plan counted at
+                their straight-line rest-to-rest times, a true lower bound).
 
         Raises:
-            PlanningFailed: some robot has no plan, or the finished plan breaks
-                the λ₂ threshold.
+            PlanningFailed: some robot has no plan, the finished plan breaks
+                the λ₂ threshold, or the order cannot beat ``bound``.
         """
         t0 = time.perf_counter()
         prob = self.problem
         conn = prob.settings.connectivity if connectivity is None else connectivity
         if sorted(order) != sorted(prob.names):
             raise ValueError(f"order {order} must name every robot exactly once")
-        c = prob.settings.clearance
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
-        for name in order:
-            spec = prob.robot(name)
-            others = [r for r in prob.robots if r.name != name]
-            paths = [
-                planned[o.name].motion
-                if o.name in planned
-                else TimedPath.stationary(np.array(o.start), o.start_yaw)
-                for o in others
-            ]
-            traffic = Traffic.from_paths(paths)
-            sep = np.array([spec.radius + o.radius + c for o in others])
-            later = np.array([o.name not in planned for o in others], dtype=bool)
-            tether = np.array([conn and o.name in planned for o in others], dtype=bool)
-            verts: list[int] = []
-            deps: list[float] = []
-            graph = self.graph(spec)
-            if spec.start == spec.goal:
-                verts = [graph.vertex("start", name)]
-            else:
-                failure: PlanningFailed | None = None
-                # 1) avoid the starts of later robots for good (they can then always wait);
-                # 2) with detour vertices; 3) ignore later robots, which must then get out
-                #    of the way themselves (needed when a goal lies on a later robot's start)
-                for detours, ignore_later in ((False, False), (True, False), (True, True)):
-                    if ignore_later and not later.any():
-                        break
-                    graph = self.graph(spec, detours)
-                    sipp = SafeIntervalPlanner(
-                        graph,
-                        spec.limits,
-                        traffic,
-                        np.where(later & ignore_later, 0.0, sep),
-                        tether,
-                        prob.communication.range,
-                        name,
-                        spec.turn_limits,
-                        spec.start_yaw,
-                        self._edge_profiles(graph, spec.limits),
-                        prob.settings.headway,
-                        *(self._sight() if conn else (None, None)),
+        for k, name in enumerate(order):
+            key = (conn, tuple(order[: k + 1]))
+            got = self._prefix.get(key)
+            if got is None:
+                try:
+                    got, n_eval = self._plan_robot(name, planned, conn)
+                    evaluations += n_eval
+                except PlanningFailed as err:
+                    got = err
+                self._prefix[key] = got
+            if isinstance(got, PlanningFailed):
+                raise got
+            planned[name] = got
+            if bound is not None and k + 1 < len(order):
+                lb = self._score_bound(planned)
+                if lb >= bound:
+                    raise PlanningFailed(
+                        None,
+                        f"order {' > '.join(order)} pruned after {k + 1} robots: it cannot "
+                        f"score below {bound:.4f} (bound {lb:.4f})",
                     )
-                    try:
-                        verts, deps = sipp.plan(
-                            graph.vertex("start", name), graph.vertex("goal", name)
-                        )
-                        failure = None
-                        break
-                    except PlanningFailed as err:
-                        failure = err
-                    finally:
-                        evaluations += sipp.edge_evaluations
-                if failure is not None:
-                    raise PlanningFailed(name, failure.reason, [n for n in planned])
-            motion = TimedPath.build(
-                graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
-            )
-            planned[name] = RobotPlan(name, spec.radius, tuple(verts), motion)
         plan = Plan(
             prob,
             tuple(order),
@@ -275,6 +253,91 @@ class PrioritizedPlanner:
             lam = float(np.min(plan.lambda2(plan.time_grid(COARSE_DT))))
             self._lambda2_ok(plan, lam)
         return plan
+
+    def _plan_robot(
+        self, name: str, planned: dict[str, RobotPlan], conn: bool
+    ) -> tuple[RobotPlan, int]:
+        """Plan one robot after ``planned`` (the others wait at their starts).
+
+        Returns:
+            (its plan, edge evaluations).
+
+        Raises:
+            PlanningFailed: it has no plan.
+        """
+        prob = self.problem
+        c = prob.settings.clearance
+        spec = prob.robot(name)
+        others = [r for r in prob.robots if r.name != name]
+        paths = [
+            planned[o.name].motion
+            if o.name in planned
+            else TimedPath.stationary(np.array(o.start), o.start_yaw)
+            for o in others
+        ]
+        traffic = Traffic.from_paths(paths)
+        sep = np.array([spec.radius + o.radius + c for o in others])
+        later = np.array([o.name not in planned for o in others], dtype=bool)
+        tether = np.array([conn and o.name in planned for o in others], dtype=bool)
+        verts: list[int] = []
+        deps: list[float] = []
+        evaluations = 0
+        graph = self.graph(spec)
+        if spec.start == spec.goal:
+            verts = [graph.vertex("start", name)]
+        else:
+            failure: PlanningFailed | None = None
+            # 1) avoid the starts of later robots for good (they can then always wait);
+            # 2) with detour vertices; 3) ignore later robots, which must then get out
+            #    of the way themselves (needed when a goal lies on a later robot's start)
+            for detours, ignore_later in ((False, False), (True, False), (True, True)):
+                if ignore_later and not later.any():
+                    break
+                graph = self.graph(spec, detours)
+                sipp = SafeIntervalPlanner(
+                    graph,
+                    spec.limits,
+                    traffic,
+                    np.where(later & ignore_later, 0.0, sep),
+                    tether,
+                    prob.communication.range,
+                    name,
+                    spec.turn_limits,
+                    spec.start_yaw,
+                    self._edge_profiles(graph, spec.limits),
+                    prob.settings.headway,
+                    *(self._sight() if conn else (None, None)),
+                )
+                try:
+                    verts, deps = sipp.plan(graph.vertex("start", name), graph.vertex("goal", name))
+                    failure = None
+                    break
+                except PlanningFailed as err:
+                    failure = err
+                finally:
+                    evaluations += sipp.edge_evaluations
+            if failure is not None:
+                raise PlanningFailed(name, failure.reason, [n for n in planned])
+        motion = TimedPath.build(
+            graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
+        )
+        return RobotPlan(name, spec.radius, tuple(verts), motion), evaluations
+
+    def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
+        """Least :meth:`score` of any plan extending ``planned`` (a true lower bound)."""
+        lb_make, lb_sum = self._lower_bounds()
+        straight = self._straight_times()
+        arr = [p.motion.arrival_time for p in planned.values()]
+        rest = [straight[n] for n in self.problem.names if n not in planned]
+        return max(arr + rest) / lb_make + (sum(arr) + sum(rest)) / lb_sum
+
+    def _straight_times(self) -> dict[str, float]:
+        """Each robot's rest-to-rest time straight to its goal, ignoring everything [s]."""
+        if not self._straight:
+            for r in self.problem.robots:
+                d = float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1]))
+                self._straight[r.name] = segment_duration(d, r.limits)
+        return self._straight
 
     def _checked(self, plan: Plan) -> Plan:
         """The plan, after the independent checker passed it (with the λ₂ threshold)."""
@@ -464,8 +527,9 @@ class PrioritizedPlanner:
         def attempt(o: tuple[str, ...]) -> None:
             nonlocal last_error
             t_a = time.perf_counter()
+            bound = min((self.score(p) for p in found), default=None)
             try:
-                found.append(self.plan_order(o, connectivity, check=False))
+                found.append(self.plan_order(o, connectivity, check=False, bound=bound))
                 tried.append((o, "ok"))
             except PlanningFailed as err:
                 tried.append((o, f"failed: {err}"))

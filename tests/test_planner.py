@@ -224,3 +224,25 @@ def test_shadow_of_a_convex_obstacle_matches_shapely():
         ref = [LineString(e).intersection(poly).length > 1e-9 for e in ends]
         assert [bool(links_blocked(e, sight.polygons())[0, 1]) for e in ends] == ref
     assert checked > 4000
+
+
+def test_prefix_cache_and_bound_do_not_change_plans():
+    """Orders sharing a prefix reuse its plans; the result equals a fresh planner's.
+    An order that cannot beat the bound is given up, one that can is planned."""
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    names = sc.problem.names
+    first = pl.plan_order(names, check=False)
+    swapped = (*names[:-2], names[-1], names[-2])
+    shared = pl.plan_order(swapped, check=False)
+    fresh = PrioritizedPlanner(sc.problem, sc.name).plan_order(swapped, check=False)
+    for a, b in zip(shared.robots, fresh.robots, strict=True):
+        assert a.vertex_ids == b.vertex_ids
+        assert np.array_equal(a.motion.departures, b.motion.departures)
+    # the shared prefix is the same object: planned once
+    assert shared.robots[names.index(names[0])] is first.robots[names.index(names[0])]
+    with pytest.raises(PlanningFailed, match="pruned"):
+        pl.plan_order(tuple(reversed(names)), check=False, bound=0.5)
+    score = pl.score(first)
+    again = pl.plan_order(names, check=False, bound=score + 1e-6)
+    assert pl.score(again) == pytest.approx(score)
