@@ -7,8 +7,9 @@ required separation, and, with a tether, communication range to some earlier
 robot). Moving along an edge is a Ruckig-timed rest-to-rest segment; the set
 of departure times at which that motion would come too close to anyone is
 computed in continuous time and the earliest feasible departure is taken.
-Successors are evaluated lazily (when popped), which keeps the number of edge
-evaluations close to the number of states on the final path.
+Successors are evaluated lazily (when popped); the first pop from a vertex
+evaluates a batch of its edges at once, vectorised (those with the least time
+to the goal first), since the next pops are most likely among them.
 
 Continuous-time guarantee: the moving robot is sampled every ``dtau`` along
 its segment; between samples it is within ``vmax * dtau / 2`` of a sample,

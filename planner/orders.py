@@ -1,0 +1,302 @@
+"""Priority-order search: heuristic orders, repair rounds, the paper's priority.
+
+Mixed into :class:`planner.prioritized.PrioritizedPlanner`, which plans one
+given order (:meth:`plan_order`); this module chooses orders. ``auto`` plans
+:data:`AUTO_CANDIDATES` heuristic orders (tether-compatible orders with the
+slowest or the shortest trips first, the paper's λ₂-importance priority,
+slowest first, shortest first), then repair rounds that move the most
+delayed robots up the order while the score improves. Every order is only
+started if it fits in ``planner.time_budget``, and given up as soon as it
+provably cannot beat the best so far. ``best`` tries every order (up to
+:data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
+returned.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner.connectivity import algebraic_connectivity
+from planner.errors import PlanningFailed
+from planner.plan import Plan, RobotPlan
+from planner.timing import segment_duration
+
+if TYPE_CHECKING:
+    from planner.problem import Problem
+
+#: Heuristic orders tried by ``auto`` before the repair rounds.
+AUTO_CANDIDATES = 4
+#: Repair rounds of ``auto`` and robots moved up per round.
+REPAIR_ROUNDS = 6
+REPAIR_VICTIMS = 2
+#: At most this many orders are planned by the repair rounds.
+REPAIR_EVALS = 12
+#: ``best`` tries every order up to this many robots.
+MAX_BEST_ROBOTS = 7
+
+
+class OrderSearch:
+    """Which priority order to plan (mixed into the prioritised planner)."""
+
+    if TYPE_CHECKING:  # provided by the planner
+        problem: Problem
+        _straight: dict[str, float]
+
+        def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
+        def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
+        def _weights(self, points: np.ndarray) -> np.ndarray: ...
+        def _checked(self, plan: Plan) -> Plan: ...
+        def plan_order(  # noqa: D102
+            self,
+            order: tuple[str, ...],
+            connectivity: bool | None = None,
+            check: bool = True,
+            bound: float | None = None,
+        ) -> Plan: ...
+
+    def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
+        """Least :meth:`score` of any plan extending ``planned`` (a true lower bound)."""
+        lb_make, lb_sum = self._lower_bounds()
+        straight = self._straight_times()
+        arr = [p.motion.arrival_time for p in planned.values()]
+        rest = [straight[n] for n in self.problem.names if n not in planned]
+        return max(arr + rest) / lb_make + (sum(arr) + sum(rest)) / lb_sum
+
+    def _straight_times(self) -> dict[str, float]:
+        """Each robot's rest-to-rest time straight to its goal, ignoring everything [s]."""
+        if not self._straight:
+            for r in self.problem.robots:
+                d = float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1]))
+                self._straight[r.name] = segment_duration(d, r.limits)
+        return self._straight
+
+    def score(self, plan: Plan) -> float:
+        """Order-search objective: makespan and sum of arrivals, each over its lower bound."""
+        lb_make, lb_sum = self._lower_bounds()
+        return plan.makespan / lb_make + plan.sum_of_arrival_times / lb_sum
+
+    def _lower_bounds(self) -> tuple[float, float]:
+        solo = list(self.solo_arrivals().values())
+        return max(max(solo), 1e-9), max(sum(solo), 1e-9)
+
+    def _improve(
+        self,
+        found: list[Plan],
+        tried: list[tuple[tuple[str, ...], str]],
+        attempt: Callable[[tuple[str, ...]], None],
+        room: Callable[[], bool],
+    ) -> None:
+        """Delay-directed order repair: move the most delayed robots up the order.
+
+        Each round takes the best plan so far and, for its :data:`REPAIR_VICTIMS`
+        robots delayed most against their solo arrival, tries them at the
+        front, half-way up and one place up; the first order that scores better
+        starts the next round. Stops after a round without improvement, after
+        :data:`REPAIR_ROUNDS` rounds or :data:`REPAIR_EVALS` orders, or when the
+        time budget has no room for another order.
+        """
+        solo = self.solo_arrivals()
+        seen = {o for o, _ in tried}
+        evals = 0
+        for _ in range(REPAIR_ROUNDS):
+            best = min(found, key=self.score)
+            order = list(best.order)
+            delay = {r.name: r.motion.arrival_time - solo[r.name] for r in best.robots}
+            victims = sorted(order[1:], key=lambda n: -delay[n])[:REPAIR_VICTIMS]
+            improved = False
+            for victim in victims:
+                k = order.index(victim)
+                rest = order[:k] + order[k + 1 :]
+                for pos in dict.fromkeys((0, k // 2, k - 1)):
+                    o = tuple(rest[:pos] + [victim] + rest[pos:])
+                    if o in seen:
+                        continue
+                    if not room() or evals >= REPAIR_EVALS:
+                        return
+                    evals += 1
+                    seen.add(o)
+                    n_found = len(found)
+                    attempt(o)
+                    if len(found) > n_found and self.score(found[-1]) < self.score(best) - 1e-9:
+                        improved = True
+                        break
+                if improved:
+                    break
+            if not improved:
+                return
+
+    def candidate_orders(self) -> list[tuple[str, ...]]:
+        """Heuristic orders, best first, without duplicates."""
+        prob = self.problem
+        names = list(prob.names)
+        solo = self.solo_arrivals()
+        cands: list[tuple[str, ...]] = []
+        slow_first = tuple(sorted(names, key=lambda n: -solo[n]))
+        fast_first = slow_first[::-1]
+        if prob.settings.connectivity:
+            # greedy tether-compatible orders: slowest first (a follower can wait
+            # for a leader), then shortest trips first (they clear the way early)
+            roots = [(r, True) for r in slow_first]
+            roots.insert(1, (fast_first[0], False))
+            for root, slow in roots:
+                o = self._connected_order(root, solo, slow)
+                if o is not None:
+                    cands.append(o)
+        cands.append(self.paper_order(solo))
+        cands.append(slow_first)
+        cands.append(fast_first)
+        cands.append(tuple(names))
+        seen: set[tuple[str, ...]] = set()
+        return [o for o in cands if not (o in seen or seen.add(o))]  # type: ignore[func-returns-value]
+
+    def paper_order(self, solo: dict[str, float] | None = None) -> tuple[str, ...]:
+        """The paper's priority: structural importance for λ₂, then path weight.
+
+        A robot's importance is how much λ₂ of the start and of the goal
+        communication graphs drops without it; ties go to the longer path.
+        """
+        prob = self.problem
+        solo = solo or self.solo_arrivals()
+        starts = np.array([r.start for r in prob.robots])
+        goals = np.array([r.goal for r in prob.robots])
+        weights = [self._weights(p) for p in (starts, goals)]
+        full = [algebraic_connectivity(w) for w in weights]
+        score = {}
+        for i, r in enumerate(prob.robots):
+            keep = [j for j in range(len(prob.robots)) if j != i]
+            drop = 0.0
+            for w, lam in zip(weights, full, strict=True):
+                sub = w[np.ix_(keep, keep)]
+                drop += lam - (algebraic_connectivity(sub) if len(keep) > 1 else 0.0)
+            score[r.name] = (round(drop, 9), solo[r.name])
+        return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
+
+    def _connected_order(
+        self, root: str, solo: dict[str, float], slow: bool = True
+    ) -> tuple[str, ...] | None:
+        """Greedy tether-compatible order from ``root``, slowest (or fastest) next.
+
+        Each next robot is linked to an earlier one at start and at goal;
+        ``None`` if no robot qualifies at some step.
+        """
+        prob = self.problem
+        idx = {n: i for i, n in enumerate(prob.names)}
+        at_start = self.links(np.array([r.start for r in prob.robots]))
+        at_goal = self.links(np.array([r.goal for r in prob.robots]))
+        order = [root]
+        left = set(prob.names) - {root}
+        while left:
+            ok = [
+                n
+                for n in left
+                if any(at_start[idx[n], idx[m]] for m in order)
+                and any(at_goal[idx[n], idx[m]] for m in order)
+            ]
+            if not ok:
+                return None
+            nxt = max(ok, key=lambda n: solo[n] if slow else -solo[n])
+            order.append(nxt)
+            left.remove(nxt)
+        return tuple(order)
+
+    def plan(
+        self, order: str | tuple[str, ...] | None = None, connectivity: bool | None = None
+    ) -> Plan:
+        """Plan with the scenario's order mode (``given``, ``auto``, ``best`` or names).
+
+        Raises:
+            PlanningFailed: no order gives a valid plan within the time budget.
+        """
+        t0 = time.perf_counter()
+        prob = self.problem
+        mode = prob.settings.order if order is None else order
+        if isinstance(mode, (tuple, list)):
+            plan = self.plan_order(tuple(mode), connectivity)
+            return _with_time(plan, t0, [(tuple(mode), "ok")])
+        if mode == "given":
+            plan = self.plan_order(prob.names, connectivity)
+            return _with_time(plan, t0, [(prob.names, "ok")])
+        budget = prob.settings.time_budget
+        if mode == "best" and len(prob.robots) <= MAX_BEST_ROBOTS:
+            cands = [tuple(p) for p in itertools.permutations(prob.names)]
+            exhaustive = True
+        else:
+            cands = self.candidate_orders()
+            exhaustive = False
+        tried: list[tuple[tuple[str, ...], str]] = []
+        found: list[Plan] = []
+        last_error: PlanningFailed | None = None
+
+        spent: list[float] = []
+
+        def attempt(o: tuple[str, ...]) -> None:
+            nonlocal last_error
+            t_a = time.perf_counter()
+            bound = min((self.score(p) for p in found), default=None)
+            try:
+                found.append(self.plan_order(o, connectivity, check=False, bound=bound))
+                tried.append((o, "ok"))
+            except PlanningFailed as err:
+                tried.append((o, f"failed: {err}"))
+                last_error = err
+            spent.append(time.perf_counter() - t_a)
+
+        def room() -> bool:
+            """Whether one more order (of the mean time so far) fits in the budget."""
+            expect = sum(spent) / len(spent) if spent else 0.0
+            return time.perf_counter() - t0 + expect <= budget
+
+        for i, o in enumerate(cands):
+            if i > 0 and not room():
+                break
+            attempt(o)
+            if not exhaustive and mode == "auto" and found and i >= AUTO_CANDIDATES - 1:
+                break
+        if found and mode == "auto" and not exhaustive:
+            self._improve(found, tried, attempt, room)
+        if not found and not exhaustive:
+            rng = np.random.default_rng(0)
+            seen = {o for o, _ in tried}
+            n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
+            while room() and not found:
+                if n_orders is not None and len(seen) >= n_orders:
+                    break  # every order has been tried
+                o = tuple(rng.permutation(list(prob.names)).tolist())
+                if o not in seen:
+                    seen.add(o)
+                    attempt(o)
+        best: Plan | None = None
+        for p in sorted(found, key=self.score):
+            try:
+                best = self._checked(p)
+                break
+            except PlanningFailed as err:  # λ₂ dips between the screening samples
+                tried.append((p.order, f"failed the final check: {err}"))
+                last_error = err
+        if best is None:
+            reason = (
+                f"no priority order gave a valid plan ({len(tried)} tried"
+                + (f" within the {budget:g} s time budget" if not exhaustive else "")
+                + f"); last failure: {last_error}"
+            )
+            raise PlanningFailed(None, reason)
+        return _with_time(best, t0, tried)
+
+
+def _with_time(plan: Plan, t0: float, tried: list[tuple[tuple[str, ...], str]]) -> Plan:
+    info = dict(plan.info)
+    info["orders_tried"] = [{"order": list(o), "result": r} for o, r in tried]
+    return Plan(
+        plan.problem,
+        plan.order,
+        plan.robots,
+        planning_time=time.perf_counter() - t0,
+        connectivity=plan.connectivity,
+        info=info,
+    )
