@@ -71,22 +71,6 @@ class Traffic:
     def __len__(self) -> int:
         return len(self.paths)
 
-    def near_segments(
-        self, p: np.ndarray, q: np.ndarray, dist: np.ndarray, seg_dist: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Indices of segments closer than ``dist[robot]`` to the segment p→q.
-
-        ``seg_dist`` (from :meth:`segment_distances`) avoids recomputing the distances.
-        """
-        if len(self.seg_len) == 0:
-            return np.zeros(0, dtype=int)
-        d = self.segment_distances(p, q) if seg_dist is None else seg_dist
-        return np.flatnonzero(d < dist[self.seg_robot])
-
-    def segment_distances(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """(S,) distance from the segment p→q to every traffic segment [m]."""
-        return segment_segment_distance(p, q, self.seg_a, self.seg_b)
-
     def occupancy(
         self, points: np.ndarray, dist: np.ndarray, segments: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -366,39 +350,6 @@ class Traffic:
         t_lo = np.where(lo_i < first[robot], 0.0, t[np.clip(lo_i, 0, len(t) - 1)])
         t_hi = np.where(hi_i >= end[robot], np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
         return np.stack([t_lo, t_hi], axis=-1)
-
-
-def segment_segment_distance(
-    p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray
-) -> np.ndarray:
-    """Distance between segment p→q and each segment a_i→b_i (S,) [m]."""
-    p = np.asarray(p, float)
-    q = np.asarray(q, float)
-
-    def point_seg(x: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarray:
-        d = s1 - s0
-        dd = np.einsum("...d,...d->...", d, d)
-        t = np.clip(np.einsum("...d,...d->...", x - s0, d) / np.where(dd > 0, dd, 1.0), 0, 1)
-        r = x - (s0 + t[..., None] * d)
-        return np.sqrt(np.einsum("...d,...d->...", r, r))
-
-    dist = np.minimum.reduce(
-        [
-            point_seg(p[None], a, b),
-            point_seg(q[None], a, b),
-            point_seg(a, p[None], q[None]),
-            point_seg(b, p[None], q[None]),
-        ]
-    )
-    # proper crossings have distance 0
-    d1 = q - p
-    c1 = d1[0] * (a[:, 1] - p[1]) - d1[1] * (a[:, 0] - p[0])
-    c2 = d1[0] * (b[:, 1] - p[1]) - d1[1] * (b[:, 0] - p[0])
-    d2 = b - a
-    c3 = d2[:, 0] * (p[1] - a[:, 1]) - d2[:, 1] * (p[0] - a[:, 0])
-    c4 = d2[:, 0] * (q[1] - a[:, 1]) - d2[:, 1] * (q[0] - a[:, 0])
-    crossing = (c1 * c2 < 0) & (c3 * c4 < 0)
-    return np.where(crossing, 0.0, dist)
 
 
 def _linear_range(
