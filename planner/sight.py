@@ -77,6 +77,7 @@ class Sight:
         normals: (O, M, 2) outward edge normals (edge k from vertex k to k+1).
         centroid: (O, 2) vertex means (inside each obstacle).
         box: (O, 4) bounding boxes (xmin, ymin, xmax, ymax).
+        radius: (O,) radius of the disc about ``centroid`` that holds each obstacle.
     """
 
     vertices: np.ndarray
@@ -84,6 +85,7 @@ class Sight:
     normals: np.ndarray
     centroid: np.ndarray
     box: np.ndarray
+    radius: np.ndarray
 
     @staticmethod
     def build(obstacles: Sequence[np.ndarray], margin: float = 0.0) -> Sight:
@@ -112,12 +114,17 @@ class Sight:
         valid = np.arange(m)[None] < count[:, None]
         normals = np.where(valid[..., None], np.stack([e[..., 1], -e[..., 0]], axis=-1), 0.0)
         cen = np.array([p.mean(axis=0) for p in polys]) if polys else np.zeros((0, 2))
+        rad = (
+            np.array([np.linalg.norm(p - c, axis=1).max() for p, c in zip(polys, cen, strict=True)])
+            if polys
+            else np.zeros(0)
+        )
         box = (
             np.array([[*p.min(axis=0), *p.max(axis=0)] for p in polys])
             if polys
             else np.zeros((0, 4))
         )
-        return Sight(verts, count, normals, cen, box)
+        return Sight(verts, count, normals, cen, box, rad)
 
     def __len__(self) -> int:
         return len(self.count)
@@ -139,6 +146,30 @@ class Sight:
         )
         qi, oi = np.nonzero(ov)
         return qi, oi
+
+    def near_triangles(
+        self, p: np.ndarray, x0: np.ndarray, x1: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(query, obstacle) pairs where an obstacle may meet the triangle (p, x0, x1).
+
+        The sightlines from p to the segment x0→x1 fill that triangle, so only
+        obstacles meeting it can hide part of the segment. Boxes first, then
+        each obstacle's enclosing disc against the triangle (conservative).
+        """
+        lo = np.minimum(np.minimum(x0, x1), p)
+        hi = np.maximum(np.maximum(x0, x1), p)
+        qi, oi = self.near(lo, hi)
+        if len(qi) == 0:
+            return qi, oi
+        c, rho = self.centroid[oi], self.radius[oi]
+        a, b, d = p[qi], x0[qi], x1[qi]
+        dist = np.minimum(
+            np.minimum(_point_segment(c, a, b), _point_segment(c, b, d)), _point_segment(c, d, a)
+        )
+        s1, s2, s3 = _cross(b - a, c - a), _cross(d - b, c - b), _cross(a - d, c - d)
+        inside = ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
+        keep = inside | (dist <= rho + 1e-9)
+        return qi[keep], oi[keep]
 
     def shadow(
         self,
@@ -190,6 +221,18 @@ class Sight:
         lo = np.where(inside, -np.inf, lo)
         hi = np.where(inside, np.inf, hi)
         return np.maximum(lo, 0.0), np.minimum(hi, length)
+
+
+def _point_segment(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,) distance from points c to segments a→b."""
+    ab = b - a
+    t = np.clip(
+        np.einsum("nd,nd->n", c - a, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-300),
+        0.0,
+        1.0,
+    )
+    r = c - (a + t[:, None] * ab)
+    return np.hypot(r[:, 0], r[:, 1])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

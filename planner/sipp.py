@@ -282,10 +282,7 @@ class SafeIntervalPlanner:
         """
         tr = self.traffic
         a, u = tr.seg_a[seg], tr._seg_dirs[seg]
-        x0, x1 = a + lo[:, None] * u, a + hi[:, None] * u
-        box_lo = np.minimum(np.minimum(x0, x1), p)
-        box_hi = np.maximum(np.maximum(x0, x1), p)
-        qi, oi = sight.near(box_lo, box_hi)
+        qi, oi = sight.near_triangles(p, a + lo[:, None] * u, a + hi[:, None] * u)
         n = len(p)
         if len(qi) == 0:
             return np.arange(n), lo, hi
