@@ -62,6 +62,16 @@ BATCH = 24
 BLOCK_TIME = 0.1
 
 
+@dataclass(frozen=True)
+class _Edges:
+    """A batch of straight edges out of one vertex."""
+
+    origins: np.ndarray  # (E, 2) [m]
+    dirs: np.ndarray  # (E, 2) unit directions
+    lengths: np.ndarray  # (E,) [m]
+    table: ProfileTable  # their rest-to-rest profiles
+
+
 @dataclass
 class EdgeProfiles:
     """Closed-form motion profiles of a graph's edges under one set of limits, lazily."""
@@ -219,49 +229,22 @@ class SafeIntervalPlanner:
         self.edge_evaluations += len(ws)
         pts = self.graph.points
         origins = np.repeat(pts[u][None], len(ws), axis=0)
-        dirs = (pts[ws] - origins) / np.maximum(lengths, 1e-300)[:, None]
-        table = self.profiles_from(u).subset(idx)
-        vmax = self.limits.max_velocity
+        edges = _Edges(
+            origins,
+            (pts[ws] - origins) / np.maximum(lengths, 1e-300)[:, None],
+            lengths,
+            self.profiles_from(u).subset(idx),
+        )
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)
         if len(self.traffic.seg_len):
-            edge, tau, dtau, arc = _samples(table, vmax, SAMPLE_MARGIN)
-            margin = vmax * dtau / 2 + self._table_margin
-            sep = self._moving_sep[None]
-            dist = np.where(sep > 0, sep + margin[:, None], 0.0)
-            if len(self._still):
-                d_still = self.separation[self._still][None] + margin[:, None]
-                lo, hi = self._still_traffic.line_intervals(origins, dirs, lengths, d_still)
-                blocked = np.any(lo <= hi, axis=1)
-                dist[blocked] = 0.0
-            block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
-            extra = self.headway * table.speed(edge, tau) if self.headway > 0 else None
-            k, kl, _, occ = self.traffic.edge_occupancy(
-                origins, dirs, lengths, edge, arc, dist, block, extra
-            )
-            half = dtau[edge[k]] / 2
-            groups.append(edge[k])
-            parts.append(occ - np.stack([tau[kl] + half, tau[k] - half], axis=1))
+            blocked, g, forb = self._separation_forbidden(edges)
+            groups.append(g)
+            parts.append(forb)
         if self._tethered:
-            # range is metres, not centimetres: a coarser sampling with its own margin
-            edge, tau, dtau, arc = _samples(table, vmax, TETHER_MARGIN)
-            margin = vmax * dtau / 2 + self._table_margin
-            reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
-            reach[blocked] = 0.0
-            k, _, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
-                origins, dirs, lengths, edge, arc, reach
-            )
-            if self.sight is not None and len(k):
-                at = origins[edge[k]] + arc[k, None] * dirs[edge[k]]
-                vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight)
-                k, seg = k[vis], seg[vis]
-            inr = self.traffic.arc_times(seg, a_lo, a_hi)
-            keep = ~blocked[edge]
-            gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
-            gi, gaps = gi[keep[gi]], gaps[keep[gi]]
-            half = dtau[edge[gi]] / 2
-            groups.append(edge[gi])
-            parts.append(gaps - tau[gi, None] + np.stack([-half, half], axis=1))
+            g, forb = self._tether_forbidden(edges, blocked)
+            groups.append(g)
+            parts.append(forb)
         if blocked.any():
             groups.append(np.flatnonzero(blocked))
             parts.append(np.tile([-np.inf, np.inf], (int(blocked.sum()), 1)))
@@ -271,6 +254,58 @@ class SafeIntervalPlanner:
             g, forb = np.zeros(0, int), np.zeros((0, 2))
         for w, f in zip(ws.tolist(), split_groups(g, forb, len(ws)), strict=True):
             self._ecache[(u, w)] = f
+
+    def _separation_forbidden(self, e: _Edges) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Departures that bring the robot too close to someone, per edge.
+
+        Returns:
+            (edges blocked for good by a robot that never moves (E,), edge of
+            each interval, forbidden departure intervals).
+        """
+        vmax = self.limits.max_velocity
+        edge, tau, dtau, arc = _samples(e.table, vmax, SAMPLE_MARGIN)
+        margin = vmax * dtau / 2 + self._table_margin
+        sep = self._moving_sep[None]
+        dist = np.where(sep > 0, sep + margin[:, None], 0.0)
+        blocked = np.zeros(len(e.lengths), dtype=bool)
+        if len(self._still):
+            d_still = self.separation[self._still][None] + margin[:, None]
+            lo, hi = self._still_traffic.line_intervals(e.origins, e.dirs, e.lengths, d_still)
+            blocked = np.any(lo <= hi, axis=1)
+            dist[blocked] = 0.0
+        block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
+        extra = self.headway * e.table.speed(edge, tau) if self.headway > 0 else None
+        k, kl, _, occ = self.traffic.edge_occupancy(
+            e.origins, e.dirs, e.lengths, edge, arc, dist, block, extra
+        )
+        half = dtau[edge[k]] / 2
+        return blocked, edge[k], occ - np.stack([tau[kl] + half, tau[k] - half], axis=1)
+
+    def _tether_forbidden(self, e: _Edges, blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Departures after which the robot is out of reach of every tether robot, per edge.
+
+        Returns:
+            (edge of each interval, forbidden departure intervals).
+        """
+        # range is metres, not centimetres: a coarser sampling with its own margin
+        vmax = self.limits.max_velocity
+        edge, tau, dtau, arc = _samples(e.table, vmax, TETHER_MARGIN)
+        margin = vmax * dtau / 2 + self._table_margin
+        reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
+        reach[blocked] = 0.0
+        k, _, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
+            e.origins, e.dirs, e.lengths, edge, arc, reach
+        )
+        if self.sight is not None and len(k):
+            at = e.origins[edge[k]] + arc[k, None] * e.dirs[edge[k]]
+            vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight)
+            k, seg = k[vis], seg[vis]
+        inr = self.traffic.arc_times(seg, a_lo, a_hi)
+        keep = ~blocked[edge]
+        gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
+        gi, gaps = gi[keep[gi]], gaps[keep[gi]]
+        half = dtau[edge[gi]] / 2
+        return edge[gi], gaps - tau[gi, None] + np.stack([-half, half], axis=1)
 
     def _visible(
         self, p: np.ndarray, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, sight: Sight
