@@ -9,6 +9,7 @@ the constant vector deflated.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -18,6 +19,7 @@ import scipy.sparse.csgraph as csgraph
 from scipy.sparse.linalg import lobpcg
 
 from planner.problem import CommunicationSpec
+from planner.sight import links_blocked
 
 DENSE_LIMIT = 400
 
@@ -56,13 +58,16 @@ def communication_weights(
     positions: np.ndarray,
     comm: CommunicationSpec,
     blocked: np.ndarray | None = None,
+    obstacles: Sequence[np.ndarray] | None = None,
 ) -> np.ndarray:
     """Weighted adjacency of the communication graph.
 
     Args:
         positions: (..., N, 2) robot centres [m].
         comm: communication model.
-        blocked: optional (..., N, N) boolean, True where line of sight is blocked.
+        blocked: optional (..., N, N) boolean, True where a link carries nothing.
+        obstacles: the world's obstacles; with ``comm.line_of_sight`` links
+            crossing one carry nothing.
 
     Returns:
         (..., N, N) symmetric weights with a zero diagonal.
@@ -70,11 +75,25 @@ def communication_weights(
     p = np.asarray(positions, dtype=float)
     d = np.linalg.norm(p[..., :, None, :] - p[..., None, :, :], axis=-1)
     w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+    if obstacles is not None and comm.line_of_sight:
+        hidden = links_blocked(p, obstacles)
+        blocked = hidden if blocked is None else blocked | hidden
     if blocked is not None:
         w = np.where(blocked, 0.0, w)
     n = p.shape[-2]
     w[..., np.arange(n), np.arange(n)] = 0.0
     return w
+
+
+def communication_links(
+    positions: np.ndarray, comm: CommunicationSpec, obstacles: Sequence[np.ndarray]
+) -> np.ndarray:
+    """(..., N, N) links: within range and, with ``comm.line_of_sight``, in sight."""
+    p = np.asarray(positions, dtype=float)
+    linked = np.linalg.norm(p[..., :, None, :] - p[..., None, :, :], axis=-1) <= comm.range
+    if comm.line_of_sight:
+        linked &= ~links_blocked(p, obstacles)
+    return linked
 
 
 def laplacian(weights: np.ndarray) -> np.ndarray:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-EMPTY = np.zeros((0, 2))
-
 
 def merge(iv: np.ndarray) -> np.ndarray:
     """Union of intervals as a sorted, disjoint (m, 2) array (touching ones merge)."""

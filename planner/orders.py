@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.connectivity import algebraic_connectivity
+from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import PlanningFailed
 from planner.plan import Plan, RobotPlan
 from planner.timing import segment_duration
@@ -50,7 +50,6 @@ class OrderSearch:
 
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
         def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
-        def _weights(self, points: np.ndarray) -> np.ndarray: ...
         def _checked(self, plan: Plan) -> Plan: ...
         def plan_order(  # noqa: D102
             self,
@@ -165,7 +164,11 @@ class OrderSearch:
         solo = solo or self.solo_arrivals()
         starts = np.array([r.start for r in prob.robots])
         goals = np.array([r.goal for r in prob.robots])
-        weights = [self._weights(p) for p in (starts, goals)]
+        obstacles = prob.world.obstacles
+        weights = [
+            communication_weights(p, prob.communication, obstacles=obstacles)
+            for p in (starts, goals)
+        ]
         full = [algebraic_connectivity(w) for w in weights]
         score = {}
         for i, r in enumerate(prob.robots):

@@ -11,7 +11,6 @@ import numpy as np
 
 from planner.connectivity import communication_weights, lambda2_series
 from planner.problem import Problem
-from planner.sight import links_blocked
 from planner.timing import TimedPath
 
 PLAN_SCHEMA = "mrpp-mj/plan/1"
@@ -114,10 +113,8 @@ class Plan:
         return lambda2_series(self._weights(pos))
 
     def _weights(self, pos: np.ndarray) -> np.ndarray:
-        """Communication weights of stacked positions (line of sight when it is on)."""
-        comm = self.problem.communication
-        blocked = links_blocked(pos, self.problem.world.obstacles) if comm.line_of_sight else None
-        return communication_weights(pos, comm, blocked)
+        prob = self.problem
+        return communication_weights(pos, prob.communication, obstacles=prob.world.obstacles)
 
     def metrics(self, dt: float = 0.01) -> dict[str, float]:
         """Contract-2 metrics on a fine grid."""

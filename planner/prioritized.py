@@ -32,14 +32,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.connectivity import communication_weights
+from planner.connectivity import communication_links
 from planner.errors import PlanningFailed
 from planner.geometry import ConfigurationSpace, configuration_space
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
-from planner.sight import Sight, links_blocked
+from planner.sight import Sight
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
@@ -139,21 +139,9 @@ class PrioritizedPlanner(OrderSearch):
             self._sight_model = sight_model(list(prob.world.obstacles), vmax)
         return self._sight_model
 
-    def _weights(self, points: np.ndarray) -> np.ndarray:
-        comm = self.problem.communication
-        blocked = (
-            links_blocked(points, self.problem.world.obstacles) if comm.line_of_sight else None
-        )
-        return communication_weights(points, comm, blocked)
-
     def links(self, points: np.ndarray) -> np.ndarray:
         """(N, N) communication links at positions (range, and line of sight if on)."""
-        prob = self.problem
-        d = np.linalg.norm(points[:, None] - points[None], axis=-1)
-        ok = d <= prob.communication.range
-        if prob.communication.line_of_sight:
-            ok &= ~links_blocked(points, prob.world.obstacles)
-        return ok
+        return communication_links(points, self.problem.communication, self.problem.world.obstacles)
 
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
         """The robot's shortest path alone (Dijkstra on its visibility graph)."""

@@ -275,9 +275,10 @@ class SafeIntervalPlanner:
             dist[blocked] = 0.0
         block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
         extra = self.headway * e.table.speed(edge, tau) if self.headway > 0 else None
-        k, kl, _, occ = self.traffic.edge_occupancy(
+        k, kl, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
             e.origins, e.dirs, e.lengths, edge, arc, dist, block, extra
         )
+        occ = self.traffic.arc_times(seg, a_lo, a_hi)
         half = dtau[edge[k]] / 2
         return blocked, edge[k], occ - np.stack([tau[kl] + half, tau[k] - half], axis=1)
 
@@ -383,13 +384,10 @@ class SafeIntervalPlanner:
         if not np.isfinite(hv[start]):
             raise PlanningFailed(self.robot, "the goal is not reachable in the free space")
 
-        def h(v: int) -> float:
-            return float(hv[v])
-
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
         best: dict[tuple[int, int], float] = {(start, 0): 0.0}
-        heap: list[tuple[float, float, int, int, int]] = [(h(start), 0.0, 0, 0, -1)]
+        heap: list[tuple[float, float, int, int, int]] = [(float(hv[start]), 0.0, 0, 0, -1)]
         # heap item: (f, g, kind, state id or parent id, neighbour position for lazy edges)
         closed: set[tuple[int, int]] = set()
         while heap:
@@ -428,7 +426,7 @@ class SafeIntervalPlanner:
                 if arr < best.get((tgt, j), np.inf) - 1e-12:
                     best[(tgt, j)] = arr
                     states.append((tgt, j, arr, sid, t_dep))
-                    heapq.heappush(heap, (arr + h(tgt), arr, 0, len(states) - 1, -1))
+                    heapq.heappush(heap, (arr + float(hv[tgt]), arr, 0, len(states) - 1, -1))
         raise PlanningFailed(
             self.robot,
             "no collision-free"

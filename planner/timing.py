@@ -442,26 +442,6 @@ class TimedPath:
         t = np.linspace(0.0, end, n + 1)
         return t, self.arc(t)
 
-    def times_in_arc_range(self, s_lo: np.ndarray, s_hi: np.ndarray) -> np.ndarray:
-        """Conservative time intervals during which the arc length lies in [s_lo, s_hi].
-
-        Args:
-            s_lo: (Q,) lower cumulative arc lengths [m].
-            s_hi: (Q,) upper cumulative arc lengths [m].
-
-        Returns:
-            (Q, 2) intervals [t_first, t_last] [s] that contain the exact ones
-            (widened by at most one table step); ``inf`` when the robot stays
-            in range after arriving.
-        """
-        t, s = self.arc_table
-        lo_i = np.searchsorted(s, s_lo - 1e-12, side="left") - 1
-        hi_i = np.searchsorted(s, s_hi + 1e-12, side="right")
-        t_lo = np.where(lo_i < 0, -np.inf, t[np.clip(lo_i, 0, len(t) - 1)])
-        t_lo = np.where(lo_i < 0, 0.0, t_lo)
-        t_hi = np.where(hi_i >= len(t), np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
-        return np.stack([t_lo, t_hi], axis=-1)
-
 
 @dataclass(frozen=True)
 class Brake:

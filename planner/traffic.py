@@ -72,23 +72,22 @@ class Traffic:
         return len(self.paths)
 
     def occupancy(
-        self, points: np.ndarray, dist: np.ndarray, segments: np.ndarray | None = None
+        self, points: np.ndarray, dist: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Time intervals during which robots are closer than ``dist`` to points.
 
         Args:
             points: (P, 2) query points [m].
             dist: (R,) distance per robot [m]; non-positive disables a robot.
-            segments: optional subset of segment indices to consider.
 
         Returns:
             (point index (n,), robot index (n,), intervals (n, 2) [s]).
         """
-        pi, si, lo, hi = self.point_arc_ranges(points, dist, segments)
+        pi, si, lo, hi = self.point_arc_ranges(points, dist)
         return pi, self.seg_robot[si], self.arc_times(si, lo, hi)
 
     def point_arc_ranges(
-        self, points: np.ndarray, dist: np.ndarray, segments: np.ndarray | None = None
+        self, points: np.ndarray, dist: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where on each segment robots are closer than ``dist`` to points.
 
@@ -98,7 +97,7 @@ class Traffic:
         """
         z = np.zeros(0, int)
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        seg = np.arange(len(self.seg_len)) if segments is None else np.asarray(segments)
+        seg = np.arange(len(self.seg_len))
         if len(seg) == 0 or len(pts) == 0:
             return z, z, np.zeros(0), np.zeros(0)
         a = self.seg_a[seg]
@@ -200,28 +199,6 @@ class Traffic:
         lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
         hi = np.where(on, np.minimum(hi + 1e-9, lengths[:, None]), -inf)
         return lo, hi
-
-    def edge_occupancy(
-        self,
-        origins: np.ndarray,
-        dirs: np.ndarray,
-        lengths: np.ndarray,
-        sample_edge: np.ndarray,
-        sample_arc: np.ndarray,
-        dist: np.ndarray,
-        block: int = 1,
-        extra: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`edge_arc_ranges` mapped to time.
-
-        Returns:
-            (first sample index (n,), last sample index (n,), robot index (n,),
-            intervals (n, 2) [s]).
-        """
-        k, k_last, seg, lo, hi = self.edge_arc_ranges(
-            origins, dirs, lengths, sample_edge, sample_arc, dist, block, extra
-        )
-        return k, k_last, self.seg_robot[seg], self.arc_times(seg, lo, hi)
 
     def edge_arc_ranges(
         self,
@@ -343,7 +320,18 @@ class Traffic:
     def times_in_arc_range(
         self, robot: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray
     ) -> np.ndarray:
-        """:meth:`TimedPath.times_in_arc_range` for many robots at once (one searchsorted)."""
+        """Conservative time intervals during which robots' arc lengths lie in [s_lo, s_hi].
+
+        Args:
+            robot: (Q,) robot index.
+            s_lo: (Q,) lower cumulative arc lengths [m].
+            s_hi: (Q,) upper cumulative arc lengths [m].
+
+        Returns:
+            (Q, 2) intervals [t_first, t_last] [s] that contain the exact ones
+            (widened by at most one table step); ``inf`` when the robot stays in
+            range after arriving. One searchsorted over all robots' tables.
+        """
         t, s, off, first, end = self._tables
         lo_i = np.searchsorted(s, s_lo + off[robot] - 1e-12, side="left") - 1
         hi_i = np.searchsorted(s, s_hi + off[robot] + 1e-12, side="right")

@@ -160,9 +160,7 @@ def test_decentralised_estimate_is_recorded(tmp_path):
 def test_line_of_sight_plan_stays_connected_under_ray_casts(tmp_path):
     """Planned with line of sight, the team measured by MuJoCo ray casts never
     loses connectivity and needs no replan."""
-    from tests.test_planner import _sight_scenario
-
-    mission = run_mission(_sight_scenario(True), tmp_path)
+    mission = run_mission(load_scenario("line-of-sight"), tmp_path)
     s = mission.summary
     assert s["success"] and s["collisions"] == 0
     assert s["replans"] == 0 and s["time_disconnected"] == 0.0

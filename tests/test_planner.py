@@ -149,24 +149,13 @@ def test_time_headway_grows_the_gap_with_speed(headway):
         assert (gap - need - 0.6 * speed).min() < -0.1
 
 
-def _sight_scenario(line_of_sight):
-    from mrpp_mj.scenario import parse_scenario
+def _sight_problem(line_of_sight):
+    """The bundled ``line-of-sight`` team, with or without line of sight."""
+    from dataclasses import replace
 
-    return parse_scenario(
-        {
-            "name": "los-plan",
-            "workspace": {"size": [14.0, 9.0]},
-            "obstacles": [[[5.0, 2.5], [9.0, 2.5], [9.0, 6.5], [5.0, 6.5]]],
-            "robots": [
-                {"name": "a", "start": [3.0, 4.5], "goal": [11.0, 4.5]},
-                {"name": "b", "start": [2.0, 6.0], "goal": [12.0, 3.0]},
-                {"name": "c", "start": [2.0, 3.0], "goal": [12.0, 6.0]},
-            ],
-            "communication": {"range": 7.0, "line_of_sight": line_of_sight},
-            "planner": {"connectivity": True, "order": "given"},
-        },
-        "test",
-    )
+    prob = load_scenario("line-of-sight").problem
+    comm = replace(prob.communication, line_of_sight=line_of_sight)
+    return replace(prob, communication=comm, settings=replace(prob.settings, order="given"))
 
 
 def test_line_of_sight_tether_keeps_links_unblocked():
@@ -182,14 +171,14 @@ def test_line_of_sight_tether_keeps_links_unblocked():
         return int((~connected_stack(linked)).sum())
 
     for los in (False, True):
-        sc = _sight_scenario(los)
-        plan = PrioritizedPlanner(sc.problem).plan()
+        prob = _sight_problem(los)
+        plan = PrioritizedPlanner(prob).plan()
         _check(plan)
         if los:
-            assert los_disconnected(plan, sc.problem) == 0
+            assert los_disconnected(plan, prob) == 0
             assert plan.metrics()["min_lambda2"] > 0
         else:
-            assert los_disconnected(plan, sc.problem) > 50
+            assert los_disconnected(plan, prob) > 50
 
 
 def test_shadow_of_a_convex_obstacle_matches_shapely():

@@ -4,6 +4,7 @@ import pytest
 from planner.intervals import complement, earliest_free, grouped_gaps, merge
 from planner.problem import KinematicLimits
 from planner.timing import TimedPath, segment_duration, segment_profile
+from planner.traffic import Traffic
 
 
 @pytest.mark.parametrize("length", [0.01, 0.3, 1.0, 5.0, 23.0])
@@ -42,7 +43,8 @@ def test_timed_path_waits_and_arc_inversion():
     assert np.allclose(tp.position(np.array([1e6])), [[4, 3]])
     t = np.linspace(0, 20, 20001)
     s = tp.arc(t)
-    iv = tp.times_in_arc_range(np.array([1.0, 4.0]), np.array([2.0, 7.0]))
+    traffic = Traffic.from_paths([tp])
+    iv = traffic.times_in_arc_range(np.zeros(2, int), np.array([1.0, 4.0]), np.array([2.0, 7.0]))
     for (lo, hi), (a, b) in zip(iv, [(1.0, 2.0), (4.0, 7.0)], strict=True):
         inside = t[(s >= a) & (s <= b)]
         assert lo <= inside.min() + 1e-9 and inside.max() <= hi + 1e-9

@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from mrpp_mj.modelinfo import MODELS, SPEED_HEADROOM, model_info
-from planner.connectivity import components
+from planner.connectivity import communication_links, components
 from planner.errors import GeometryError, ScenarioError
 from planner.geometry import configuration_space, normalize_polygon, polygon_outside_workspace
 from planner.problem import (
@@ -28,7 +28,6 @@ from planner.problem import (
     RobotSpec,
     World,
 )
-from planner.sight import links_blocked
 from planner.worldgen import random_obstacles, random_robot_positions
 
 SCENARIO_SCHEMA = "mrpp-mj/scenario/1"
@@ -847,9 +846,7 @@ def _check_robots(
                 "(r_i + r_j + clearance)",
             )
         if settings.connectivity and len(robots) > 1:
-            linked = d <= comm.range
-            if comm.line_of_sight:
-                linked &= ~links_blocked(pts, world.obstacles)
+            linked = communication_links(pts, comm, world.obstacles)
             comps = components(linked, [r.name for r in robots])
             if len(comps) > 1:
                 text = " and ".join("{" + ", ".join(c) + "}" for c in comps)
