@@ -99,16 +99,35 @@ class HolonomicPD:
         m, b = self._m, self._b  # type: ignore[attr-defined]
         return m * (ref_acc + kp * ref_pos + kd * ref_vel) + b * ref_vel
 
-    def feedback(self, pos: np.ndarray, vel: np.ndarray, feedforward: np.ndarray) -> np.ndarray:
+    def feedback(
+        self,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        feedforward: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Forces (N, D) from the state and one :meth:`feedforward` row.
 
         ``feedback(q, v, feedforward(p, v_r, a))`` is the full law; it is split
         so that the feed-forward of a whole reference table is computed once.
+        ``out`` (N, D), if given, receives the forces (it may be a view of the
+        simulator's control array).
         """
-        u: np.ndarray = feedforward - self._mkp * pos - self._mkd * vel  # type: ignore[attr-defined]
+        u = np.multiply(self._mkp, pos, out=out)  # type: ignore[attr-defined]
+        np.subtract(feedforward, u, out=u)
+        u -= np.multiply(self._mkd, vel, out=self._scratch(u.shape))  # type: ignore[attr-defined]
         # cheap test first: no row can exceed the bound if no component exceeds bound/√2
-        if np.abs(u[:, :2]).max(initial=0.0) > self._fmin_axis:  # type: ignore[attr-defined]
+        fx = u[:, :2]
+        lim = self._fmin_axis  # type: ignore[attr-defined]
+        if fx.size and (fx.max() > lim or fx.min() < -lim):
             f2 = u[:, 0] ** 2 + u[:, 1] ** 2
             scale = np.sqrt(np.minimum(1.0, self._fmax2 / np.maximum(f2, 1e-300)))  # type: ignore[attr-defined]
             u[:, :2] *= scale[:, None]
         return u
+
+    def _scratch(self, shape: tuple[int, ...]) -> np.ndarray:
+        buf: np.ndarray | None = self.__dict__.get("_buf")
+        if buf is None or buf.shape != shape:
+            buf = np.empty(shape)
+            object.__setattr__(self, "_buf", buf)
+        return buf

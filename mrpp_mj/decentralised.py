@@ -39,7 +39,7 @@ def metropolis(weights: np.ndarray) -> np.ndarray:
     deg = adj.sum(axis=1)
     m = np.where(adj, 1.0 / (1.0 + np.maximum(deg[:, None], deg[None, :])), 0.0)
     np.fill_diagonal(m, 0.0)
-    m[np.diag_indices_from(m)] = 1.0 - m.sum(axis=1)
+    np.fill_diagonal(m, 1.0 - m.sum(axis=1))
     return m
 
 
@@ -65,33 +65,35 @@ class DistributedLambda2:
         self.x = x / np.sqrt(np.mean(x * x))
         self.estimate = np.zeros(n)
         self.exchanges = 0
-        self._graph: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
+        self._graph: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def update(self, weights: np.ndarray) -> np.ndarray:
         """Run the iterations on the current graph (N, N weights); return the estimates."""
         w = np.asarray(weights, dtype=float)
         if self._graph is not None and np.array_equal(w, self._graph[0]):
-            _, lap, avg, alpha = self._graph  # the same graph: the same local operators
+            ops, avg = self._graph[1], self._graph[2]  # the same graph: the same local operators
         else:
             deg = (w > 0).sum(axis=1)
             alpha = 1.0 / (2.0 * max(int(deg.max()), 1))  # after max-consensus on the degree
             lap = -w
-            lap[np.diag_indices_from(lap)] = w.sum(axis=1)
+            np.fill_diagonal(lap, w.sum(axis=1))
             # consensus over `rounds` exchanges: applying M that often is M^rounds
             avg = np.linalg.matrix_power(metropolis(w), self.rounds)
-            self._graph = (w.copy(), lap, avg, alpha)
+            step = np.eye(self.n) - alpha * lap  # one exchange: y = x - α L x
+            centre: np.ndarray = step - avg @ step  # ... then the consensus mean removed
+            # y and L y from one product (L y is one more exchange of y)
+            ops = np.concatenate([centre, lap @ centre])
+            self._graph = (w.copy(), ops, avg)
         x = self.x
         est = self.estimate
-        step = np.eye(self.n) - alpha * lap  # one exchange: y = x - α L x
-        centre: np.ndarray = step - avg @ step  # ... then the consensus mean removed
-        both = np.empty((self.n, 2))
+        n = self.n
         for _ in range(self.iterations):
-            y = centre @ x
-            both[:, 0] = y * y
-            both[:, 1] = y * (lap @ y)
-            means = avg @ both  # the two averages share their consensus rounds
-            sq = np.maximum(means[:, 0], 1e-300)
-            est = means[:, 1] / sq
+            z = (ops @ x).reshape(2, n)  # rows: y, L y
+            y = z[0]
+            # rows y², y·(L y); both averages share their consensus rounds (avg is symmetric)
+            means = (z * y) @ avg
+            sq = np.maximum(means[0], 1e-300)
+            est = means[1] / sq
             x = y / np.sqrt(sq)
         self.x = x
         self.exchanges += (self.n - 1) + self.iterations * (2 + 3 * self.rounds)

@@ -141,6 +141,14 @@ class Reference:
         return self.pos[np.minimum(ticks, len(self.pos) - 1)]
 
 
+def _block_view(arr: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+    """``arr[idx]`` as a view when the (R, C) indices are one contiguous row-major block."""
+    flat = idx.ravel()
+    if flat.size == 0 or not np.array_equal(flat, np.arange(flat[0], flat[0] + flat.size)):
+        return None
+    return arr[flat[0] : flat[0] + flat.size].reshape(idx.shape)
+
+
 @dataclass
 class RunResult:
     """What a run produced (the run directory is written from this).
@@ -241,6 +249,14 @@ class Executor(Supervisor):
             a = np.concatenate([ref.acc[:, h], np.zeros(ref.yaw[:, h, None].shape)], axis=2)
             # the law is affine in the state: tabulate its time-varying part once
             self._h_ff = self._h_law.feedforward(p, v, a)  # (K, H, 3)
+            # an all-holonomic team has its states and controls in contiguous blocks: the
+            # law then reads and writes views of MuJoCo's arrays (no gather, no scatter)
+            d = self.data
+            self._h_views = (
+                _block_view(d.qpos, self._h_q),
+                _block_view(d.qvel, self._h_v),
+                _block_view(d.ctrl, tm.h_ctrl),
+            )
         d = tm.diff_drive
         if len(d):
             self._d_qxy = tm.qxy[d]
@@ -319,9 +335,13 @@ class Executor(Supervisor):
             self._monitor(d.qpos[self.team.qxy], kk)
             kk = k if k < self._nref else self._nref - 1  # a replan may have extended it
         if self._has_h:
-            d.ctrl[self._h_ctrl] = self._h_law.feedback(
-                d.qpos[self._h_q], d.qvel[self._h_v], self._h_ff[kk]
-            )
+            q, v, u = self._h_views
+            if u is not None and q is not None and v is not None:
+                self._h_law.feedback(q, v, self._h_ff[kk], out=u)
+            else:
+                d.ctrl[self._h_ctrl] = self._h_law.feedback(
+                    d.qpos[self._h_q], d.qvel[self._h_v], self._h_ff[kk]
+                )
         if self._has_d:
             self._diff_drive_control(kk)
         if self.faults.any_stalled:

@@ -132,7 +132,7 @@ class ConnectivityMonitor:
             w = w[np.ix_(keep, keep)]
             names = [self.names[i] for i in keep]
         lap = -w
-        lap[np.diag_indices_from(lap)] = w.sum(axis=1)
+        np.fill_diagonal(lap, w.sum(axis=1))
         # only the second-smallest eigenvalue: LAPACK's dsyevr with an index range
         vals, _, _, _, info = dsyevr(lap, compute_v=0, range="I", il=2, iu=2)
         lam = max(float(vals[0] if info == 0 else np.linalg.eigvalsh(lap)[1]), 0.0)
@@ -152,3 +152,70 @@ class ConnectivityMonitor:
         """The transition seen by the last sample, once ("connectivity_lost"/"..._restored")."""
         out, self._changed = self._changed, None
         return out
+
+
+class ReferenceBands:
+    """Per row of a reference table: the reference adjacency and its margin.
+
+    For the reference positions of row k, ``margin2[k]`` is the square of the
+    smallest distance by which any pair's reference distance stays inside its
+    band: (sep, R] when the pair is in range R, (max(sep, R), ∞) when not
+    (``sep`` the separation-slack threshold of the pair). If every robot is
+    within ε of its reference and 2ε is below that margin, every measured
+    distance lies in the same band (triangle inequality), so the measured
+    adjacency is the reference adjacency ``keys[k]`` (packed bits of the upper
+    triangle) and no pair is below its separation threshold — without
+    computing a single pairwise distance. Rows are computed lazily in chunks.
+
+    Args:
+        pos: (K, N, 2) reference positions.
+        range_: communication range R [m].
+        sep: (N, N) separation-slack thresholds [m] (upper triangle used).
+    """
+
+    CHUNK = 256
+    #: absorbs round-off in the distances (a margin below it counts as none)
+    EPS = 1e-9
+
+    def __init__(self, pos: np.ndarray, range_: float, sep: np.ndarray) -> None:
+        self.pos = pos
+        n = pos.shape[1]
+        self._iu = np.triu_indices(n, 1)
+        self._r = float(range_)
+        self._r2 = self._r**2
+        self._sep = sep[self._iu]
+        self._far = np.maximum(self._sep, self._r)
+        self.margin2 = np.full(len(pos), -1.0)
+        self.keys: list[bytes | None] = [None] * len(pos)
+
+    def row(self, k: int, stride: int = 1) -> tuple[float, bytes]:
+        """(margin², adjacency key) of row k; computes rows k, k + stride, ... when new."""
+        key = self.keys[k]
+        if key is None:
+            key = self._fill(k, stride)
+        return float(self.margin2[k]), key
+
+    def key_of(self, adj: np.ndarray) -> bytes:
+        """The key of a measured (N, N) adjacency."""
+        return np.packbits(adj[self._iu]).tobytes()
+
+    def _fill(self, k: int, stride: int) -> bytes:
+        rows = np.arange(k, min(len(self.pos), k + stride * self.CHUNK), stride)
+        p = self.pos[rows]
+        i, j = self._iu
+        x, y = p[..., 0], p[..., 1]
+        dx = np.take(x, i, axis=1) - np.take(x, j, axis=1)  # (B, P)
+        dy = np.take(y, i, axis=1) - np.take(y, j, axis=1)
+        d2 = dx * dx + dy * dy
+        d = np.sqrt(d2)
+        linked = d2 <= self._r2
+        slack = np.where(linked, np.minimum(d - self._sep, self._r - d), d - self._far)
+        s = (slack.min(axis=1) if slack.shape[1] else np.full(len(p), np.inf)) - self.EPS
+        self.margin2[rows] = np.where(s > 0, s * s, -1.0)
+        packed = np.packbits(linked, axis=1)
+        keys = self.keys
+        for row, bits in zip(rows.tolist(), packed, strict=True):
+            keys[row] = bits.tobytes()
+        key = self.keys[k]
+        assert key is not None
+        return key

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from mrpp_mj.decentralised import DistributedLambda2
-from mrpp_mj.monitor import CONNECTED_ABOVE
+from mrpp_mj.monitor import CONNECTED_ABOVE, ReferenceBands
 from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
 from planner.connectivity import communication_weights, connected_stack, lambda2_series
 from planner.errors import MrppError
@@ -39,9 +39,11 @@ class Supervisor:
 
     # set by _setup_triggers
     _lambda2_trigger: float
+    _bands: ReferenceBands | None
     _quiet_adj: np.ndarray | None
-    _quiet_lo: np.ndarray
-    _quiet_hi: np.ndarray
+    _quiet_key: bytes
+    _dev: np.ndarray
+    _sep: np.ndarray
 
     if TYPE_CHECKING:  # provided by the executor
         world: World
@@ -56,6 +58,7 @@ class Supervisor:
         faults: FaultInjector
         goals: np.ndarray
         control_dt: float
+        monitor_every: int
         tick: int
         replans: list[Replan]
         on_monitor: list[Callable[[Any, float], None]]
@@ -124,8 +127,9 @@ class Supervisor:
         Applies when nothing can change: binary weights from exact ranges, the whole team
         alive, no blocked link, no trigger active or pending, the same communication graph
         as at the last sample (so the same λ₂, no transition), every robot on track, no
-        separation problem and λ₂ above its threshold. The result is the one the full
-        path would give.
+        separation problem and λ₂ above its threshold. It computes no pairwise distance:
+        the reference row's margin (:class:`ReferenceBands`) bounds them. The result is the
+        one the full path would give (``monitor.last_d2`` keeps the last full sample's).
         """
         mon = self.monitor
         if not (
@@ -138,22 +142,24 @@ class Supervisor:
             and mon.lambda2 > self._lambda2_trigger
         ):
             return False
-        dev = pos - self.ref.pos[kk]
-        if np.einsum("ij,ij->i", dev, dev).max() >= ON_TRACK**2:
+        # every robot within e (max-norm) of its reference row: distances are within
+        # 2·√2·e of the reference ones, which stay inside their bands by the row's margin
+        bands = self._bands
+        if bands is None or bands.pos is not self.ref.pos:
+            bands = self._bands = ReferenceBands(self.ref.pos, mon.comm.range, self._sep)
+            self._quiet_adj = None
+        margin2, key = bands.row(kk, self.monitor_every)
+        dev = np.subtract(pos, self.ref.pos[kk], out=self._dev)
+        e = float(np.abs(dev, out=dev).max())
+        if not (2.0 * e * e < ON_TRACK**2 and 8.0 * e * e < margin2):
             return False
-        diff = pos[:, None, :] - pos[None, :, :]
-        d2 = np.einsum("ijk,ijk->ij", diff, diff)
-        # one test for "the same links, no separation problem": every squared
-        # distance inside its pair's band (sep², R²] when linked, (R², ∞) when not
         adj = mon._last_adj
         if adj is not self._quiet_adj:
             self._quiet_adj = adj
-            self._quiet_lo = np.where(adj, self._sep2, np.maximum(self._sep2, mon._r2))
-            self._quiet_hi = np.where(adj, mon._r2, np.inf)
-        if not ((d2 > self._quiet_lo) & (d2 <= self._quiet_hi)).all():
+            self._quiet_key = bands.key_of(adj)
+        if key != self._quiet_key:
             return False
         lam = mon.lambda2
-        mon.last_d2 = d2
         self._mon_t.append(t)
         self._mon_l2.append(lam)
         self._last_progress[:] = t
@@ -167,12 +173,16 @@ class Supervisor:
     def _decentralised(self, t: float, alive: np.ndarray) -> None:
         """One update of the decentralised λ₂ estimate on the measured graph."""
         self._dec_last = t
+        everyone = self.faults.all_alive
         keep = np.flatnonzero(alive)
         if self._dec is None or self._dec.n != len(keep):
             self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
-        w = self.monitor.last_weights[np.ix_(keep, keep)]
-        est = np.full(self.team.size, np.nan)
-        est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
+        if everyone and len(keep) >= 2:
+            est = self._dec.update(self.monitor.last_weights).copy()
+        else:
+            w = self.monitor.last_weights[np.ix_(keep, keep)]
+            est = np.full(self.team.size, np.nan)
+            est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
         changed = self.monitor.graph_changed_at
         self._dec_rows.append((t, self.monitor.lambda2, t - changed, est))
 
@@ -238,9 +248,12 @@ class Supervisor:
         # squared distance below which a pair's slack is under the threshold (upper triangle)
         sep = np.maximum(self._need + mon.slack_threshold, 0.0)
         self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
-        # quiet monitor samples: squared-distance bands per pair, for one adjacency
+        # quiet monitor samples: reference-row bands (built on first use, per reference)
+        self._sep = sep
+        self._bands = None
         self._quiet_adj = None
-        self._quiet_lo = self._quiet_hi = self._sep2
+        self._quiet_key = b""
+        self._dev = np.zeros((n, 2))
         self._tol2 = mon.tracking_tolerance**2
         self._last_slow = -np.inf
         comm = self.world.scenario.problem.communication

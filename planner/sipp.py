@@ -55,7 +55,7 @@ TETHER_MARGIN = 0.15
 #: tether, plus twice the arc-table step times the fastest speed (:func:`sight_model`) [m].
 SIGHT_MARGIN = TETHER_MARGIN + 1e-6
 #: Edges evaluated together in one vectorised batch.
-BATCH = 24
+BATCH = 12
 #: Consecutive samples meeting the same traffic segment share one interval over
 #: this much motion time [s]: it may delay a departure by up to this, never
 #: brings robots closer.
@@ -144,7 +144,10 @@ class SafeIntervalPlanner:
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    _ecache: dict[tuple[int, int], np.ndarray] = field(default_factory=dict, repr=False)
+    # (u, v) → (the departure time from which it is exact, forbidden departures)
+    _ecache: dict[tuple[int, int], tuple[float, np.ndarray]] = field(
+        default_factory=dict, repr=False
+    )
     edge_evaluations: int = 0
 
     def __post_init__(self) -> None:
@@ -161,6 +164,10 @@ class SafeIntervalPlanner:
         self._still_traffic = Traffic.from_paths([self.traffic.paths[i] for i in self._still])
         self._moving_sep = np.where(still, 0.0, self.separation)
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
+        # samples are at most 2 margin / vmax apart: a forbidden departure interval ends at
+        # most half of that after its traffic segment is left (plus round-off)
+        vmax = self.limits.max_velocity
+        self._prune_slack = 2.0 * max(SAMPLE_MARGIN, TETHER_MARGIN) / vmax + 1e-6
 
     # -- safe intervals -------------------------------------------------
     def vertex_intervals(self, v: int) -> np.ndarray:
@@ -191,18 +198,22 @@ class SafeIntervalPlanner:
         parts = split_groups(gi[order], safe[order], n)
         self._vcache.update(enumerate(parts))
 
-    def edge_forbidden(self, u: int, v: int) -> np.ndarray:
-        """Merged departure times from ``u`` at which moving to ``v`` is not allowed.
+    def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
+        """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
 
         A query evaluates, in one vectorised batch, up to :data:`BATCH` edges
         out of ``u`` not yet evaluated: ``u → v`` and those most likely to be
-        needed next (least time via them to the goal).
+        needed next (least time via them to the goal). Traffic segments left
+        for good before ``t_from`` (less the sampling slack) are skipped, so
+        the result is exact for departures at or after ``t_from`` only (before
+        it, it may miss intervals); a later query from an earlier time
+        evaluates again.
         """
         got = self._ecache.get((u, v))
-        if got is None:
-            self._evaluate_from(u, v)
+        if got is None or got[0] > t_from:
+            self._evaluate_from(u, v, t_from)
             got = self._ecache[(u, v)]
-        return got
+        return got[1]
 
     def durations_from(self, u: int) -> np.ndarray:
         """Motion time of every edge out of ``u`` (in neighbour order) [s]."""
@@ -217,9 +228,12 @@ class SafeIntervalPlanner:
         adj = self._profiles.durations_graph()
         return np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
 
-    def _evaluate_from(self, u: int, v: int) -> None:
+    def _evaluate_from(self, u: int, v: int, t_from: float) -> None:
         nbr, lens = self.graph.neighbors(u)
-        todo = np.array([(u, w) not in self._ecache for w in nbr.tolist()], dtype=bool)
+        cache = self._ecache
+        todo = np.array(
+            [(u, w) not in cache or cache[(u, w)][0] > t_from for w in nbr.tolist()], dtype=bool
+        )
         idx = np.flatnonzero(todo)
         if len(idx) > BATCH:
             key = self.durations_from(u)[idx] + self._h[nbr[idx]]
@@ -237,12 +251,14 @@ class SafeIntervalPlanner:
         )
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)
+        # segments left before any sample of a departure ≥ t_from can matter
+        traffic = self.traffic.after(t_from - self._prune_slack)
         if len(self.traffic.seg_len):
-            blocked, g, forb = self._separation_forbidden(edges)
+            blocked, g, forb = self._separation_forbidden(edges, traffic)
             groups.append(g)
             parts.append(forb)
         if self._tethered:
-            g, forb = self._tether_forbidden(edges, blocked)
+            g, forb = self._tether_forbidden(edges, blocked, traffic)
             groups.append(g)
             parts.append(forb)
         if blocked.any():
@@ -253,9 +269,11 @@ class SafeIntervalPlanner:
         else:
             g, forb = np.zeros(0, int), np.zeros((0, 2))
         for w, f in zip(ws.tolist(), split_groups(g, forb, len(ws)), strict=True):
-            self._ecache[(u, w)] = f
+            cache[(u, w)] = (t_from, f)
 
-    def _separation_forbidden(self, e: _Edges) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _separation_forbidden(
+        self, e: _Edges, traffic: Traffic
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Departures that bring the robot too close to someone, per edge.
 
         Returns:
@@ -275,14 +293,16 @@ class SafeIntervalPlanner:
             dist[blocked] = 0.0
         block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
         extra = self.headway * e.table.speed(edge, tau) if self.headway > 0 else None
-        k, kl, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
+        k, kl, seg, a_lo, a_hi = traffic.edge_arc_ranges(
             e.origins, e.dirs, e.lengths, edge, arc, dist, block, extra
         )
-        occ = self.traffic.arc_times(seg, a_lo, a_hi)
+        occ = traffic.arc_times(seg, a_lo, a_hi)
         half = dtau[edge[k]] / 2
         return blocked, edge[k], occ - np.stack([tau[kl] + half, tau[k] - half], axis=1)
 
-    def _tether_forbidden(self, e: _Edges, blocked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _tether_forbidden(
+        self, e: _Edges, blocked: np.ndarray, traffic: Traffic
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Departures after which the robot is out of reach of every tether robot, per edge.
 
         Returns:
@@ -294,14 +314,14 @@ class SafeIntervalPlanner:
         margin = vmax * dtau / 2 + self._table_margin
         reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
         reach[blocked] = 0.0
-        k, _, seg, a_lo, a_hi = self.traffic.edge_arc_ranges(
+        k, _, seg, a_lo, a_hi = traffic.edge_arc_ranges(
             e.origins, e.dirs, e.lengths, edge, arc, reach
         )
         if self.sight is not None and len(k):
             at = e.origins[edge[k]] + arc[k, None] * e.dirs[edge[k]]
-            vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight)
+            vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
             k, seg = k[vis], seg[vis]
-        inr = self.traffic.arc_times(seg, a_lo, a_hi)
+        inr = traffic.arc_times(seg, a_lo, a_hi)
         keep = ~blocked[edge]
         gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
         gi, gaps = gi[keep[gi]], gaps[keep[gi]]
@@ -309,14 +329,20 @@ class SafeIntervalPlanner:
         return edge[gi], gaps - tau[gi, None] + np.stack([-half, half], axis=1)
 
     def _visible(
-        self, p: np.ndarray, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, sight: Sight
+        self,
+        p: np.ndarray,
+        seg: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        sight: Sight,
+        traffic: Traffic | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The parts of arc ranges [lo, hi] on traffic segments seen from points ``p``.
+        """The parts of arc ranges [lo, hi] on segments of ``traffic`` seen from points ``p``.
 
         Returns:
             (index of the input row of each piece, piece lo, piece hi).
         """
-        tr = self.traffic
+        tr = self.traffic if traffic is None else traffic
         a, u = tr.seg_a[seg], tr._seg_dirs[seg]
         qi, oi = sight.near_triangles(p, a + lo[:, None] * u, a + hi[:, None] * u)
         n = len(p)
@@ -414,7 +440,7 @@ class SafeIntervalPlanner:
             e_u = self.vertex_intervals(u)[ivi, 1]
             dur = float(self.durations_from(u)[tgt])
             tgt = int(g.neighbors(u)[0][tgt])
-            forb = self.edge_forbidden(u, tgt)
+            forb = self.edge_forbidden(u, tgt, t_arr)
             t_ready = t_arr + self._turn(states, sid, tgt)
             for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
                 if (tgt, j) in closed:

@@ -71,6 +71,50 @@ class Traffic:
     def __len__(self) -> int:
         return len(self.paths)
 
+    @cached_property
+    def seg_leave(self) -> np.ndarray:
+        """(S,) time after which a segment's robot is never on it again [s].
+
+        Conservative: the end of :meth:`arc_times` over the whole segment (``inf`` for
+        a robot's last segment).
+        """
+        seg = np.arange(len(self.seg_len))
+        return self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1]
+
+    @cached_property
+    def _leave_sorted(self) -> np.ndarray:
+        return np.sort(self.seg_leave)
+
+    @cached_property
+    def _views(self) -> dict[int, Traffic]:
+        return {}
+
+    def after(self, t: float) -> Traffic:
+        """The segments still occupied at some time ≥ ``t`` (a view sharing the arc tables).
+
+        Every conflict query answered by the view equals the full one at times ≥ ``t``.
+        Views are cached by how many segments they drop.
+        """
+        drop = int(np.searchsorted(self._leave_sorted, t, side="left"))
+        if drop == 0:
+            return self
+        got = self._views.get(drop)
+        if got is None:
+            keep = self.seg_leave >= t
+            got = Traffic(
+                self.paths,
+                self.seg_a[keep],
+                self.seg_b[keep],
+                self.seg_len[keep],
+                self.seg_s0[keep],
+                self.seg_robot[keep],
+            )
+            got.__dict__["_tables"] = self._tables  # shared: indexed by robot, not segment
+            got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
+            got.__dict__["seg_leave"] = self.seg_leave[keep]
+            self._views[drop] = got
+        return got
+
     def occupancy(
         self, points: np.ndarray, dist: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -40,6 +40,20 @@ def test_feedback_saturates_planar_norm_only():
     assert u[0, 2] == 7.0
 
 
+def test_feedback_into_a_view_of_the_control_array():
+    rng = np.random.default_rng(1)
+    law = HolonomicPD(np.full((4, 3), 10.0), np.full(4, 40.0), 8.0, 1.0)
+    q, v, ff = (rng.normal(scale=20.0, size=(4, 3)) for _ in range(3))
+    ctrl = np.zeros(13)  # a simulator's control array, the law's block at offset 1
+    out = ctrl[1:13].reshape(4, 3)
+    expected = law.feedback(q, v, ff)
+    assert np.abs(expected[:, :2]).max() > 40.0 / np.sqrt(2)  # some rows saturate
+    got = law.feedback(q, v, ff, out=out)
+    assert got is out
+    assert np.array_equal(out, expected) and ctrl[0] == 0.0
+    assert np.all(np.hypot(out[:, 0], out[:, 1]) <= 40.0 + 1e-9)
+
+
 def _simulate_double_integrator(law, ref, t_end, dt=1e-3):
     """Exact tracking of a smooth reference by m q'' = F from a wrong initial state."""
     n = len(law.mass)

@@ -228,6 +228,34 @@ def test_monitor_recovers_a_plan_that_runs_into_an_obstacle(tmp_path):
     assert mission.summary["min_lambda2"] is None  # one robot: λ₂ is undefined
 
 
+def test_reference_bands_bound_the_measured_graph():
+    from mrpp_mj.monitor import ReferenceBands
+
+    rng = np.random.default_rng(3)
+    n, rows, r = 8, 60, 4.0
+    ref = np.cumsum(rng.normal(scale=0.3, size=(rows, n, 2)), axis=0) + rng.uniform(0, 8, (n, 2))
+    sep = np.full((n, n), 0.6)
+    bands = ReferenceBands(ref, r, sep)
+    iu = np.triu_indices(n, 1)
+    quiet = 0
+    for k in range(rows):
+        margin2, key = bands.row(k, stride=3)
+        for _ in range(20):
+            # a deviation of max-norm e passes the executor's test iff 8 e² < margin²
+            e = rng.uniform(0, 0.2)
+            pos = ref[k] + rng.uniform(-e, e, size=(n, 2))
+            e = np.abs(pos - ref[k]).max()
+            if not 8.0 * e * e < margin2:
+                continue
+            quiet += 1
+            d2 = ((pos[:, None] - pos[None]) ** 2).sum(-1)
+            assert bands.key_of(d2 <= r * r) == key  # the same adjacency as the reference
+            assert (np.sqrt(d2[iu]) > 0.6).all()  # and nobody below the separation threshold
+        d2_ref = ((ref[k][:, None] - ref[k][None]) ** 2).sum(-1)
+        assert key == bands.key_of(d2_ref <= r * r)
+    assert quiet > 100  # the test exercised the bound
+
+
 def test_quiet_monitor_path_changes_nothing(monkeypatch):
     from planner.prioritized import PrioritizedPlanner
 

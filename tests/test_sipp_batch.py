@@ -106,3 +106,41 @@ def test_edge_forbidden_is_sound_and_tight():
                     deep = np.any((forb[:, 0] + 0.25 < t_dep) & (t_dep < forb[:, 1] - 0.25))
                     if deep:
                         assert d < 0.6 + 0.05, (u, v, t_dep, d)
+
+
+def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
+    """Skipping traffic segments left before ``t_from`` changes nothing at or after it."""
+    from planner.geometry import configuration_space
+    from planner.intervals import complement
+    from planner.visibility import visibility_graph
+
+    rng = np.random.default_rng(8)
+    cs = configuration_space((10.0, 10.0), [], 0.3)
+    dropped = 0
+    for _ in range(4):
+        traffic, lim = _random_traffic(rng, 6)
+        pts = rng.uniform(1, 9, (12, 2))
+        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        sep = np.full(len(traffic), 0.6)
+        for tether in (False, True):
+            teth = np.full(len(traffic), tether)
+
+            args = (g, lim, traffic, sep, teth, 5.0)
+            full = SafeIntervalPlanner(*args)
+            for t_from in (3.0, 8.0, 15.0):
+                dropped += len(traffic.seg_len) - len(traffic.after(t_from).seg_len)
+                late = SafeIntervalPlanner(*args)
+                for u in range(3):
+                    for v in g.neighbors(u)[0][:5].tolist():
+                        a = full.edge_forbidden(u, v)
+                        b = late.edge_forbidden(u, v, t_from)
+                        # the allowed departures at or after t_from are the same
+                        fa = complement(a, lo=t_from, hi=np.inf)
+                        fb = complement(b, lo=t_from, hi=np.inf)
+                        assert np.allclose(fa, fb), (u, v, t_from)
+                # an earlier query re-evaluates: exact from time 0 again
+                assert np.array_equal(
+                    late.edge_forbidden(0, int(g.neighbors(0)[0][0]), 0.0),
+                    full.edge_forbidden(0, int(g.neighbors(0)[0][0])),
+                )
+    assert dropped > 0  # the test exercised the pruning
