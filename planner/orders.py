@@ -21,14 +21,16 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.sparse.csgraph as csgraph
 
 from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import PlanningFailed
 from planner.plan import Plan, RobotPlan
-from planner.timing import segment_duration
 
 if TYPE_CHECKING:
-    from planner.problem import Problem
+    from planner.problem import KinematicLimits, Problem, RobotSpec
+    from planner.sipp import EdgeProfiles
+    from planner.visibility import VisibilityGraph
 
 #: Heuristic orders tried by ``auto`` before the repair rounds.
 AUTO_CANDIDATES = 4
@@ -46,7 +48,12 @@ class OrderSearch:
 
     if TYPE_CHECKING:  # provided by the planner
         problem: Problem
-        _straight: dict[str, float]
+        _least: dict[str, float]
+
+        def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
+        def _edge_profiles(
+            self, graph: VisibilityGraph, limits: KinematicLimits
+        ) -> EdgeProfiles: ...
 
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
         def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
@@ -62,18 +69,26 @@ class OrderSearch:
     def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
         """Least :meth:`score` of any plan extending ``planned`` (a true lower bound)."""
         lb_make, lb_sum = self._lower_bounds()
-        straight = self._straight_times()
+        least = self._least_times()
         arr = [p.motion.arrival_time for p in planned.values()]
-        rest = [straight[n] for n in self.problem.names if n not in planned]
+        rest = [least[n] for n in self.problem.names if n not in planned]
         return max(arr + rest) / lb_make + (sum(arr) + sum(rest)) / lb_sum
 
-    def _straight_times(self) -> dict[str, float]:
-        """Each robot's rest-to-rest time straight to its goal, ignoring everything [s]."""
-        if not self._straight:
+    def _least_times(self) -> dict[str, float]:
+        """Each robot's least motion time to its goal on any graph it may plan on [s].
+
+        The least sum of rest-to-rest segment times from start to goal on the
+        robot's visibility graph with detour vertices (a superset of the plain
+        one), ignoring turns and everyone else: no plan of that robot arrives
+        earlier.
+        """
+        if not self._least:
             for r in self.problem.robots:
-                d = float(np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1]))
-                self._straight[r.name] = segment_duration(d, r.limits)
-        return self._straight
+                g = self.graph(r, detours=True)
+                dur = self._edge_profiles(g, r.limits).durations_graph()
+                t = csgraph.dijkstra(dur, directed=False, indices=g.vertex("goal", r.name))
+                self._least[r.name] = float(t[g.vertex("start", r.name)])
+        return self._least
 
     def score(self, plan: Plan) -> float:
         """Order-search objective: makespan and sum of arrivals, each over its lower bound."""

@@ -68,7 +68,7 @@ class PrioritizedPlanner(OrderSearch):
         default_factory=dict, repr=False
     )
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
-    _straight: dict[str, float] = field(default_factory=dict, repr=False)
+    _least: dict[str, float] = field(default_factory=dict, repr=False)
     _prefix: dict[tuple[bool, tuple[str, ...]], RobotPlan | PlanningFailed] = field(
         default_factory=dict, repr=False
     )
@@ -182,7 +182,7 @@ class PrioritizedPlanner(OrderSearch):
                 coarser grid (the order search checks the plan it returns).
             bound: give up as soon as the order provably cannot reach a
                 :meth:`score` below this (the robots still to plan counted at
-                their straight-line rest-to-rest times, a true lower bound).
+                their least motion times on the graph, a true lower bound).
 
         Raises:
             PlanningFailed: some robot has no plan, the finished plan breaks

@@ -14,6 +14,7 @@ from planner.problem import (
     RobotSpec,
     World,
 )
+from planner.timing import segment_duration
 from planner.verify import verify_plan, verify_plan_json
 
 
@@ -235,3 +236,15 @@ def test_prefix_cache_and_bound_do_not_change_plans():
     score = pl.score(first)
     again = pl.plan_order(names, check=False, bound=score + 1e-6)
     assert pl.score(again) == pytest.approx(score)
+    # the bound's per-robot times are true lower bounds, tighter than straight lines
+    least = pl._least_times()
+    for plan in (first, shared, fresh):
+        for r in plan.robots:
+            assert least[r.name] <= r.motion.arrival_time + 1e-9
+    for r in sc.problem.robots:
+        straight = segment_duration(float(np.hypot(*np.subtract(r.goal, r.start))), r.limits)
+        assert straight - 1e-9 <= least[r.name] <= pl.solo_arrivals()[r.name] + 1e-9
+    assert sum(least.values()) > 1.1 * sum(
+        segment_duration(float(np.hypot(*np.subtract(r.goal, r.start))), r.limits)
+        for r in sc.problem.robots
+    )
