@@ -13,7 +13,9 @@ the same run:
   on and off; replanning is switched off (``monitor.replan: false``).
 
 Throughput is simulated seconds per wall second (the real-time factor); the
-ratio column is executor / bare.
+ratio column is executor / bare. The monitor column is the share of the
+executor's wall time spent in the monitor hook (monitor on, timed inside the
+loop: ``Executor.monitor_wall_time``).
 
     python bench/simulation.py [--robots 3 10 25 50] [--model holonomic] [--repeat 3]
 """
@@ -112,6 +114,7 @@ def run(n, model, repeat):
         "on": 1 / w_on,
         "off": 1 / w_off,
         "tick_us": (w_on - w_bare) * sim / ex.tick * 1e6,
+        "monitor": ex.monitor_wall_time / ex.wall_time,
     }
 
 
@@ -124,7 +127,7 @@ def main():
     print(f"model {args.model}; real-time factors (simulated s per wall s), best of {args.repeat}")
     print(
         f"{'robots':>6} {'sim [s]':>8} {'bare':>8} {'bare+loop':>10} {'executor':>9} "
-        f"{'ratio':>6} {'no monitor':>11} {'ratio':>6} {'overhead/tick':>14}"
+        f"{'ratio':>6} {'no monitor':>11} {'ratio':>6} {'overhead/tick':>14} {'monitor':>8}"
     )
     for n in args.robots:
         r = run(n, args.model, args.repeat)
@@ -133,7 +136,7 @@ def main():
         print(
             f"{r['n']:>6} {r['sim']:>8.1f} {r['bare']:>7.0f}× {r['loop']:>9.0f}× "
             f"{r['on']:>8.0f}× {r['on'] / r['bare']:>6.2f} {r['off']:>10.0f}× "
-            f"{r['off'] / r['bare']:>6.2f} {r['tick_us']:>11.1f} µs"
+            f"{r['off'] / r['bare']:>6.2f} {r['tick_us']:>11.1f} µs {100 * r['monitor']:>7.1f}%"
             f"   (planning {r['plan']:.1f} s)",
             flush=True,
         )

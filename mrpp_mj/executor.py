@@ -226,6 +226,8 @@ class Executor(Supervisor):
         self.done = False
         self.reason = ""
         self.wall_time = 0.0
+        #: wall time spent in the monitor hook (measurement, triggers, replanning) [s]
+        self.monitor_wall_time = 0.0
         self._contacts: set[tuple[int, int]] = set()
         self.collisions = 0
 
@@ -332,7 +334,9 @@ class Executor(Supervisor):
         self._rec_q[k] = d.qpos[self._rec_idx]  # positions and headings, decoded in finish()
         kk = k if k < self._nref else self._nref - 1
         if k % self.monitor_every == 0:
+            t_m = time.perf_counter()
             self._monitor(d.qpos[self.team.qxy], kk)
+            self.monitor_wall_time += time.perf_counter() - t_m
             kk = k if k < self._nref else self._nref - 1  # a replan may have extended it
         if self._has_h:
             q, v, u = self._h_views

@@ -117,11 +117,15 @@ class ConnectivityMonitor:
                 self._changed = None
                 return self.lambda2
             self._last_adj = adj
+            # binary weights of exact ranges: the adjacency itself (d² ≤ R² is d ≤ R)
+            w = adj.astype(float)
+            np.fill_diagonal(w, 0.0)
+            self.graph_changed_at = t
         else:
             self._last_adj = None
-        w = self.measured_weights(d2, blocked)
-        if not np.array_equal(w, self.last_weights):
-            self.graph_changed_at = t
+            w = self.measured_weights(d2, blocked)
+            if not np.array_equal(w, self.last_weights):
+                self.graph_changed_at = t
         self.last_weights = w
         names: list[str] | tuple[str, ...] = self.names
         if alive is not None and not alive.all():

@@ -97,9 +97,10 @@ class Supervisor:
             self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
             self._end(f"simulation unstable at t = {t:.3f} s (MuJoCo reset the state: bad qacc)")
             return
-        if self.settings.monitor and self._monitor_quiet(t, pos, kk):
+        on = self.settings.monitor
+        if on and self._monitor_quiet(t, pos, kk):
             pass
-        elif self.settings.monitor:
+        elif on:
             blocked = self._blocked(pos) if self._may_block else None
             lam = self.monitor.sample(t, pos, None if self.faults.all_alive else alive, blocked)
             self._mon_t.append(t)
@@ -114,7 +115,7 @@ class Supervisor:
                 f(self, lam)
         else:
             self._mon_t.append(t)
-        if kk >= len(self.ref) - 2:  # at or past the planned makespan
+        if kk >= self._nref - 2:  # at or past the planned makespan
             vel = self.data.qvel[self.team.vxy]
             far = np.linalg.norm(pos - self.goals, axis=1) > self.settings.goal_tolerance
             fast = np.linalg.norm(vel, axis=1) > self.settings.settle_speed
@@ -132,10 +133,12 @@ class Supervisor:
         one the full path would give (``monitor.last_d2`` keeps the last full sample's).
         """
         mon = self.monitor
+        faults = self.faults
         if not (
             mon._fast
-            and self.faults.all_alive
-            and not self._may_block
+            and faults.all_alive
+            and not self._los
+            and not faults.any_dropped
             and not self._active
             and not self._pending_triggers
             and mon._last_adj is not None
@@ -162,10 +165,10 @@ class Supervisor:
         lam = mon.lambda2
         self._mon_t.append(t)
         self._mon_l2.append(lam)
-        self._last_progress[:] = t
+        self._progress_floor = t  # everyone on track: everyone made progress (lazily applied)
         self._slow_conds.clear()
         if self._dec_period and t - self._dec_last >= self._dec_period - 1e-9:
-            self._decentralised(t, self.faults.alive)
+            self._decentralised(t, faults.alive)
         for f in self.on_monitor:
             f(self, lam)
         return True
@@ -173,15 +176,15 @@ class Supervisor:
     def _decentralised(self, t: float, alive: np.ndarray) -> None:
         """One update of the decentralised λ₂ estimate on the measured graph."""
         self._dec_last = t
-        everyone = self.faults.all_alive
-        keep = np.flatnonzero(alive)
-        if self._dec is None or self._dec.n != len(keep):
-            self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
-        if everyone and len(keep) >= 2:
-            est = self._dec.update(self.monitor.last_weights).copy()
+        dec, n = self._dec, self.team.size
+        if self.faults.all_alive and dec is not None and dec.n == n and n >= 2:
+            est = dec.update(self.monitor.last_weights).copy()  # the common case
         else:
+            keep = np.flatnonzero(alive)
+            if self._dec is None or self._dec.n != len(keep):
+                self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
             w = self.monitor.last_weights[np.ix_(keep, keep)]
-            est = np.full(self.team.size, np.nan)
+            est = np.full(n, np.nan)
             est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
         changed = self.monitor.graph_changed_at
         self._dec_rows.append((t, self.monitor.lambda2, t - changed, est))
@@ -237,6 +240,8 @@ class Supervisor:
         self._last_replan = -np.inf
         self._attempts = 0
         self._last_progress = np.zeros(self.team.size)
+        #: every robot made progress at this time (applied to _last_progress when read)
+        self._progress_floor = 0.0
         self._last_predict = -np.inf
         self._fault_times: list[tuple[float, np.ndarray]] = []
         self._static_group = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
@@ -339,6 +344,7 @@ class Supervisor:
         at_goal = np.einsum("ij,ij->i", to_goal, to_goal) <= self.settings.goal_tolerance**2
         waiting = err2 < ON_TRACK**2  # on its reference: standing still is the plan
         moving = (speed2 > 4e-4) | at_goal | waiting | ~alive
+        np.maximum(self._last_progress, self._progress_floor, out=self._last_progress)
         self._last_progress[moving] = t
         for i in np.flatnonzero(t - self._last_progress > mon.stall_time).tolist():
             slow[f"no_progress:{names[i]}"] = (
