@@ -151,6 +151,12 @@ def lambda2_series(weights: np.ndarray) -> np.ndarray:
     w = np.asarray(weights, dtype=float)
     if w.shape[-1] < 2:
         return np.zeros(w.shape[:-2])
+    if w.ndim == 3 and len(w) > 1:
+        # consecutive samples of a motion often share their graph: solve each run once
+        new = np.concatenate([[True], np.any(w[1:] != w[:-1], axis=(1, 2))])
+        if not new.all():
+            first = np.flatnonzero(new)
+            return lambda2_series(w[first])[np.cumsum(new) - 1]
     vals = np.linalg.eigvalsh(laplacian(w))
     lam = np.maximum(vals[..., 1], 0.0)
     # eigvalsh leaves ~1e-15 noise on disconnected graphs: make λ₂ = 0 exact there

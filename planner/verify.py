@@ -27,6 +27,8 @@ TOL = 1e-6
 #: Pairs certainly farther apart than this slack are not sampled [m] (the
 #: reported minimum slack is exact below it, a lower bound above).
 SLACK_EXACT = 1.0
+#: Samples per time window of the pair pruning.
+PAIR_WINDOW = 200
 #: Time step of the certified λ₂ check [s].
 LAMBDA2_DT = 0.05
 
@@ -124,21 +126,29 @@ def verify_samples(
         rad = np.array([r.radius for r in robots])
         need = rad[:, None] + rad[None] + c + allow * dt
         iu = np.triu_indices(n, 1)
-        # pairs whose motions' bounding boxes stay SLACK_EXACT apart need no samples
-        lo, hi = pos.min(axis=0), pos.max(axis=0)
-        gap = np.maximum(np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]), 0.0)
-        bound = np.hypot(gap[..., 0], gap[..., 1])[iu] - need[iu]
-        near = bound < SLACK_EXACT
-        slack = float(bound[~near].min()) if (~near).any() else np.inf
-        if near.any():
-            a, b = iu[0][near], iu[1][near]
-            s = np.hypot(*np.moveaxis(pos[:, a] - pos[:, b], -1, 0)) - need[a, b]
-            slack = min(slack, float(s.min()))
-            if slack < -TOL:
-                k, q = np.unravel_index(int(np.argmin(s)), s.shape)
+        worst: tuple[float, int, int, int] | None = None  # (slack, sample, robot a, robot b)
+        # per time window, pairs whose bounding boxes stay SLACK_EXACT apart need no samples
+        for w0 in range(0, len(t), PAIR_WINDOW):
+            win = pos[w0 : w0 + PAIR_WINDOW]
+            lo, hi = win.min(axis=0), win.max(axis=0)
+            gap = np.maximum(np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]), 0.0)
+            bound = np.hypot(gap[..., 0], gap[..., 1])[iu] - need[iu]
+            near = bound < SLACK_EXACT
+            if (~near).any():
+                slack = min(slack, float(bound[~near].min()))
+            if near.any():
+                a, b = iu[0][near], iu[1][near]
+                sw = np.hypot(*np.moveaxis(win[:, a] - win[:, b], -1, 0)) - need[a, b]
+                k, q = np.unravel_index(int(np.argmin(sw)), sw.shape)
+                if worst is None or sw[k, q] < worst[0]:
+                    worst = (float(sw[k, q]), w0 + int(k), int(a[q]), int(b[q]))
+        if worst is not None:
+            slack = min(slack, worst[0])
+            if worst[0] < -TOL:
+                _, k, a_, b_ = worst
                 out.append(
-                    f"{names[a[q]]} and {names[b[q]]} closer than r_i + r_j + clearance "
-                    f"at t={t[k]:.3f}s (slack {slack:.4f} m)"
+                    f"{names[a_]} and {names[b_]} closer than r_i + r_j + clearance "
+                    f"at t={t[k]:.3f}s (slack {worst[0]:.4f} m)"
                 )
     lam_min = 0.0
     if n >= 2:

@@ -248,3 +248,42 @@ def test_prefix_cache_and_bound_do_not_change_plans():
         segment_duration(float(np.hypot(*np.subtract(r.goal, r.start))), r.limits)
         for r in sc.problem.robots
     )
+
+
+def test_checker_finds_a_collision_between_far_apart_stretches():
+    """Two robots that are far apart for most of a long plan and meet head-on once:
+    the checker (windowed pair pruning) reports the meeting and its time."""
+    from planner.plan import Plan, RobotPlan
+    from planner.timing import TimedPath
+
+    p = _problem(
+        [RobotSpec("a", (1.0, 1.0), (23.0, 1.0)), RobotSpec("b", (23.0, 1.0), (1.0, 1.0))],
+        size=(24.0, 14.0),
+    )
+    plans = []
+    for r in p.robots:
+        # a long excursion north first (apart for tens of seconds), then the straight swap
+        wp = np.array([r.start, (r.start[0], 13.0), r.start, r.goal])
+        motion = TimedPath.build(wp, [0.0, 30.0, 60.0], r.limits)
+        plans.append(RobotPlan(r.name, r.radius, tuple(range(len(wp))), motion))
+    plan = Plan(p, ("a", "b"), tuple(plans))
+    res = verify_plan(plan)
+    assert not res.ok and res.min_separation_slack < -0.5
+    (msg,) = [v for v in res.violations if "closer than" in v]
+    t_meet = float(msg.split("t=")[1].split("s")[0])
+    # they meet half-way through the swap that starts at t = 60 s
+    swap = plans[0].motion.arrival_time - 60.0
+    assert abs(t_meet - (60.0 + swap / 2)) < 0.5
+
+
+def test_lambda2_series_reuses_repeated_graphs():
+    from planner.connectivity import algebraic_connectivity, lambda2_series
+
+    rng = np.random.default_rng(2)
+    base = rng.uniform(0, 1, (5, 6, 6))
+    base = (base + np.transpose(base, (0, 2, 1))) * (rng.uniform(0, 1, (5, 6, 6)) > 0.4)
+    base = np.minimum(base, np.transpose(base, (0, 2, 1)))
+    base[:, np.arange(6), np.arange(6)] = 0.0
+    stack = base[[0, 0, 1, 1, 1, 2, 0, 3, 3, 4]]
+    got = lambda2_series(stack)
+    assert np.allclose(got, [algebraic_connectivity(w) for w in stack], atol=1e-12)
