@@ -11,11 +11,14 @@ Successors are evaluated lazily (when popped); the first pop from a vertex
 evaluates a batch of its edges at once, vectorised (those with the least time
 to the goal first), since the next pops are most likely among them.
 
-Continuous-time guarantee: the moving robot is sampled every ``dtau`` along
-its segment; between samples it is within ``vmax * dtau / 2`` of a sample,
-which is added to the separation (the tether is sampled more coarsely, with
-its own bound ``TETHER_MARGIN`` subtracted from the range); the other
-robots are handled exactly up to one arc-table step, absorbed in the same way.
+Continuous-time guarantee: for the separation, each edge is cut into pieces
+of :data:`BLOCK_TIME` of motion, and a departure is forbidden when, during a
+piece's time window, another robot is within the separation of *any* point
+of the piece (the piece's capsule, intersected exactly with the other robot's
+segments): no sampling of the moving robot. The tether is sampled: between
+samples the robot is within ``vmax * dtau / 2`` of one, which is subtracted
+from the range (``TETHER_MARGIN``). The other robots' arc tables are exact up
+to one table step, absorbed by a distance margin.
 """
 
 from __future__ import annotations
@@ -47,8 +50,6 @@ from planner.timing import (
 from planner.traffic import Traffic
 from planner.visibility import VisibilityGraph
 
-#: Extra distance covering motion between samples of the planned robot [m].
-SAMPLE_MARGIN = 0.01
 #: The same for the communication tether (range is subtracted by it) [m].
 TETHER_MARGIN = 0.15
 #: Obstacles blocking communication are inflated by this much for a moving robot's
@@ -56,9 +57,9 @@ TETHER_MARGIN = 0.15
 SIGHT_MARGIN = TETHER_MARGIN + 1e-6
 #: Edges evaluated together in one vectorised batch.
 BATCH = 12
-#: Consecutive samples meeting the same traffic segment share one interval over
-#: this much motion time [s]: it may delay a departure by up to this, never
-#: brings robots closer.
+#: Edges are cut into pieces of this much motion time [s] for the separation: a
+#: piece's whole time window is forbidden when someone comes close to any point of
+#: it, which may delay a departure by up to this, never brings robots closer.
 BLOCK_TIME = 0.1
 
 
@@ -164,10 +165,11 @@ class SafeIntervalPlanner:
         self._still_traffic = Traffic.from_paths([self.traffic.paths[i] for i in self._still])
         self._moving_sep = np.where(still, 0.0, self.separation)
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
-        # samples are at most 2 margin / vmax apart: a forbidden departure interval ends at
-        # most half of that after its traffic segment is left (plus round-off)
+        # tether samples are at most 2 TETHER_MARGIN / vmax apart: a forbidden departure
+        # interval ends at most half of that after its traffic segment is left (separation
+        # intervals end before it)
         vmax = self.limits.max_velocity
-        self._prune_slack = 2.0 * max(SAMPLE_MARGIN, TETHER_MARGIN) / vmax + 1e-6
+        self._prune_slack = 2.0 * TETHER_MARGIN / vmax + 1e-6
 
     # -- safe intervals -------------------------------------------------
     def vertex_intervals(self, v: int) -> np.ndarray:
@@ -276,29 +278,38 @@ class SafeIntervalPlanner:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Departures that bring the robot too close to someone, per edge.
 
+        Each edge is cut into pieces of :data:`BLOCK_TIME` of motion; while on a
+        piece the robot is somewhere on it, so a traffic robot closer than the
+        separation to the robot is closer to the piece: its occupancy of the
+        piece's capsule, shifted by the piece's time window, bounds the
+        forbidden departures exactly (no sampling margin).
+
         Returns:
             (edges blocked for good by a robot that never moves (E,), edge of
             each interval, forbidden departure intervals).
         """
-        vmax = self.limits.max_velocity
-        edge, tau, dtau, arc = _samples(e.table, vmax, SAMPLE_MARGIN)
-        margin = vmax * dtau / 2 + self._table_margin
-        sep = self._moving_sep[None]
-        dist = np.where(sep > 0, sep + margin[:, None], 0.0)
+        pe, t0, t1, a0, a1 = _pieces(e.table, BLOCK_TIME)
+        margin = self._table_margin
+        sep = np.broadcast_to(self._moving_sep[None], (len(e.lengths), len(self._moving_sep)))
+        dist = np.where(sep > 0, sep + margin, 0.0)
         blocked = np.zeros(len(e.lengths), dtype=bool)
         if len(self._still):
-            d_still = self.separation[self._still][None] + margin[:, None]
+            d_still = np.broadcast_to(
+                self.separation[self._still][None] + margin, (len(e.lengths), len(self._still))
+            )
             lo, hi = self._still_traffic.line_intervals(e.origins, e.dirs, e.lengths, d_still)
             blocked = np.any(lo <= hi, axis=1)
             dist[blocked] = 0.0
-        block = max(round(BLOCK_TIME * vmax / (2 * SAMPLE_MARGIN)), 1)
-        extra = self.headway * e.table.speed(edge, tau) if self.headway > 0 else None
-        k, kl, seg, a_lo, a_hi = traffic.edge_arc_ranges(
-            e.origins, e.dirs, e.lengths, edge, arc, dist, block, extra
+        extra = None
+        if self.headway > 0:
+            # the fastest instant of a piece: profiles are symmetric, fastest half-way
+            mid = e.table.duration[pe] / 2
+            extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
+        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
+            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
         )
-        occ = traffic.arc_times(seg, a_lo, a_hi)
-        half = dtau[edge[k]] / 2
-        return blocked, edge[k], occ - np.stack([tau[kl] + half, tau[k] - half], axis=1)
+        occ = traffic.arc_times(seg, s_lo, s_hi)
+        return blocked, pe[k], occ - np.stack([t1[k], t0[k]], axis=1)
 
     def _tether_forbidden(
         self, e: _Edges, blocked: np.ndarray, traffic: Traffic
@@ -314,8 +325,8 @@ class SafeIntervalPlanner:
         margin = vmax * dtau / 2 + self._table_margin
         reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
         reach[blocked] = 0.0
-        k, _, seg, a_lo, a_hi = traffic.edge_arc_ranges(
-            e.origins, e.dirs, e.lengths, edge, arc, reach
+        k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
+            e.origins, e.dirs, e.lengths, edge, arc, arc, reach
         )
         if self.sight is not None and len(k):
             at = e.origins[edge[k]] + arc[k, None] * e.dirs[edge[k]]
@@ -490,6 +501,29 @@ class SafeIntervalPlanner:
                 deps.append(dep)
             sid = parent
         return verts[::-1], deps[::-1]
+
+
+def _pieces(
+    table: ProfileTable, block: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edges cut into pieces of at most ``block`` of motion time.
+
+    Returns:
+        (edge of each piece (K,), its start and end time since departure (K,),
+        its start and end arc length (K,)).
+    """
+    dur = table.duration
+    n = np.maximum(np.ceil(dur / block).astype(int), 1)
+    dt = dur / n
+    edge = np.repeat(np.arange(len(n)), n + 1)  # piece boundaries, n + 1 per edge
+    first = np.cumsum(n + 1) - (n + 1)
+    tau = (np.arange(len(edge)) - first[edge]) * dt[edge]
+    arc = table.arc(edge, tau)
+    last = np.zeros(len(edge), dtype=bool)
+    last[first[1:] - 1] = True
+    last[-1] = True
+    start = np.flatnonzero(~last)  # every boundary but an edge's last starts a piece
+    return edge[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
 
 
 def _samples(

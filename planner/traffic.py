@@ -111,6 +111,7 @@ class Traffic:
             )
             got.__dict__["_tables"] = self._tables  # shared: indexed by robot, not segment
             got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
+            got.__dict__["_seg_units"] = self._seg_units[keep]
             got.__dict__["seg_leave"] = self.seg_leave[keep]
             self._views[drop] = got
         return got
@@ -165,25 +166,6 @@ class Traffic:
         s0 = self.seg_s0[seg]
         return self.times_in_arc_range(self.seg_robot[seg], s0 + lo, s0 + hi)
 
-    def _line_geometry(
-        self, origins: np.ndarray, dirs: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per (edge, segment): the point ``origins + σ dirs`` relative to the segment.
-
-        With w(σ) = origins + σ dirs - seg_a and u the segment's unit direction:
-        along(σ) = al0 + σ al1, across(σ) = ac0 + σ ac1, |w(σ)|² = c0 + 2σ c1 + σ².
-        Each (E, S).
-        """
-        u = self._seg_dirs
-        w0 = origins[:, None] - self.seg_a[None]  # (E, S, 2)
-        al0 = w0[..., 0] * u[None, :, 0] + w0[..., 1] * u[None, :, 1]
-        al1 = dirs @ u.T
-        ac0 = w0[..., 0] * u[None, :, 1] - w0[..., 1] * u[None, :, 0]
-        ac1 = dirs[:, None, 0] * u[None, :, 1] - dirs[:, None, 1] * u[None, :, 0]
-        c0 = w0[..., 0] ** 2 + w0[..., 1] ** 2
-        c1 = w0[..., 0] * dirs[:, None, 0] + w0[..., 1] * dirs[:, None, 1]
-        return al0, al1, ac0, ac1, c0, c1
-
     @cached_property
     def _seg_dirs(self) -> np.ndarray:
         """(S, 2) unit direction of each segment (zero for a point)."""
@@ -192,13 +174,13 @@ class Traffic:
             ln[:, None] > 0, (self.seg_b - self.seg_a) / np.maximum(ln, 1e-300)[:, None], 0.0
         )
 
+    @cached_property
+    def _seg_units(self) -> np.ndarray:
+        """(S, 2) unit direction of each segment, (1, 0) for a point (a line of length 0)."""
+        return np.where(self.seg_len[:, None] > 0, self._seg_dirs, np.array([1.0, 0.0]))
+
     def line_intervals(
-        self,
-        origins: np.ndarray,
-        dirs: np.ndarray,
-        lengths: np.ndarray,
-        dist: np.ndarray,
-        geometry: tuple[np.ndarray, ...] | None = None,
+        self, origins: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, dist: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Where straight edges pass closer than a distance to each traffic segment.
 
@@ -211,127 +193,104 @@ class Traffic:
             dirs: (E, 2) unit directions.
             lengths: (E,) edge lengths [m].
             dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
-            geometry: :meth:`_line_geometry` of the edges, if already computed.
 
         Returns:
             (lo, hi), each (E, S) [m]; empty where lo > hi.
         """
-        al0, al1, ac0, ac1, c0, c1 = geometry or self._line_geometry(origins, dirs)
-        ln = self.seg_len[None]
-        d = dist[:, self.seg_robot]
-        d2 = d * d
-        inf = np.inf
+        return capsule_chords(
+            origins[:, None],
+            dirs[:, None],
+            lengths[:, None],
+            self.seg_a[None],
+            self._seg_dirs[None],
+            self.seg_len[None],
+            dist[:, self.seg_robot],
+        )
 
-        def disc(sc: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            h2 = d2 - (w2 - sc * sc)
-            h = np.sqrt(np.maximum(h2, 0.0))
-            ok = h2 >= 0
-            return np.where(ok, sc - h, inf), np.where(ok, sc + h, -inf)
-
-        # the discs around both ends (σ of the closest approach, squared distance at σ=0)
-        lo_a, hi_a = disc(-c1, c0)
-        lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)
-        # the rectangle swept by the segment: 0 ≤ along ≤ length and |across| ≤ d
-        lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
-        lo_c, hi_c = _linear_range(ac0, ac1, -d, d)
-        lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
-        rect = (hi_r >= lo_r) & (ln > 0)
-        lo_r, hi_r = np.where(rect, lo_r, inf), np.where(rect, hi_r, -inf)
-        lo = np.minimum(np.minimum(lo_a, lo_b), lo_r)
-        hi = np.maximum(np.maximum(hi_a, hi_b), hi_r)
-        on = d > 0
-        lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
-        hi = np.where(on, np.minimum(hi + 1e-9, lengths[:, None]), -inf)
-        return lo, hi
-
-    def edge_arc_ranges(
+    def edge_piece_ranges(
         self,
         origins: np.ndarray,
         dirs: np.ndarray,
         lengths: np.ndarray,
-        sample_edge: np.ndarray,
-        sample_arc: np.ndarray,
+        piece_edge: np.ndarray,
+        piece_lo: np.ndarray,
+        piece_hi: np.ndarray,
         dist: np.ndarray,
-        block: int = 1,
         extra: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`point_arc_ranges` for sample points along many straight edges at once.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Where traffic robots come within a distance of pieces of straight edges.
 
-        Only (sample, segment) pairs that can be closer than the distance are
-        evaluated (from :meth:`line_intervals`), so the cost grows with the
-        number of encounters, not with samples × segments. With ``block`` > 1,
-        runs of up to ``block`` consecutive samples meeting the same traffic
-        segment share one interval: the union of their arc ranges on that
-        segment, mapped to time (a superset of each sample's interval).
+        A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
+        point when ``piece_hi is piece_lo``: a sample of a motion). For
+        each (piece, traffic segment) pair that can be closer than the
+        distance — found from :meth:`line_intervals`, so the cost grows with
+        the encounters, not with pieces × segments — the arc range of the
+        segment within the distance of the piece (the segment's chord of the
+        piece's capsule, exact) is returned.
 
         Args:
             origins: (E, 2) edge starts [m].
             dirs: (E, 2) unit directions.
             lengths: (E,) edge lengths [m].
-            sample_edge: (K,) edge of each sample, non-decreasing.
-            sample_arc: (K,) arc length of each sample on its edge, non-decreasing
-                within an edge [m].
-            dist: (E, R) distance per edge and traffic robot [m].
-            block: samples per run.
-            extra: optional (K,) distance added per sample [m] (pruning uses
-                ``dist`` plus the largest ``extra`` of each edge).
+            piece_edge: (K,) edge of each piece, non-decreasing.
+            piece_lo: (K,) start of each piece on its edge (arc length),
+                non-decreasing within an edge [m].
+            piece_hi: (K,) end of each piece, likewise [m].
+            dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
+            extra: optional (K,) distance added per piece [m].
 
         Returns:
-            (first sample index (n,), last sample index (n,), segment index (n,),
-            arc range lo (n,), hi (n,) on the segment [m]).
+            (piece index (n,), segment index (n,), arc range lo (n,), hi (n,)
+            on the segment [m]).
         """
         z = np.zeros(0, int)
-        empty = z, z, z, np.zeros(0), np.zeros(0)
-        if len(self.seg_len) == 0 or len(sample_edge) == 0:
+        empty = z, z, np.zeros(0), np.zeros(0)
+        if len(self.seg_len) == 0 or len(piece_edge) == 0:
             return empty
-        geo = self._line_geometry(origins, dirs)
         if extra is not None:
             most = np.zeros(len(origins))
-            np.maximum.at(most, sample_edge, extra)
+            np.maximum.at(most, piece_edge, extra)
             reach = np.where(dist > 0, dist + most[:, None], 0.0)
         else:
             reach = dist
-        lo, hi = self.line_intervals(origins, dirs, lengths, reach, geo)
+        lo, hi = self.line_intervals(origins, dirs, lengths, reach)
         ej, si = np.nonzero(lo <= hi)
         if len(ej) == 0:
             return empty
+        # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
         span = float(np.max(lengths)) + 1.0
-        key = sample_edge * span + sample_arc
-        k0 = np.searchsorted(key, ej * span + lo[ej, si], side="left")
-        k1 = np.searchsorted(key, ej * span + hi[ej, si], side="right")
+        base = piece_edge * span
+        k0 = np.searchsorted(base + piece_hi, ej * span + lo[ej, si], side="left")
+        k1 = np.searchsorted(base + piece_lo, ej * span + hi[ej, si], side="right")
         cnt = np.maximum(k1 - k0, 0)
         total = int(cnt.sum())
         if total == 0:
             return empty
         starts = np.cumsum(cnt) - cnt
         pk = np.repeat(k0 - starts, cnt) + np.arange(total)
-        al0, al1, _, _, c0, c1 = (np.repeat(g[ej, si], cnt) for g in geo)
-        ln = np.repeat(self.seg_len[si], cnt)
-        rob_p = self.seg_robot[si]
-        dd = np.repeat(dist[ej, rob_p], cnt)
-        sig = sample_arc[pk]
+        sg = np.repeat(si, cnt)
+        e = piece_edge[pk]
+        d = np.repeat(dist[ej, self.seg_robot[si]], cnt)
         if extra is not None:
-            dd = dd + extra[pk]
-        along = al0 + sig * al1
-        half2 = dd * dd - (c0 + sig * (2 * c1 + sig) - along * along)
-        half = np.sqrt(np.maximum(half2, 0.0))
-        s_lo = np.maximum(along - half, 0.0)
-        s_hi = np.minimum(along + half, ln)
-        hit = (half2 > 0) & (s_lo <= s_hi)
-        if not hit.any():
-            return empty
-        pair = np.repeat(np.arange(len(cnt)), cnt)[hit]
-        pk, s_lo, s_hi = pk[hit], s_lo[hit], s_hi[hit]
-        k_last = pk
-        if block > 1:
-            local = (np.arange(total) - np.repeat(starts, cnt))[hit]
-            run = pair * (int(cnt.max()) // block + 1) + local // block
-            first = np.concatenate([[0], np.flatnonzero(np.diff(run)) + 1])
-            s_lo = np.minimum.reduceat(s_lo, first)
-            s_hi = np.maximum.reduceat(s_hi, first)
-            k_last = pk[np.concatenate([first[1:], [len(pk)]]) - 1]
-            pk, pair = pk[first], pair[first]
-        return pk, k_last, si[pair], s_lo, s_hi
+            d = d + extra[pk]
+        u = dirs[e]
+        centre = origins[e] + piece_lo[pk, None] * u
+        if piece_hi is piece_lo:  # points: the chords of discs
+            s_lo, s_hi = disc_chords(
+                self.seg_a[sg], self._seg_dirs[sg], self.seg_len[sg], centre, d
+            )
+        else:
+            s_lo, s_hi = capsule_chords(
+                self.seg_a[sg],
+                self._seg_units[sg],
+                self.seg_len[sg],
+                centre,
+                u,
+                piece_hi[pk] - piece_lo[pk],
+                d,
+            )
+        hit = s_lo <= s_hi
+        return pk[hit], sg[hit], s_lo[hit], s_hi[hit]
 
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -384,15 +343,93 @@ class Traffic:
         return np.stack([t_lo, t_hi], axis=-1)
 
 
+def disc_chords(
+    a: np.ndarray, u: np.ndarray, length: np.ndarray, centre: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where segments come within a distance of points, elementwise.
+
+    The points ``a + σ u`` (σ in [0, length], ``u`` a unit vector, or zero for
+    a point) within ``dist`` of ``centre``; empty as lo > hi.
+    """
+    w = centre - a
+    along = w[:, 0] * u[:, 0] + w[:, 1] * u[:, 1]
+    half2 = dist * dist - (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] - along * along)
+    half = np.sqrt(np.maximum(half2, 0.0))
+    lo = np.maximum(along - half, 0.0)
+    hi = np.minimum(along + half, length)
+    bad = (half2 <= 0) | (dist <= 0)
+    return np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)
+
+
+def capsule_chords(
+    origin: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray,
+    core_a: np.ndarray,
+    core_u: np.ndarray,
+    core_len: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where lines come within a distance of segments, elementwise (broadcasting).
+
+    The points ``origin + σ direction`` (σ in [0, length], ``direction`` a unit
+    vector) within ``dist`` of the segment ``core_a + x core_u`` (x in
+    [0, core_len], ``core_u`` a unit vector, or anything when ``core_len`` is 0)
+    form one interval of σ, the line's chord of the segment's capsule (convex):
+    the hull of its chords of the two end discs and of the swept rectangle.
+    Widened by 1e-9 against round-off.
+
+    Returns:
+        (lo, hi) [m]; empty as lo > hi (also where ``dist`` ≤ 0).
+    """
+    w = origin - core_a
+    ux, uy = core_u[..., 0], core_u[..., 1]
+    ex, ey = direction[..., 0], direction[..., 1]
+    wx, wy = w[..., 0], w[..., 1]
+    al0 = wx * ux + wy * uy  # along the core, at σ = 0, and its rate
+    al1 = ex * ux + ey * uy
+    ac0 = wx * uy - wy * ux  # across the core
+    ac1 = ex * uy - ey * ux
+    c0 = wx * wx + wy * wy  # |w(σ)|² = c0 + 2 c1 σ + σ²
+    c1 = wx * ex + wy * ey
+    d2 = dist * dist
+    inf = np.inf
+
+    def disc(sc: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h2 = d2 - (w2 - sc * sc)
+        h = np.sqrt(np.maximum(h2, 0.0))
+        ok = h2 >= 0
+        return np.where(ok, sc - h, inf), np.where(ok, sc + h, -inf)
+
+    ln = core_len
+    lo_a, hi_a = disc(-c1, c0)  # the disc around the core's start
+    lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)  # ... and its end
+    # the rectangle swept by the core: 0 ≤ along ≤ core_len and |across| ≤ dist
+    lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
+    lo_c, hi_c = _linear_range(ac0, ac1, -dist, dist)
+    lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
+    rect = (hi_r >= lo_r) & (ln > 0)
+    lo = np.minimum(np.minimum(lo_a, lo_b), np.where(rect, lo_r, inf))
+    hi = np.maximum(np.maximum(hi_a, hi_b), np.where(rect, hi_r, -inf))
+    on = dist > 0
+    lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
+    hi = np.where(on, np.minimum(hi + 1e-9, length), -inf)
+    return lo, hi
+
+
 def _linear_range(
     f0: np.ndarray, f1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Interval of x where lo ≤ f0 + f1 x ≤ hi (elementwise; empty as (inf, -inf))."""
     flat = np.abs(f1) < 1e-12
-    safe = np.where(flat, 1.0, f1)
-    x1 = (lo - f0) / safe
-    x2 = (hi - f0) / safe
-    inside = (f0 >= lo) & (f0 <= hi)
-    xlo = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(x1, x2))
-    xhi = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(x1, x2))
+    any_flat = bool(flat.any())
+    inv = 1.0 / (np.where(flat, 1.0, f1) if any_flat else f1)
+    x1 = (lo - f0) * inv
+    x2 = (hi - f0) * inv
+    xlo = np.minimum(x1, x2)
+    xhi = np.maximum(x1, x2)
+    if any_flat:  # parallel: everything or nothing
+        inside = (f0 >= lo) & (f0 <= hi)
+        xlo = np.where(flat, np.where(inside, -np.inf, np.inf), xlo)
+        xhi = np.where(flat, np.where(inside, np.inf, -np.inf), xhi)
     return xlo, xhi

@@ -144,3 +144,44 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
                     full.edge_forbidden(0, int(g.neighbors(0)[0][0])),
                 )
     assert dropped > 0  # the test exercised the pruning
+
+
+def test_edge_piece_ranges_against_dense_points():
+    """The arc range of a traffic segment within a distance of an edge piece contains
+    every dense point of the segment that is that close to a dense point of the piece,
+    and is no larger (pieces of zero length are points: discs)."""
+    rng = np.random.default_rng(11)
+    checked = 0
+    for trial in range(12):
+        traffic, _ = _random_traffic(rng)
+        origins = rng.uniform(0, 8, (3, 2))
+        ends = rng.uniform(0, 8, (3, 2))
+        lengths = np.linalg.norm(ends - origins, axis=1)
+        dirs = (ends - origins) / lengths[:, None]
+        cuts = [np.sort(rng.uniform(0, 1, 4)) * lengths[j] for j in range(3)]
+        pe = np.repeat(np.arange(3), 3)
+        lo = np.concatenate([c[:-1] for c in cuts])
+        hi = lo if trial % 3 == 0 else np.concatenate([c[1:] for c in cuts])
+        dist = rng.uniform(0.3, 1.5, (3, len(traffic)))
+        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, lo, hi, dist)
+        found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
+        piece = np.linspace(0, 1, 60)
+        along = np.linspace(0, 1, 600)
+        for p in range(len(pe)):
+            j = pe[p]
+            pts = origins[j] + np.outer(lo[p] + piece * (hi[p] - lo[p]), dirs[j])
+            for s in range(len(traffic.seg_len)):
+                a, b = traffic.seg_a[s], traffic.seg_b[s]
+                q = a + np.outer(along, b - a)
+                d = np.linalg.norm(q[:, None] - pts[None], axis=-1).min(axis=1)
+                near = along[d < dist[j, traffic.seg_robot[s]] - 1e-9] * traffic.seg_len[s]
+                got = found.get((p, s))
+                if len(near):
+                    checked += 1
+                    assert got is not None, (trial, p, s)
+                    assert got[0] <= near.min() + 1e-6 and near.max() <= got[1] + 1e-6
+                    step = traffic.seg_len[s] / 300 + 0.02 * (hi[p] - lo[p]) + 1e-6
+                    assert got[0] >= near.min() - step and got[1] <= near.max() + step
+                elif got is not None:
+                    assert got[1] - got[0] < traffic.seg_len[s] / 100 + 0.05
+    assert checked > 50
