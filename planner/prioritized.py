@@ -267,6 +267,7 @@ class PrioritizedPlanner(OrderSearch):
             # 1) avoid the starts of later robots for good (they can then always wait);
             # 2) with detour vertices; 3) ignore later robots, which must then get out
             #    of the way themselves (needed when a goal lies on a later robot's start)
+            sight, sight_standing = self._sight() if conn else (None, None)
             for detours, ignore_later in ((False, False), (True, False), (True, True)):
                 if ignore_later and not later.any():
                     break
@@ -283,7 +284,9 @@ class PrioritizedPlanner(OrderSearch):
                     spec.start_yaw,
                     self._edge_profiles(graph, spec.limits),
                     prob.settings.headway,
-                    *(self._sight() if conn else (None, None)),
+                    sight=sight,
+                    sight_standing=sight_standing,
+                    others_vmax=np.array([o.limits.max_velocity for o in others]),
                 )
                 try:
                     verts, deps = sipp.plan(graph.vertex("start", name), graph.vertex("goal", name))

@@ -32,6 +32,7 @@ import scipy.sparse.csgraph as csgraph
 
 from planner.errors import PlanningFailed
 from planner.intervals import (
+    chain_merge,
     complement,
     earliest_free,
     grouped_gaps,
@@ -48,10 +49,13 @@ from planner.timing import (
     turn_duration,
 )
 from planner.traffic import Traffic
+from planner.verify import VERIFY_DT
 from planner.visibility import VisibilityGraph
 
 #: The same for the communication tether (range is subtracted by it) [m].
 TETHER_MARGIN = 0.15
+#: Separation kept beyond the certification allowance of the checker [m].
+CERT_MARGIN = 1e-4
 #: Obstacles blocking communication are inflated by this much for a moving robot's
 #: tether, plus twice the arc-table step times the fastest speed (:func:`sight_model`) [m].
 SIGHT_MARGIN = TETHER_MARGIN + 1e-6
@@ -124,6 +128,9 @@ class SafeIntervalPlanner:
             then needs range and line of sight.
         sight_standing: the same for a robot standing at a vertex (inflated
             for the other robots' motion only); ``sight`` if not given.
+        others_vmax: (R,) speed limits of the traffic robots [m/s], for the
+            certification margin (the independent checker subtracts
+            (v_i + v_j) * VERIFY_DT / 2); their fastest planned speeds if not given.
 
     With turns, a search state keeps the SIPP key (vertex, safe interval) and
     the minimum wait before leaving a vertex depends on the heading it was
@@ -144,6 +151,7 @@ class SafeIntervalPlanner:
     headway: float = 0.0
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
+    others_vmax: np.ndarray | None = None
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     # (u, v) → (the departure time from which it is exact, forbidden departures)
     _ecache: dict[tuple[int, int], tuple[float, np.ndarray]] = field(
@@ -157,13 +165,25 @@ class SafeIntervalPlanner:
         vmax_others = max(
             (float(np.max(q.v0)) for p in self.traffic.paths for q in p.profiles), default=0.0
         )
-        # arc-table widening of other robots' intervals, expressed as distance
+        # arc-table widening of other robots' in-range intervals (tether), as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
+        # separation kept beyond the required one so that the independent checker, which
+        # samples every VERIFY_DT and subtracts the motion in between, can certify it
+        others = self.others_vmax
+        if others is None:
+            others = np.array(
+                [
+                    max((float(np.max(q.v0)) for q in p.profiles), default=0.0)
+                    for p in self.traffic.paths
+                ]
+            )
+        cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
+        self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # robots that never move block every edge passing near them, for all time
         still = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], dtype=bool)
-        self._still = np.flatnonzero(still & (self.separation > 0))
+        self._still = np.flatnonzero(still & (self._sep_cert > 0))
         self._still_traffic = Traffic.from_paths([self.traffic.paths[i] for i in self._still])
-        self._moving_sep = np.where(still, 0.0, self.separation)
+        self._moving_sep = np.where(still, 0.0, self._sep_cert)
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
         # tether samples are at most 2 TETHER_MARGIN / vmax apart: a forbidden departure
         # interval ends at most half of that after its traffic segment is left (separation
@@ -182,7 +202,7 @@ class SafeIntervalPlanner:
         """Safe intervals of every vertex, in one vectorised pass."""
         pts = self.graph.points
         n = len(pts)
-        pi, _, occ = self.traffic.occupancy(pts, self.separation)
+        pi, _, occ = self.traffic.occupancy(pts, self._sep_cert)
         groups, bad = [pi], [occ]
         if self._tethered:
             reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
@@ -289,13 +309,13 @@ class SafeIntervalPlanner:
             each interval, forbidden departure intervals).
         """
         pe, t0, t1, a0, a1 = _pieces(e.table, BLOCK_TIME)
-        margin = self._table_margin
+        # no distance margin: occupancy times from the arc tables contain the exact ones
         sep = np.broadcast_to(self._moving_sep[None], (len(e.lengths), len(self._moving_sep)))
-        dist = np.where(sep > 0, sep + margin, 0.0)
+        dist = np.where(sep > 0, sep, 0.0)
         blocked = np.zeros(len(e.lengths), dtype=bool)
         if len(self._still):
             d_still = np.broadcast_to(
-                self.separation[self._still][None] + margin, (len(e.lengths), len(self._still))
+                self._sep_cert[self._still][None], (len(e.lengths), len(self._still))
             )
             lo, hi = self._still_traffic.line_intervals(e.origins, e.dirs, e.lengths, d_still)
             blocked = np.any(lo <= hi, axis=1)
@@ -309,7 +329,10 @@ class SafeIntervalPlanner:
             e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
         )
         occ = traffic.arc_times(seg, s_lo, s_hi)
-        return blocked, pe[k], occ - np.stack([t1[k], t0[k]], axis=1)
+        forb = occ - np.stack([t1[k], t0[k]], axis=1)
+        # the pieces of one edge passing one segment come in a row: merge their chains
+        key, forb = chain_merge(pe[k] * len(traffic.seg_len) + seg, forb)
+        return blocked, key // max(len(traffic.seg_len), 1), forb
 
     def _tether_forbidden(
         self, e: _Edges, blocked: np.ndarray, traffic: Traffic
@@ -474,7 +497,7 @@ class SafeIntervalPlanner:
     def _why_goal_unsafe(self, goal: int) -> str:
         """Why the robot can never stay at its goal for good (for the error message)."""
         pt = self.graph.points[goal][None]
-        _, _, occ = self.traffic.occupancy(pt, self.separation)
+        _, _, occ = self.traffic.occupancy(pt, self._sep_cert)
         safe = complement(occ)
         if not (len(safe) and np.isinf(safe[-1, 1])):
             return (

@@ -27,6 +27,9 @@ TOL = 1e-6
 #: Pairs certainly farther apart than this slack are not sampled [m] (the
 #: reported minimum slack is exact below it, a lower bound above).
 SLACK_EXACT = 1.0
+#: Time step of :func:`verify_plan` [s]; the certified separation subtracts the
+#: motion allowance (v_i + v_j) * dt / 2 from the sampled distances.
+VERIFY_DT = 0.005
 #: Samples per time window of the pair pruning.
 PAIR_WINDOW = 200
 #: Time step of the certified λ₂ check [s].
@@ -181,7 +184,7 @@ def verify_samples(
     return Verification(not out, tuple(out), slack, lam_min, speed_ratio)
 
 
-def verify_plan(plan: Any, dt: float = 0.005) -> Verification:
+def verify_plan(plan: Any, dt: float = VERIFY_DT) -> Verification:
     """Check a :class:`planner.plan.Plan` on a fine time grid."""
     t = plan.time_grid(dt)
     pos = plan.positions(t)
