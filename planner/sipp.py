@@ -180,10 +180,7 @@ class SafeIntervalPlanner:
         cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # robots that never move block every edge passing near them, for all time
-        still = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], dtype=bool)
-        self._still = np.flatnonzero(still & (self._sep_cert > 0))
-        self._still_traffic = Traffic.from_paths([self.traffic.paths[i] for i in self._still])
-        self._moving_sep = np.where(still, 0.0, self._sep_cert)
+        self._still_mask = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], bool)
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
         # tether samples are at most 2 TETHER_MARGIN / vmax apart: a forbidden departure
         # interval ends at most half of that after its traffic segment is left (separation
@@ -310,23 +307,14 @@ class SafeIntervalPlanner:
         """
         pe, t0, t1, a0, a1 = _pieces(e.table, BLOCK_TIME)
         # no distance margin: occupancy times from the arc tables contain the exact ones
-        sep = np.broadcast_to(self._moving_sep[None], (len(e.lengths), len(self._moving_sep)))
-        dist = np.where(sep > 0, sep, 0.0)
-        blocked = np.zeros(len(e.lengths), dtype=bool)
-        if len(self._still):
-            d_still = np.broadcast_to(
-                self._sep_cert[self._still][None], (len(e.lengths), len(self._still))
-            )
-            lo, hi = self._still_traffic.line_intervals(e.origins, e.dirs, e.lengths, d_still)
-            blocked = np.any(lo <= hi, axis=1)
-            dist[blocked] = 0.0
+        dist = np.broadcast_to(self._sep_cert[None], (len(e.lengths), len(self._sep_cert)))
         extra = None
         if self.headway > 0:
             # the fastest instant of a piece: profiles are symmetric, fastest half-way
             mid = e.table.duration[pe] / 2
             extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
-        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
+        blocked, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
+            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, self._still_mask
         )
         occ = traffic.arc_times(seg, s_lo, s_hi)
         forb = occ - np.stack([t1[k], t0[k]], axis=1)
@@ -348,7 +336,7 @@ class SafeIntervalPlanner:
         margin = vmax * dtau / 2 + self._table_margin
         reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
         reach[blocked] = 0.0
-        k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
+        _, k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
             e.origins, e.dirs, e.lengths, edge, arc, arc, reach
         )
         if self.sight is not None and len(k):

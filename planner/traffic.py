@@ -217,7 +217,8 @@ class Traffic:
         piece_hi: np.ndarray,
         dist: np.ndarray,
         extra: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        still: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where traffic robots come within a distance of pieces of straight edges.
 
         A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
@@ -238,13 +239,17 @@ class Traffic:
             piece_hi: (K,) end of each piece, likewise [m].
             dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
             extra: optional (K,) distance added per piece [m].
+            still: optional (R,) robots that never move: an edge passing within
+                the distance of one (plus the edge's largest ``extra``) is
+                blocked for good, and none of its pieces is returned.
 
         Returns:
-            (piece index (n,), segment index (n,), arc range lo (n,), hi (n,)
-            on the segment [m]).
+            (blocked edges (E,), piece index (n,), segment index (n,), arc range
+            lo (n,), hi (n,) on the segment [m]).
         """
         z = np.zeros(0, int)
-        empty = z, z, np.zeros(0), np.zeros(0)
+        blocked = np.zeros(len(origins), dtype=bool)
+        empty = blocked, z, z, np.zeros(0), np.zeros(0)
         if len(self.seg_len) == 0 or len(piece_edge) == 0:
             return empty
         if extra is not None:
@@ -254,9 +259,15 @@ class Traffic:
         else:
             reach = dist
         lo, hi = self.line_intervals(origins, dirs, lengths, reach)
-        ej, si = np.nonzero(lo <= hi)
+        near = lo <= hi
+        if still is not None and still.any():
+            on_still = still[self.seg_robot]
+            blocked = near[:, on_still].any(axis=1)
+            near &= ~on_still[None]
+            near[blocked] = False
+        ej, si = np.nonzero(near)
         if len(ej) == 0:
-            return empty
+            return blocked, z, z, np.zeros(0), np.zeros(0)
         # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
         span = float(np.max(lengths)) + 1.0
         base = piece_edge * span
@@ -265,7 +276,7 @@ class Traffic:
         cnt = np.maximum(k1 - k0, 0)
         total = int(cnt.sum())
         if total == 0:
-            return empty
+            return blocked, z, z, np.zeros(0), np.zeros(0)
         starts = np.cumsum(cnt) - cnt
         pk = np.repeat(k0 - starts, cnt) + np.arange(total)
         sg = np.repeat(si, cnt)
@@ -290,7 +301,7 @@ class Traffic:
                 d,
             )
         hit = s_lo <= s_hi
-        return pk[hit], sg[hit], s_lo[hit], s_hi[hit]
+        return blocked, pk[hit], sg[hit], s_lo[hit], s_hi[hit]
 
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

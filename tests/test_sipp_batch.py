@@ -163,7 +163,7 @@ def test_edge_piece_ranges_against_dense_points():
         lo = np.concatenate([c[:-1] for c in cuts])
         hi = lo if trial % 3 == 0 else np.concatenate([c[1:] for c in cuts])
         dist = rng.uniform(0.3, 1.5, (3, len(traffic)))
-        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, lo, hi, dist)
+        _, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, lo, hi, dist)
         found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
         piece = np.linspace(0, 1, 60)
         along = np.linspace(0, 1, 600)
