@@ -197,13 +197,13 @@ class Traffic:
         Returns:
             (lo, hi), each (E, S) [m]; empty where lo > hi.
         """
-        return capsule_chords(
-            origins[:, None],
-            dirs[:, None],
-            lengths[:, None],
-            self.seg_a[None],
-            self._seg_dirs[None],
-            self.seg_len[None],
+        return capsule_chords_grid(
+            origins,
+            dirs,
+            lengths,
+            self.seg_a,
+            self._seg_dirs,
+            self.seg_len,
             dist[:, self.seg_robot],
         )
 
@@ -397,12 +397,66 @@ def capsule_chords(
     ux, uy = core_u[..., 0], core_u[..., 1]
     ex, ey = direction[..., 0], direction[..., 1]
     wx, wy = w[..., 0], w[..., 1]
-    al0 = wx * ux + wy * uy  # along the core, at σ = 0, and its rate
-    al1 = ex * ux + ey * uy
-    ac0 = wx * uy - wy * ux  # across the core
-    ac1 = ex * uy - ey * ux
-    c0 = wx * wx + wy * wy  # |w(σ)|² = c0 + 2 c1 σ + σ²
-    c1 = wx * ex + wy * ey
+    return _chords(
+        wx * ux + wy * uy,  # along the core, at σ = 0, and its rate
+        ex * ux + ey * uy,
+        wx * uy - wy * ux,  # across the core
+        ex * uy - ey * ux,
+        wx * wx + wy * wy,  # |w(σ)|² = c0 + 2 c1 σ + σ²
+        wx * ex + wy * ey,
+        core_len,
+        dist,
+        length,
+    )
+
+
+def capsule_chords_grid(
+    origin: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray,
+    core_a: np.ndarray,
+    core_u: np.ndarray,
+    core_len: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`capsule_chords` of every line (E,) against every segment (S,): (E, S).
+
+    The same chords, with the geometry from matrix products (no (E, S, 2) arrays).
+    """
+    perp = np.stack([core_u[:, 1], -core_u[:, 0]], axis=1)  # (S, 2): across = w · perp
+    a_u = np.einsum("sk,sk->s", core_a, core_u)
+    a_p = np.einsum("sk,sk->s", core_a, perp)
+    o_e = np.einsum("ek,ek->e", origin, direction)
+    c0 = (
+        np.einsum("ek,ek->e", origin, origin)[:, None]
+        - 2.0 * (origin @ core_a.T)
+        + np.einsum("sk,sk->s", core_a, core_a)[None]
+    )
+    return _chords(
+        origin @ core_u.T - a_u[None],
+        direction @ core_u.T,
+        origin @ perp.T - a_p[None],
+        direction @ perp.T,
+        np.maximum(c0, 0.0),
+        o_e[:, None] - direction @ core_a.T,
+        core_len[None],
+        dist,
+        length[:, None],
+    )
+
+
+def _chords(
+    al0: np.ndarray,
+    al1: np.ndarray,
+    ac0: np.ndarray,
+    ac1: np.ndarray,
+    c0: np.ndarray,
+    c1: np.ndarray,
+    core_len: np.ndarray,
+    dist: np.ndarray,
+    length: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The chords of :func:`capsule_chords` from the line's coordinates in the core's frame."""
     d2 = dist * dist
     inf = np.inf
 
