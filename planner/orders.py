@@ -6,7 +6,8 @@ given order (:meth:`plan_order`); this module chooses orders. ``auto`` plans
 slowest or the shortest trips first, the paper's λ₂-importance priority,
 slowest first, shortest first), then repair rounds that move the most
 delayed robots up the order while the score improves. Every order is only
-started if it fits in ``planner.time_budget``, and given up as soon as it
+started if it fits in ``planner.time_budget`` (the longest order so far is
+the estimate), and given up as soon as it
 provably cannot beat the best so far. ``best`` tries every order (up to
 :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
 returned.
@@ -266,8 +267,8 @@ class OrderSearch:
             spent.append(time.perf_counter() - t_a)
 
         def room() -> bool:
-            """Whether one more order (of the mean time so far) fits in the budget."""
-            expect = sum(spent) / len(spent) if spent else 0.0
+            """Whether one more order (as long as the longest so far) fits in the budget."""
+            expect = max(spent, default=0.0)
             return time.perf_counter() - t0 + expect <= budget
 
         for i, o in enumerate(cands):
