@@ -15,10 +15,14 @@ Continuous-time guarantee: for the separation, each edge is cut into pieces
 of :data:`BLOCK_TIME` of motion, and a departure is forbidden when, during a
 piece's time window, another robot is within the separation of *any* point
 of the piece (the piece's capsule, intersected exactly with the other robot's
-segments): no sampling of the moving robot. The tether is sampled: between
-samples the robot is within ``vmax * dtau / 2`` of one, which is subtracted
-from the range (``TETHER_MARGIN``). The other robots' arc tables are exact up
-to one table step, absorbed by a distance margin.
+segments): no sampling of the moving robot. The other robots' arc tables
+give occupancy times that contain the exact ones, so the separation needs no
+margin for them; it is only kept larger by the motion allowance the
+independent checker subtracts between its samples, so that every plan can be
+certified. The tether is sampled: between samples the robot is within
+``vmax * dtau / 2`` of one, which is subtracted from the range
+(``TETHER_MARGIN``), and its in-range times, which must not be optimistic,
+lose one arc-table step as a distance margin.
 """
 
 from __future__ import annotations
