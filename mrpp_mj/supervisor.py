@@ -42,6 +42,7 @@ class Supervisor:
     _bands: ReferenceBands | None
     _quiet_adj: np.ndarray | None
     _quiet_key: bytes
+    _quiet_track2: float
     _dev: np.ndarray
     _sep: np.ndarray
 
@@ -154,7 +155,7 @@ class Supervisor:
         margin2, key = bands.row(kk, self.monitor_every)
         dev = np.subtract(pos, self.ref.pos[kk], out=self._dev)
         e = float(np.abs(dev, out=dev).max())
-        if not (2.0 * e * e < ON_TRACK**2 and 8.0 * e * e < margin2):
+        if not (2.0 * e * e < self._quiet_track2 and 8.0 * e * e < margin2):
             return False
         adj = mon._last_adj
         if adj is not self._quiet_adj:
@@ -260,6 +261,8 @@ class Supervisor:
         self._quiet_key = b""
         self._dev = np.zeros((n, 2))
         self._tol2 = mon.tracking_tolerance**2
+        # on track for the quiet path: neither progress nor tracking can trigger
+        self._quiet_track2 = min(ON_TRACK**2, self._tol2)
         self._last_slow = -np.inf
         comm = self.world.scenario.problem.communication
         self._lambda2_trigger = comm.min_lambda2 + mon.lambda2_margin + CONNECTED_ABOVE

@@ -256,6 +256,30 @@ def test_reference_bands_bound_the_measured_graph():
     assert quiet > 100  # the test exercised the bound
 
 
+def test_quiet_monitor_path_respects_a_small_tracking_tolerance():
+    """A robot off its reference by more than ``monitor.tracking_tolerance`` (here below
+    the on-track distance) never takes the quiet path: the tracking trigger fires."""
+    from dataclasses import replace
+
+    from planner.prioritized import PrioritizedPlanner
+
+    sc = load_scenario("paper-s1")
+    sc = replace(sc, monitor=replace(sc.monitor, tracking_tolerance=0.02, replan=False))
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    ex = Executor(build_world(sc), plan)
+    for _ in range(3 * ex.monitor_every):
+        ex.step()
+    kk = ex.tick
+    pos = ex.ref.pos[kk].copy()
+    assert ex._monitor_quiet(float(ex.data.time), pos, kk)  # on its reference: quiet
+    pos[0, 0] += 0.04  # off by more than the tolerance, less than the on-track distance
+    assert not ex._monitor_quiet(float(ex.data.time), pos, kk)
+    ex._monitor(pos, kk)
+    assert any(
+        e["kind"] == "trigger" and "off its reference" in e["reason"] for e in ex.events.events
+    )
+
+
 def test_quiet_monitor_path_changes_nothing(monkeypatch):
     from planner.prioritized import PrioritizedPlanner
 
