@@ -254,11 +254,12 @@ class Executor(Supervisor):
             # an all-holonomic team has its states and controls in contiguous blocks: the
             # law then reads and writes views of MuJoCo's arrays (no gather, no scatter)
             d = self.data
-            self._h_views = (
-                _block_view(d.qpos, self._h_q),
-                _block_view(d.qvel, self._h_v),
-                _block_view(d.ctrl, tm.h_ctrl),
-            )
+            qpos = _block_view(d.qpos, self._h_q)
+            qvel = _block_view(d.qvel, self._h_v)
+            ctrl = _block_view(d.ctrl, tm.h_ctrl)
+            self._h_views: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+            if qpos is not None and qvel is not None and ctrl is not None:
+                self._h_views = (qpos, qvel, ctrl)
         d = tm.diff_drive
         if len(d):
             self._d_qxy = tm.qxy[d]
@@ -339,9 +340,9 @@ class Executor(Supervisor):
             self.monitor_wall_time += time.perf_counter() - t_m
             kk = k if k < self._nref else self._nref - 1  # a replan may have extended it
         if self._has_h:
-            q, v, u = self._h_views
-            if u is not None and q is not None and v is not None:
-                self._h_law.feedback(q, v, self._h_ff[kk], out=u)
+            views = self._h_views
+            if views is not None:
+                self._h_law.feedback(views[0], views[1], self._h_ff[kk], out=views[2])
             else:
                 d.ctrl[self._h_ctrl] = self._h_law.feedback(
                     d.qpos[self._h_q], d.qvel[self._h_v], self._h_ff[kk]

@@ -177,16 +177,14 @@ class Supervisor:
     def _decentralised(self, t: float, alive: np.ndarray) -> None:
         """One update of the decentralised λ₂ estimate on the measured graph."""
         self._dec_last = t
-        dec, n = self._dec, self.team.size
-        if self.faults.all_alive and dec is not None and dec.n == n and n >= 2:
-            est = dec.update(self.monitor.last_weights).copy()  # the common case
-        else:
-            keep = np.flatnonzero(alive)
-            if self._dec is None or self._dec.n != len(keep):
-                self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
-            w = self.monitor.last_weights[np.ix_(keep, keep)]
-            est = np.full(n, np.nan)
-            est[keep] = self._dec.update(w) if len(keep) >= 2 else np.nan
+        n = self.team.size
+        keep = np.flatnonzero(alive)
+        if self._dec is None or self._dec.n != len(keep):
+            self._dec = DistributedLambda2(len(keep), seed=self.world.scenario.monitor.seed)
+        w = self.monitor.last_weights
+        est = np.full(n, np.nan)
+        if len(keep) >= 2:
+            est[keep] = self._dec.update(w if len(keep) == n else w[np.ix_(keep, keep)])
         changed = self.monitor.graph_changed_at
         self._dec_rows.append((t, self.monitor.lambda2, t - changed, est))
 

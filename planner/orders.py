@@ -22,7 +22,6 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse.csgraph as csgraph
 
 from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import PlanningFailed
@@ -86,8 +85,7 @@ class OrderSearch:
         if not self._least:
             for r in self.problem.robots:
                 g = self.graph(r, detours=True)
-                dur = self._edge_profiles(g, r.limits).durations_graph()
-                t = csgraph.dijkstra(dur, directed=False, indices=g.vertex("goal", r.name))
+                t = self._edge_profiles(g, r.limits).time_to_go(g.vertex("goal", r.name))
                 self._least[r.name] = float(t[g.vertex("start", r.name)])
         return self._least
 

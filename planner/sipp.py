@@ -97,6 +97,14 @@ class EdgeProfiles:
             got = self._rows[u] = ProfileTable.build(self.graph.neighbors(u)[1], self.limits)
         return got
 
+    def time_to_go(self, goal: int) -> np.ndarray:
+        """(n,) least motion time from each vertex to ``goal``, alone [s].
+
+        Dijkstra over the rest-to-rest edge times (stops at vertices).
+        """
+        adj = self.durations_graph()
+        return np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
+
     def durations_graph(self) -> sp.csr_matrix:
         """The graph weighted by motion time, shrunk by 1e-9 (a safe heuristic) [s]."""
         if self._durations is None:
@@ -248,8 +256,7 @@ class SafeIntervalPlanner:
 
     def time_to_go(self, goal: int) -> np.ndarray:
         """(n,) least motion time from each vertex to ``goal`` alone, stops at vertices [s]."""
-        adj = self._profiles.durations_graph()
-        return np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
+        return self._profiles.time_to_go(goal)
 
     def _evaluate_from(self, u: int, v: int, t_from: float) -> None:
         nbr, lens = self.graph.neighbors(u)
@@ -527,17 +534,8 @@ def _pieces(
         (edge of each piece (K,), its start and end time since departure (K,),
         its start and end arc length (K,)).
     """
-    dur = table.duration
-    n = np.maximum(np.ceil(dur / block).astype(int), 1)
-    dt = dur / n
-    edge = np.repeat(np.arange(len(n)), n + 1)  # piece boundaries, n + 1 per edge
-    first = np.cumsum(n + 1) - (n + 1)
-    tau = (np.arange(len(edge)) - first[edge]) * dt[edge]
-    arc = table.arc(edge, tau)
-    last = np.zeros(len(edge), dtype=bool)
-    last[first[1:] - 1] = True
-    last[-1] = True
-    start = np.flatnonzero(~last)  # every boundary but an edge's last starts a piece
+    edge, tau, _, arc = _grid(table, np.ceil(table.duration / block))
+    start = np.flatnonzero(edge[1:] == edge[:-1])  # a boundary and the next one on its edge
     return edge[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
 
 
@@ -550,13 +548,24 @@ def _samples(
         (edge of each sample (K,), time since departure (K,), sample step per
         edge (E,), arc length (K,)).
     """
-    dur = table.duration
-    n = np.maximum(np.ceil(dur * vmax / (2 * margin)).astype(int), 1)
-    dtau = dur / n
+    return _grid(table, np.ceil(table.duration * vmax / (2 * margin)))
+
+
+def _grid(
+    table: ProfileTable, steps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``steps`` equal time steps along each edge (at least one): its steps + 1 instants.
+
+    Returns:
+        (edge of each instant (K,), time since departure (K,), step per edge
+        (E,), arc length (K,)).
+    """
+    n = np.maximum(steps.astype(int), 1)
+    dt = table.duration / n
     edge = np.repeat(np.arange(len(n)), n + 1)
     first = np.cumsum(n + 1) - (n + 1)
-    tau = (np.arange(len(edge)) - first[edge]) * dtau[edge]
-    return edge, tau, dtau, table.arc(edge, tau)
+    tau = (np.arange(len(edge)) - first[edge]) * dt[edge]
+    return edge, tau, dt, table.arc(edge, tau)
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:

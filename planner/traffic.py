@@ -142,24 +142,17 @@ class Traffic:
         """
         z = np.zeros(0, int)
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        seg = np.arange(len(self.seg_len))
-        if len(seg) == 0 or len(pts) == 0:
+        if len(self.seg_len) == 0 or len(pts) == 0:
             return z, z, np.zeros(0), np.zeros(0)
-        a = self.seg_a[seg]
-        ln = self.seg_len[seg]
-        e = self._seg_dirs[seg]
-        dd = dist[self.seg_robot[seg]]
-        w = pts[:, None, :] - a[None]  # (P, S, 2)
-        along = np.einsum("psd,sd->ps", w, e)
-        perp2 = np.einsum("psd,psd->ps", w, w) - along * along
-        half2 = dd[None] ** 2 - perp2
-        hit = half2 > 0
-        half = np.sqrt(np.where(hit, half2, 0.0))
-        lo = np.clip(along - half, 0.0, None)
-        hi = np.minimum(along + half, ln[None])
-        hit &= (lo <= hi) & (dd[None] > 0)
-        pi, si = np.nonzero(hit)
-        return pi, seg[si], lo[pi, si], hi[pi, si]
+        lo, hi = disc_chords(
+            self.seg_a[None],
+            self._seg_dirs[None],
+            self.seg_len[None],
+            pts[:, None],
+            dist[self.seg_robot][None],
+        )
+        pi, si = np.nonzero(lo <= hi)
+        return pi, si, lo[pi, si], hi[pi, si]
 
     def arc_times(self, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """(n, 2) conservative times at which a robot is in arc range [lo, hi] of a segment."""
@@ -197,13 +190,13 @@ class Traffic:
         Returns:
             (lo, hi), each (E, S) [m]; empty where lo > hi.
         """
-        return capsule_chords_grid(
-            origins,
-            dirs,
-            lengths,
-            self.seg_a,
-            self._seg_dirs,
-            self.seg_len,
+        return capsule_chords(
+            origins[:, None],
+            dirs[:, None],
+            lengths[:, None],
+            self.seg_a[None],
+            self._seg_dirs[None],
+            self.seg_len[None],
             dist[:, self.seg_robot],
         )
 
@@ -222,7 +215,7 @@ class Traffic:
         """Where traffic robots come within a distance of pieces of straight edges.
 
         A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
-        point when ``piece_hi is piece_lo``: a sample of a motion). For
+        point when they are equal: a sample of a motion). For
         each (piece, traffic segment) pair that can be closer than the
         distance — found from :meth:`line_intervals`, so the cost grows with
         the encounters, not with pieces × segments — the arc range of the
@@ -286,20 +279,15 @@ class Traffic:
             d = d + extra[pk]
         u = dirs[e]
         centre = origins[e] + piece_lo[pk, None] * u
-        if piece_hi is piece_lo:  # points: the chords of discs
-            s_lo, s_hi = disc_chords(
-                self.seg_a[sg], self._seg_dirs[sg], self.seg_len[sg], centre, d
-            )
-        else:
-            s_lo, s_hi = capsule_chords(
-                self.seg_a[sg],
-                self._seg_units[sg],
-                self.seg_len[sg],
-                centre,
-                u,
-                piece_hi[pk] - piece_lo[pk],
-                d,
-            )
+        s_lo, s_hi = capsule_chords(
+            self.seg_a[sg],
+            self._seg_units[sg],
+            self.seg_len[sg],
+            centre,
+            u,
+            piece_hi[pk] - piece_lo[pk],
+            d,
+        )
         hit = s_lo <= s_hi
         return blocked, pk[hit], sg[hit], s_lo[hit], s_hi[hit]
 
@@ -357,14 +345,14 @@ class Traffic:
 def disc_chords(
     a: np.ndarray, u: np.ndarray, length: np.ndarray, centre: np.ndarray, dist: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Where segments come within a distance of points, elementwise.
+    """Where segments come within a distance of points, elementwise (broadcasting).
 
     The points ``a + σ u`` (σ in [0, length], ``u`` a unit vector, or zero for
     a point) within ``dist`` of ``centre``; empty as lo > hi.
     """
     w = centre - a
-    along = w[:, 0] * u[:, 0] + w[:, 1] * u[:, 1]
-    half2 = dist * dist - (w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] - along * along)
+    along = w[..., 0] * u[..., 0] + w[..., 1] * u[..., 1]
+    half2 = dist * dist - (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] - along * along)
     half = np.sqrt(np.maximum(half2, 0.0))
     lo = np.maximum(along - half, 0.0)
     hi = np.minimum(along + half, length)
@@ -397,66 +385,12 @@ def capsule_chords(
     ux, uy = core_u[..., 0], core_u[..., 1]
     ex, ey = direction[..., 0], direction[..., 1]
     wx, wy = w[..., 0], w[..., 1]
-    return _chords(
-        wx * ux + wy * uy,  # along the core, at σ = 0, and its rate
-        ex * ux + ey * uy,
-        wx * uy - wy * ux,  # across the core
-        ex * uy - ey * ux,
-        wx * wx + wy * wy,  # |w(σ)|² = c0 + 2 c1 σ + σ²
-        wx * ex + wy * ey,
-        core_len,
-        dist,
-        length,
-    )
-
-
-def capsule_chords_grid(
-    origin: np.ndarray,
-    direction: np.ndarray,
-    length: np.ndarray,
-    core_a: np.ndarray,
-    core_u: np.ndarray,
-    core_len: np.ndarray,
-    dist: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`capsule_chords` of every line (E,) against every segment (S,): (E, S).
-
-    The same chords, with the geometry from matrix products (no (E, S, 2) arrays).
-    """
-    perp = np.stack([core_u[:, 1], -core_u[:, 0]], axis=1)  # (S, 2): across = w · perp
-    a_u = np.einsum("sk,sk->s", core_a, core_u)
-    a_p = np.einsum("sk,sk->s", core_a, perp)
-    o_e = np.einsum("ek,ek->e", origin, direction)
-    c0 = (
-        np.einsum("ek,ek->e", origin, origin)[:, None]
-        - 2.0 * (origin @ core_a.T)
-        + np.einsum("sk,sk->s", core_a, core_a)[None]
-    )
-    return _chords(
-        origin @ core_u.T - a_u[None],
-        direction @ core_u.T,
-        origin @ perp.T - a_p[None],
-        direction @ perp.T,
-        np.maximum(c0, 0.0),
-        o_e[:, None] - direction @ core_a.T,
-        core_len[None],
-        dist,
-        length[:, None],
-    )
-
-
-def _chords(
-    al0: np.ndarray,
-    al1: np.ndarray,
-    ac0: np.ndarray,
-    ac1: np.ndarray,
-    c0: np.ndarray,
-    c1: np.ndarray,
-    core_len: np.ndarray,
-    dist: np.ndarray,
-    length: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The chords of :func:`capsule_chords` from the line's coordinates in the core's frame."""
+    al0 = wx * ux + wy * uy  # along the core, at σ = 0, and its rate
+    al1 = ex * ux + ey * uy
+    ac0 = wx * uy - wy * ux  # across the core
+    ac1 = ex * uy - ey * ux
+    c0 = wx * wx + wy * wy  # |w(σ)|² = c0 + 2 c1 σ + σ²
+    c1 = wx * ex + wy * ey
     d2 = dist * dist
     inf = np.inf
 

@@ -45,14 +45,19 @@ def _random_traffic(rng, n=4):
     return Traffic.from_paths(paths), lim
 
 
+def _random_edges(rng, n):
+    """(origins, unit directions, lengths) of n random straight edges in [0, 8]²."""
+    origins = rng.uniform(0, 8, (n, 2))
+    ends = rng.uniform(0, 8, (n, 2))
+    lengths = np.linalg.norm(ends - origins, axis=1)
+    return origins, (ends - origins) / lengths[:, None], lengths
+
+
 def test_line_intervals_against_dense_points():
     rng = np.random.default_rng(3)
     for _ in range(20):
         traffic, _ = _random_traffic(rng)
-        origins = rng.uniform(0, 8, (5, 2))
-        ends = rng.uniform(0, 8, (5, 2))
-        lengths = np.linalg.norm(ends - origins, axis=1)
-        dirs = (ends - origins) / lengths[:, None]
+        origins, dirs, lengths = _random_edges(rng, 5)
         dist = rng.uniform(0.2, 1.5, (5, len(traffic)))
         lo, hi = traffic.line_intervals(origins, dirs, lengths, dist)
         sig = np.linspace(0, 1, 801)
@@ -154,10 +159,7 @@ def test_edge_piece_ranges_against_dense_points():
     checked = 0
     for trial in range(12):
         traffic, _ = _random_traffic(rng)
-        origins = rng.uniform(0, 8, (3, 2))
-        ends = rng.uniform(0, 8, (3, 2))
-        lengths = np.linalg.norm(ends - origins, axis=1)
-        dirs = (ends - origins) / lengths[:, None]
+        origins, dirs, lengths = _random_edges(rng, 3)
         cuts = [np.sort(rng.uniform(0, 1, 4)) * lengths[j] for j in range(3)]
         pe = np.repeat(np.arange(3), 3)
         lo = np.concatenate([c[:-1] for c in cuts])
