@@ -61,6 +61,7 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         "path_subgraph_lambda2": path_lambda2,
         "metrics": plan.metrics(),
         "orders_tried": plan.info.get("orders_tried", []),
+        "reinserted": list(plan.info.get("reinserted", [])),
     }
     if baseline is not None:
         off = baseline.makespan
@@ -79,7 +80,13 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
 
 def format_report(rep: dict[str, Any]) -> str:
     """Plain-text table of :func:`plan_report`."""
-    lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}", ""]
+    lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}"]
+    if rep.get("reinserted"):
+        lines.append(
+            "then re-planned against everyone else's final motion (earlier arrival): "
+            + ", ".join(rep["reinserted"])
+        )
+    lines.append("")
     lines.append(
         f"{'robot':<8} {'path (vertex ids)':<34} {'distance [m]':>12} "
         f"{'arrival [s]':>11} {'λ2 added':>9}"

@@ -5,7 +5,10 @@ given order (:meth:`plan_order`); this module chooses orders. ``auto`` plans
 :data:`AUTO_CANDIDATES` heuristic orders (tether-compatible orders with the
 slowest or the shortest trips first, the paper's λ₂-importance priority,
 slowest first, shortest first), then repair rounds that move the most
-delayed robots up the order while the score improves. Every order is only
+delayed robots up the order while the score improves, then re-insertion
+rounds on the best plan (:meth:`OrderSearch._reinsert`: each delayed robot is
+re-planned against everyone else's final motion and keeps the new motion if
+it arrives earlier; connectivity off only). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate), and given up as soon as it
 provably cannot beat the best so far. ``best`` tries every order (up to
@@ -39,6 +42,8 @@ REPAIR_ROUNDS = 6
 REPAIR_VICTIMS = 2
 #: At most this many orders are planned by the repair rounds.
 REPAIR_EVALS = 12
+#: Re-insertion rounds of ``auto`` on the plan it returns.
+REINSERT_ROUNDS = 3
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
@@ -58,6 +63,10 @@ class OrderSearch:
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
         def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
         def _checked(self, plan: Plan) -> Plan: ...
+        def _plan_robot(
+            self, name: str, planned: dict[str, RobotPlan], conn: bool
+        ) -> tuple[RobotPlan, int]: ...
+        def _lambda2_screen(self, plan: Plan, connected: bool = False) -> None: ...
         def plan_order(  # noqa: D102
             self,
             order: tuple[str, ...],
@@ -143,6 +152,82 @@ class OrderSearch:
                     break
             if not improved:
                 return
+
+    def _reinsert(self, plan: Plan, room: Callable[[float], bool]) -> Plan:
+        """Re-insertion rounds: re-plan delayed robots against everyone else's final motion.
+
+        A large-neighbourhood search with neighbourhoods of one robot (Li et
+        al., "Anytime multi-agent path finding via large neighborhood search",
+        IJCAI 2021). In a prioritised plan a robot only avoided the robots
+        before it; here it is re-planned, most delayed first, against the
+        final motions of all the others (every pair then stays separated: the
+        others already avoid each other), and keeps the new motion only if it
+        arrives earlier. Makespan and sum of arrivals never grow. With
+        connectivity the robot is tethered to any of the others and the whole
+        plan's λ₂ is screened after each change (a robot later in the order
+        may have been tethered to the old motion); ``auto`` does not use it
+        then: on the 10-robot bench it gained 0.2 % of the sum of arrivals
+        for 0.5 s (against 0.8 % for 0.15 s without). Rounds repeat while some
+        robot improves, up to :data:`REINSERT_ROUNDS`, while ``room`` allows
+        one more re-plan (as long as the longest so far).
+
+        Returns:
+            the improved plan (``plan`` itself when nothing improved), with
+            ``info["reinserted"]`` listing the robots re-planned, in turn.
+        """
+        solo = self.solo_arrivals()
+        robots = {r.name: r for r in plan.robots}
+        moved: list[str] = []
+        longest = 0.0
+        tried_at: dict[str, int] = {}  # len(moved) when a robot was last re-planned
+        for _ in range(REINSERT_ROUNDS):
+            improved = False
+            delay = {n: r.arrival_time - solo[n] for n, r in robots.items()}
+            for name in sorted(plan.order, key=lambda n: -delay[n]):
+                if delay[name] <= 1e-6:
+                    break
+                if tried_at.get(name) == len(moved):
+                    continue  # nobody moved since: the same re-plan again
+                if not room(longest):
+                    break
+                tried_at[name] = len(moved)
+                t0 = time.perf_counter()
+                others = {n: r for n, r in robots.items() if n != name}
+                try:
+                    new, _ = self._plan_robot(name, others, plan.connectivity)
+                except PlanningFailed:
+                    continue
+                finally:
+                    longest = max(longest, time.perf_counter() - t0)
+                if new.arrival_time >= robots[name].arrival_time - 1e-6:
+                    continue
+                trial = Plan(
+                    plan.problem,
+                    plan.order,
+                    tuple(new if r.name == name else robots[r.name] for r in plan.robots),
+                    connectivity=plan.connectivity,
+                    info=plan.info,
+                )
+                if plan.connectivity:
+                    try:
+                        self._lambda2_screen(trial, connected=True)
+                    except PlanningFailed:
+                        continue
+                robots[name] = new
+                moved.append(name)
+                improved = True
+            if not improved:
+                break
+        if not moved:
+            return plan
+        return Plan(
+            plan.problem,
+            plan.order,
+            tuple(robots[r.name] for r in plan.robots),
+            planning_time=plan.planning_time,
+            connectivity=plan.connectivity,
+            info={**plan.info, "reinserted": moved},
+        )
 
     def candidate_orders(self) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates."""
@@ -264,9 +349,10 @@ class OrderSearch:
                 last_error = err
             spent.append(time.perf_counter() - t_a)
 
-        def room() -> bool:
-            """Whether one more order (as long as the longest so far) fits in the budget."""
-            expect = max(spent, default=0.0)
+        def room(expect: float | None = None) -> bool:
+            """Whether one more step (by default an order as long as the longest so far) fits."""
+            if expect is None:
+                expect = max(spent, default=0.0)
             return time.perf_counter() - t0 + expect <= budget
 
         for i, o in enumerate(cands):
@@ -296,6 +382,13 @@ class OrderSearch:
             except PlanningFailed as err:  # λ₂ dips between the screening samples
                 tried.append((p.order, f"failed the final check: {err}"))
                 last_error = err
+        if best is not None and mode == "auto" and not exhaustive and not best.connectivity:
+            better = self._reinsert(best, room)
+            if better is not best:
+                try:
+                    best = self._checked(better)
+                except PlanningFailed as err:  # keep the plan without re-insertion
+                    tried.append((best.order, f"re-insertion failed the final check: {err}"))
         if best is None:
             reason = (
                 f"no priority order gave a valid plan ({len(tried)} tried"

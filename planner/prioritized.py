@@ -226,10 +226,23 @@ class PrioritizedPlanner(OrderSearch):
         )
         if check:
             return self._checked(plan)
-        if conn and len(prob.robots) > 1 and prob.communication.min_lambda2 > 0:
+        self._lambda2_screen(plan)
+        return plan
+
+    def _lambda2_screen(self, plan: Plan, connected: bool = False) -> None:
+        """λ₂ threshold of a connectivity plan on the coarse grid (:data:`COARSE_DT`).
+
+        A threshold of 0 is only screened with ``connected``: a prioritised plan
+        is connected by its tether invariant, a re-inserted one need not be.
+
+        Raises:
+            PlanningFailed: λ₂ is not above ``communication.min_lambda2`` somewhere.
+        """
+        prob = self.problem
+        screen = connected or prob.communication.min_lambda2 > 0
+        if plan.connectivity and len(prob.robots) > 1 and screen:
             lam = float(np.min(plan.lambda2(plan.time_grid(COARSE_DT))))
             self._lambda2_ok(plan, lam)
-        return plan
 
     def _plan_robot(
         self, name: str, planned: dict[str, RobotPlan], conn: bool

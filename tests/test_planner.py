@@ -287,3 +287,27 @@ def test_lambda2_series_reuses_repeated_graphs():
     stack = base[[0, 0, 1, 1, 1, 2, 0, 3, 3, 4]]
     got = lambda2_series(stack)
     assert np.allclose(got, [algebraic_connectivity(w) for w in stack], atol=1e-12)
+
+
+def test_reinsertion_only_shortens_arrivals():
+    """Re-planning delayed robots against everyone else's final motion keeps the plan
+    valid and never delays anyone; here it shortens some arrivals. ``auto`` uses it
+    with connectivity off, within the time budget."""
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    base = pl.plan_order(sc.problem.names, connectivity=False, check=False)
+    assert pl._reinsert(base, lambda expect: False) is base  # no room: unchanged
+    better = pl._reinsert(base, lambda expect: True)
+    _check(better)
+    moved = better.info["reinserted"]
+    assert moved and better.order == base.order
+    for a, b in zip(base.robots, better.robots, strict=True):
+        if a.name in moved:
+            assert b.arrival_time < a.arrival_time - 1e-6
+        else:
+            assert b is a
+    assert better.makespan <= base.makespan + 1e-9
+    auto = pl.plan("auto", connectivity=False)
+    _check(auto)
+    assert auto.info["reinserted"]
+    assert "reinserted" not in pl.plan("auto", connectivity=True).info
