@@ -62,7 +62,8 @@ class DistributedLambda2:
         rng = np.random.default_rng(seed)
         x = rng.normal(size=n)
         x -= x.mean()
-        self.x = x / np.sqrt(np.mean(x * x))
+        # a team of one has no λ₂ to estimate (its x is 0): its estimate stays 0
+        self.x = x / np.sqrt(np.mean(x * x)) if n > 1 else np.zeros(n)
         self.estimate = np.zeros(n)
         self.exchanges = 0
         self._graph: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -70,6 +71,8 @@ class DistributedLambda2:
     def update(self, weights: np.ndarray) -> np.ndarray:
         """Run the iterations on the current graph (N, N weights); return the estimates."""
         w = np.asarray(weights, dtype=float)
+        if self.n < 2:
+            return self.estimate
         if self._graph is not None and np.array_equal(w, self._graph[0]):
             ops, avg = self._graph[1], self._graph[2]  # the same graph: the same local operators
         else:

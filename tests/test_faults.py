@@ -147,6 +147,17 @@ def test_decentralised_estimate_sees_only_its_component():
     assert np.allclose(e, 3.0, rtol=1e-6)
 
 
+def test_decentralised_estimate_of_a_team_of_one_is_zero():
+    import warnings
+
+    from mrpp_mj.decentralised import DistributedLambda2
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no 0/0 from normalising a 1-vector with its mean removed
+        est = DistributedLambda2(1)
+        assert np.array_equal(est.update(np.zeros((1, 1))), [0.0])
+
+
 def test_decentralised_estimate_is_recorded(tmp_path):
     mission = run_mission(load_scenario("paper-s1"), tmp_path)
     tr = np.load(tmp_path / "trajectory.npz")
