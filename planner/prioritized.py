@@ -29,6 +29,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -47,6 +48,19 @@ from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
 DETOUR_POINTS = 8
+#: Detour rings of the ``"near"`` graph: around starts and goals this close to the
+#: robot's shortest path [m].
+NEAR_DETOURS = 2.5
+#: The searches tried for one robot until one succeeds: (detour vertices, ignore the
+#: starts of robots planned after it).
+PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
+    (False, False),
+    ("near", False),
+    (True, False),
+    (False, True),
+    ("near", True),
+    (True, True),
+)
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -63,7 +77,9 @@ class PrioritizedPlanner(OrderSearch):
     problem: Problem
     scenario: str = ""
     _cspaces: dict[float, ConfigurationSpace] = field(default_factory=dict, repr=False)
-    _graphs: dict[tuple[float, bool], VisibilityGraph] = field(default_factory=dict, repr=False)
+    _graphs: dict[tuple[float, bool | str], VisibilityGraph] = field(
+        default_factory=dict, repr=False
+    )
     _profiles: dict[tuple[int, KinematicLimits], EdgeProfiles] = field(
         default_factory=dict, repr=False
     )
@@ -89,29 +105,35 @@ class PrioritizedPlanner(OrderSearch):
             self._cspaces[key] = cs
         return cs
 
-    def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph:
+    def graph(self, robot: RobotSpec, detours: bool | Literal["near"] = False) -> VisibilityGraph:
         """Visibility graph of a robot's radius class.
 
         Vertex order: start and goal of each robot of that radius class (in
-        scenario order), then obstacle corners, then detour vertices.
+        scenario order), then obstacle corners, then detour vertices: with
+        ``detours=True`` a ring of :data:`DETOUR_POINTS` around every start and
+        goal, with ``"near"`` only around those within :data:`NEAR_DETOURS` of
+        the robot's own shortest path (a graph of this robot only).
         """
-        key = (round(self.inflation(robot), 12), detours)
+        inflation = round(self.inflation(robot), 12)
+        key = (inflation, robot.name if detours == "near" else detours)
         g = self._graphs.get(key)
         if g is not None:
             return g
         cs = self.cspace(robot)
-        same = [r for r in self.problem.robots if round(self.inflation(r), 12) == key[0]]
+        same = [r for r in self.problem.robots if round(self.inflation(r), 12) == inflation]
         pts, kinds, labels = [], [], []
         for r in same:
             pts += [r.start, r.goal]
             kinds += ["start", "goal"]
             labels += [r.name, r.name]
-        extra = self._detour_points(robot, cs) if detours else None
+        extra = self._detour_points(robot, cs, near=detours == "near") if detours else None
         g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra)  # type: ignore[arg-type]
         self._graphs[key] = g
         return g
 
-    def _detour_points(self, robot: RobotSpec, cs: ConfigurationSpace) -> np.ndarray:
+    def _detour_points(
+        self, robot: RobotSpec, cs: ConfigurationSpace, near: bool = False
+    ) -> np.ndarray:
         r_max = max(r.radius for r in self.problem.robots)
         rho = (robot.radius + r_max + self.problem.settings.clearance + 0.02) / np.cos(
             np.pi / DETOUR_POINTS
@@ -119,6 +141,10 @@ class PrioritizedPlanner(OrderSearch):
         ang = np.arange(DETOUR_POINTS) * 2 * np.pi / DETOUR_POINTS + np.pi / DETOUR_POINTS
         ring = rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
         centres = np.array([p for r in self.problem.robots for p in (r.start, r.goal)])
+        if near:
+            g = self.graph(robot)
+            path = g.points[list(self.shortest_path(robot).vertices)]
+            centres = centres[_distance_to_polyline(centres, path) <= NEAR_DETOURS]
         pts = (centres[:, None] + ring[None]).reshape(-1, 2)
         return pts[cs.point_clearance(pts) > 1e-6]
 
@@ -278,12 +304,17 @@ class PrioritizedPlanner(OrderSearch):
         else:
             failure: PlanningFailed | None = None
             # 1) avoid the starts of later robots for good (they can then always wait);
-            # 2) with detour vertices; 3) ignore later robots, which must then get out
-            #    of the way themselves (needed when a goal lies on a later robot's start)
+            # 2) with detour vertices, first near its path; 3) ignore later robots, which
+            #    must then get out of the way themselves (needed when a goal lies on a
+            #    later robot's start), the same three graphs
             sight, sight_standing = self._sight() if conn else (None, None)
-            for detours, ignore_later in ((False, False), (True, False), (True, True)):
+            n_near = len(self._detour_points(spec, self.cspace(spec), near=True))
+            n_all = len(self._detour_points(spec, self.cspace(spec)))
+            for detours, ignore_later in PASSES:
                 if ignore_later and not later.any():
                     break
+                if detours is True and n_near == n_all:
+                    continue  # the near graph was the whole one
                 graph = self.graph(spec, detours)
                 sipp = SafeIntervalPlanner(
                     graph,
@@ -341,6 +372,19 @@ class PrioritizedPlanner(OrderSearch):
         if not self._solo:
             self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
         return self._solo
+
+
+def _distance_to_polyline(p: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """(n,) distance of points (n, 2) to a polyline (k, 2) [m]."""
+    if len(path) == 1:
+        return np.linalg.norm(p - path[0], axis=1)
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    t = np.einsum("nkd,kd->nk", p[:, None] - a[None], ab) / np.maximum(
+        np.einsum("kd,kd->k", ab, ab), 1e-300
+    )
+    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.min(np.linalg.norm(p[:, None] - q, axis=2), axis=1)
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

@@ -311,3 +311,50 @@ def test_reinsertion_only_shortens_arrivals():
     _check(auto)
     assert auto.info["reinserted"]
     assert "reinserted" not in pl.plan("auto", connectivity=True).info
+
+
+def test_detour_rings_near_the_path_route_around_a_parked_robot():
+    """b's only straight routes pass where a parks: b needs detour vertices, and the
+    rings near its own path (not around c, behind a wall) are enough."""
+    from planner import prioritized
+
+    wall = [(2.5, 0.2), (3.5, 0.2), (3.5, 7.8), (2.5, 7.8)]  # no corner in the free space
+    p = _problem(
+        [
+            RobotSpec("a", (6.0, 4.7), (6.0, 4.0)),
+            RobotSpec("b", (6.0, 1.0), (6.0, 7.0)),
+            RobotSpec("c", (1.0, 1.0), (1.0, 7.0)),
+        ],
+        obstacles=[wall],
+    )
+    pl = PrioritizedPlanner(p)
+    plan = pl.plan_order(("a", "c", "b"))
+    _check(plan)
+    b = plan.robots[1]
+    near = pl.graph(p.robot("b"), "near")
+    full = pl.graph(p.robot("b"), True)
+    plain = pl.graph(p.robot("b"))
+    assert len(b.waypoints) > 2  # around a, not straight through
+    assert any(near.kinds[v] == "extra" for v in b.vertex_ids)
+    assert np.allclose(near.points[list(b.vertex_ids)], b.waypoints)
+    # the near rings are a subset of all rings, without those around c
+    extra = near.points[plain.n_vertices :]
+    all_extra = full.points[plain.n_vertices :]
+    assert 0 < len(extra) < len(all_extra)
+    assert all(np.min(np.linalg.norm(all_extra - q, axis=1)) < 1e-12 for q in extra)
+    assert np.all(np.abs(extra[:, 0] - 6.0) <= prioritized.NEAR_DETOURS + 1.0)
+
+
+def test_distance_to_polyline_matches_shapely():
+    from shapely.geometry import LineString, Point
+
+    from planner.prioritized import _distance_to_polyline
+
+    rng = np.random.default_rng(5)
+    for k in (1, 2, 5):
+        path = rng.uniform(0, 10, (k, 2))
+        pts = rng.uniform(-2, 12, (40, 2))
+        got = _distance_to_polyline(pts, path)
+        geom = Point(path[0]) if k == 1 else LineString(path)
+        want = [geom.distance(Point(q)) for q in pts]
+        assert np.allclose(got, want, atol=1e-12)
