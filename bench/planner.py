@@ -80,10 +80,10 @@ def main():
     args = ap.parse_args()
     print(
         f"auto: heuristic orders + repair rounds within time_budget {args.budget:g} s; one order:\n"
-        "the first heuristic order alone. Times are medians; ratios median / max over trials.\n"
+        "the first heuristic order alone. Times and ratios: median / max over trials.\n"
     )
     print(
-        f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>9} {'1 order [s]':>11} "
+        f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>13} {'1 order [s]':>13} "
         f"{'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7}"
     )
     for n in args.teams:
@@ -100,10 +100,9 @@ def main():
                 if r is not None:
                     res.append(r)
             ok = f"{len(res)}/{args.trials}"
-            head = (
-                f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {np.median(times):>9.3f} "
-                f"{np.median(ones):>11.3f}"
-            )
+            t_auto = f"{np.median(times):.2f}/{max(times):.2f}"
+            t_one = f"{np.median(ones):.2f}/{max(ones):.2f}"
+            head = f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {t_auto:>13} {t_one:>13}"
             if res:
                 a = np.array(res)
                 mk = f"{np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}"

@@ -10,8 +10,9 @@ rounds on the best plan (:meth:`OrderSearch._reinsert`: each delayed robot is
 re-planned against everyone else's final motion and keeps the new motion if
 it arrives earlier; connectivity off only). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
-the estimate), and given up as soon as it
-provably cannot beat the best so far. ``best`` tries every order (up to
+the estimate), given up when the budget runs out while a plan is already in
+hand (checked after each robot: the first plan always completes), and given
+up as soon as it provably cannot beat the best so far. ``best`` tries every order (up to
 :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
 returned.
 """
@@ -73,6 +74,7 @@ class OrderSearch:
             connectivity: bool | None = None,
             check: bool = True,
             bound: float | None = None,
+            deadline: float | None = None,
         ) -> Plan: ...
 
     def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
@@ -341,8 +343,12 @@ class OrderSearch:
             nonlocal last_error
             t_a = time.perf_counter()
             bound = min((self.score(p) for p in found), default=None)
+            # once there is a plan, the budget ends every further order
+            deadline = t0 + budget if found else None
             try:
-                found.append(self.plan_order(o, connectivity, check=False, bound=bound))
+                found.append(
+                    self.plan_order(o, connectivity, check=False, bound=bound, deadline=deadline)
+                )
                 tried.append((o, "ok"))
             except PlanningFailed as err:
                 tried.append((o, f"failed: {err}"))

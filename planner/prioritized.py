@@ -193,6 +193,7 @@ class PrioritizedPlanner(OrderSearch):
         connectivity: bool | None = None,
         check: bool = True,
         bound: float | None = None,
+        deadline: float | None = None,
     ) -> Plan:
         """Plan robots in the given priority order.
 
@@ -209,10 +210,13 @@ class PrioritizedPlanner(OrderSearch):
             bound: give up as soon as the order provably cannot reach a
                 :meth:`score` below this (the robots still to plan counted at
                 their least motion times on the graph, a true lower bound).
+            deadline: give up when a robot is planned after this
+                ``time.perf_counter()`` time (the order search's time budget).
 
         Raises:
             PlanningFailed: some robot has no plan, the finished plan breaks
-                the λ₂ threshold, or the order cannot beat ``bound``.
+                the λ₂ threshold, the order cannot beat ``bound``, or the
+                deadline passed.
         """
         t0 = time.perf_counter()
         prob = self.problem
@@ -234,6 +238,12 @@ class PrioritizedPlanner(OrderSearch):
             if isinstance(got, PlanningFailed):
                 raise got
             planned[name] = got
+            if deadline is not None and k + 1 < len(order) and time.perf_counter() > deadline:
+                raise PlanningFailed(
+                    None,
+                    f"order {' > '.join(order)} given up after {k + 1} robots: out of the "
+                    "time budget",
+                )
             if bound is not None and k + 1 < len(order):
                 lb = self._score_bound(planned)
                 if lb >= bound:

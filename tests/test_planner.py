@@ -358,3 +358,20 @@ def test_distance_to_polyline_matches_shapely():
         geom = Point(path[0]) if k == 1 else LineString(path)
         want = [geom.distance(Point(q)) for q in pts]
         assert np.allclose(got, want, atol=1e-12)
+
+
+def test_time_budget_ends_the_order_search():
+    """Past the deadline an order is given up after its next robot; with no budget
+    left ``auto`` still completes its first order and returns that plan."""
+    import dataclasses
+    import time
+
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    with pytest.raises(PlanningFailed, match="time budget"):
+        pl.plan_order(sc.problem.names, False, check=False, deadline=time.perf_counter() - 1)
+    settings = dataclasses.replace(sc.problem.settings, time_budget=0.0)
+    prob = dataclasses.replace(sc.problem, settings=settings)
+    plan = PrioritizedPlanner(prob, sc.name).plan("auto", connectivity=False)
+    _check(plan)
+    assert len(plan.info["orders_tried"]) == 1 and "reinserted" not in plan.info
