@@ -62,6 +62,7 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         "metrics": plan.metrics(),
         "orders_tried": plan.info.get("orders_tried", []),
         "reinserted": list(plan.info.get("reinserted", [])),
+        "replanned_groups": [list(g) for g in plan.info.get("replanned_groups", [])],
     }
     if baseline is not None:
         off = baseline.makespan
@@ -85,6 +86,11 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(
             "then re-planned against everyone else's final motion (earlier arrival): "
             + ", ".join(rep["reinserted"])
+        )
+    if rep.get("replanned_groups"):
+        lines.append(
+            "then re-planned together (better score): "
+            + "; ".join(", ".join(g) for g in rep["replanned_groups"])
         )
     lines.append("")
     lines.append(

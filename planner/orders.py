@@ -8,7 +8,10 @@ slowest first, shortest first), then repair rounds that move the most
 delayed robots up the order while the score improves, then re-insertion
 rounds on the best plan (:meth:`OrderSearch._reinsert`: each delayed robot is
 re-planned against everyone else's final motion and keeps the new motion if
-it arrives earlier; connectivity off only). Every order is only
+it arrives earlier), then neighbourhood rounds
+(:meth:`OrderSearch._neighbourhoods`: a delayed robot and robots passing near
+it re-planned together, kept if the score improves; both connectivity off
+only). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
@@ -45,6 +48,10 @@ REPAIR_VICTIMS = 2
 REPAIR_EVALS = 12
 #: Re-insertion rounds of ``auto`` on the plan it returns.
 REINSERT_ROUNDS = 3
+#: Neighbourhood rounds of ``auto`` (connectivity off): robots re-planned together, and
+#: tries in a row without improvement before they stop.
+LNS_SIZE = 3
+LNS_PATIENCE = 12
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
@@ -231,6 +238,78 @@ class OrderSearch:
             info={**plan.info, "reinserted": moved},
         )
 
+    def _neighbourhoods(self, plan: Plan, room: Callable[[float], bool]) -> Plan:
+        """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
+
+        Each round draws a delayed robot (the more delayed, the likelier) and
+        up to :data:`LNS_SIZE` - 1 robots that come within twice the
+        separation of it while it moves, removes them, and plans them again
+        one by one in a random order against everyone else (MAPF-LNS, Li et
+        al. 2021, with agent-based neighbourhoods). The new motions are kept
+        if the :meth:`score` improves. Stops after :data:`LNS_PATIENCE` rounds
+        in a row without improvement, or when ``room`` has no time for
+        another round (as long as the longest so far). Deterministic (seeded).
+
+        Returns:
+            the improved plan (``plan`` itself when nothing improved), with
+            ``info["replanned_groups"]`` listing the groups kept, in turn.
+        """
+        solo = self.solo_arrivals()
+        lb_make, lb_sum = self._lower_bounds()
+        names = list(plan.order)
+        robots = {r.name: r for r in plan.robots}
+        sep = {r.name: r.radius for r in self.problem.robots}
+        clear = self.problem.settings.clearance
+        rng = np.random.default_rng(0)
+        groups: list[list[str]] = []
+        fails, longest = 0, 0.0
+
+        def score(rs: dict[str, RobotPlan]) -> float:
+            arr = [r.arrival_time for r in rs.values()]
+            return max(arr) / lb_make + sum(arr) / lb_sum
+
+        while fails < LNS_PATIENCE and room(longest):
+            delay = np.array([robots[n].arrival_time - solo[n] for n in names])
+            if not np.any(delay > 1e-6):
+                break
+            w = np.maximum(delay, 0.0)
+            d = names[int(rng.choice(len(names), p=w / w.sum()))]
+            t = np.linspace(0.0, robots[d].arrival_time, 200)
+            at = robots[d].motion.position(t)
+            near = [
+                n
+                for n in names
+                if n != d
+                and np.min(np.linalg.norm(robots[n].motion.position(t) - at, axis=1))
+                < 2 * (sep[n] + sep[d] + clear)
+            ]
+            pick = rng.permutation(near)[: LNS_SIZE - 1].tolist() if near else []
+            group = [str(n) for n in rng.permutation([d, *pick])]
+            t0 = time.perf_counter()
+            trial = {n: r for n, r in robots.items() if n not in group}
+            try:
+                for n in group:
+                    trial[n] = self._plan_robot(n, trial, False)[0]
+            except PlanningFailed:
+                trial = {}
+            longest = max(longest, time.perf_counter() - t0)
+            if trial and score(trial) < score(robots) - 1e-9:
+                robots = trial
+                groups.append(group)
+                fails = 0
+            else:
+                fails += 1
+        if not groups:
+            return plan
+        return Plan(
+            plan.problem,
+            plan.order,
+            tuple(robots[r.name] for r in plan.robots),
+            planning_time=plan.planning_time,
+            connectivity=plan.connectivity,
+            info={**plan.info, "replanned_groups": groups},
+        )
+
     def candidate_orders(self) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates."""
         prob = self.problem
@@ -389,7 +468,7 @@ class OrderSearch:
                 tried.append((p.order, f"failed the final check: {err}"))
                 last_error = err
         if best is not None and mode == "auto" and not exhaustive and not best.connectivity:
-            better = self._reinsert(best, room)
+            better = self._neighbourhoods(self._reinsert(best, room), room)
             if better is not best:
                 try:
                     best = self._checked(better)

@@ -375,3 +375,22 @@ def test_time_budget_ends_the_order_search():
     plan = PrioritizedPlanner(prob, sc.name).plan("auto", connectivity=False)
     _check(plan)
     assert len(plan.info["orders_tried"]) == 1 and "reinserted" not in plan.info
+
+
+def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
+    """Groups of a delayed robot and robots near it are re-planned together; what is
+    kept scores better, the others are untouched, and the rounds are deterministic."""
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    base = pl.plan_order(tuple(reversed(sc.problem.names)), connectivity=False, check=False)
+    assert pl._neighbourhoods(base, lambda expect: False) is base  # no room: unchanged
+    better = pl._neighbourhoods(base, lambda expect: True)
+    again = pl._neighbourhoods(base, lambda expect: True)
+    _check(better)
+    groups = better.info["replanned_groups"]
+    assert groups and groups == again.info["replanned_groups"]
+    assert pl.score(better) < pl.score(base)
+    touched = {n for g in groups for n in g}
+    for a, b in zip(base.robots, better.robots, strict=True):
+        if a.name not in touched:
+            assert b is a
