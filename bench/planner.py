@@ -79,7 +79,8 @@ def main():
     )
     args = ap.parse_args()
     print(
-        f"auto: heuristic orders + repair rounds within time_budget {args.budget:g} s; one order:\n"
+        "auto: heuristic orders, repair, re-insertion and neighbourhood rounds (the last two\n"
+        f"connectivity off) within time_budget {args.budget:g} s; one order: "
         "the first heuristic order alone. Times and ratios: median / max over trials.\n"
     )
     print(
