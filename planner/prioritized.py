@@ -8,8 +8,10 @@ including the time they wait at their starts and stay at their goals, and
 (b) the starts of the robots planned after it, which are treated as standing
 there for good (revised prioritised planning: the later robots can then
 always wait at their starts, and leave when the way is clear). When a robot
-finds no plan on the visibility graph, detour vertices around every start and
-goal are added and the search is repeated.
+finds no plan on the visibility graph, detour vertices around the starts and
+goals near its shortest path are added and the search is repeated, then
+around every start and goal; last, the later robots' starts are ignored
+(:data:`PASSES`).
 
 Connectivity (``planner.connectivity: true``) is maintained by a *tether*
 invariant: the k-th robot in the order must be within communication range of
