@@ -36,10 +36,6 @@ class ScenarioError(InputError):
         where = f"{source}: {key}" if key else source
         super().__init__(f"{where}: {problem}")
 
-    def __reduce__(self) -> tuple[type[ScenarioError], tuple[str, str, str]]:
-        """Pickle with the constructor's arguments (batch workers send it)."""
-        return (type(self), (self.source, self.key, self.problem))
-
 
 class PlanningFailed(MissionFailed):
     """No plan satisfying every constraint was found.
@@ -57,10 +53,6 @@ class PlanningFailed(MissionFailed):
         who = f"robot {robot}: " if robot else ""
         extra = f" (involving {', '.join(self.conflicts)})" if self.conflicts else ""
         super().__init__(f"{who}{reason}{extra}")
-
-    def __reduce__(self) -> tuple[type[PlanningFailed], tuple[str | None, str, tuple[str, ...]]]:
-        """Pickle with the constructor's arguments (the planner's worker processes send it)."""
-        return (type(self), (self.robot, self.reason, self.conflicts))
 
 
 class TimingError(MrppError):

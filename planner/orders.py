@@ -26,7 +26,7 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -74,7 +74,6 @@ class OrderSearch:
         def _plan_robot(
             self, name: str, planned: dict[str, RobotPlan], conn: bool
         ) -> tuple[RobotPlan, int]: ...
-        def _lambda2_screen(self, plan: Plan, connected: bool = False) -> None: ...
         def plan_order(  # noqa: D102
             self,
             order: tuple[str, ...],
@@ -86,11 +85,11 @@ class OrderSearch:
 
     def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
         """Least :meth:`score` of any plan extending ``planned`` (a true lower bound)."""
-        lb_make, lb_sum = self._lower_bounds()
         least = self._least_times()
         arr = [p.motion.arrival_time for p in planned.values()]
-        rest = [least[n] for n in self.problem.names if n not in planned]
-        return max(arr + rest) / lb_make + (sum(arr) + sum(rest)) / lb_sum
+        return self._score_arrivals(
+            arr + [least[n] for n in self.problem.names if n not in planned]
+        )
 
     def _least_times(self) -> dict[str, float]:
         """Each robot's least motion time to its goal on any graph it may plan on [s].
@@ -109,8 +108,12 @@ class OrderSearch:
 
     def score(self, plan: Plan) -> float:
         """Order-search objective: makespan and sum of arrivals, each over its lower bound."""
+        return self._score_arrivals([r.arrival_time for r in plan.robots])
+
+    def _score_arrivals(self, arrivals: list[float]) -> float:
+        """:meth:`score` of a team's arrival times."""
         lb_make, lb_sum = self._lower_bounds()
-        return plan.makespan / lb_make + plan.sum_of_arrival_times / lb_sum
+        return max(arrivals) / lb_make + sum(arrivals) / lb_sum
 
     def _lower_bounds(self) -> tuple[float, float]:
         solo = list(self.solo_arrivals().values())
@@ -167,18 +170,17 @@ class OrderSearch:
 
         A large-neighbourhood search with neighbourhoods of one robot (Li et
         al., "Anytime multi-agent path finding via large neighborhood search",
-        IJCAI 2021). In a prioritised plan a robot only avoided the robots
-        before it; here it is re-planned, most delayed first, against the
-        final motions of all the others (every pair then stays separated: the
-        others already avoid each other), and keeps the new motion only if it
-        arrives earlier. Makespan and sum of arrivals never grow. With
-        connectivity the robot is tethered to any of the others and the whole
-        plan's λ₂ is screened after each change (a robot later in the order
-        may have been tethered to the old motion); ``auto`` does not use it
-        then: on the 10-robot bench it gained 0.2 % of the sum of arrivals
-        for 0.5 s (against 0.8 % for 0.15 s without). Rounds repeat while some
-        robot improves, up to :data:`REINSERT_ROUNDS`, while ``room`` allows
-        one more re-plan (as long as the longest so far).
+        IJCAI 2021), connectivity off. In a prioritised plan a robot only
+        avoided the robots before it; here it is re-planned, most delayed
+        first, against the final motions of all the others (every pair then
+        stays separated: the others already avoid each other), and keeps the
+        new motion only if it arrives earlier. Makespan and sum of arrivals
+        never grow. (With connectivity, re-planning a robot can cut the tether
+        of a robot after it; screening λ₂ after each change gained 0.2 % of
+        the sum of arrivals for 0.5 s on the 10-robot bench, so ``auto`` does
+        not re-insert then.) Rounds repeat while some robot improves, up to
+        :data:`REINSERT_ROUNDS`, while ``room`` allows one more re-plan (as
+        long as the longest so far).
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
@@ -203,40 +205,18 @@ class OrderSearch:
                 t0 = time.perf_counter()
                 others = {n: r for n, r in robots.items() if n != name}
                 try:
-                    new, _ = self._plan_robot(name, others, plan.connectivity)
+                    new, _ = self._plan_robot(name, others, False)
                 except PlanningFailed:
                     continue
                 finally:
                     longest = max(longest, time.perf_counter() - t0)
-                if new.arrival_time >= robots[name].arrival_time - 1e-6:
-                    continue
-                trial = Plan(
-                    plan.problem,
-                    plan.order,
-                    tuple(new if r.name == name else robots[r.name] for r in plan.robots),
-                    connectivity=plan.connectivity,
-                    info=plan.info,
-                )
-                if plan.connectivity:
-                    try:
-                        self._lambda2_screen(trial, connected=True)
-                    except PlanningFailed:
-                        continue
-                robots[name] = new
-                moved.append(name)
-                improved = True
+                if new.arrival_time < robots[name].arrival_time - 1e-6:
+                    robots[name] = new
+                    moved.append(name)
+                    improved = True
             if not improved:
                 break
-        if not moved:
-            return plan
-        return Plan(
-            plan.problem,
-            plan.order,
-            tuple(robots[r.name] for r in plan.robots),
-            planning_time=plan.planning_time,
-            connectivity=plan.connectivity,
-            info={**plan.info, "reinserted": moved},
-        )
+        return _with_robots(plan, robots, "reinserted", moved)
 
     def _neighbourhoods(self, plan: Plan, room: Callable[[float], bool]) -> Plan:
         """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
@@ -255,18 +235,16 @@ class OrderSearch:
             ``info["replanned_groups"]`` listing the groups kept, in turn.
         """
         solo = self.solo_arrivals()
-        lb_make, lb_sum = self._lower_bounds()
         names = list(plan.order)
         robots = {r.name: r for r in plan.robots}
-        sep = {r.name: r.radius for r in self.problem.robots}
+        radius = {r.name: r.radius for r in self.problem.robots}
         clear = self.problem.settings.clearance
         rng = np.random.default_rng(0)
         groups: list[list[str]] = []
         fails, longest = 0, 0.0
 
         def score(rs: dict[str, RobotPlan]) -> float:
-            arr = [r.arrival_time for r in rs.values()]
-            return max(arr) / lb_make + sum(arr) / lb_sum
+            return self._score_arrivals([r.arrival_time for r in rs.values()])
 
         while fails < LNS_PATIENCE and room(longest):
             delay = np.array([robots[n].arrival_time - solo[n] for n in names])
@@ -281,7 +259,7 @@ class OrderSearch:
                 for n in names
                 if n != d
                 and np.min(np.linalg.norm(robots[n].motion.position(t) - at, axis=1))
-                < 2 * (sep[n] + sep[d] + clear)
+                < 2 * (radius[n] + radius[d] + clear)
             ]
             pick = rng.permutation(near)[: LNS_SIZE - 1].tolist() if near else []
             group = [str(n) for n in rng.permutation([d, *pick])]
@@ -299,16 +277,7 @@ class OrderSearch:
                 fails = 0
             else:
                 fails += 1
-        if not groups:
-            return plan
-        return Plan(
-            plan.problem,
-            plan.order,
-            tuple(robots[r.name] for r in plan.robots),
-            planning_time=plan.planning_time,
-            connectivity=plan.connectivity,
-            info={**plan.info, "replanned_groups": groups},
-        )
+        return _with_robots(plan, robots, "replanned_groups", groups)
 
     def candidate_orders(self) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates."""
@@ -482,6 +451,23 @@ class OrderSearch:
             )
             raise PlanningFailed(None, reason)
         return _with_time(best, t0, tried)
+
+
+def _with_robots(plan: Plan, robots: dict[str, RobotPlan], key: str, changes: list[Any]) -> Plan:
+    """``plan`` with the robots' motions of ``robots`` and ``info[key] = changes``.
+
+    ``plan`` itself when there are no changes.
+    """
+    if not changes:
+        return plan
+    return Plan(
+        plan.problem,
+        plan.order,
+        tuple(robots[r.name] for r in plan.robots),
+        planning_time=plan.planning_time,
+        connectivity=plan.connectivity,
+        info={**plan.info, key: changes},
+    )
 
 
 def _with_time(plan: Plan, t0: float, tried: list[tuple[tuple[str, ...], str]]) -> Plan:

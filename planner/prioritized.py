@@ -45,7 +45,7 @@ from planner.search import GraphPath, dijkstra
 from planner.sight import Sight
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
-from planner.traffic import Traffic
+from planner.traffic import Traffic, disc_chords
 from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
@@ -146,7 +146,7 @@ class PrioritizedPlanner(OrderSearch):
         if near:
             g = self.graph(robot)
             path = g.points[list(self.shortest_path(robot).vertices)]
-            centres = centres[_distance_to_polyline(centres, path) <= NEAR_DETOURS]
+            centres = centres[near_path(centres, path, NEAR_DETOURS)]
         pts = (centres[:, None] + ring[None]).reshape(-1, 2)
         return pts[cs.point_clearance(pts) > 1e-6]
 
@@ -264,23 +264,10 @@ class PrioritizedPlanner(OrderSearch):
         )
         if check:
             return self._checked(plan)
-        self._lambda2_screen(plan)
-        return plan
-
-    def _lambda2_screen(self, plan: Plan, connected: bool = False) -> None:
-        """λ₂ threshold of a connectivity plan on the coarse grid (:data:`COARSE_DT`).
-
-        A threshold of 0 is only screened with ``connected``: a prioritised plan
-        is connected by its tether invariant, a re-inserted one need not be.
-
-        Raises:
-            PlanningFailed: λ₂ is not above ``communication.min_lambda2`` somewhere.
-        """
-        prob = self.problem
-        screen = connected or prob.communication.min_lambda2 > 0
-        if plan.connectivity and len(prob.robots) > 1 and screen:
+        if conn and len(prob.robots) > 1 and prob.communication.min_lambda2 > 0:
             lam = float(np.min(plan.lambda2(plan.time_grid(COARSE_DT))))
             self._lambda2_ok(plan, lam)
+        return plan
 
     def _plan_robot(
         self, name: str, planned: dict[str, RobotPlan], conn: bool
@@ -320,13 +307,13 @@ class PrioritizedPlanner(OrderSearch):
             #    must then get out of the way themselves (needed when a goal lies on a
             #    later robot's start), the same three graphs
             sight, sight_standing = self._sight() if conn else (None, None)
-            n_near = len(self._detour_points(spec, self.cspace(spec), near=True))
-            n_all = len(self._detour_points(spec, self.cspace(spec)))
             for detours, ignore_later in PASSES:
                 if ignore_later and not later.any():
                     break
-                if detours is True and n_near == n_all:
-                    continue  # the near graph was the whole one
+                if detours is True and (
+                    self.graph(spec, True).n_vertices == self.graph(spec, "near").n_vertices
+                ):
+                    continue  # the near graph (searched just before) was the whole one
                 graph = self.graph(spec, detours)
                 sipp = SafeIntervalPlanner(
                     graph,
@@ -386,17 +373,15 @@ class PrioritizedPlanner(OrderSearch):
         return self._solo
 
 
-def _distance_to_polyline(p: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """(n,) distance of points (n, 2) to a polyline (k, 2) [m]."""
-    if len(path) == 1:
-        return np.linalg.norm(p - path[0], axis=1)
+def near_path(points: np.ndarray, path: np.ndarray, dist: float) -> np.ndarray:
+    """(n,) whether points (n, 2) are within ``dist`` of a polyline (k, 2)."""
     a, b = path[:-1], path[1:]
-    ab = b - a
-    t = np.einsum("nkd,kd->nk", p[:, None] - a[None], ab) / np.maximum(
-        np.einsum("kd,kd->k", ab, ab), 1e-300
-    )
-    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
-    return np.min(np.linalg.norm(p[:, None] - q, axis=2), axis=1)
+    if len(path) == 1:
+        a, b = path, path
+    length = np.linalg.norm(b - a, axis=1)
+    u = (b - a) / np.maximum(length, 1e-300)[:, None]
+    lo, hi = disc_chords(a[None], u[None], length[None], points[:, None], np.full(len(a), dist))
+    return np.any(lo <= hi, axis=1)
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

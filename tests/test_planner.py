@@ -345,19 +345,20 @@ def test_detour_rings_near_the_path_route_around_a_parked_robot():
     assert np.all(np.abs(extra[:, 0] - 6.0) <= prioritized.NEAR_DETOURS + 1.0)
 
 
-def test_distance_to_polyline_matches_shapely():
+def test_near_path_matches_shapely_distances():
     from shapely.geometry import LineString, Point
 
-    from planner.prioritized import _distance_to_polyline
+    from planner.prioritized import near_path
 
     rng = np.random.default_rng(5)
     for k in (1, 2, 5):
         path = rng.uniform(0, 10, (k, 2))
         pts = rng.uniform(-2, 12, (40, 2))
-        got = _distance_to_polyline(pts, path)
         geom = Point(path[0]) if k == 1 else LineString(path)
-        want = [geom.distance(Point(q)) for q in pts]
-        assert np.allclose(got, want, atol=1e-12)
+        want = np.array([geom.distance(Point(q)) for q in pts])
+        for dist in (0.5, 2.5, 6.0):
+            got = near_path(pts, path, dist)
+            assert np.array_equal(got, want <= dist)
 
 
 def test_time_budget_ends_the_order_search():
