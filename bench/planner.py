@@ -44,7 +44,7 @@ def measure(sc, connectivity):
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = [pl.solo_plan(r).arrival_time for r in sc.problem.robots]
     lb_make, lb_sum = max(solo), sum(solo)
-    first = pl.candidate_orders()[0]
+    first = pl.candidate_orders(connectivity)[0]
     t0 = time.perf_counter()
     try:
         pl.plan(order=first, connectivity=connectivity)

@@ -126,7 +126,8 @@ def run_figure(run_dir: str | Path, path: str | Path) -> Path:
 
     plt = _pyplot()
     run = Path(run_dir)
-    tr = np.load(run / "trajectory.npz")
+    with np.load(run / "trajectory.npz") as npz:
+        tr = dict(npz)
     sc = yaml.safe_load((run / "scenario.yaml").read_text())
     events = [json.loads(x) for x in (run / "events.jsonl").read_text().splitlines() if x]
     summary = json.loads((run / "summary.json").read_text())

@@ -2,16 +2,19 @@
 
 Mixed into :class:`planner.prioritized.PrioritizedPlanner`, which plans one
 given order (:meth:`plan_order`); this module chooses orders. ``auto`` plans
-:data:`AUTO_CANDIDATES` heuristic orders (tether-compatible orders with the
-slowest or the shortest trips first, the paper's λ₂-importance priority,
-slowest first, shortest first), then repair rounds that move the most
-delayed robots up the order while the score improves, then re-insertion
-rounds on the best plan (:meth:`OrderSearch._reinsert`: each delayed robot is
-re-planned against everyone else's final motion and keeps the new motion if
-it arrives earlier), then neighbourhood rounds
+:data:`AUTO_CANDIDATES` heuristic orders (:meth:`OrderSearch.candidate_orders`:
+with connectivity, tether-compatible orders, the first of them sending robots
+that park on others' shortest paths late (:meth:`OrderSearch.blocking_scores`);
+without, the paper's λ₂-importance priority re-sorted that way, two ways,
+then the paper's priority, slowest first, shortest first), then repair rounds
+that move the most delayed robots up the order while the score improves,
+then re-insertion rounds on the best plan (:meth:`OrderSearch._reinsert`:
+each delayed robot is re-planned against everyone else's final motion and
+keeps the new motion if it arrives earlier), then neighbourhood rounds
 (:meth:`OrderSearch._neighbourhoods`: a delayed robot and robots passing near
 it re-planned together, kept if the score improves; both connectivity off
-only). Every order is only
+only; their searches try detour rings near the robot's path first,
+:data:`IMPROVE_PASSES`). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
@@ -26,16 +29,18 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import PlanningFailed
 from planner.plan import Plan, RobotPlan
+from planner.traffic import near_path
 
 if TYPE_CHECKING:
     from planner.problem import KinematicLimits, Problem, RobotSpec
+    from planner.search import GraphPath
     from planner.sipp import EdgeProfiles
     from planner.visibility import VisibilityGraph
 
@@ -52,6 +57,9 @@ REINSERT_ROUNDS = 3
 #: tries in a row without improvement before they stop.
 LNS_SIZE = 3
 LNS_PATIENCE = 12
+#: The searches of a robot re-planned by those rounds: detour rings near its path
+#: first (every other robot is planned, so none is ignored).
+IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
@@ -69,10 +77,17 @@ class OrderSearch:
         ) -> EdgeProfiles: ...
 
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
+        def shortest_path(self, robot: RobotSpec) -> GraphPath: ...  # noqa: D102
         def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
         def _checked(self, plan: Plan) -> Plan: ...
         def _plan_robot(
-            self, name: str, planned: dict[str, RobotPlan], conn: bool
+            self,
+            name: str,
+            planned: dict[str, RobotPlan],
+            conn: bool,
+            passes: tuple[tuple[bool | Literal["near"], bool], ...] = ...,
+            before: float = ...,
+            deadline: float = ...,
         ) -> tuple[RobotPlan, int]: ...
         def plan_order(  # noqa: D102
             self,
@@ -165,7 +180,9 @@ class OrderSearch:
             if not improved:
                 return
 
-    def _reinsert(self, plan: Plan, room: Callable[[float], bool]) -> Plan:
+    def _reinsert(
+        self, plan: Plan, room: Callable[[float], bool], deadline: float = np.inf
+    ) -> Plan:
         """Re-insertion rounds: re-plan delayed robots against everyone else's final motion.
 
         A large-neighbourhood search with neighbourhoods of one robot (Li et
@@ -180,7 +197,10 @@ class OrderSearch:
         the sum of arrivals for 0.5 s on the 10-robot bench, so ``auto`` does
         not re-insert then.) Rounds repeat while some robot improves, up to
         :data:`REINSERT_ROUNDS`, while ``room`` allows one more re-plan (as
-        long as the longest so far).
+        long as the longest so far); a re-plan still running at ``deadline``
+        (``time.perf_counter()``) is given up. The searches try detour rings
+        near the robot's path first (:data:`IMPROVE_PASSES`) and stop as soon
+        as they cannot beat the robot's arrival.
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
@@ -205,7 +225,14 @@ class OrderSearch:
                 t0 = time.perf_counter()
                 others = {n: r for n, r in robots.items() if n != name}
                 try:
-                    new, _ = self._plan_robot(name, others, False)
+                    new, _ = self._plan_robot(
+                        name,
+                        others,
+                        False,
+                        IMPROVE_PASSES,
+                        robots[name].arrival_time - 1e-6,
+                        deadline,
+                    )
                 except PlanningFailed:
                     continue
                 finally:
@@ -218,7 +245,9 @@ class OrderSearch:
                 break
         return _with_robots(plan, robots, "reinserted", moved)
 
-    def _neighbourhoods(self, plan: Plan, room: Callable[[float], bool]) -> Plan:
+    def _neighbourhoods(
+        self, plan: Plan, room: Callable[[float], bool], deadline: float = np.inf
+    ) -> Plan:
         """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
 
         Each round draws a delayed robot (the more delayed, the likelier) and
@@ -228,7 +257,9 @@ class OrderSearch:
         al. 2021, with agent-based neighbourhoods). The new motions are kept
         if the :meth:`score` improves. Stops after :data:`LNS_PATIENCE` rounds
         in a row without improvement, or when ``room`` has no time for
-        another round (as long as the longest so far). Deterministic (seeded).
+        another round (as long as the longest so far); a round still running
+        at ``deadline`` is given up. Deterministic (seeded) while no round
+        is given up.
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
@@ -267,7 +298,9 @@ class OrderSearch:
             trial = {n: r for n, r in robots.items() if n not in group}
             try:
                 for n in group:
-                    trial[n] = self._plan_robot(n, trial, False)[0]
+                    trial[n] = self._plan_robot(n, trial, False, IMPROVE_PASSES, deadline=deadline)[
+                        0
+                    ]
             except PlanningFailed:
                 trial = {}
             longest = max(longest, time.perf_counter() - t0)
@@ -279,29 +312,87 @@ class OrderSearch:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
 
-    def candidate_orders(self) -> list[tuple[str, ...]]:
-        """Heuristic orders, best first, without duplicates."""
+    def candidate_orders(self, connectivity: bool | None = None) -> list[tuple[str, ...]]:
+        """Heuristic orders, best first, without duplicates.
+
+        With connectivity (``planner.connectivity`` unless overridden)
+        tether-compatible orders come first.
+        """
         prob = self.problem
+        conn = prob.settings.connectivity if connectivity is None else connectivity
         names = list(prob.names)
         solo = self.solo_arrivals()
         cands: list[tuple[str, ...]] = []
         slow_first = tuple(sorted(names, key=lambda n: -solo[n]))
         fast_first = slow_first[::-1]
-        if prob.settings.connectivity:
+        if conn:
             # greedy tether-compatible orders: slowest first (a follower can wait
             # for a leader), then shortest trips first (they clear the way early)
+            # first one that sends robots blocking others' paths late (and robots
+            # starting on them early) as far as the tether allows
+            score = self.blocking_scores()
+            for root in sorted(names, key=lambda n: (score[n], -solo[n])):
+                o = self._connected_order(root, solo, score=score)
+                if o is not None:
+                    cands.append(o)
+                    break
             roots = [(r, True) for r in slow_first]
             roots.insert(1, (fast_first[0], False))
             for root, slow in roots:
                 o = self._connected_order(root, solo, slow)
                 if o is not None:
                     cands.append(o)
-        cands.append(self.paper_order(solo))
+        paper = self.paper_order(solo)
+        # the paper's order re-sorted so that robots parking on others' paths go late
+        # and robots starting on others' paths early, both ways of counting
+        cands += [self.blocking_order(paper, both_ends=b) for b in (False, True)]
+        cands.append(paper)
         cands.append(slow_first)
         cands.append(fast_first)
         cands.append(tuple(names))
         seen: set[tuple[str, ...]] = set()
         return [o for o in cands if not (o in seen or seen.add(o))]  # type: ignore[func-returns-value]
+
+    def blocking_scores(self, both_ends: bool = False) -> dict[str, int]:
+        """How much each robot should go late because it blocks others' shortest paths.
+
+        Robot i *blocks* robot j's path when its goal or its start lies within
+        their separation of j's shortest path (alone, on the visibility
+        graph). Planned before j, a robot parking on j's path makes j detour
+        or wait for it; planned after j, a robot starting on j's path does the
+        same (earlier robots avoid later robots' starts for good). So robots
+        whose goals lie on others' paths should go late and robots whose
+        starts do, early: the score is (paths its goal lies on) − (paths its
+        start lies on). With ``both_ends`` each precedence counts at both of
+        its robots (out-degree minus in-degree of the precedence graph, the
+        ordering rule of the greedy feedback-arc-set heuristic): also + the
+        starts on its own path − the goals on its own path.
+        """
+        robots = self.problem.robots
+        clear = self.problem.settings.clearance
+        starts = np.array([r.start for r in robots])
+        goals = np.array([r.goal for r in robots])
+        radius = np.array([r.radius for r in robots])
+        n = len(robots)
+        on_goal = np.zeros((n, n), dtype=bool)  # [i, j]: goal of i on the path of j
+        on_start = np.zeros((n, n), dtype=bool)
+        for j, r in enumerate(robots):
+            path = self.graph(r).points[list(self.shortest_path(r).vertices)]
+            sep = radius + radius[j] + clear
+            on_goal[:, j] = near_path(goals, path, sep)
+            on_start[:, j] = near_path(starts, path, sep)
+        np.fill_diagonal(on_goal, False)
+        np.fill_diagonal(on_start, False)
+        score = on_goal.sum(axis=1) - on_start.sum(axis=1)
+        if both_ends:
+            score = score + on_start.sum(axis=0) - on_goal.sum(axis=0)
+        return {r.name: int(v) for r, v in zip(robots, score, strict=True)}
+
+    def blocking_order(self, base: tuple[str, ...], both_ends: bool = False) -> tuple[str, ...]:
+        """``base`` sorted by :meth:`blocking_scores` (lowest first), ties in ``base`` order."""
+        score = self.blocking_scores(both_ends)
+        pos = {name: k for k, name in enumerate(base)}
+        return tuple(sorted(base, key=lambda name: (score[name], pos[name])))
 
     def paper_order(self, solo: dict[str, float] | None = None) -> tuple[str, ...]:
         """The paper's priority: structural importance for λ₂, then path weight.
@@ -330,12 +421,17 @@ class OrderSearch:
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
 
     def _connected_order(
-        self, root: str, solo: dict[str, float], slow: bool = True
+        self,
+        root: str,
+        solo: dict[str, float],
+        slow: bool = True,
+        score: dict[str, int] | None = None,
     ) -> tuple[str, ...] | None:
         """Greedy tether-compatible order from ``root``, slowest (or fastest) next.
 
         Each next robot is linked to an earlier one at start and at goal;
-        ``None`` if no robot qualifies at some step.
+        ``None`` if no robot qualifies at some step. With ``score``
+        (:meth:`blocking_scores`) the lowest score goes next, then the slowest.
         """
         prob = self.problem
         idx = {n: i for i, n in enumerate(prob.names)}
@@ -352,7 +448,10 @@ class OrderSearch:
             ]
             if not ok:
                 return None
-            nxt = max(ok, key=lambda n: solo[n] if slow else -solo[n])
+            if score is not None:
+                nxt = min(ok, key=lambda n: (score[n], -solo[n]))
+            else:
+                nxt = max(ok, key=lambda n: solo[n] if slow else -solo[n])
             order.append(nxt)
             left.remove(nxt)
         return tuple(order)
@@ -379,7 +478,7 @@ class OrderSearch:
             cands = [tuple(p) for p in itertools.permutations(prob.names)]
             exhaustive = True
         else:
-            cands = self.candidate_orders()
+            cands = self.candidate_orders(connectivity)
             exhaustive = False
         tried: list[tuple[tuple[str, ...], str]] = []
         found: list[Plan] = []
@@ -437,7 +536,8 @@ class OrderSearch:
                 tried.append((p.order, f"failed the final check: {err}"))
                 last_error = err
         if best is not None and mode == "auto" and not exhaustive and not best.connectivity:
-            better = self._neighbourhoods(self._reinsert(best, room), room)
+            end = t0 + budget  # a re-plan running past it is given up
+            better = self._neighbourhoods(self._reinsert(best, room, end), room, end)
             if better is not best:
                 try:
                     best = self._checked(better)

@@ -45,7 +45,7 @@ from planner.search import GraphPath, dijkstra
 from planner.sight import Sight
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
-from planner.traffic import Traffic, disc_chords
+from planner.traffic import Traffic, near_path
 from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
@@ -270,9 +270,19 @@ class PrioritizedPlanner(OrderSearch):
         return plan
 
     def _plan_robot(
-        self, name: str, planned: dict[str, RobotPlan], conn: bool
+        self,
+        name: str,
+        planned: dict[str, RobotPlan],
+        conn: bool,
+        passes: tuple[tuple[bool | Literal["near"], bool], ...] = PASSES,
+        before: float = np.inf,
+        deadline: float = np.inf,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
+
+        ``passes`` are the searches tried in turn (:data:`PASSES`); with
+        ``before``, only a plan arriving before that time is wanted; the
+        searches give up at ``deadline`` (``time.perf_counter()``).
 
         Returns:
             (its plan, edge evaluations).
@@ -307,7 +317,7 @@ class PrioritizedPlanner(OrderSearch):
             #    must then get out of the way themselves (needed when a goal lies on a
             #    later robot's start), the same three graphs
             sight, sight_standing = self._sight() if conn else (None, None)
-            for detours, ignore_later in PASSES:
+            for detours, ignore_later in passes:
                 if ignore_later and not later.any():
                     break
                 if detours is True and (
@@ -332,7 +342,12 @@ class PrioritizedPlanner(OrderSearch):
                     others_vmax=np.array([o.limits.max_velocity for o in others]),
                 )
                 try:
-                    verts, deps = sipp.plan(graph.vertex("start", name), graph.vertex("goal", name))
+                    verts, deps = sipp.plan(
+                        graph.vertex("start", name),
+                        graph.vertex("goal", name),
+                        before=before,
+                        deadline=deadline,
+                    )
                     failure = None
                     break
                 except PlanningFailed as err:
@@ -371,17 +386,6 @@ class PrioritizedPlanner(OrderSearch):
         if not self._solo:
             self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
         return self._solo
-
-
-def near_path(points: np.ndarray, path: np.ndarray, dist: float) -> np.ndarray:
-    """(n,) whether points (n, 2) are within ``dist`` of a polyline (k, 2)."""
-    a, b = path[:-1], path[1:]
-    if len(path) == 1:
-        a, b = path, path
-    length = np.linalg.norm(b - a, axis=1)
-    u = (b - a) / np.maximum(length, 1e-300)[:, None]
-    lo, hi = disc_chords(a[None], u[None], length[None], points[:, None], np.full(len(a), dist))
-    return np.any(lo <= hi, axis=1)
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

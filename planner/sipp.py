@@ -28,6 +28,7 @@ lose one arc-table step as a distance margin.
 from __future__ import annotations
 
 import heapq
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -420,15 +421,29 @@ class SafeIntervalPlanner:
 
     # -- search ------------------------------------------------------------
     def plan(
-        self, start: int, goal: int, max_states: int = 200_000
+        self,
+        start: int,
+        goal: int,
+        max_states: int = 200_000,
+        before: float = np.inf,
+        deadline: float = np.inf,
     ) -> tuple[list[int], list[float]]:
         """Earliest-arrival plan from ``start`` (at t=0) to ``goal`` (staying forever).
+
+        Args:
+            start: start vertex.
+            goal: goal vertex.
+            max_states: give up after this many search states.
+            before: only a plan arriving before this time is wanted [s]: the
+                search stops as soon as its lower bound reaches it.
+            deadline: give up at this ``time.perf_counter()`` time.
 
         Returns:
             (vertex sequence, departure time of each segment [s]).
 
         Raises:
-            PlanningFailed: no collision-free (and connected) plan exists on this graph.
+            PlanningFailed: no collision-free (and connected) plan exists on this
+                graph (arriving before ``before``).
         """
         g = self.graph
         start_iv = self.vertex_intervals(start)
@@ -452,7 +467,11 @@ class SafeIntervalPlanner:
         while heap:
             if len(states) > max_states:
                 break
-            _, _, kind, sid, tgt = heapq.heappop(heap)
+            f_pop, _, kind, sid, tgt = heapq.heappop(heap)
+            if f_pop >= before and f_pop < np.inf:
+                raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
+            if time.perf_counter() > deadline:
+                raise PlanningFailed(self.robot, "its search ran out of the time budget")
             if kind == 0:
                 v, ivi, t_arr, _, _ = states[sid]
                 if (v, ivi) in closed:

@@ -76,7 +76,8 @@ def test_run_directory_contract(tmp_path_factory):
         "wall_time",
     ):
         assert key in s, key
-    tr = np.load(out / "trajectory.npz")
+    with np.load(out / "trajectory.npz") as npz:
+        tr = dict(npz)
     n, T = len(sc.problem.robots), len(tr["t"])
     assert tr["pos"].shape == (T, n, 2) and tr["ref"].shape == (T, n, 2)
     assert tr["yaw"].shape == (T, n)

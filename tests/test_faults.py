@@ -83,7 +83,8 @@ def test_line_of_sight_blocking_by_ray_casts(tmp_path):
     assert clear.summary["min_lambda2"] == pytest.approx(2.0)
     # the obstacle between them hides each from the other: the measured graph is cut
     assert blocked.summary["min_lambda2"] == 0.0
-    tr = np.load(tmp_path / "blocked" / "trajectory.npz")
+    with np.load(tmp_path / "blocked" / "trajectory.npz") as npz:
+        tr = dict(npz)
     assert np.all(tr["lambda2"] == 0.0) and np.all(tr["lambda2_true"] > 1.9)
 
 
@@ -99,7 +100,8 @@ def test_range_noise_and_dropout_change_only_the_measurement(tmp_path):
         ),
     )
     mission = run_mission(noisy, tmp_path, plan=None)
-    tr = np.load(tmp_path / "trajectory.npz")
+    with np.load(tmp_path / "trajectory.npz") as npz:
+        tr = dict(npz)
     idx = np.searchsorted(tr["t"], tr["monitor_t"] - 1e-9)
     exact = lambda2_series(communication_weights(tr["pos"][idx], sc.problem.communication))
     assert np.allclose(tr["lambda2_true"], exact, atol=1e-9)
@@ -160,7 +162,8 @@ def test_decentralised_estimate_of_a_team_of_one_is_zero():
 
 def test_decentralised_estimate_is_recorded(tmp_path):
     mission = run_mission(load_scenario("paper-s1"), tmp_path)
-    tr = np.load(tmp_path / "trajectory.npz")
+    with np.load(tmp_path / "trajectory.npz") as npz:
+        tr = dict(npz)
     n = len(tr["names"])
     assert tr["lambda2_decentralised"].shape == (len(tr["decentralised_t"]), n)
     d = mission.summary["decentralised"]
@@ -175,5 +178,6 @@ def test_line_of_sight_plan_stays_connected_under_ray_casts(tmp_path):
     s = mission.summary
     assert s["success"] and s["collisions"] == 0
     assert s["replans"] == 0 and s["time_disconnected"] == 0.0
-    tr = np.load(tmp_path / "trajectory.npz")
+    with np.load(tmp_path / "trajectory.npz") as npz:
+        tr = dict(npz)
     assert tr["lambda2"].min() > 0.5  # measured with the obstacle blocking rays

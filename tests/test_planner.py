@@ -348,7 +348,7 @@ def test_detour_rings_near_the_path_route_around_a_parked_robot():
 def test_near_path_matches_shapely_distances():
     from shapely.geometry import LineString, Point
 
-    from planner.prioritized import near_path
+    from planner.traffic import near_path
 
     rng = np.random.default_rng(5)
     for k in (1, 2, 5):
@@ -359,6 +359,8 @@ def test_near_path_matches_shapely_distances():
         for dist in (0.5, 2.5, 6.0):
             got = near_path(pts, path, dist)
             assert np.array_equal(got, want <= dist)
+        per_point = rng.uniform(0.5, 6.0, len(pts))
+        assert np.array_equal(near_path(pts, path, per_point), want <= per_point)
 
 
 def test_time_budget_ends_the_order_search():
@@ -395,3 +397,27 @@ def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
     for a, b in zip(base.robots, better.robots, strict=True):
         if a.name not in touched:
             assert b is a
+
+
+def test_blocking_order_parks_late_and_leaves_early():
+    """a parks on b's straight path and c starts on d's: a goes after b, c before d,
+    whatever the base order; robots blocking nobody keep their base positions."""
+    p = _problem(
+        [
+            RobotSpec("a", (1.0, 1.0), (6.0, 4.0)),  # goal on b's path
+            RobotSpec("b", (1.0, 4.0), (11.0, 4.0)),
+            RobotSpec("c", (6.0, 6.8), (1.0, 7.0)),  # start on d's path
+            RobotSpec("d", (11.0, 6.5), (3.0, 6.5)),
+            RobotSpec("e", (11.0, 1.0), (9.0, 1.0)),  # out of everyone's way
+        ],
+        size=(12.0, 8.0),
+    )
+    pl = PrioritizedPlanner(p)
+    for base in (("a", "b", "c", "d", "e"), ("e", "d", "c", "b", "a"), ("d", "a", "e", "c", "b")):
+        for both in (False, True):
+            o = pl.blocking_order(base, both_ends=both)
+            assert sorted(o) == sorted(base)
+            assert o.index("a") > o.index("b") and o.index("c") < o.index("d"), (base, both, o)
+    # with connectivity off, auto starts with it; the plan is valid
+    assert pl.candidate_orders(connectivity=False)[0] == pl.blocking_order(pl.paper_order())
+    _check(pl.plan("auto"))

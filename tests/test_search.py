@@ -23,7 +23,6 @@ def test_lengths_equal_extremitypathfinder(seed):
         [[tuple(p) for p in o[::-1]] for o in cs.inflated],
         validate=False,
     )
-    env.prepare()
     rng = np.random.default_rng(seed)
     pts = free_points(cs, rng, 16)
     for s, t in zip(pts[:8], pts[8:], strict=True):

@@ -187,3 +187,31 @@ def test_edge_piece_ranges_against_dense_points():
                 elif got is not None:
                     assert got[1] - got[0] < traffic.seg_len[s] / 100 + 0.05
     assert checked > 50
+
+
+def test_plan_before_a_time_stops_at_the_bound():
+    """``before`` only cuts the search: above the earliest arrival the plan is the same,
+    at or below it the search gives up (without exploring past the bound)."""
+    from planner.errors import PlanningFailed
+    from planner.geometry import configuration_space
+    from planner.visibility import visibility_graph
+
+    rng = np.random.default_rng(11)
+    cs = configuration_space((10.0, 10.0), [], 0.3)
+    planned = 0
+    for _ in range(6):
+        traffic, lim = _random_traffic(rng, 5)
+        pts = rng.uniform(1, 9, (12, 2))
+        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        args = (g, lim, traffic, np.full(len(traffic), 0.6), np.zeros(len(traffic), bool), 5.0)
+        try:
+            verts, deps = SafeIntervalPlanner(*args).plan(0, 1)
+        except PlanningFailed:
+            continue
+        planned += 1
+        arrival = TimedPath.build(g.points[verts], deps, lim).arrival_time
+        same = SafeIntervalPlanner(*args).plan(0, 1, before=arrival + 1e-6)
+        assert same == (verts, deps)
+        with pytest.raises(PlanningFailed, match="cannot arrive before"):
+            SafeIntervalPlanner(*args).plan(0, 1, before=arrival - 1e-6)
+    assert planned >= 3
