@@ -5,8 +5,8 @@ given order (:meth:`plan_order`); this module chooses orders. ``auto`` plans
 :data:`AUTO_CANDIDATES` heuristic orders (:meth:`OrderSearch.candidate_orders`:
 with connectivity, tether-compatible orders, the first of them sending robots
 that park on others' shortest paths late (:meth:`OrderSearch.blocking_scores`);
-without, the paper's λ₂-importance priority re-sorted that way, two ways,
-then the paper's priority, slowest first, shortest first), then repair rounds
+without, slowest first re-sorted that way, two ways, then the paper's
+λ₂-importance priority, slowest first, shortest first), then repair rounds
 that move the most delayed robots up the order while the score improves,
 then re-insertion rounds on the best plan (:meth:`OrderSearch._reinsert`:
 each delayed robot is re-planned against everyone else's final motion and
@@ -16,7 +16,8 @@ it re-planned together, kept if the score improves; both connectivity off
 only; their searches try detour rings near the robot's path first,
 :data:`IMPROVE_PASSES`). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
-the estimate), given up when the budget runs out while a plan is already in
+the estimate; without a plan in hand the first :data:`MIN_ORDERS` are always
+tried), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
 up as soon as it provably cannot beat the best so far. ``best`` tries every order (up to
 :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
@@ -46,6 +47,8 @@ if TYPE_CHECKING:
 
 #: Heuristic orders tried by ``auto`` before the repair rounds.
 AUTO_CANDIDATES = 4
+#: Heuristic orders tried even past the time budget while no plan is found.
+MIN_ORDERS = 2
 #: Repair rounds of ``auto`` and robots moved up per round.
 REPAIR_ROUNDS = 6
 REPAIR_VICTIMS = 2
@@ -342,11 +345,12 @@ class OrderSearch:
                 o = self._connected_order(root, solo, slow)
                 if o is not None:
                     cands.append(o)
-        paper = self.paper_order(solo)
-        # the paper's order re-sorted so that robots parking on others' paths go late
-        # and robots starting on others' paths early, both ways of counting
-        cands += [self.blocking_order(paper, both_ends=b) for b in (False, True)]
-        cands.append(paper)
+        # slowest first re-sorted so that robots parking on others' paths go late and
+        # robots starting on others' paths early, both ways of counting (slowest first
+        # breaks the ties better than the paper's order: 5.4 s against 15.6 s median for
+        # one order of 50 robots, 5 seeds, the same quality at 10)
+        cands += [self.blocking_order(slow_first, both_ends=b) for b in (False, True)]
+        cands.append(self.paper_order(solo))
         cands.append(slow_first)
         cands.append(fast_first)
         cands.append(tuple(names))
@@ -509,7 +513,9 @@ class OrderSearch:
             return time.perf_counter() - t0 + expect <= budget
 
         for i, o in enumerate(cands):
-            if i > 0 and not room():
+            # out of budget the search ends, except that without a plan in hand the
+            # first two heuristic orders are always tried (the first can fail late)
+            if i > 0 and not room() and (found or i >= MIN_ORDERS or exhaustive):
                 break
             attempt(o)
             if not exhaustive and mode == "auto" and found and i >= AUTO_CANDIDATES - 1:

@@ -63,6 +63,14 @@ PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
     ("near", True),
     (True, True),
 )
+#: A robot whose plan without detour rings arrives later than alone by more than this
+#: fraction of its solo arrival, on a route longer than its shortest path by more than
+#: this fraction of it, is searched again with the rings near its path.
+LATE_RETRY = 0.2
+#: ... and only a plan cutting its delay by at least half of it is wanted, found with
+#: at most this many times the edge evaluations of the first search (at least 1000).
+RETRY_GAIN = 0.5
+RETRY_EFFORT = np.inf
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -312,12 +320,17 @@ class PrioritizedPlanner(OrderSearch):
             verts = [graph.vertex("start", name)]
         else:
             failure: PlanningFailed | None = None
+            found_ignore = False
             # 1) avoid the starts of later robots for good (they can then always wait);
             # 2) with detour vertices, first near its path; 3) ignore later robots, which
             #    must then get out of the way themselves (needed when a goal lies on a
             #    later robot's start), the same three graphs
             sight, sight_standing = self._sight() if conn else (None, None)
+            found: tuple[VisibilityGraph, list[int], list[float]] | None = None
+            bound, effort = before, np.inf
             for detours, ignore_later in passes:
+                if found is not None and (detours != "near" or ignore_later != found_ignore):
+                    break  # only the near rings of the same pass are tried for a late plan
                 if ignore_later and not later.any():
                     break
                 if detours is True and (
@@ -345,17 +358,37 @@ class PrioritizedPlanner(OrderSearch):
                     verts, deps = sipp.plan(
                         graph.vertex("start", name),
                         graph.vertex("goal", name),
-                        before=before,
+                        before=bound,
                         deadline=deadline,
+                        max_evaluations=effort,
                     )
-                    failure = None
-                    break
                 except PlanningFailed as err:
+                    if found is not None:
+                        break  # the rings gave nothing earlier: keep the late plan
                     failure = err
+                    continue
                 finally:
                     evaluations += sipp.edge_evaluations
-            if failure is not None:
+                late = found is None and detours is False
+                found, found_ignore, failure = (graph, verts, deps), ignore_later, None
+                if not late:
+                    break
+                wp = graph.points[verts]
+                arrival = _arrival(wp, deps, spec)
+                solo = self.solo_arrivals()[name]
+                shortest = self.shortest_path(spec).length
+                length = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
+                if arrival - solo <= LATE_RETRY * solo or length <= (1 + LATE_RETRY) * shortest:
+                    break
+                # a long way round, much later than alone (often round robots parked on
+                # its path): try the rings near its path, for a much earlier arrival only
+                # (a tighter bound is a smaller search)
+                bound = min(before, solo + RETRY_GAIN * (arrival - solo))
+                effort = RETRY_EFFORT * max(sipp.edge_evaluations, 1000)
+            if found is None:
+                assert failure is not None
                 raise PlanningFailed(name, failure.reason, [n for n in planned])
+            graph, verts, deps = found
         motion = TimedPath.build(
             graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
         )
@@ -386,6 +419,13 @@ class PrioritizedPlanner(OrderSearch):
         if not self._solo:
             self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
         return self._solo
+
+
+def _arrival(wp: np.ndarray, deps: list[float], robot: RobotSpec) -> float:
+    """Arrival time of the last segment of a plan [s]."""
+    if not deps:
+        return 0.0
+    return deps[-1] + segment_duration(float(np.linalg.norm(wp[-1] - wp[-2])), robot.limits)
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

@@ -427,6 +427,7 @@ class SafeIntervalPlanner:
         max_states: int = 200_000,
         before: float = np.inf,
         deadline: float = np.inf,
+        max_evaluations: float = np.inf,
     ) -> tuple[list[int], list[float]]:
         """Earliest-arrival plan from ``start`` (at t=0) to ``goal`` (staying forever).
 
@@ -437,6 +438,8 @@ class SafeIntervalPlanner:
             before: only a plan arriving before this time is wanted [s]: the
                 search stops as soon as its lower bound reaches it.
             deadline: give up at this ``time.perf_counter()`` time.
+            max_evaluations: give up after this many edge evaluations (a
+                deterministic effort limit).
 
         Returns:
             (vertex sequence, departure time of each segment [s]).
@@ -457,6 +460,9 @@ class SafeIntervalPlanner:
         hv = self._h = self.time_to_go(goal)
         if not np.isfinite(hv[start]):
             raise PlanningFailed(self.robot, "the goal is not reachable in the free space")
+        if max(float(hv[start]), float(goal_iv[-1, 0])) >= before:
+            # no plan arrives before the goal is free for good, nor faster than alone
+            raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
 
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
@@ -472,6 +478,8 @@ class SafeIntervalPlanner:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
             if time.perf_counter() > deadline:
                 raise PlanningFailed(self.robot, "its search ran out of the time budget")
+            if self.edge_evaluations > max_evaluations:
+                raise PlanningFailed(self.robot, "its search ran out of its effort limit")
             if kind == 0:
                 v, ivi, t_arr, _, _ = states[sid]
                 if (v, ivi) in closed:

@@ -419,5 +419,29 @@ def test_blocking_order_parks_late_and_leaves_early():
             assert sorted(o) == sorted(base)
             assert o.index("a") > o.index("b") and o.index("c") < o.index("d"), (base, both, o)
     # with connectivity off, auto starts with it; the plan is valid
-    assert pl.candidate_orders(connectivity=False)[0] == pl.blocking_order(pl.paper_order())
+    solo = pl.solo_arrivals()
+    slow_first = tuple(sorted(p.names, key=lambda n: -solo[n]))
+    assert pl.candidate_orders(connectivity=False)[0] == pl.blocking_order(slow_first)
     _check(pl.plan("auto"))
+
+
+def test_a_long_way_round_a_parked_robot_is_searched_again_with_rings(monkeypatch):
+    """a parks on b's straight path; without rings b's only way round is via a's far
+    start. That plan is late and long, so b is searched again with the rings near its
+    path and passes a closely."""
+    from planner import prioritized
+
+    p = _problem(
+        [
+            RobotSpec("a", (11.2, 7.2), (6.0, 4.0)),
+            RobotSpec("b", (1.0, 4.0), (9.0, 4.0)),
+        ]
+    )
+    monkeypatch.setattr(prioritized, "LATE_RETRY", np.inf)
+    far = PrioritizedPlanner(p).plan_order(("a", "b"))
+    assert far.robot("b").length > 12.0  # via a's start
+    monkeypatch.setattr(prioritized, "LATE_RETRY", 0.2)
+    near = PrioritizedPlanner(p).plan_order(("a", "b"))
+    _check(near)
+    assert near.robot("b").length < 9.5
+    assert near.robot("b").arrival_time < far.robot("b").arrival_time - 2.0
