@@ -11,7 +11,9 @@ always wait at their starts, and leave when the way is clear). When a robot
 finds no plan on the visibility graph, detour vertices around the starts and
 goals near its shortest path are added and the search is repeated, then
 around every start and goal; last, the later robots' starts are ignored
-(:data:`PASSES`).
+(:data:`PASSES`). A plan without rings that is much later than the robot
+alone on a much longer route is searched again with the near rings, for a
+plan that cuts the delay enough (:data:`LATE_RETRY`).
 
 Connectivity (``planner.connectivity: true``) is maintained by a *tether*
 invariant: the k-th robot in the order must be within communication range of
@@ -67,10 +69,8 @@ PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
 #: fraction of its solo arrival, on a route longer than its shortest path by more than
 #: this fraction of it, is searched again with the rings near its path.
 LATE_RETRY = 0.2
-#: ... and only a plan cutting its delay by at least half of it is wanted, found with
-#: at most this many times the edge evaluations of the first search (at least 1000).
+#: ... and only a plan cutting its delay by at least this fraction of it is wanted.
 RETRY_GAIN = 0.5
-RETRY_EFFORT = np.inf
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -324,10 +324,11 @@ class PrioritizedPlanner(OrderSearch):
             # 1) avoid the starts of later robots for good (they can then always wait);
             # 2) with detour vertices, first near its path; 3) ignore later robots, which
             #    must then get out of the way themselves (needed when a goal lies on a
-            #    later robot's start), the same three graphs
+            #    later robot's start), the same three graphs; a late, long plan
+            #    without rings is searched again with the near ones (LATE_RETRY)
             sight, sight_standing = self._sight() if conn else (None, None)
             found: tuple[VisibilityGraph, list[int], list[float]] | None = None
-            bound, effort = before, np.inf
+            bound = before
             for detours, ignore_later in passes:
                 if found is not None and (detours != "near" or ignore_later != found_ignore):
                     break  # only the near rings of the same pass are tried for a late plan
@@ -360,7 +361,6 @@ class PrioritizedPlanner(OrderSearch):
                         graph.vertex("goal", name),
                         before=bound,
                         deadline=deadline,
-                        max_evaluations=effort,
                     )
                 except PlanningFailed as err:
                     if found is not None:
@@ -384,7 +384,6 @@ class PrioritizedPlanner(OrderSearch):
                 # its path): try the rings near its path, for a much earlier arrival only
                 # (a tighter bound is a smaller search)
                 bound = min(before, solo + RETRY_GAIN * (arrival - solo))
-                effort = RETRY_EFFORT * max(sipp.edge_evaluations, 1000)
             if found is None:
                 assert failure is not None
                 raise PlanningFailed(name, failure.reason, [n for n in planned])

@@ -53,6 +53,16 @@ def _random_edges(rng, n):
     return origins, (ends - origins) / lengths[:, None], lengths
 
 
+def _random_graph(rng):
+    """Visibility graph of 6 random start/goal pairs in an open 10 x 10 m world."""
+    from planner.geometry import configuration_space
+    from planner.visibility import visibility_graph
+
+    cs = configuration_space((10.0, 10.0), [], 0.3)
+    pts = rng.uniform(1, 9, (12, 2))
+    return visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+
+
 def test_line_intervals_against_dense_points():
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -82,15 +92,10 @@ def test_line_intervals_against_dense_points():
 def test_edge_forbidden_is_sound_and_tight():
     """Departing outside the forbidden set keeps separation at every instant
     (dense check); departing well inside it does not."""
-    from planner.geometry import configuration_space
-    from planner.visibility import visibility_graph
-
     rng = np.random.default_rng(4)
-    cs = configuration_space((10.0, 10.0), [], 0.3)
     for _ in range(6):
         traffic, lim = _random_traffic(rng, 5)
-        pts = rng.uniform(1, 9, (12, 2))
-        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        g = _random_graph(rng)
         sep = np.full(len(traffic), 0.6)
         sipp = SafeIntervalPlanner(g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0)
         for u in range(3):
@@ -115,17 +120,13 @@ def test_edge_forbidden_is_sound_and_tight():
 
 def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
     """Skipping traffic segments left before ``t_from`` changes nothing at or after it."""
-    from planner.geometry import configuration_space
     from planner.intervals import complement
-    from planner.visibility import visibility_graph
 
     rng = np.random.default_rng(8)
-    cs = configuration_space((10.0, 10.0), [], 0.3)
     dropped = 0
     for _ in range(4):
         traffic, lim = _random_traffic(rng, 6)
-        pts = rng.uniform(1, 9, (12, 2))
-        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        g = _random_graph(rng)
         sep = np.full(len(traffic), 0.6)
         for tether in (False, True):
             teth = np.full(len(traffic), tether)
@@ -193,16 +194,12 @@ def test_plan_before_a_time_stops_at_the_bound():
     """``before`` only cuts the search: above the earliest arrival the plan is the same,
     at or below it the search gives up (without exploring past the bound)."""
     from planner.errors import PlanningFailed
-    from planner.geometry import configuration_space
-    from planner.visibility import visibility_graph
 
     rng = np.random.default_rng(11)
-    cs = configuration_space((10.0, 10.0), [], 0.3)
     planned = 0
     for _ in range(6):
         traffic, lim = _random_traffic(rng, 5)
-        pts = rng.uniform(1, 9, (12, 2))
-        g = visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
+        g = _random_graph(rng)
         args = (g, lim, traffic, np.full(len(traffic), 0.6), np.zeros(len(traffic), bool), 5.0)
         try:
             verts, deps = SafeIntervalPlanner(*args).plan(0, 1)
