@@ -301,9 +301,8 @@ class OrderSearch:
             trial = {n: r for n, r in robots.items() if n not in group}
             try:
                 for n in group:
-                    trial[n] = self._plan_robot(n, trial, False, IMPROVE_PASSES, deadline=deadline)[
-                        0
-                    ]
+                    new, _ = self._plan_robot(n, trial, False, IMPROVE_PASSES, deadline=deadline)
+                    trial[n] = new
             except PlanningFailed:
                 trial = {}
             longest = max(longest, time.perf_counter() - t0)
