@@ -42,7 +42,7 @@ def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
 def measure(sc, connectivity):
     """(makespan/LB, sum/LB, min λ2) of ``auto`` or None, its time, and the time of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
-    solo = [pl.solo_plan(r).arrival_time for r in sc.problem.robots]
+    solo = list(pl.solo_arrivals().values())
     lb_make, lb_sum = max(solo), sum(solo)
     first = pl.candidate_orders(connectivity)[0]
     t0 = time.perf_counter()

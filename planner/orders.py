@@ -73,6 +73,7 @@ class OrderSearch:
     if TYPE_CHECKING:  # provided by the planner
         problem: Problem
         _least: dict[str, float]
+        _blocking: dict[bool, dict[str, int]]
 
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(
@@ -328,10 +329,10 @@ class OrderSearch:
         slow_first = tuple(sorted(names, key=lambda n: -solo[n]))
         fast_first = slow_first[::-1]
         if conn:
-            # greedy tether-compatible orders: slowest first (a follower can wait
-            # for a leader), then shortest trips first (they clear the way early)
-            # first one that sends robots blocking others' paths late (and robots
-            # starting on them early) as far as the tether allows
+            # greedy tether-compatible orders: first one that sends robots blocking
+            # others' paths late (and robots starting on them early) as far as the tether
+            # allows, then slowest first (a follower can wait for a leader), then
+            # shortest trips first (they clear the way early)
             score = self.blocking_scores()
             for root in sorted(names, key=lambda n: (score[n], -solo[n])):
                 o = self._connected_order(root, solo, score=score)
@@ -369,8 +370,11 @@ class OrderSearch:
         start lies on). With ``both_ends`` each precedence counts at both of
         its robots (out-degree minus in-degree of the precedence graph, the
         ordering rule of the greedy feedback-arc-set heuristic): also + the
-        starts on its own path − the goals on its own path.
+        starts on its own path − the goals on its own path. Cached.
         """
+        got = self._blocking.get(both_ends)
+        if got is not None:
+            return got
         robots = self.problem.robots
         clear = self.problem.settings.clearance
         starts = np.array([r.start for r in robots])
@@ -389,7 +393,10 @@ class OrderSearch:
         score = on_goal.sum(axis=1) - on_start.sum(axis=1)
         if both_ends:
             score = score + on_start.sum(axis=0) - on_goal.sum(axis=0)
-        return {r.name: int(v) for r, v in zip(robots, score, strict=True)}
+        got = self._blocking[both_ends] = {
+            r.name: int(v) for r, v in zip(robots, score, strict=True)
+        }
+        return got
 
     def blocking_order(self, base: tuple[str, ...], both_ends: bool = False) -> tuple[str, ...]:
         """``base`` sorted by :meth:`blocking_scores` (lowest first), ties in ``base`` order."""

@@ -94,6 +94,8 @@ class PrioritizedPlanner(OrderSearch):
         default_factory=dict, repr=False
     )
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
+    _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
+    _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
     _prefix: dict[tuple[bool, tuple[str, ...]], RobotPlan | PlanningFailed] = field(
         default_factory=dict, repr=False
@@ -180,12 +182,15 @@ class PrioritizedPlanner(OrderSearch):
         return communication_links(points, self.problem.communication, self.problem.world.obstacles)
 
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
-        """The robot's shortest path alone (Dijkstra on its visibility graph)."""
-        g = self.graph(robot)
-        p = dijkstra(g, g.vertex("start", robot.name), g.vertex("goal", robot.name))
-        if p is None:
-            raise PlanningFailed(robot.name, "its goal is not reachable from its start")
-        return p
+        """The robot's shortest path alone (Dijkstra on its visibility graph; cached)."""
+        got = self._shortest.get(robot.name)
+        if got is None:
+            g = self.graph(robot)
+            got = dijkstra(g, g.vertex("start", robot.name), g.vertex("goal", robot.name))
+            if got is None:
+                raise PlanningFailed(robot.name, "its goal is not reachable from its start")
+            self._shortest[robot.name] = got
+        return got
 
     def solo_plan(self, robot: RobotSpec) -> RobotPlan:
         """The robot alone on its Ruckig-timed shortest path (the lower bound)."""
@@ -312,86 +317,83 @@ class PrioritizedPlanner(OrderSearch):
         sep = np.array([spec.radius + o.radius + c for o in others])
         later = np.array([o.name not in planned for o in others], dtype=bool)
         tether = np.array([conn and o.name in planned for o in others], dtype=bool)
-        verts: list[int] = []
-        deps: list[float] = []
-        evaluations = 0
-        graph = self.graph(spec)
+
+        def timed(graph: VisibilityGraph, verts: list[int], deps: list[float]) -> RobotPlan:
+            motion = TimedPath.build(
+                graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
+            )
+            return RobotPlan(name, spec.radius, tuple(verts), motion)
+
         if spec.start == spec.goal:
-            verts = [graph.vertex("start", name)]
-        else:
-            failure: PlanningFailed | None = None
-            found_ignore = False
-            # 1) avoid the starts of later robots for good (they can then always wait);
-            # 2) with detour vertices, first near its path; 3) ignore later robots, which
-            #    must then get out of the way themselves (needed when a goal lies on a
-            #    later robot's start), the same three graphs; a late, long plan
-            #    without rings is searched again with the near ones (LATE_RETRY)
-            sight, sight_standing = self._sight() if conn else (None, None)
-            found: tuple[VisibilityGraph, list[int], list[float]] | None = None
-            bound = before
-            for detours, ignore_later in passes:
-                if found is not None and (detours != "near" or ignore_later != found_ignore):
-                    break  # only the near rings of the same pass are tried for a late plan
-                if ignore_later and not later.any():
-                    break
-                if detours is True and (
-                    self.graph(spec, True).n_vertices == self.graph(spec, "near").n_vertices
-                ):
-                    continue  # the near graph (searched just before) was the whole one
-                graph = self.graph(spec, detours)
-                sipp = SafeIntervalPlanner(
-                    graph,
-                    spec.limits,
-                    traffic,
-                    np.where(later & ignore_later, 0.0, sep),
-                    tether,
-                    prob.communication.range,
-                    name,
-                    spec.turn_limits,
-                    spec.start_yaw,
-                    self._edge_profiles(graph, spec.limits),
-                    prob.settings.headway,
-                    sight=sight,
-                    sight_standing=sight_standing,
-                    others_vmax=np.array([o.limits.max_velocity for o in others]),
+            return timed(self.graph(spec), [self.graph(spec).vertex("start", name)], []), 0
+        evaluations = 0
+        failure: PlanningFailed | None = None
+        found: RobotPlan | None = None
+        found_ignore = False
+        bound = before
+        # 1) avoid the starts of later robots for good (they can then always wait);
+        # 2) with detour vertices, first near its path; 3) ignore later robots, which
+        #    must then get out of the way themselves (needed when a goal lies on a
+        #    later robot's start), the same three graphs; a late, long plan without
+        #    rings is searched again with the near ones (LATE_RETRY)
+        sight, sight_standing = self._sight() if conn else (None, None)
+        for detours, ignore_later in passes:
+            if found is not None and (detours != "near" or ignore_later != found_ignore):
+                break  # only the near rings of the same pass are tried for a late plan
+            if ignore_later and not later.any():
+                break
+            if detours is True and (
+                self.graph(spec, True).n_vertices == self.graph(spec, "near").n_vertices
+            ):
+                continue  # the near graph (searched just before) was the whole one
+            graph = self.graph(spec, detours)
+            sipp = SafeIntervalPlanner(
+                graph,
+                spec.limits,
+                traffic,
+                np.where(later & ignore_later, 0.0, sep),
+                tether,
+                prob.communication.range,
+                name,
+                spec.turn_limits,
+                spec.start_yaw,
+                self._edge_profiles(graph, spec.limits),
+                prob.settings.headway,
+                sight=sight,
+                sight_standing=sight_standing,
+                others_vmax=np.array([o.limits.max_velocity for o in others]),
+            )
+            try:
+                verts, deps = sipp.plan(
+                    graph.vertex("start", name),
+                    graph.vertex("goal", name),
+                    before=bound,
+                    deadline=deadline,
                 )
-                try:
-                    verts, deps = sipp.plan(
-                        graph.vertex("start", name),
-                        graph.vertex("goal", name),
-                        before=bound,
-                        deadline=deadline,
-                    )
-                except PlanningFailed as err:
-                    if found is not None:
-                        break  # the rings gave nothing earlier: keep the late plan
-                    failure = err
-                    continue
-                finally:
-                    evaluations += sipp.edge_evaluations
-                late = found is None and detours is False
-                found, found_ignore, failure = (graph, verts, deps), ignore_later, None
-                if not late:
-                    break
-                wp = graph.points[verts]
-                arrival = _arrival(wp, deps, spec)
-                solo = self.solo_arrivals()[name]
-                shortest = self.shortest_path(spec).length
-                length = float(np.linalg.norm(np.diff(wp, axis=0), axis=1).sum())
-                if arrival - solo <= LATE_RETRY * solo or length <= (1 + LATE_RETRY) * shortest:
-                    break
-                # a long way round, much later than alone (often round robots parked on
-                # its path): try the rings near its path, for a much earlier arrival only
-                # (a tighter bound is a smaller search)
-                bound = min(before, solo + RETRY_GAIN * (arrival - solo))
-            if found is None:
-                assert failure is not None
-                raise PlanningFailed(name, failure.reason, [n for n in planned])
-            graph, verts, deps = found
-        motion = TimedPath.build(
-            graph.points[verts], deps, spec.limits, spec.turn_limits, spec.start_yaw
-        )
-        return RobotPlan(name, spec.radius, tuple(verts), motion), evaluations
+            except PlanningFailed as err:
+                if found is not None:
+                    break  # the rings gave nothing earlier: keep the late plan
+                failure = err
+                continue
+            finally:
+                evaluations += sipp.edge_evaluations
+            first = found is None and detours is False
+            found, found_ignore = timed(graph, verts, deps), ignore_later
+            solo = self.solo_arrivals()[name]
+            if not (
+                first
+                and found.arrival_time - solo > LATE_RETRY * solo
+                and found.length > (1 + LATE_RETRY) * self.shortest_path(spec).length
+            ):
+                break
+            # a long way round, much later than alone (often round robots parked on its
+            # path): try the rings near its path, for a much earlier arrival only (a
+            # tighter bound is a smaller search)
+            bound = min(before, solo + RETRY_GAIN * (found.arrival_time - solo))
+        if found is None:
+            assert failure is not None
+            raise PlanningFailed(name, failure.reason, [n for n in planned])
+        return found, evaluations
 
     def _checked(self, plan: Plan) -> Plan:
         """The plan, after the independent checker passed it (with the λ₂ threshold)."""
@@ -418,13 +420,6 @@ class PrioritizedPlanner(OrderSearch):
         if not self._solo:
             self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
         return self._solo
-
-
-def _arrival(wp: np.ndarray, deps: list[float], robot: RobotSpec) -> float:
-    """Arrival time of the last segment of a plan [s]."""
-    if not deps:
-        return 0.0
-    return deps[-1] + segment_duration(float(np.linalg.norm(wp[-1] - wp[-2])), robot.limits)
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

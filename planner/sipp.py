@@ -471,9 +471,9 @@ class SafeIntervalPlanner:
             if len(states) > max_states:
                 break
             f_pop, _, kind, sid, tgt = heapq.heappop(heap)
-            if f_pop >= before and f_pop < np.inf:
+            if f_pop >= before:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
-            if time.perf_counter() > deadline:
+            if deadline < np.inf and time.perf_counter() > deadline:
                 raise PlanningFailed(self.robot, "its search ran out of the time budget")
             if kind == 0:
                 v, ivi, t_arr, _, _ = states[sid]
@@ -488,7 +488,8 @@ class SafeIntervalPlanner:
                     arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
                 f_all = arr_all + hv[nbr]
                 for pos, (f, arr) in enumerate(zip(f_all.tolist(), arr_all.tolist(), strict=True)):
-                    heapq.heappush(heap, (f, arr, 1, sid, pos))
+                    if f < np.inf:  # a vertex that cannot reach the goal is never entered
+                        heapq.heappush(heap, (f, arr, 1, sid, pos))
                 continue
             # lazy edge: evaluate the real earliest arrivals now
             u, ivi, t_arr, _, _ = states[sid]
