@@ -70,6 +70,11 @@ BATCH = 12
 #: piece's whole time window is forbidden when someone comes close to any point of
 #: it, which may delay a departure by up to this, never brings robots closer.
 BLOCK_TIME = 0.1
+#: A plan is accepted once its delay (arrival less the time alone) is within this
+#: fraction of the least delay any plan still to be found could have; 0 is an
+#: earliest-arrival search, which proves optimality by exploring every state that
+#: might arrive earlier.
+DELAY_TOLERANCE = 0.1
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,9 @@ class SafeIntervalPlanner:
         others_vmax: (R,) speed limits of the traffic robots [m/s], for the
             certification margin (the independent checker subtracts
             (v_i + v_j) * VERIFY_DT / 2); their fastest planned speeds if not given.
+        delay_tolerance: a plan is accepted once its delay is within this fraction
+            of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
+            arrival).
 
     With turns, a search state keeps the SIPP key (vertex, safe interval) and
     the minimum wait before leaving a vertex depends on the heading it was
@@ -165,6 +173,7 @@ class SafeIntervalPlanner:
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
     others_vmax: np.ndarray | None = None
+    delay_tolerance: float = DELAY_TOLERANCE
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     # (u, v) → (the departure time from which it is exact, forbidden departures)
     _ecache: dict[tuple[int, int], tuple[float, np.ndarray]] = field(
@@ -428,7 +437,11 @@ class SafeIntervalPlanner:
         before: float = np.inf,
         deadline: float = np.inf,
     ) -> tuple[list[int], list[float]]:
-        """Earliest-arrival plan from ``start`` (at t=0) to ``goal`` (staying forever).
+        """A plan from ``start`` (at t=0) to ``goal`` (staying forever).
+
+        Earliest-arrival with ``delay_tolerance`` 0; otherwise its delay over the
+        time alone on the graph is at most ``1 + delay_tolerance`` times the least
+        delay of any plan.
 
         Args:
             start: start vertex.
@@ -461,17 +474,31 @@ class SafeIntervalPlanner:
             # no plan arrives before the goal is free for good, nor faster than alone
             raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
 
+        # The robot cannot settle at its goal before the goal's last safe interval opens,
+        # so every key is floored there (admissible and still consistent), and ties are
+        # broken towards the goal: when the goal is occupied until late, the search
+        # dives to it instead of exploring everything that could arrive earlier.
+        settle = float(goal_iv[-1, 0])
+        h0 = float(hv[start])
+        tol = self.delay_tolerance
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
         best: dict[tuple[int, int], float] = {(start, 0): 0.0}
-        heap: list[tuple[float, float, int, int, int]] = [(float(hv[start]), 0.0, 0, 0, -1)]
-        # heap item: (f, g, kind, state id or parent id, neighbour position for lazy edges)
+        # heap item: (key, time to go, kind, state id or parent id, neighbour position
+        # for lazy edges)
+        heap: list[tuple[float, float, int, int, int]] = [(max(h0, settle), h0, 0, 0, -1)]
         closed: set[tuple[int, int]] = set()
+        last_goal = len(goal_iv) - 1
+        found = -1  # the earliest goal state generated so far (settling for good)
         while heap:
             if len(states) > max_states:
                 break
-            f_pop, _, kind, sid, tgt = heapq.heappop(heap)
-            if f_pop >= before:
+            key, _, kind, sid, tgt = heapq.heappop(heap)
+            # every plan still to find arrives at ``key`` or later: an arrival found
+            # within the tolerance of the least possible delay is good enough
+            if found >= 0 and states[found][2] <= key + tol * max(key - h0, 0.0):
+                return self._reconstruct(states, found)
+            if key >= before:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
             if deadline < np.inf and time.perf_counter() > deadline:
                 raise PlanningFailed(self.robot, "its search ran out of the time budget")
@@ -480,16 +507,17 @@ class SafeIntervalPlanner:
                 if (v, ivi) in closed:
                     continue
                 closed.add((v, ivi))
-                if v == goal and np.isinf(self.vertex_intervals(v)[ivi, 1]):
+                if v == goal and ivi == last_goal:
                     return self._reconstruct(states, sid)
                 nbr, _ = g.neighbors(v)
                 arr_all = t_arr + self.durations_from(v)
                 if self.turn_limits is not None:
                     arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
-                f_all = arr_all + hv[nbr]
-                for pos, (f, arr) in enumerate(zip(f_all.tolist(), arr_all.tolist(), strict=True)):
+                h_all = hv[nbr]
+                f_all = np.maximum(arr_all + h_all, settle)
+                for pos, (f, h) in enumerate(zip(f_all.tolist(), h_all.tolist(), strict=True)):
                     if f < np.inf:  # a vertex that cannot reach the goal is never entered
-                        heapq.heappush(heap, (f, arr, 1, sid, pos))
+                        heapq.heappush(heap, (f, h, 1, sid, pos))
                 continue
             # lazy edge: evaluate the real earliest arrivals now
             u, ivi, t_arr, _, _ = states[sid]
@@ -498,6 +526,7 @@ class SafeIntervalPlanner:
             tgt = int(g.neighbors(u)[0][tgt])
             forb = self.edge_forbidden(u, tgt, t_arr)
             t_ready = t_arr + self._turn(states, sid, tgt)
+            h = float(hv[tgt])
             for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
                 if (tgt, j) in closed:
                     continue
@@ -508,7 +537,12 @@ class SafeIntervalPlanner:
                 if arr < best.get((tgt, j), np.inf) - 1e-12:
                     best[(tgt, j)] = arr
                     states.append((tgt, j, arr, sid, t_dep))
-                    heapq.heappush(heap, (arr + float(hv[tgt]), arr, 0, len(states) - 1, -1))
+                    heapq.heappush(heap, (max(arr + h, settle), h, 0, len(states) - 1, -1))
+                    if tgt == goal and j == last_goal and arr < before:
+                        if found < 0 or arr < states[found][2]:
+                            found = len(states) - 1
+        if found >= 0:
+            return self._reconstruct(states, found)
         raise PlanningFailed(
             self.robot,
             "no collision-free"

@@ -201,14 +201,42 @@ def test_plan_before_a_time_stops_at_the_bound():
         traffic, lim = _random_traffic(rng, 5)
         g = _random_graph(rng)
         args = (g, lim, traffic, np.full(len(traffic), 0.6), np.zeros(len(traffic), bool), 5.0)
+        exact = {"delay_tolerance": 0.0}
         try:
-            verts, deps = SafeIntervalPlanner(*args).plan(0, 1)
+            verts, deps = SafeIntervalPlanner(*args, **exact).plan(0, 1)
         except PlanningFailed:
             continue
         planned += 1
         arrival = TimedPath.build(g.points[verts], deps, lim).arrival_time
-        same = SafeIntervalPlanner(*args).plan(0, 1, before=arrival + 1e-6)
+        same = SafeIntervalPlanner(*args, **exact).plan(0, 1, before=arrival + 1e-6)
         assert same == (verts, deps)
         with pytest.raises(PlanningFailed, match="cannot arrive before"):
-            SafeIntervalPlanner(*args).plan(0, 1, before=arrival - 1e-6)
+            SafeIntervalPlanner(*args, **exact).plan(0, 1, before=arrival - 1e-6)
     assert planned >= 3
+
+
+def test_delay_tolerance_bounds_the_delay_and_saves_work():
+    """With a delay tolerance the plan's delay over the time alone is within that
+    fraction of the least delay (the earliest-arrival plan's), for less search."""
+    from planner.errors import PlanningFailed
+
+    rng = np.random.default_rng(5)
+    compared, saved = 0, 0
+    for _ in range(12):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        args = (g, lim, traffic, np.full(len(traffic), 0.6), np.zeros(len(traffic), bool), 5.0)
+        exact = SafeIntervalPlanner(*args, delay_tolerance=0.0)
+        loose = SafeIntervalPlanner(*args, delay_tolerance=0.25)
+        try:
+            v0, d0 = exact.plan(0, 1)
+        except PlanningFailed:
+            continue
+        v1, d1 = loose.plan(0, 1)
+        alone = float(exact.time_to_go(1)[0])
+        best = TimedPath.build(g.points[v0], d0, lim).arrival_time
+        got = TimedPath.build(g.points[v1], d1, lim).arrival_time
+        assert best - 1e-9 <= got <= best + 0.25 * (best - alone) + 1e-6
+        compared += 1
+        saved += loose.edge_evaluations < exact.edge_evaluations
+    assert compared >= 4 and saved >= 1
