@@ -71,6 +71,14 @@ PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
 LATE_RETRY = 0.2
 #: ... and only a plan cutting its delay by at least this fraction of it is wanted.
 RETRY_GAIN = 0.5
+#: A robot is first searched tethered to at most this many robots planned before it
+#: (those most often in range of it), then, if that fails, to all of them.
+TETHER_ROBOTS = 8
+#: A search on the graph with rings round every start and goal (the last resort of a
+#: robot) gives up after this many edge evaluations: when it fails it is most often
+#: long (the whole graph of 600-1000 vertices explored), and it seldom succeeds where
+#: the rings near the robot's path failed.
+FULL_RING_EVALUATIONS = 20_000
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -317,6 +325,10 @@ class PrioritizedPlanner(OrderSearch):
         sep = np.array([spec.radius + o.radius + c for o in others])
         later = np.array([o.name not in planned for o in others], dtype=bool)
         tether = np.array([conn and o.name in planned for o in others], dtype=bool)
+        # the invariant holds with any subset of the earlier robots: the few most often
+        # in range make a much cheaper search, and all of them are tried if it fails
+        few = self._tether_subset(spec, paths, tether)
+        tethers = [tether] if few is None else [few, tether]
 
         def timed(graph: VisibilityGraph, verts: list[int], deps: list[float]) -> RobotPlan:
             motion = TimedPath.build(
@@ -337,22 +349,27 @@ class PrioritizedPlanner(OrderSearch):
         #    later robot's start), the same three graphs; a late, long plan without
         #    rings is searched again with the near ones (LATE_RETRY)
         sight, sight_standing = self._sight() if conn else (None, None)
-        for detours, ignore_later in passes:
+        tried: set[tuple[int, bool, int]] = set()
+        for (detours, ignore_later), ti in itertools.product(passes, range(len(tethers))):
             if found is not None and (detours != "near" or ignore_later != found_ignore):
                 break  # only the near rings of the same pass are tried for a late plan
             if ignore_later and not later.any():
                 break
-            if detours is True and (
-                self.graph(spec, True).n_vertices == self.graph(spec, "near").n_vertices
-            ):
-                continue  # the near graph (searched just before) was the whole one
+            if ti > 0 and (found is not None or detours is False):
+                # all tether robots only on graphs with rings, which contain the plain
+                # one (a failure without rings is most often the way being blocked)
+                continue
+            n_vertices = self.graph(spec, detours).n_vertices
+            if (n_vertices, ignore_later, ti) in tried:
+                continue  # graphs are nested: one as large as before is the same search
+            tried.add((n_vertices, ignore_later, ti))
             graph = self.graph(spec, detours)
             sipp = SafeIntervalPlanner(
                 graph,
                 spec.limits,
                 traffic,
                 np.where(later & ignore_later, 0.0, sep),
-                tether,
+                tethers[ti],
                 prob.communication.range,
                 name,
                 spec.turn_limits,
@@ -369,6 +386,7 @@ class PrioritizedPlanner(OrderSearch):
                     graph.vertex("goal", name),
                     before=bound,
                     deadline=deadline,
+                    max_evaluations=FULL_RING_EVALUATIONS if detours is True else np.inf,
                 )
             except PlanningFailed as err:
                 if found is not None:
@@ -394,6 +412,38 @@ class PrioritizedPlanner(OrderSearch):
             assert failure is not None
             raise PlanningFailed(name, failure.reason, [n for n in planned])
         return found, evaluations
+
+    def _tether_subset(
+        self,
+        spec: RobotSpec,
+        paths: list[TimedPath],
+        tether: np.ndarray,
+    ) -> np.ndarray | None:
+        """The :data:`TETHER_ROBOTS` tether robots most often in range of ``spec``.
+
+        Counted on a time grid over the plan so far, for three guesses of where
+        the robot is: on its solo schedule, still at its start, already at its
+        goal. ``None`` when there are not more tether robots than that.
+        """
+        idx = np.flatnonzero(tether)
+        if len(idx) <= TETHER_ROBOTS:
+            return None
+        solo = self.solo_plan(spec).motion
+        end = max([solo.arrival_time] + [paths[i].arrival_time for i in idx])
+        t = np.linspace(0.0, end, 64)
+        guesses = np.stack(
+            [
+                solo.position(np.minimum(t, solo.arrival_time)),
+                np.broadcast_to(np.asarray(spec.start, float), (len(t), 2)),
+                np.broadcast_to(np.asarray(spec.goal, float), (len(t), 2)),
+            ]
+        )  # (3, T, 2)
+        where = np.stack([paths[i].position(np.minimum(t, paths[i].arrival_time)) for i in idx])
+        dist = np.linalg.norm(guesses[:, None] - where[None], axis=-1)  # (3, K, T)
+        score = (dist <= self.problem.communication.range).sum(axis=(0, 2))
+        few = np.zeros_like(tether)
+        few[idx[np.argsort(-score, kind="stable")[:TETHER_ROBOTS]]] = True
+        return few
 
     def _checked(self, plan: Plan) -> Plan:
         """The plan, after the independent checker passed it (with the λ₂ threshold)."""

@@ -436,6 +436,7 @@ class SafeIntervalPlanner:
         max_states: int = 200_000,
         before: float = np.inf,
         deadline: float = np.inf,
+        max_evaluations: float = np.inf,
     ) -> tuple[list[int], list[float]]:
         """A plan from ``start`` (at t=0) to ``goal`` (staying forever).
 
@@ -450,6 +451,7 @@ class SafeIntervalPlanner:
             before: only a plan arriving before this time is wanted [s]: the
                 search stops as soon as its lower bound reaches it.
             deadline: give up at this ``time.perf_counter()`` time.
+            max_evaluations: give up after this many edge evaluations.
 
         Returns:
             (vertex sequence, departure time of each segment [s]).
@@ -502,6 +504,10 @@ class SafeIntervalPlanner:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
             if deadline < np.inf and time.perf_counter() > deadline:
                 raise PlanningFailed(self.robot, "its search ran out of the time budget")
+            if self.edge_evaluations > max_evaluations:
+                raise PlanningFailed(
+                    self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
+                )
             if kind == 0:
                 v, ivi, t_arr, _, _ = states[sid]
                 if (v, ivi) in closed:

@@ -445,3 +445,46 @@ def test_a_long_way_round_a_parked_robot_is_searched_again_with_rings(monkeypatc
     _check(near)
     assert near.robot("b").length < 9.5
     assert near.robot("b").arrival_time < far.robot("b").arrival_time - 2.0
+
+
+def test_tether_subset_is_the_robots_most_often_in_range():
+    """The cheap first tether set: the earlier robots in range of the robot most of the
+    time (on its schedule, at its start, at its goal), not the far ones."""
+    from planner import prioritized
+    from planner.timing import TimedPath
+
+    robots = [
+        RobotSpec("z", (1.0, 4.0), (11.0, 4.0)),
+        RobotSpec("beside", (1.0, 5.5), (11.0, 5.5)),  # drives alongside z
+        RobotSpec("start", (2.0, 2.5), (2.0, 2.5)),  # parked by z's start
+        RobotSpec("far", (11.0, 7.5), (1.0, 7.5)),  # the other way, 3.5 m off
+        RobotSpec("away", (6.0, 0.5), (6.0, 0.5)),  # 3.5 m off the middle only
+    ]
+    pl = PrioritizedPlanner(_problem(robots, comm=3.0, connectivity=True))
+    others = robots[1:]
+    paths = [
+        pl.solo_plan(r).motion if r.start != r.goal else TimedPath.stationary(np.array(r.start))
+        for r in others
+    ]
+    tether = np.ones(len(others), bool)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(prioritized, "TETHER_ROBOTS", 2)
+        few = pl._tether_subset(robots[0], paths, tether)
+        mp.setattr(prioritized, "TETHER_ROBOTS", 4)
+        assert pl._tether_subset(robots[0], paths, tether) is None  # no fewer: all
+    assert few is not None
+    assert [r.name for r, f in zip(others, few, strict=True) if f] == ["beside", "start"]
+
+
+@pytest.mark.parametrize("tether_robots", [1, 1000])
+def test_connected_plans_with_a_tether_subset_and_its_fallback(monkeypatch, tether_robots):
+    """Tethered to one earlier robot first (falling back to all when that fails) or to
+    all from the start: the team stays connected either way."""
+    from planner import prioritized
+
+    monkeypatch.setattr(prioritized, "TETHER_ROBOTS", tether_robots)
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan_order(pl.candidate_orders(True)[0], connectivity=True)
+    res = _check(plan)
+    assert res.min_lambda2 > sc.problem.communication.min_lambda2

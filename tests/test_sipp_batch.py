@@ -240,3 +240,19 @@ def test_delay_tolerance_bounds_the_delay_and_saves_work():
         compared += 1
         saved += loose.edge_evaluations < exact.edge_evaluations
     assert compared >= 4 and saved >= 1
+
+
+def test_max_evaluations_ends_a_long_search():
+    from planner.errors import PlanningFailed
+
+    rng = np.random.default_rng(5)
+    traffic, lim = _random_traffic(rng, 6)
+    g = _random_graph(rng)
+    args = (g, lim, traffic, np.full(len(traffic), 0.6), np.zeros(len(traffic), bool), 5.0)
+    full = SafeIntervalPlanner(*args, delay_tolerance=0.0)
+    full.plan(0, 1)  # this search evaluates more than one batch of edges
+    assert full.edge_evaluations > 20
+    capped = SafeIntervalPlanner(*args, delay_tolerance=0.0)
+    with pytest.raises(PlanningFailed, match="gave up after 20 edge evaluations"):
+        capped.plan(0, 1, max_evaluations=20)
+    assert capped.edge_evaluations <= 20 + 12  # stops within one batch of the cap
