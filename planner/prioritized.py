@@ -79,6 +79,11 @@ TETHER_ROBOTS = 8
 #: long (the whole graph of 600-1000 vertices explored), and it seldom succeeds where
 #: the rings near the robot's path failed.
 FULL_RING_EVALUATIONS = 20_000
+#: A search without rings for a robot whose way robots parked for good close (it must
+#: pass before they park) gives up after this many edge evaluations: such searches
+#: succeed within a few thousand or fail after exploring the whole graph (about 15 000
+#: on the 265-vertex graphs of 50 robots), and the near rings are tried next.
+CLOSED_WAY_EVALUATIONS = 5_000
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -109,6 +114,10 @@ class PrioritizedPlanner(OrderSearch):
         default_factory=dict, repr=False
     )
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
+    # per graph: (point, distance) → the edges passing closer than that to the point
+    _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
+        default_factory=dict, repr=False
+    )
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
@@ -363,12 +372,21 @@ class PrioritizedPlanner(OrderSearch):
             if (n_vertices, ignore_later, ti) in tried:
                 continue  # graphs are nested: one as large as before is the same search
             tried.add((n_vertices, ignore_later, ti))
+            dist = np.where(later & ignore_later, 0.0, sep)
+            effort = np.inf
+            if detours is True:
+                effort = FULL_RING_EVALUATIONS
+            elif detours is False and not self._open_for_good(spec, paths, dist):
+                # robots parked for good close every way to the goal: it must pass before
+                # they park, and a search without rings most often fails after exploring
+                # everything; the graph with the near rings contains this one
+                effort = CLOSED_WAY_EVALUATIONS
             graph = self.graph(spec, detours)
             sipp = SafeIntervalPlanner(
                 graph,
                 spec.limits,
                 traffic,
-                np.where(later & ignore_later, 0.0, sep),
+                dist,
                 tethers[ti],
                 prob.communication.range,
                 name,
@@ -386,7 +404,7 @@ class PrioritizedPlanner(OrderSearch):
                     graph.vertex("goal", name),
                     before=bound,
                     deadline=deadline,
-                    max_evaluations=FULL_RING_EVALUATIONS if detours is True else np.inf,
+                    max_evaluations=effort,
                 )
             except PlanningFailed as err:
                 if found is not None:
@@ -412,6 +430,33 @@ class PrioritizedPlanner(OrderSearch):
             assert failure is not None
             raise PlanningFailed(name, failure.reason, [n for n in planned])
         return found, evaluations
+
+    def _open_for_good(self, spec: RobotSpec, paths: list[TimedPath], dist: np.ndarray) -> bool:
+        """Whether the robot's start and goal stay joined once everyone has parked.
+
+        On the robot's graph without rings, by the edges passing no other robot's
+        final position (goal, or start for a robot that does not move) closer than
+        ``dist`` (per other robot; 0 ignores it). When they do (and without a
+        tether), a plan exists on that graph: wait at the start, which every
+        other robot avoids, until the last one has parked.
+        """
+        graph = self.graph(spec)
+        cache = self._blockers.setdefault(id(graph), {})
+        keys = [
+            (float(p.waypoints[-1][0]), float(p.waypoints[-1][1]), round(float(d), 9))
+            for p, d in zip(paths, dist, strict=True)
+            if d > 0
+        ]
+        missing = [k for k in dict.fromkeys(keys) if k not in cache]
+        if missing:
+            m = np.array(missing)
+            cache.update(zip(missing, graph.edges_near(m[:, :2], m[:, 2]), strict=True))
+        if not keys:
+            return True
+        removed = np.logical_or.reduce([cache[k] for k in keys])
+        return graph.joined(
+            graph.vertex("start", spec.name), graph.vertex("goal", spec.name), removed
+        )
 
     def _tether_subset(
         self,

@@ -21,6 +21,7 @@ from typing import Any, Literal
 import numpy as np
 import scipy.sparse as sp
 import shapely
+from scipy.sparse import csgraph
 
 from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2
 
@@ -211,6 +212,28 @@ class VisibilityGraph:
         """(E, 2) vertex-index pairs with i < j."""
         coo = sp.triu(self.adjacency, k=1).tocoo()
         return np.stack([coo.row, coo.col], axis=1)
+
+    def edges_near(self, points: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """(P, E) whether each edge of :attr:`edges` passes closer than ``dist[p]`` to point p."""
+        from planner.traffic import disc_chords
+
+        e = self.edges
+        a, b = self.points[e[:, 0]], self.points[e[:, 1]]
+        length = np.linalg.norm(b - a, axis=1)
+        u = (b - a) / np.maximum(length, 1e-300)[:, None]
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        lo, hi = disc_chords(
+            a[None], u[None], length[None], pts[:, None], np.asarray(dist, float)[:, None]
+        )
+        return lo <= hi
+
+    def joined(self, a: int, b: int, removed: np.ndarray) -> bool:
+        """Whether vertices ``a`` and ``b`` stay connected without the edges ``removed`` (E,)."""
+        keep = self.edges[~np.asarray(removed, bool)]
+        n = self.n_vertices
+        m = sp.coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(n, n))
+        _, label = csgraph.connected_components(m, directed=False)
+        return bool(label[a] == label[b])
 
     def neighbors(self, v: int) -> tuple[np.ndarray, np.ndarray]:
         """Neighbour indices of ``v`` and the edge lengths to them [m]."""

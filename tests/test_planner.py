@@ -488,3 +488,23 @@ def test_connected_plans_with_a_tether_subset_and_its_fallback(monkeypatch, teth
     plan = pl.plan_order(pl.candidate_orders(True)[0], connectivity=True)
     res = _check(plan)
     assert res.min_lambda2 > sc.problem.communication.min_lambda2
+
+
+@pytest.mark.parametrize(("park", "open_"), [((6.0, 4.0), False), ((9.0, 4.0), True)])
+def test_a_robot_parked_on_the_only_way_closes_it_for_good(park, open_):
+    """b's way from (6, 1) to (6, 7), right of a wall, without rings: a robot parked on
+    it closes it once everyone has parked; parked off it, not."""
+    from planner.timing import TimedPath
+
+    wall = [(2.5, 0.2), (3.5, 0.2), (3.5, 7.8), (2.5, 7.8)]
+    robots = [
+        RobotSpec("a", (6.0, 4.7), park),
+        RobotSpec("b", (6.0, 1.0), (6.0, 7.0)),
+        RobotSpec("c", (1.0, 1.0), (1.0, 7.0)),
+    ]
+    pl = PrioritizedPlanner(_problem(robots, obstacles=[wall]))
+    parked = [TimedPath.stationary(np.array(park)), TimedPath.stationary(np.array((1.0, 1.0)))]
+    assert pl._open_for_good(robots[1], parked, np.full(2, 0.6)) is open_
+    assert pl._open_for_good(robots[1], parked, np.zeros(2))  # nobody counted: open
+    plan = pl.plan_order(("a", "c", "b"))  # closed: the rings near b's path take it round
+    _check(plan)

@@ -81,3 +81,21 @@ def test_targets_straight_left_at_the_same_height_are_tested():
     free = np.array([[8.0, 9.0]])
     far = np.array([[2.0, 9.0]])
     assert visibility_matrix(free, far, pieces)[0, 0]
+
+
+def test_edges_near_points_and_joined_without_them(small_world):
+    """``edges_near`` equals shapely distances; removing every edge near the points
+    around one vertex cuts it off, removing none keeps the graph connected."""
+    _, cs = small_world
+    g = visibility_graph(cs)
+    rng = np.random.default_rng(2)
+    pts = free_points(cs, rng, 5)
+    dist = rng.uniform(0.2, 1.5, 5)
+    near = g.edges_near(pts, dist)
+    e = g.edges
+    lines = shapely.linestrings(np.stack([g.points[e[:, 0]], g.points[e[:, 1]]], axis=1))
+    for p, d, row in zip(pts, dist, near, strict=True):
+        assert np.array_equal(row, shapely.distance(lines, shapely.points(p)) < d)
+    assert g.joined(0, g.n_vertices - 1, np.zeros(g.n_edges, bool))
+    cut = (e == 0).any(axis=1)  # every edge at vertex 0
+    assert not g.joined(0, 1, cut)
