@@ -301,3 +301,21 @@ def configuration_space(
     """Build the configuration space for an inflation of ``radius + clearance`` [m]."""
     inflated = tuple(inflate_convex(o, inflation) for o in obstacles)
     return ConfigurationSpace(size=size, inflation=float(inflation), inflated=inflated)
+
+
+def disc_chords(
+    a: np.ndarray, u: np.ndarray, length: np.ndarray, centre: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where segments come within a distance of points, elementwise (broadcasting).
+
+    The points ``a + σ u`` (σ in [0, length], ``u`` a unit vector, or zero for
+    a point) within ``dist`` of ``centre``; empty as lo > hi.
+    """
+    w = centre - a
+    along = w[..., 0] * u[..., 0] + w[..., 1] * u[..., 1]
+    half2 = dist * dist - (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] - along * along)
+    half = np.sqrt(np.maximum(half2, 0.0))
+    lo = np.maximum(along - half, 0.0)
+    hi = np.minimum(along + half, length)
+    bad = (half2 <= 0) | (dist <= 0)
+    return np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)

@@ -436,9 +436,10 @@ class PrioritizedPlanner(OrderSearch):
 
         On the robot's graph without rings, by the edges passing no other robot's
         final position (goal, or start for a robot that does not move) closer than
-        ``dist`` (per other robot; 0 ignores it). When they do (and without a
-        tether), a plan exists on that graph: wait at the start, which every
-        other robot avoids, until the last one has parked.
+        ``dist`` (per other robot; 0 ignores it). When they are, and the start
+        is safe for good (robots planned before avoided it), waiting there until
+        the last robot has parked and then driving is a plan (without a
+        tether); when not, the robot must pass before the way closes.
         """
         graph = self.graph(spec)
         cache = self._blockers.setdefault(id(graph), {})

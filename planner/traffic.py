@@ -15,6 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
+from planner.geometry import disc_chords
 from planner.timing import TimedPath
 
 
@@ -356,24 +357,6 @@ def near_path(points: np.ndarray, path: np.ndarray, dist: float | np.ndarray) ->
     d = d[:, None] if d.ndim else np.full(len(a), float(d))
     lo, hi = disc_chords(a[None], u[None], length[None], points[:, None], d)
     return np.any(lo <= hi, axis=1)
-
-
-def disc_chords(
-    a: np.ndarray, u: np.ndarray, length: np.ndarray, centre: np.ndarray, dist: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Where segments come within a distance of points, elementwise (broadcasting).
-
-    The points ``a + σ u`` (σ in [0, length], ``u`` a unit vector, or zero for
-    a point) within ``dist`` of ``centre``; empty as lo > hi.
-    """
-    w = centre - a
-    along = w[..., 0] * u[..., 0] + w[..., 1] * u[..., 1]
-    half2 = dist * dist - (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1] - along * along)
-    half = np.sqrt(np.maximum(half2, 0.0))
-    lo = np.maximum(along - half, 0.0)
-    hi = np.minimum(along + half, length)
-    bad = (half2 <= 0) | (dist <= 0)
-    return np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)
 
 
 def capsule_chords(

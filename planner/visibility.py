@@ -23,7 +23,7 @@ import scipy.sparse as sp
 import shapely
 from scipy.sparse import csgraph
 
-from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2
+from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2, disc_chords
 
 ANGLE_EPS = 1e-10
 _ROW_STRIDE = 8.0  # > 2π: separates rows when sorting angles of many sources at once
@@ -215,8 +215,6 @@ class VisibilityGraph:
 
     def edges_near(self, points: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """(P, E) whether each edge of :attr:`edges` passes closer than ``dist[p]`` to point p."""
-        from planner.traffic import disc_chords
-
         e = self.edges
         a, b = self.points[e[:, 0]], self.points[e[:, 1]]
         length = np.linalg.norm(b - a, axis=1)
