@@ -55,5 +55,9 @@ class PlanningFailed(MissionFailed):
         super().__init__(f"{who}{reason}{extra}")
 
 
+class SearchGaveUp(PlanningFailed):
+    """A search stopped at its effort limit (not a proof that no plan exists)."""
+
+
 class TimingError(MrppError):
     """Ruckig failed to time a path segment."""

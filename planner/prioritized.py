@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 
 from planner.connectivity import communication_links
-from planner.errors import PlanningFailed
+from planner.errors import PlanningFailed, SearchGaveUp
 from planner.geometry import ConfigurationSpace, configuration_space
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
@@ -409,7 +409,8 @@ class PrioritizedPlanner(OrderSearch):
             except PlanningFailed as err:
                 if found is not None:
                     break  # the rings gave nothing earlier: keep the late plan
-                failure = err
+                if failure is None or not isinstance(err, SearchGaveUp):
+                    failure = err  # the reason told is a proof over a graph when there is one
                 continue
             finally:
                 evaluations += sipp.edge_evaluations

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
-from planner.errors import PlanningFailed
+from planner.errors import PlanningFailed, SearchGaveUp
 from planner.intervals import (
     chain_merge,
     complement,
@@ -505,7 +505,7 @@ class SafeIntervalPlanner:
             if deadline < np.inf and time.perf_counter() > deadline:
                 raise PlanningFailed(self.robot, "its search ran out of the time budget")
             if self.edge_evaluations > max_evaluations:
-                raise PlanningFailed(
+                raise SearchGaveUp(
                     self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
                 )
             if kind == 0:

@@ -508,3 +508,27 @@ def test_a_robot_parked_on_the_only_way_closes_it_for_good(park, open_):
     assert pl._open_for_good(robots[1], parked, np.zeros(2))  # nobody counted: open
     plan = pl.plan_order(("a", "c", "b"))  # closed: the rings near b's path take it round
     _check(plan)
+
+
+def test_a_failure_reports_the_proof_not_an_effort_limit(monkeypatch):
+    """a parks in the one-robot corridor b must take: every search of b fails; the
+    last one stops at its (here tiny) effort limit, and b's reason is still the proof
+    from the searches before it."""
+    from planner import prioritized
+
+    left = [(0.2, 3.0), (5.4, 3.0), (5.4, 5.0), (0.2, 5.0)]
+    right = [(6.6, 3.0), (11.8, 3.0), (11.8, 5.0), (6.6, 5.0)]
+    p = _problem(
+        [
+            RobotSpec("a", (6.0, 1.0), (6.0, 4.0)),
+            RobotSpec("b", (6.0, 6.8), (6.0, 1.8)),
+            RobotSpec("c", (1.0, 7.0), (2.0, 7.5)),  # far from b's way: rings of its own
+        ],
+        obstacles=[left, right],
+    )
+    pl = PrioritizedPlanner(p)
+    assert pl.graph(p.robot("b"), True).n_vertices > pl.graph(p.robot("b"), "near").n_vertices
+    monkeypatch.setattr(prioritized, "FULL_RING_EVALUATIONS", 0)
+    with pytest.raises(PlanningFailed, match="no collision-free path") as err:
+        pl.plan_order(("a", "b", "c"))
+    assert "gave up" not in str(err.value)

@@ -243,7 +243,7 @@ def test_delay_tolerance_bounds_the_delay_and_saves_work():
 
 
 def test_max_evaluations_ends_a_long_search():
-    from planner.errors import PlanningFailed
+    from planner.errors import SearchGaveUp
 
     rng = np.random.default_rng(5)
     traffic, lim = _random_traffic(rng, 6)
@@ -253,6 +253,6 @@ def test_max_evaluations_ends_a_long_search():
     full.plan(0, 1)  # this search evaluates more than one batch of edges
     assert full.edge_evaluations > 20
     capped = SafeIntervalPlanner(*args, delay_tolerance=0.0)
-    with pytest.raises(PlanningFailed, match="gave up after 20 edge evaluations"):
+    with pytest.raises(SearchGaveUp, match="gave up after 20 edge evaluations"):
         capped.plan(0, 1, max_evaluations=20)
     assert capped.edge_evaluations <= 20 + 12  # stops within one batch of the cap
