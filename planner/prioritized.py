@@ -13,7 +13,10 @@ goals near its shortest path are added and the search is repeated, then
 around every start and goal; last, the later robots' starts are ignored
 (:data:`PASSES`). A plan without rings that is much later than the robot
 alone on a much longer route is searched again with the near rings, for a
-plan that cuts the delay enough (:data:`LATE_RETRY`).
+plan that cuts the delay enough (:data:`LATE_RETRY`). Two searches have
+effort limits: the one without rings when robots parked for good close the
+robot's way (:data:`CLOSED_WAY_EVALUATIONS`), and the one with rings round
+every start and goal (:data:`FULL_RING_EVALUATIONS`).
 
 Connectivity (``planner.connectivity: true``) is maintained by a *tether*
 invariant: the k-th robot in the order must be within communication range of
@@ -23,7 +26,10 @@ then connected at every instant (a vertex joined to a connected graph keeps it
 connected). The invariant needs an order in which every robot's start is in
 range of an earlier robot's start and its goal of an earlier robot's goal, and
 robots later in the order can only keep up with those before them, so the
-order matters (:mod:`planner.orders` searches it). A positive
+order matters (:mod:`planner.orders` searches it). The invariant holds for
+any subset of the earlier robots: a robot is first tethered to the
+:data:`TETHER_ROBOTS` most often in range of it (a much cheaper search), and
+to all of them only if that fails. A positive
 ``communication.min_lambda2`` is checked on the finished plan. When no order
 works the planner says so.
 """

@@ -9,7 +9,11 @@ of departure times at which that motion would come too close to anyone is
 computed in continuous time and the earliest feasible departure is taken.
 Successors are evaluated lazily (when popped); the first pop from a vertex
 evaluates a batch of its edges at once, vectorised (those with the least time
-to the goal first), since the next pops are most likely among them.
+to the goal first), since the next pops are most likely among them. Keys are
+floored at the opening of the goal's last safe interval, ties go towards the
+goal, and a plan whose delay is within :data:`DELAY_TOLERANCE` of the least
+delay still possible is accepted (bounded-suboptimal: an earliest-arrival
+search would explore every state that might arrive a little earlier).
 
 Continuous-time guarantee: for the separation, each edge is cut into pieces
 of :data:`BLOCK_TIME` of motion, and a departure is forbidden when, during a
