@@ -319,3 +319,28 @@ def disc_chords(
     hi = np.minimum(along + half, length)
     bad = (half2 <= 0) | (dist <= 0)
     return np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)
+
+
+def segments_near(
+    a: np.ndarray, b: np.ndarray, points: np.ndarray, dist: np.ndarray | float
+) -> np.ndarray:
+    """(P, S) whether segments ``a[s] → b[s]`` (S, 2) pass closer than ``dist`` to points.
+
+    ``dist`` is one distance or one per point (P,); a segment may be a point (a = b).
+    """
+    length = np.linalg.norm(b - a, axis=1)
+    u = (b - a) / np.maximum(length, 1e-300)[:, None]
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    d = np.asarray(dist, dtype=float)
+    d = d[:, None] if d.ndim else np.full((1, len(a)), float(d))
+    lo, hi = disc_chords(a[None], u[None], length[None], pts[:, None], d)
+    return lo <= hi
+
+
+def near_path(points: np.ndarray, path: np.ndarray, dist: float | np.ndarray) -> np.ndarray:
+    """(n,) whether points (n, 2) are within ``dist`` of a polyline (k, 2).
+
+    ``dist`` is one distance or one per point (n,); a polyline of one point is that point.
+    """
+    a, b = (path, path) if len(path) == 1 else (path[:-1], path[1:])
+    return segments_near(a, b, points, dist).any(axis=1)

@@ -36,8 +36,8 @@ import numpy as np
 
 from planner.connectivity import algebraic_connectivity, communication_weights
 from planner.errors import PlanningFailed
+from planner.geometry import near_path
 from planner.plan import Plan, RobotPlan
-from planner.traffic import near_path
 
 if TYPE_CHECKING:
     from planner.problem import KinematicLimits, Problem, RobotSpec

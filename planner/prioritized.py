@@ -45,7 +45,7 @@ import numpy as np
 
 from planner.connectivity import communication_links
 from planner.errors import PlanningFailed, SearchGaveUp
-from planner.geometry import ConfigurationSpace, configuration_space
+from planner.geometry import ConfigurationSpace, configuration_space, near_path
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
@@ -53,7 +53,7 @@ from planner.search import GraphPath, dijkstra
 from planner.sight import Sight
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
-from planner.traffic import Traffic, near_path
+from planner.traffic import Traffic
 from planner.verify import verify_plan
 from planner.visibility import VisibilityGraph, visibility_graph
 
@@ -113,6 +113,7 @@ class PrioritizedPlanner(OrderSearch):
         default_factory=dict, repr=False
     )
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
+    _solo_plans: dict[str, RobotPlan] = field(default_factory=dict, repr=False)
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
@@ -216,13 +217,17 @@ class PrioritizedPlanner(OrderSearch):
         return got
 
     def solo_plan(self, robot: RobotSpec) -> RobotPlan:
-        """The robot alone on its Ruckig-timed shortest path (the lower bound)."""
-        p = self.shortest_path(robot)
-        g = self.graph(robot)
-        wp = g.points[list(p.vertices)]
-        deps = _back_to_back(wp, robot)
-        motion = TimedPath.build(wp, deps, robot.limits, robot.turn_limits, robot.start_yaw)
-        return RobotPlan(robot.name, robot.radius, p.vertices, motion)
+        """The robot alone on its Ruckig-timed shortest path (the lower bound; cached)."""
+        got = self._solo_plans.get(robot.name)
+        if got is None:
+            p = self.shortest_path(robot)
+            wp = self.graph(robot).points[list(p.vertices)]
+            deps = _back_to_back(wp, robot)
+            motion = TimedPath.build(wp, deps, robot.limits, robot.turn_limits, robot.start_yaw)
+            got = self._solo_plans[robot.name] = RobotPlan(
+                robot.name, robot.radius, p.vertices, motion
+            )
+        return got
 
     # -- planning ---------------------------------------------------------
     def plan_order(
@@ -374,10 +379,10 @@ class PrioritizedPlanner(OrderSearch):
                 # all tether robots only on graphs with rings, which contain the plain
                 # one (a failure without rings is most often the way being blocked)
                 continue
-            n_vertices = self.graph(spec, detours).n_vertices
-            if (n_vertices, ignore_later, ti) in tried:
+            graph = self.graph(spec, detours)
+            if (graph.n_vertices, ignore_later, ti) in tried:
                 continue  # graphs are nested: one as large as before is the same search
-            tried.add((n_vertices, ignore_later, ti))
+            tried.add((graph.n_vertices, ignore_later, ti))
             dist = np.where(later & ignore_later, 0.0, sep)
             effort = np.inf
             if detours is True:
@@ -387,7 +392,6 @@ class PrioritizedPlanner(OrderSearch):
                 # they park, and a search without rings most often fails after exploring
                 # everything; the graph with the near rings contains this one
                 effort = CLOSED_WAY_EVALUATIONS
-            graph = self.graph(spec, detours)
             sipp = SafeIntervalPlanner(
                 graph,
                 spec.limits,

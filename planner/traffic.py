@@ -343,22 +343,6 @@ class Traffic:
         return np.stack([t_lo, t_hi], axis=-1)
 
 
-def near_path(points: np.ndarray, path: np.ndarray, dist: float | np.ndarray) -> np.ndarray:
-    """(n,) whether points (n, 2) are within ``dist`` of a polyline (k, 2).
-
-    ``dist`` is one distance or one per point (n,); a polyline of one point is that point.
-    """
-    a, b = path[:-1], path[1:]
-    if len(path) == 1:
-        a, b = path, path
-    length = np.linalg.norm(b - a, axis=1)
-    u = (b - a) / np.maximum(length, 1e-300)[:, None]
-    d = np.asarray(dist, dtype=float)
-    d = d[:, None] if d.ndim else np.full(len(a), float(d))
-    lo, hi = disc_chords(a[None], u[None], length[None], points[:, None], d)
-    return np.any(lo <= hi, axis=1)
-
-
 def capsule_chords(
     origin: np.ndarray,
     direction: np.ndarray,

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 import shapely
 from scipy.sparse import csgraph
 
-from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2, disc_chords
+from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2, segments_near
 
 ANGLE_EPS = 1e-10
 _ROW_STRIDE = 8.0  # > 2π: separates rows when sorting angles of many sources at once
@@ -216,14 +216,7 @@ class VisibilityGraph:
     def edges_near(self, points: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """(P, E) whether each edge of :attr:`edges` passes closer than ``dist[p]`` to point p."""
         e = self.edges
-        a, b = self.points[e[:, 0]], self.points[e[:, 1]]
-        length = np.linalg.norm(b - a, axis=1)
-        u = (b - a) / np.maximum(length, 1e-300)[:, None]
-        pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        lo, hi = disc_chords(
-            a[None], u[None], length[None], pts[:, None], np.asarray(dist, float)[:, None]
-        )
-        return lo <= hi
+        return segments_near(self.points[e[:, 0]], self.points[e[:, 1]], points, dist)
 
     def joined(self, a: int, b: int, removed: np.ndarray) -> bool:
         """Whether vertices ``a`` and ``b`` stay connected without the edges ``removed`` (E,)."""

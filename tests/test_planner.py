@@ -348,7 +348,7 @@ def test_detour_rings_near_the_path_route_around_a_parked_robot():
 def test_near_path_matches_shapely_distances():
     from shapely.geometry import LineString, Point
 
-    from planner.traffic import near_path
+    from planner.geometry import near_path
 
     rng = np.random.default_rng(5)
     for k in (1, 2, 5):
