@@ -23,10 +23,12 @@ segments): no sampling of the moving robot. The other robots' arc tables
 give occupancy times that contain the exact ones, so the separation needs no
 margin for them; it is only kept larger by the motion allowance the
 independent checker subtracts between its samples, so that every plan can be
-certified. The tether is sampled: between samples the robot is within
-``vmax * dtau / 2`` of one, which is subtracted from the range
-(``TETHER_MARGIN``), and its in-range times, which must not be optimistic,
-lose one arc-table step as a distance margin.
+certified. For the tether, edges are cut into pieces of at most
+``2 TETHER_MARGIN`` of motion, and a departure is allowed only when, during
+each piece's whole time window, some tether robot is in range of *every*
+point of the piece (within range of both its ends: the lens of two discs,
+intersected exactly with the other robot's segments); the in-range times,
+which must not be optimistic, lose one arc-table step as a distance margin.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ from planner.traffic import Traffic
 from planner.verify import VERIFY_DT
 from planner.visibility import VisibilityGraph
 
-#: The same for the communication tether (range is subtracted by it) [m].
+#: Half the longest piece an edge is cut into for the communication tether [m].
 TETHER_MARGIN = 0.15
 #: Separation kept beyond the certification allowance of the checker [m].
 CERT_MARGIN = 1e-4
@@ -179,8 +181,9 @@ class SafeIntervalPlanner:
     others_vmax: np.ndarray | None = None
     delay_tolerance: float = DELAY_TOLERANCE
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    # (u, v) → (the departure time from which it is exact, forbidden departures)
-    _ecache: dict[tuple[int, int], tuple[float, np.ndarray]] = field(
+    # u → (per edge out of u in neighbour order: the departure time from which its
+    # forbidden departures are exact (inf: not evaluated), and those departures)
+    _ecache: dict[int, tuple[np.ndarray, list[np.ndarray]]] = field(
         default_factory=dict, repr=False
     )
     edge_evaluations: int = 0
@@ -188,6 +191,8 @@ class SafeIntervalPlanner:
     def __post_init__(self) -> None:
         self._profiles = self.profiles or EdgeProfiles(self.graph, self.limits)
         self._tethered = bool(np.any(self.tether)) and len(self.traffic) > 0
+        # the tether robots' segments only: the others never count for the tether
+        self._tether_traffic = self.traffic.only(self.tether) if self._tethered else self.traffic
         vmax_others = max(
             (float(np.max(q.v0)) for p in self.traffic.paths for q in p.profiles), default=0.0
         )
@@ -208,11 +213,6 @@ class SafeIntervalPlanner:
         # robots that never move block every edge passing near them, for all time
         self._still_mask = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], bool)
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
-        # tether samples are at most 2 TETHER_MARGIN / vmax apart: a forbidden departure
-        # interval ends at most half of that after its traffic segment is left (separation
-        # intervals end before it)
-        vmax = self.limits.max_velocity
-        self._prune_slack = 2.0 * TETHER_MARGIN / vmax + 1e-6
 
     # -- safe intervals -------------------------------------------------
     def vertex_intervals(self, v: int) -> np.ndarray:
@@ -229,12 +229,13 @@ class SafeIntervalPlanner:
         groups, bad = [pi], [occ]
         if self._tethered:
             reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
-            ni, seg, a_lo, a_hi = self.traffic.point_arc_ranges(pts, reach)
+            tt = self._tether_traffic
+            ni, seg, a_lo, a_hi = tt.point_arc_ranges(pts, reach)
             standing = self.sight_standing or self.sight
             if standing is not None:
-                vis, a_lo, a_hi = self._visible(pts[ni], seg, a_lo, a_hi, standing)
+                vis, a_lo, a_hi = self._visible(pts[ni], seg, a_lo, a_hi, standing, tt)
                 ni, seg = ni[vis], seg[vis]
-            near = self.traffic.arc_times(seg, a_lo, a_hi)
+            near = tt.arc_times(seg, a_lo, a_hi)
             gi, gaps = grouped_gaps(ni, near, n, lo=0.0)
             groups.append(gi)
             bad.append(gaps)
@@ -249,16 +250,23 @@ class SafeIntervalPlanner:
         A query evaluates, in one vectorised batch, up to :data:`BATCH` edges
         out of ``u`` not yet evaluated: ``u → v`` and those most likely to be
         needed next (least time via them to the goal). Traffic segments left
-        for good before ``t_from`` (less the sampling slack) are skipped, so
-        the result is exact for departures at or after ``t_from`` only (before
-        it, it may miss intervals); a later query from an earlier time
-        evaluates again.
+        for good before ``t_from``, and encounters
+        that could only matter for earlier departures, are skipped, so the
+        result is exact for departures at or after ``t_from`` only (before it,
+        it may miss intervals, or hold spurious ones); a later query from an
+        earlier time evaluates again.
         """
-        got = self._ecache.get((u, v))
-        if got is None or got[0] > t_from:
-            self._evaluate_from(u, v, t_from)
-            got = self._ecache[(u, v)]
-        return got[1]
+        return self._forbidden_at(
+            u, int(np.flatnonzero(self.graph.neighbors(u)[0] == v)[0]), t_from
+        )
+
+    def _forbidden_at(self, u: int, pos: int, t_from: float) -> np.ndarray:
+        """:meth:`edge_forbidden` of the edge to ``u``'s neighbour number ``pos``."""
+        got = self._ecache.get(u)
+        if got is None or got[0][pos] > t_from:
+            self._evaluate_from(u, pos, t_from)
+            got = self._ecache[u]
+        return got[1][pos]
 
     def durations_from(self, u: int) -> np.ndarray:
         """Motion time of every edge out of ``u`` (in neighbour order) [s]."""
@@ -272,16 +280,16 @@ class SafeIntervalPlanner:
         """(n,) least motion time from each vertex to ``goal`` alone, stops at vertices [s]."""
         return self._profiles.time_to_go(goal)
 
-    def _evaluate_from(self, u: int, v: int, t_from: float) -> None:
+    def _evaluate_from(self, u: int, pos: int, t_from: float) -> None:
         nbr, lens = self.graph.neighbors(u)
-        cache = self._ecache
-        todo = np.array(
-            [(u, w) not in cache or cache[(u, w)][0] > t_from for w in nbr.tolist()], dtype=bool
-        )
-        idx = np.flatnonzero(todo)
+        cache = self._ecache.get(u)
+        if cache is None:
+            empty = np.zeros((0, 2))
+            cache = self._ecache[u] = (np.full(len(nbr), np.inf), [empty] * len(nbr))
+        idx = np.flatnonzero(cache[0] > t_from)
         if len(idx) > BATCH:
             key = self.durations_from(u)[idx] + self._h[nbr[idx]]
-            key[nbr[idx] == v] = -np.inf
+            key[idx == pos] = -np.inf
             idx = idx[np.argsort(key, kind="stable")[:BATCH]]
         ws, lengths = nbr[idx], lens[idx]
         self.edge_evaluations += len(ws)
@@ -296,13 +304,14 @@ class SafeIntervalPlanner:
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)
         # segments left before any sample of a departure ≥ t_from can matter
-        traffic = self.traffic.after(t_from - self._prune_slack)
+        traffic = self.traffic.after(t_from)
         if len(self.traffic.seg_len):
-            blocked, g, forb = self._separation_forbidden(edges, traffic)
+            blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
             groups.append(g)
             parts.append(forb)
         if self._tethered:
-            g, forb = self._tether_forbidden(edges, blocked, traffic)
+            tethers = self._tether_traffic.after(t_from)
+            g, forb = self._tether_forbidden(edges, blocked, tethers, t_from)
             groups.append(g)
             parts.append(forb)
         if blocked.any():
@@ -312,11 +321,12 @@ class SafeIntervalPlanner:
             g, forb = grouped_merge(np.concatenate(groups), np.concatenate(parts))
         else:
             g, forb = np.zeros(0, int), np.zeros((0, 2))
-        for w, f in zip(ws.tolist(), split_groups(g, forb, len(ws)), strict=True):
-            cache[(u, w)] = (t_from, f)
+        cache[0][idx] = t_from
+        for i, f in zip(idx.tolist(), split_groups(g, forb, len(ws)), strict=True):
+            cache[1][i] = f
 
     def _separation_forbidden(
-        self, e: _Edges, traffic: Traffic
+        self, e: _Edges, traffic: Traffic, t_from: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Departures that bring the robot too close to someone, per edge.
 
@@ -330,7 +340,7 @@ class SafeIntervalPlanner:
             (edges blocked for good by a robot that never moves (E,), edge of
             each interval, forbidden departure intervals).
         """
-        pe, t0, t1, a0, a1 = _pieces(e.table, BLOCK_TIME)
+        pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
         # no distance margin: occupancy times from the arc tables contain the exact ones
         dist = np.broadcast_to(self._sep_cert[None], (len(e.lengths), len(self._sep_cert)))
         extra = None
@@ -339,7 +349,7 @@ class SafeIntervalPlanner:
             mid = e.table.duration[pe] / 2
             extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
         blocked, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, self._still_mask
+            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, self._still_mask, t0, t_from
         )
         occ = traffic.arc_times(seg, s_lo, s_hi)
         forb = occ - np.stack([t1[k], t0[k]], axis=1)
@@ -348,32 +358,34 @@ class SafeIntervalPlanner:
         return blocked, key // max(len(traffic.seg_len), 1), forb
 
     def _tether_forbidden(
-        self, e: _Edges, blocked: np.ndarray, traffic: Traffic
+        self, e: _Edges, blocked: np.ndarray, traffic: Traffic, t_from: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Departures after which the robot is out of reach of every tether robot, per edge.
 
         Returns:
             (edge of each interval, forbidden departure intervals).
         """
-        # range is metres, not centimetres: a coarser sampling with its own margin
+        # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
         vmax = self.limits.max_velocity
-        edge, tau, dtau, arc = _samples(e.table, vmax, TETHER_MARGIN)
-        margin = vmax * dtau / 2 + self._table_margin
-        reach = np.where(self.tether[None], self.comm_range - margin[:, None], 0.0)
+        steps = np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN))
+        pe, t0, t1, a0, a1 = _pieces(e.table, steps)
+        reach = np.where(self.tether[None], self.comm_range - self._table_margin, 0.0)
+        reach = np.repeat(reach, len(e.lengths), axis=0)
         reach[blocked] = 0.0
         _, k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, edge, arc, arc, reach
+            e.origins, e.dirs, e.lengths, pe, a0, a1, reach, None, None, t0, t_from, lens=True
         )
         if self.sight is not None and len(k):
-            at = e.origins[edge[k]] + arc[k, None] * e.dirs[edge[k]]
+            # the robot is within half a piece (≤ TETHER_MARGIN) of its middle
+            mid = (a0[k] + a1[k]) / 2
+            at = e.origins[pe[k]] + mid[:, None] * e.dirs[pe[k]]
             vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
             k, seg = k[vis], seg[vis]
         inr = traffic.arc_times(seg, a_lo, a_hi)
-        keep = ~blocked[edge]
-        gi, gaps = grouped_gaps(k, inr, len(edge), lo=0.0)
-        gi, gaps = gi[keep[gi]], gaps[keep[gi]]
-        half = dtau[edge[gi]] / 2
-        return edge[gi], gaps - tau[gi, None] + np.stack([-half, half], axis=1)
+        # a piece's window [t + t0, t + t1] must lie within the in-range times
+        gi, gaps = grouped_gaps(k, inr, len(pe), lo=0.0)
+        gi, gaps = gi[~blocked[pe[gi]]], gaps[~blocked[pe[gi]]]
+        return pe[gi], gaps - np.stack([t1[gi], t0[gi]], axis=1)
 
     def _visible(
         self,
@@ -533,8 +545,8 @@ class SafeIntervalPlanner:
             u, ivi, t_arr, _, _ = states[sid]
             e_u = self.vertex_intervals(u)[ivi, 1]
             dur = float(self.durations_from(u)[tgt])
+            forb = self._forbidden_at(u, tgt, t_arr)
             tgt = int(g.neighbors(u)[0][tgt])
-            forb = self.edge_forbidden(u, tgt, t_arr)
             t_ready = t_arr + self._turn(states, sid, tgt)
             h = float(hv[tgt])
             for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
@@ -593,54 +605,30 @@ class SafeIntervalPlanner:
 
 
 def _pieces(
-    table: ProfileTable, block: float
+    table: ProfileTable, steps: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Edges cut into pieces of at most ``block`` of motion time.
+    """Edges cut into ``steps`` pieces of equal motion time each (at least one).
 
     Returns:
         (edge of each piece (K,), its start and end time since departure (K,),
         its start and end arc length (K,)).
     """
-    edge, tau, _, arc = _grid(table, np.ceil(table.duration / block))
-    start = np.flatnonzero(edge[1:] == edge[:-1])  # a boundary and the next one on its edge
-    return edge[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
-
-
-def _samples(
-    table: ProfileTable, vmax: float, margin: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Samples along edges, spaced so that the robot moves at most ``margin`` from one.
-
-    Returns:
-        (edge of each sample (K,), time since departure (K,), sample step per
-        edge (E,), arc length (K,)).
-    """
-    return _grid(table, np.ceil(table.duration * vmax / (2 * margin)))
-
-
-def _grid(
-    table: ProfileTable, steps: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``steps`` equal time steps along each edge (at least one): its steps + 1 instants.
-
-    Returns:
-        (edge of each instant (K,), time since departure (K,), step per edge
-        (E,), arc length (K,)).
-    """
     n = np.maximum(steps.astype(int), 1)
-    dt = table.duration / n
-    edge = np.repeat(np.arange(len(n)), n + 1)
-    first = np.cumsum(n + 1) - (n + 1)
-    tau = (np.arange(len(edge)) - first[edge]) * dt[edge]
-    return edge, tau, dt, table.arc(edge, tau)
+    edge = np.repeat(np.arange(len(n)), n)
+    first = np.cumsum(n) - n
+    dt = (table.duration / n)[edge]
+    t0 = (np.arange(len(edge)) - first[edge]) * dt
+    t1 = t0 + dt
+    arc = table.arc(np.concatenate([edge, edge]), np.concatenate([t0, t1]))
+    return edge, t0, t1, arc[: len(edge)], arc[len(edge) :]
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:
     """Obstacles for line-of-sight tethers: (moving, standing).
 
-    A link clear of these from the sampled positions is clear from wherever
-    the two robots are between samples (moving only) and arc-table steps
-    (the other robot, at most ``vmax``).
+    A link clear of these from the middle of a tether piece is clear from
+    wherever on the piece the robot is (moving only), and across an arc-table
+    step of the other robot (at most ``vmax``).
     """
     table = 2.0 * vmax * TABLE_DT + 1e-6
     return Sight.build(obstacles, SIGHT_MARGIN + table), Sight.build(obstacles, table)

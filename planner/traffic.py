@@ -90,6 +90,31 @@ class Traffic:
     def _views(self) -> dict[int, Traffic]:
         return {}
 
+    def only(self, robots: np.ndarray) -> Traffic:
+        """The segments of some robots (``robots``: (R,) mask), a view sharing the arc tables.
+
+        Robot indices are kept: every query answered by the view equals the full
+        one with the other robots disabled.
+        """
+        keep = np.asarray(robots, dtype=bool)[self.seg_robot]
+        return self._view(keep)
+
+    def _view(self, keep: np.ndarray) -> Traffic:
+        got = Traffic(
+            self.paths,
+            self.seg_a[keep],
+            self.seg_b[keep],
+            self.seg_len[keep],
+            self.seg_s0[keep],
+            self.seg_robot[keep],
+        )
+        got.__dict__["_tables"] = self._tables  # shared: indexed by robot, not segment
+        got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
+        got.__dict__["_seg_units"] = self._seg_units[keep]
+        got.__dict__["seg_leave"] = self.seg_leave[keep]
+        got.__dict__["_seg_box"] = self._seg_box[keep]
+        return got
+
     def after(self, t: float) -> Traffic:
         """The segments still occupied at some time ≥ ``t`` (a view sharing the arc tables).
 
@@ -101,20 +126,7 @@ class Traffic:
             return self
         got = self._views.get(drop)
         if got is None:
-            keep = self.seg_leave >= t
-            got = Traffic(
-                self.paths,
-                self.seg_a[keep],
-                self.seg_b[keep],
-                self.seg_len[keep],
-                self.seg_s0[keep],
-                self.seg_robot[keep],
-            )
-            got.__dict__["_tables"] = self._tables  # shared: indexed by robot, not segment
-            got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
-            got.__dict__["_seg_units"] = self._seg_units[keep]
-            got.__dict__["seg_leave"] = self.seg_leave[keep]
-            self._views[drop] = got
+            got = self._views[drop] = self._view(self.seg_leave >= t)
         return got
 
     def occupancy(
@@ -173,14 +185,22 @@ class Traffic:
         """(S, 2) unit direction of each segment, (1, 0) for a point (a line of length 0)."""
         return np.where(self.seg_len[:, None] > 0, self._seg_dirs, np.array([1.0, 0.0]))
 
-    def line_intervals(
+    @cached_property
+    def _seg_box(self) -> np.ndarray:
+        """(S, 4) bounding box of each segment: x min, y min, x max, y max [m]."""
+        return np.concatenate(
+            [np.minimum(self.seg_a, self.seg_b), np.maximum(self.seg_a, self.seg_b)], axis=1
+        )
+
+    def near_pairs(
         self, origins: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, dist: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Where straight edges pass closer than a distance to each traffic segment.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Where straight edges pass closer than a distance to traffic segments.
 
         The points of edge j, ``origins[j] + σ dirs[j]`` with σ in [0, lengths[j]],
         within ``dist[j, robot]`` of segment s form one interval of σ (the
-        segment's capsule is convex).
+        segment's capsule is convex). Pairs whose bounding boxes (grown by the
+        distance) are apart are skipped before the exact test.
 
         Args:
             origins: (E, 2) edge starts [m].
@@ -189,17 +209,31 @@ class Traffic:
             dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
 
         Returns:
-            (lo, hi), each (E, S) [m]; empty where lo > hi.
+            (edge index (n,), segment index (n,), lo (n,), hi (n,) [m]): the
+            non-empty intervals.
         """
-        return capsule_chords(
-            origins[:, None],
-            dirs[:, None],
-            lengths[:, None],
-            self.seg_a[None],
-            self._seg_dirs[None],
-            self.seg_len[None],
-            dist[:, self.seg_robot],
+        ends = origins + lengths[:, None] * dirs
+        grow = np.max(dist, axis=1, initial=0.0)[:, None]
+        e_lo = np.minimum(origins, ends) - grow
+        e_hi = np.maximum(origins, ends) + grow
+        box = self._seg_box
+        ej, si = np.nonzero(
+            (box[None, :, 0] <= e_hi[:, None, 0])
+            & (box[None, :, 2] >= e_lo[:, None, 0])
+            & (box[None, :, 1] <= e_hi[:, None, 1])
+            & (box[None, :, 3] >= e_lo[:, None, 1])
         )
+        lo, hi = capsule_chords(
+            origins[ej],
+            dirs[ej],
+            lengths[ej],
+            self.seg_a[si],
+            self._seg_dirs[si],
+            self.seg_len[si],
+            dist[ej, self.seg_robot[si]],
+        )
+        near = lo <= hi
+        return ej[near], si[near], lo[near], hi[near]
 
     def edge_piece_ranges(
         self,
@@ -212,13 +246,16 @@ class Traffic:
         dist: np.ndarray,
         extra: np.ndarray | None = None,
         still: np.ndarray | None = None,
+        piece_t0: np.ndarray | None = None,
+        t_from: float = -np.inf,
+        lens: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where traffic robots come within a distance of pieces of straight edges.
 
         A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
         point when they are equal: a sample of a motion). For
         each (piece, traffic segment) pair that can be closer than the
-        distance — found from :meth:`line_intervals`, so the cost grows with
+        distance — found from :meth:`near_pairs`, so the cost grows with
         the encounters, not with pieces × segments — the arc range of the
         segment within the distance of the piece (the segment's chord of the
         piece's capsule, exact) is returned.
@@ -236,6 +273,16 @@ class Traffic:
             still: optional (R,) robots that never move: an edge passing within
                 the distance of one (plus the edge's largest ``extra``) is
                 blocked for good, and none of its pieces is returned.
+            piece_t0: optional (K,) time since departure at which the piece
+                starts, non-decreasing within an edge [s]; with ``t_from``:
+            t_from: departures of interest start here [s]. A (piece, segment)
+                pair is skipped when the segment's robot is never within the
+                distance of the piece's whole edge after ``t_from`` plus the
+                piece's start time (it only matters for earlier departures):
+                most pairs, since the robots planned before are mostly ahead.
+            lens: return instead the arc range of the segment within the
+                distance of *every* point of the piece (of both its ends: the
+                lens of two discs), where a robot is in range of the whole piece.
 
         Returns:
             (blocked edges (E,), piece index (n,), segment index (n,), arc range
@@ -252,21 +299,37 @@ class Traffic:
             reach = np.where(dist > 0, dist + most[:, None], 0.0)
         else:
             reach = dist
-        lo, hi = self.line_intervals(origins, dirs, lengths, reach)
-        near = lo <= hi
+        ej, si, lo, hi = self.near_pairs(origins, dirs, lengths, reach)
         if still is not None and still.any():
-            on_still = still[self.seg_robot]
-            blocked = near[:, on_still].any(axis=1)
-            near &= ~on_still[None]
-            near[blocked] = False
-        ej, si = np.nonzero(near)
+            on_still = still[self.seg_robot[si]]
+            blocked[ej[on_still]] = True
+            keep = ~blocked[ej]
+            ej, si, lo, hi = ej[keep], si[keep], lo[keep], hi[keep]
         if len(ej) == 0:
             return blocked, z, z, np.zeros(0), np.zeros(0)
         # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
         span = float(np.max(lengths)) + 1.0
         base = piece_edge * span
-        k0 = np.searchsorted(base + piece_hi, ej * span + lo[ej, si], side="left")
-        k1 = np.searchsorted(base + piece_lo, ej * span + hi[ej, si], side="right")
+        k0 = np.searchsorted(base + piece_hi, ej * span + lo, side="left")
+        k1 = np.searchsorted(base + piece_lo, ej * span + hi, side="right")
+        if piece_t0 is not None and t_from > -np.inf:
+            # the last time segment si's robot is near edge ej: pieces starting (since
+            # departure) later than that less t_from only matter for earlier departures
+            near_lo, near_hi = capsule_chords(
+                self.seg_a[si],
+                self._seg_units[si],
+                self.seg_len[si],
+                origins[ej],
+                dirs[ej],
+                lengths[ej],
+                reach[ej, self.seg_robot[si]],
+            )
+            last = self.arc_times(si, near_lo, near_hi)[:, 1]
+            last = np.where(near_lo <= near_hi, last, np.inf)  # round-off: keep the pair
+            t_span = float(np.max(piece_t0)) + 1.0
+            cut = np.clip(last - t_from, -0.5, t_span - 0.5)
+            k_t = np.searchsorted(piece_edge * t_span + piece_t0, ej * t_span + cut, side="right")
+            k1 = np.minimum(k1, k_t)
         cnt = np.maximum(k1 - k0, 0)
         total = int(cnt.sum())
         if total == 0:
@@ -280,15 +343,21 @@ class Traffic:
             d = d + extra[pk]
         u = dirs[e]
         centre = origins[e] + piece_lo[pk, None] * u
-        s_lo, s_hi = capsule_chords(
-            self.seg_a[sg],
-            self._seg_units[sg],
-            self.seg_len[sg],
-            centre,
-            u,
-            piece_hi[pk] - piece_lo[pk],
-            d,
-        )
+        if lens:
+            a, sd, ln = self.seg_a[sg], self._seg_dirs[sg], self.seg_len[sg]
+            lo0, hi0 = disc_chords(a, sd, ln, centre, d)
+            lo1, hi1 = disc_chords(a, sd, ln, origins[e] + piece_hi[pk, None] * u, d)
+            s_lo, s_hi = np.maximum(lo0, lo1), np.minimum(hi0, hi1)
+        else:
+            s_lo, s_hi = capsule_chords(
+                self.seg_a[sg],
+                self._seg_units[sg],
+                self.seg_len[sg],
+                centre,
+                u,
+                piece_hi[pk] - piece_lo[pk],
+                d,
+            )
         hit = s_lo <= s_hi
         return blocked, pk[hit], sg[hit], s_lo[hit], s_hi[hit]
 

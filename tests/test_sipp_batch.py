@@ -63,13 +63,16 @@ def _random_graph(rng):
     return visibility_graph(cs, pts, ("start", "goal") * 6, tuple(str(i // 2) for i in range(12)))
 
 
-def test_line_intervals_against_dense_points():
+def test_near_pairs_against_dense_points():
     rng = np.random.default_rng(3)
     for _ in range(20):
         traffic, _ = _random_traffic(rng)
         origins, dirs, lengths = _random_edges(rng, 5)
         dist = rng.uniform(0.2, 1.5, (5, len(traffic)))
-        lo, hi = traffic.line_intervals(origins, dirs, lengths, dist)
+        ej, si, lo_n, hi_n = traffic.near_pairs(origins, dirs, lengths, dist)
+        lo = np.full((5, len(traffic.seg_len)), np.inf)
+        hi = np.full((5, len(traffic.seg_len)), -np.inf)
+        lo[ej, si], hi[ej, si] = lo_n, hi_n
         sig = np.linspace(0, 1, 801)
         for j in range(5):
             pts = origins[j] + np.outer(sig * lengths[j], dirs[j])
@@ -152,6 +155,42 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
     assert dropped > 0  # the test exercised the pruning
 
 
+def test_encounters_that_only_matter_before_t_from_are_skipped():
+    """With piece times and ``t_from``, edge_piece_ranges returns a subset of the
+    (piece, segment) pairs, without those whose robot has left the edge's
+    neighbourhood by ``t_from`` plus the piece's start time (the test above checks
+    that the forbidden departures after ``t_from`` do not change)."""
+    rng = np.random.default_rng(12)
+    kept = full_n = 0
+    for _ in range(10):
+        traffic, lim = _random_traffic(rng, 6)
+        origins, dirs, lengths = _random_edges(rng, 4)
+        tab = ProfileTable.build(lengths, lim)
+        n = np.ceil(tab.duration / 0.1).astype(int)
+        pe = np.repeat(np.arange(4), n)
+        t0 = np.concatenate([np.arange(k) * d / k for k, d in zip(n, tab.duration, strict=True)])
+        a0 = tab.arc(pe, t0)
+        a1 = tab.arc(pe, t0 + np.repeat(tab.duration / n, n))
+        dist = np.full((4, len(traffic)), 0.6)
+        _, k, seg, lo, hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, a0, a1, dist)
+        full = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, lo, hi, strict=True)}
+        t_from = 10.0
+        _, k2, seg2, lo2, hi2 = traffic.edge_piece_ranges(
+            origins, dirs, lengths, pe, a0, a1, dist, None, None, t0, t_from
+        )
+        for a, b, x, y in zip(k2, seg2, lo2, hi2, strict=True):
+            assert full[(int(a), int(b))] == (x, y)
+        # every pair dropped really is over: its robot left the piece before t_from + t0
+        dropped = set(full) - {(int(a), int(b)) for a, b in zip(k2, seg2, strict=True)}
+        for a, b in dropped:
+            x, y = full[(a, b)]
+            left = traffic.arc_times(np.array([b]), np.array([x]), np.array([y]))[0, 1]
+            assert left < t_from + t0[a]
+        kept += len(k2)
+        full_n += len(k)
+    assert 0 < kept < full_n
+
+
 def test_edge_piece_ranges_against_dense_points():
     """The arc range of a traffic segment within a distance of an edge piece contains
     every dense point of the segment that is that close to a dense point of the piece,
@@ -188,6 +227,76 @@ def test_edge_piece_ranges_against_dense_points():
                 elif got is not None:
                     assert got[1] - got[0] < traffic.seg_len[s] / 100 + 0.05
     assert checked > 50
+
+
+def test_lens_ranges_are_the_points_in_reach_of_the_whole_piece():
+    """With ``lens``, the arc range of a traffic segment is where it is within the
+    distance of every point of the piece (of both ends: the lens of two discs)."""
+    rng = np.random.default_rng(13)
+    checked = 0
+    for _ in range(12):
+        traffic, _ = _random_traffic(rng)
+        origins, dirs, lengths = _random_edges(rng, 3)
+        cuts = [np.sort(rng.uniform(0, 1, 4)) * lengths[j] for j in range(3)]
+        pe = np.repeat(np.arange(3), 3)
+        lo = np.concatenate([c[:-1] for c in cuts])
+        hi = np.concatenate([c[1:] for c in cuts])
+        dist = rng.uniform(1.0, 4.0, (3, len(traffic)))
+        _, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
+            origins, dirs, lengths, pe, lo, hi, dist, lens=True
+        )
+        found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
+        piece = np.linspace(0, 1, 60)
+        along = np.linspace(0, 1, 600)
+        for p in range(len(pe)):
+            j = pe[p]
+            pts = origins[j] + np.outer(lo[p] + piece * (hi[p] - lo[p]), dirs[j])
+            for s in range(len(traffic.seg_len)):
+                a, b = traffic.seg_a[s], traffic.seg_b[s]
+                q = a + np.outer(along, b - a)
+                far = np.linalg.norm(q[:, None] - pts[None], axis=-1).max(axis=1)
+                inside = along[far < dist[j, traffic.seg_robot[s]] - 1e-9] * traffic.seg_len[s]
+                got = found.get((p, s))
+                if len(inside):
+                    checked += 1
+                    assert got is not None
+                    assert got[0] <= inside.min() + 1e-6 and inside.max() <= got[1] + 1e-6
+                    step = traffic.seg_len[s] / 300 + 1e-6
+                    assert got[0] >= inside.min() - step and got[1] <= inside.max() + step
+                elif got is not None:
+                    assert got[1] - got[0] <= traffic.seg_len[s] / 300 + 1e-6
+    assert checked > 30
+
+
+def test_tether_forbidden_is_sound_and_tight():
+    """Departing outside the tether's forbidden set keeps the robot in range of some
+    tether robot at every instant (dense check); departing well inside it does not."""
+    rng = np.random.default_rng(14)
+    reach = 3.0
+    checked = deep = 0
+    for _ in range(5):
+        traffic, lim = _random_traffic(rng, 4)
+        g = _random_graph(rng)
+        none = np.zeros(len(traffic))
+        sipp = SafeIntervalPlanner(g, lim, traffic, none, np.ones(len(traffic), bool), reach)
+        for u in range(3):
+            for v in g.neighbors(u)[0][:5].tolist():
+                forb = sipp.edge_forbidden(u, v)
+                seg = TimedPath.build(g.points[[u, v]], [0.0], lim)
+                tau = np.linspace(0, seg.arrival_time, 400)
+                for t_dep in np.linspace(0, 40, 161):
+                    mine = seg.position(tau)
+                    others = np.stack([p.position(t_dep + tau) for p in traffic.paths], axis=1)
+                    d = np.linalg.norm(others - mine[:, None], axis=-1).min(axis=1)
+                    if not np.any((forb[:, 0] < t_dep) & (t_dep < forb[:, 1])):
+                        assert d.max() <= reach + 1e-6, (u, v, t_dep)
+                        checked += 1
+                    # deep inside: out of reach at some instant, up to the margins
+                    # (pieces of 2 TETHER_MARGIN, the arc-table step)
+                    if np.any((forb[:, 0] + 0.4 < t_dep) & (t_dep < forb[:, 1] - 0.4)):
+                        assert d.max() > reach - 0.2, (u, v, t_dep)
+                        deep += 1
+    assert checked > 100 and deep > 20
 
 
 def test_plan_before_a_time_stops_at_the_bound():
