@@ -328,13 +328,23 @@ def segments_near(
 
     ``dist`` is one distance or one per point (P,); a segment may be a point (a = b).
     """
-    length = np.linalg.norm(b - a, axis=1)
-    u = (b - a) / np.maximum(length, 1e-300)[:, None]
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    d = np.asarray(dist, dtype=float)
-    d = d[:, None] if d.ndim else np.full((1, len(a)), float(d))
-    lo, hi = disc_chords(a[None], u[None], length[None], pts[:, None], d)
-    return lo <= hi
+    d = np.broadcast_to(np.asarray(dist, dtype=float), (len(pts),))
+    # bounding boxes first (cheap), the exact test on the pairs they leave
+    lo_xy, hi_xy = np.minimum(a, b), np.maximum(a, b)
+    cand = (
+        (lo_xy[None, :, 0] <= (pts[:, 0] + d)[:, None])
+        & (hi_xy[None, :, 0] >= (pts[:, 0] - d)[:, None])
+        & (lo_xy[None, :, 1] <= (pts[:, 1] + d)[:, None])
+        & (hi_xy[None, :, 1] >= (pts[:, 1] - d)[:, None])
+    )
+    pi, si = np.nonzero(cand)
+    length = np.linalg.norm(b[si] - a[si], axis=1)
+    u = (b[si] - a[si]) / np.maximum(length, 1e-300)[:, None]
+    lo, hi = disc_chords(a[si], u, length, pts[pi], d[pi])
+    out = np.zeros(cand.shape, dtype=bool)
+    out[pi, si] = lo <= hi
+    return out
 
 
 def near_path(points: np.ndarray, path: np.ndarray, dist: float | np.ndarray) -> np.ndarray:

@@ -146,20 +146,10 @@ class ProfileTable:
     def build(lengths: np.ndarray, limits: KinematicLimits) -> ProfileTable:
         """Profiles of segments of ``lengths`` under ``limits``."""
         L = np.maximum(np.asarray(lengths, dtype=float), 0.0)
-        v, a, j = limits.max_velocity, limits.max_acceleration, limits.max_jerk
-        c = a / j
-        # reaching speed v: jerk time, constant-acceleration time, distance
-        tj_v = c if v >= a * c else np.sqrt(v / j)
-        ta_v = v / a - c if v >= a * c else 0.0
-        d_v = v * (2 * tj_v + ta_v)  # accelerating to v and back to rest
-        cruise = L >= d_v
-        x = (-3.0 * c + np.sqrt(c * c + 4.0 * L / a)) / 2.0
-        reach_a = x >= 0.0
-        tj = np.where(cruise, tj_v, np.where(reach_a, c, np.cbrt(L / (2.0 * j))))
-        ta = np.where(cruise, ta_v, np.where(reach_a, np.maximum(x, 0.0), 0.0))
-        tv = np.where(cruise, (L - d_v) / v, 0.0)
+        tj, ta, tv = _phase_times(L, limits)
         dt = np.stack([tj, ta, tj, tv, tj, ta, tj], axis=1)
         dt = np.where(L[:, None] > 0, dt, 0.0)
+        j = limits.max_jerk
         jerk = np.array([j, 0.0, -j, 0.0, -j, 0.0, j])[None] * np.ones_like(dt)
         e = len(L)
         t0, p0, v0, a0 = (np.zeros((e, 7)) for _ in range(4))
@@ -210,9 +200,36 @@ class ProfileTable:
         )
 
 
+def _phase_times(
+    L: np.ndarray, limits: KinematicLimits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Jerk, constant-acceleration and cruise phase times of rest-to-rest profiles [s]."""
+    v, a, j = limits.max_velocity, limits.max_acceleration, limits.max_jerk
+    c = a / j
+    # reaching speed v: jerk time, constant-acceleration time, distance
+    tj_v = c if v >= a * c else np.sqrt(v / j)
+    ta_v = v / a - c if v >= a * c else 0.0
+    d_v = v * (2 * tj_v + ta_v)  # accelerating to v and back to rest
+    cruise = L >= d_v
+    x = (-3.0 * c + np.sqrt(c * c + 4.0 * L / a)) / 2.0
+    reach_a = x >= 0.0
+    tj = np.where(cruise, tj_v, np.where(reach_a, c, np.cbrt(L / (2.0 * j))))
+    ta = np.where(cruise, ta_v, np.where(reach_a, np.maximum(x, 0.0), 0.0))
+    tv = np.where(cruise, (L - d_v) / v, 0.0)
+    return tj, ta, tv
+
+
 def rest_to_rest_durations(lengths: np.ndarray, limits: KinematicLimits) -> np.ndarray:
-    """Closed-form time-optimal rest-to-rest durations of straight segments [s]."""
-    return ProfileTable.build(np.asarray(lengths, dtype=float).reshape(-1), limits).duration
+    """Closed-form time-optimal rest-to-rest durations of straight segments [s].
+
+    The same as :attr:`ProfileTable.duration`, without the phase tables (whole graphs).
+    """
+    L = np.maximum(np.asarray(lengths, dtype=float).reshape(-1), 0.0)
+    tj, ta, tv = _phase_times(L, limits)
+    total = np.zeros(len(L))
+    for h in (tj, ta, tj, tv, tj, ta, tj):  # the order ProfileTable sums them in
+        total = total + h
+    return np.where(L > 0, total, 0.0)
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:

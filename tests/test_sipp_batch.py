@@ -6,7 +6,7 @@ import pytest
 from planner.intervals import grouped_merge, merge, split_groups
 from planner.problem import KinematicLimits
 from planner.sipp import SafeIntervalPlanner
-from planner.timing import ProfileTable, TimedPath, segment_profile
+from planner.timing import ProfileTable, TimedPath, rest_to_rest_durations, segment_profile
 from planner.traffic import Traffic
 
 
@@ -21,6 +21,16 @@ def test_closed_form_profiles_equal_ruckig():
             assert tab.duration[k] == pytest.approx(ref.duration, rel=1e-12, abs=1e-12)
             t = np.linspace(-0.1, ref.duration + 0.1, 40)
             assert np.allclose(tab.arc(np.full(len(t), k), t), ref.arc(t), atol=1e-10)
+
+
+def test_durations_alone_equal_the_profile_tables():
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        lim = KinematicLimits(rng.uniform(0.1, 3), rng.uniform(0.1, 5), rng.uniform(0.2, 30))
+        lengths = np.concatenate([rng.uniform(0, 30, 200), [0.0]])
+        assert np.array_equal(
+            rest_to_rest_durations(lengths, lim), ProfileTable.build(lengths, lim).duration
+        )
 
 
 def test_grouped_merge_equals_merge_per_group():
