@@ -614,13 +614,13 @@ def _pieces(
         its start and end arc length (K,)).
     """
     n = np.maximum(steps.astype(int), 1)
-    edge = np.repeat(np.arange(len(n)), n)
-    first = np.cumsum(n) - n
-    dt = (table.duration / n)[edge]
-    t0 = (np.arange(len(edge)) - first[edge]) * dt
-    t1 = t0 + dt
-    arc = table.arc(np.concatenate([edge, edge]), np.concatenate([t0, t1]))
-    return edge, t0, t1, arc[: len(edge)], arc[len(edge) :]
+    # the n + 1 instants of each edge, once: a piece ends where the next one starts
+    at = np.repeat(np.arange(len(n)), n + 1)
+    first = np.cumsum(n + 1) - (n + 1)
+    tau = (np.arange(len(at)) - first[at]) * (table.duration / n)[at]
+    arc = table.arc(at, tau)
+    start = np.flatnonzero(at[1:] == at[:-1])
+    return at[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:
