@@ -12,8 +12,10 @@ the same run:
   at its rate with its triggers, recording, contact checks) with the monitor
   on and off; replanning is switched off (``monitor.replan: false``).
 
-Throughput is simulated seconds per wall second (the real-time factor); the
-ratio column is executor / bare. The monitor column is the share of the
+Throughput is simulated seconds per wall second (the real-time factor), the
+best of ``--repeat`` runs of each kind, interleaved (this machine's speed
+varies by tens of percent from minute to minute); the ratio column is
+executor / bare. The monitor column is the share of the
 executor's wall time spent in the monitor hook (monitor on, timed inside the
 loop: ``Executor.monitor_wall_time``).
 
@@ -30,6 +32,7 @@ from pathlib import Path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
 import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 from mrpp_mj.executor import Executor, ExecutorSettings  # noqa: E402
 from mrpp_mj.scenario import parse_scenario  # noqa: E402
@@ -62,10 +65,6 @@ def scenario(n, model, seed=7):
     )
 
 
-def best_of(repeat, fn):
-    return min(fn() for _ in range(repeat))
-
-
 def run(n, model, repeat):
     sc = scenario(n, model)
     t0 = time.perf_counter()
@@ -84,8 +83,7 @@ def run(n, model, repeat):
         assert res.summary["collisions"] == 0, res.reason
         return ex.wall_time / ex.time, ex
 
-    w_on, ex = min((executor(True) for _ in range(repeat)), key=lambda x: x[0])
-    w_off = best_of(repeat, lambda: executor(False)[0])
+    w_on, ex = executor(True)  # the step count of the run, for the bare ones
     steps = ex.tick * ex.substeps
     sim = steps * m.opt.timestep
 
@@ -103,8 +101,16 @@ def run(n, model, repeat):
             mujoco.mj_step(m, d, nstep=k)
         return (time.perf_counter() - t) / sim
 
-    w_bare = best_of(repeat, bare)
-    w_loop = best_of(repeat, bare_loop)
+    # interleaved, so that each kind sees the same spells of a noisy machine
+    w_off = w_bare = w_loop = np.inf
+    for k in range(repeat):
+        if k:
+            w, got = executor(True)
+            if w < w_on:
+                w_on, ex = w, got
+        w_off = min(w_off, executor(False)[0])
+        w_bare = min(w_bare, bare())
+        w_loop = min(w_loop, bare_loop())
     return {
         "n": n,
         "plan": t_plan,
@@ -124,7 +130,10 @@ def main():
     ap.add_argument("--model", default="holonomic", choices=["holonomic", "diff_drive"])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    print(f"model {args.model}; real-time factors (simulated s per wall s), best of {args.repeat}")
+    print(
+        f"model {args.model}; real-time factors (simulated s per wall s), best of "
+        f"{args.repeat}, interleaved"
+    )
     print(
         f"{'robots':>6} {'sim [s]':>8} {'bare':>8} {'bare+loop':>10} {'executor':>9} "
         f"{'ratio':>6} {'no monitor':>11} {'ratio':>6} {'overhead/tick':>14} {'monitor':>8}"

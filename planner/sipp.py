@@ -303,7 +303,7 @@ class SafeIntervalPlanner:
         )
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)
-        # segments left before any sample of a departure ≥ t_from can matter
+        # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
         if len(self.traffic.seg_len):
             blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
@@ -383,8 +383,10 @@ class SafeIntervalPlanner:
             k, seg = k[vis], seg[vis]
         inr = traffic.arc_times(seg, a_lo, a_hi)
         # a piece's window [t + t0, t + t1] must lie within the in-range times
+        # (a piece left without in-range times is out of range for good: all forbidden)
         gi, gaps = grouped_gaps(k, inr, len(pe), lo=0.0)
-        gi, gaps = gi[~blocked[pe[gi]]], gaps[~blocked[pe[gi]]]
+        keep = ~blocked[pe[gi]]
+        gi, gaps = gi[keep], gaps[keep]
         return pe[gi], gaps - np.stack([t1[gi], t0[gi]], axis=1)
 
     def _visible(
