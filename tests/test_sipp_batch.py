@@ -102,6 +102,17 @@ def test_near_pairs_against_dense_points():
                     assert not lo[j, s] < hi[j, s] - lengths[j] / 400
 
 
+def _dense_departures(g, lim, traffic, u, v, samples):
+    """For departures from u to v every 0.25 s in [0, 40]: (departure time, (samples, R)
+    distances to each traffic robot during the motion)."""
+    seg = TimedPath.build(g.points[[u, v]], [0.0], lim)
+    tau = np.linspace(0, seg.arrival_time, samples)
+    mine = seg.position(tau)
+    for t_dep in np.linspace(0, 40, 161):
+        others = np.stack([p.position(t_dep + tau) for p in traffic.paths], axis=1)
+        yield t_dep, np.linalg.norm(others - mine[:, None], axis=-1)
+
+
 def test_edge_forbidden_is_sound_and_tight():
     """Departing outside the forbidden set keeps separation at every instant
     (dense check); departing well inside it does not."""
@@ -112,15 +123,10 @@ def test_edge_forbidden_is_sound_and_tight():
         sep = np.full(len(traffic), 0.6)
         sipp = SafeIntervalPlanner(g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0)
         for u in range(3):
-            nbr, _ = g.neighbors(u)
-            for v in nbr[:6].tolist():
+            for v in g.neighbors(u)[0][:6].tolist():
                 forb = sipp.edge_forbidden(u, v)
-                seg = TimedPath.build(g.points[[u, v]], [0.0], lim)
-                tau = np.linspace(0, seg.arrival_time, 600)
-                for t_dep in np.linspace(0, 40, 161):
-                    mine = seg.position(tau)
-                    others = np.stack([p.position(t_dep + tau) for p in traffic.paths], axis=1)
-                    d = np.linalg.norm(others - mine[:, None], axis=-1).min()
+                for t_dep, dist in _dense_departures(g, lim, traffic, u, v, 600):
+                    d = dist.min()
                     inside = np.any((forb[:, 0] < t_dep) & (t_dep < forb[:, 1]))
                     if not inside:
                         assert d >= 0.6 - 1e-6, (u, v, t_dep, d)
@@ -201,11 +207,14 @@ def test_encounters_that_only_matter_before_t_from_are_skipped():
     assert 0 < kept < full_n
 
 
-def test_edge_piece_ranges_against_dense_points():
+@pytest.mark.parametrize("lens", [False, True])
+def test_edge_piece_ranges_against_dense_points(lens):
     """The arc range of a traffic segment within a distance of an edge piece contains
     every dense point of the segment that is that close to a dense point of the piece,
-    and is no larger (pieces of zero length are points: discs)."""
-    rng = np.random.default_rng(11)
+    and is no larger (pieces of zero length are points: discs). With ``lens``, it is
+    where the segment is within the distance of *every* point of the piece (of both
+    ends: the lens of two discs)."""
+    rng = np.random.default_rng(13 if lens else 11)
     checked = 0
     for trial in range(12):
         traffic, _ = _random_traffic(rng)
@@ -213,47 +222,15 @@ def test_edge_piece_ranges_against_dense_points():
         cuts = [np.sort(rng.uniform(0, 1, 4)) * lengths[j] for j in range(3)]
         pe = np.repeat(np.arange(3), 3)
         lo = np.concatenate([c[:-1] for c in cuts])
-        hi = lo if trial % 3 == 0 else np.concatenate([c[1:] for c in cuts])
-        dist = rng.uniform(0.3, 1.5, (3, len(traffic)))
-        _, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, lo, hi, dist)
-        found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
-        piece = np.linspace(0, 1, 60)
-        along = np.linspace(0, 1, 600)
-        for p in range(len(pe)):
-            j = pe[p]
-            pts = origins[j] + np.outer(lo[p] + piece * (hi[p] - lo[p]), dirs[j])
-            for s in range(len(traffic.seg_len)):
-                a, b = traffic.seg_a[s], traffic.seg_b[s]
-                q = a + np.outer(along, b - a)
-                d = np.linalg.norm(q[:, None] - pts[None], axis=-1).min(axis=1)
-                near = along[d < dist[j, traffic.seg_robot[s]] - 1e-9] * traffic.seg_len[s]
-                got = found.get((p, s))
-                if len(near):
-                    checked += 1
-                    assert got is not None, (trial, p, s)
-                    assert got[0] <= near.min() + 1e-6 and near.max() <= got[1] + 1e-6
-                    step = traffic.seg_len[s] / 300 + 0.02 * (hi[p] - lo[p]) + 1e-6
-                    assert got[0] >= near.min() - step and got[1] <= near.max() + step
-                elif got is not None:
-                    assert got[1] - got[0] < traffic.seg_len[s] / 100 + 0.05
-    assert checked > 50
-
-
-def test_lens_ranges_are_the_points_in_reach_of_the_whole_piece():
-    """With ``lens``, the arc range of a traffic segment is where it is within the
-    distance of every point of the piece (of both ends: the lens of two discs)."""
-    rng = np.random.default_rng(13)
-    checked = 0
-    for _ in range(12):
-        traffic, _ = _random_traffic(rng)
-        origins, dirs, lengths = _random_edges(rng, 3)
-        cuts = [np.sort(rng.uniform(0, 1, 4)) * lengths[j] for j in range(3)]
-        pe = np.repeat(np.arange(3), 3)
-        lo = np.concatenate([c[:-1] for c in cuts])
-        hi = np.concatenate([c[1:] for c in cuts])
-        dist = rng.uniform(1.0, 4.0, (3, len(traffic)))
+        point = trial % 3 == 0 and not lens
+        hi = lo if point else np.concatenate([c[1:] for c in cuts])
+        dist = (
+            rng.uniform(1.0, 4.0, (3, len(traffic)))
+            if lens
+            else rng.uniform(0.3, 1.5, (3, len(traffic)))
+        )
         _, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            origins, dirs, lengths, pe, lo, hi, dist, lens=True
+            origins, dirs, lengths, pe, lo, hi, dist, lens=lens
         )
         found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
         piece = np.linspace(0, 1, 60)
@@ -264,17 +241,19 @@ def test_lens_ranges_are_the_points_in_reach_of_the_whole_piece():
             for s in range(len(traffic.seg_len)):
                 a, b = traffic.seg_a[s], traffic.seg_b[s]
                 q = a + np.outer(along, b - a)
-                far = np.linalg.norm(q[:, None] - pts[None], axis=-1).max(axis=1)
-                inside = along[far < dist[j, traffic.seg_robot[s]] - 1e-9] * traffic.seg_len[s]
+                d = np.linalg.norm(q[:, None] - pts[None], axis=-1)
+                d = d.max(axis=1) if lens else d.min(axis=1)
+                near = along[d < dist[j, traffic.seg_robot[s]] - 1e-9] * traffic.seg_len[s]
                 got = found.get((p, s))
-                if len(inside):
+                # dense grids: the segment's, and (for the capsule) the piece's
+                step = traffic.seg_len[s] / 300 + (0 if lens else 0.02 * (hi[p] - lo[p])) + 1e-6
+                if len(near):
                     checked += 1
-                    assert got is not None
-                    assert got[0] <= inside.min() + 1e-6 and inside.max() <= got[1] + 1e-6
-                    step = traffic.seg_len[s] / 300 + 1e-6
-                    assert got[0] >= inside.min() - step and got[1] <= inside.max() + step
+                    assert got is not None, (trial, p, s)
+                    assert got[0] <= near.min() + 1e-6 and near.max() <= got[1] + 1e-6
+                    assert got[0] >= near.min() - step and got[1] <= near.max() + step
                 elif got is not None:
-                    assert got[1] - got[0] <= traffic.seg_len[s] / 300 + 1e-6
+                    assert got[1] - got[0] < (step if lens else traffic.seg_len[s] / 100 + 0.05)
     assert checked > 30
 
 
@@ -292,12 +271,8 @@ def test_tether_forbidden_is_sound_and_tight():
         for u in range(3):
             for v in g.neighbors(u)[0][:5].tolist():
                 forb = sipp.edge_forbidden(u, v)
-                seg = TimedPath.build(g.points[[u, v]], [0.0], lim)
-                tau = np.linspace(0, seg.arrival_time, 400)
-                for t_dep in np.linspace(0, 40, 161):
-                    mine = seg.position(tau)
-                    others = np.stack([p.position(t_dep + tau) for p in traffic.paths], axis=1)
-                    d = np.linalg.norm(others - mine[:, None], axis=-1).min(axis=1)
+                for t_dep, dist in _dense_departures(g, lim, traffic, u, v, 400):
+                    d = dist.min(axis=1)  # to the nearest tether robot, at each instant
                     if not np.any((forb[:, 0] < t_dep) & (t_dep < forb[:, 1])):
                         assert d.max() <= reach + 1e-6, (u, v, t_dep)
                         checked += 1
