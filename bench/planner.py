@@ -40,14 +40,16 @@ def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
 
 
 def measure(sc, connectivity):
-    """(makespan/LB, sum/LB, min λ2) of ``auto`` or None, its time, and the time of one order."""
+    """(makespan/LB, sum/LB, min λ2) of ``auto`` or None, its time, and the time and the
+    edge evaluations (None when it fails) of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = list(pl.solo_arrivals().values())
     lb_make, lb_sum = max(solo), sum(solo)
     first = pl.candidate_orders(connectivity)[0]
     t0 = time.perf_counter()
+    evals = None
     try:
-        pl.plan(order=first, connectivity=connectivity)
+        evals = pl.plan(order=first, connectivity=connectivity).info["edge_evaluations"]
     except PlanningFailed:
         pass
     one = time.perf_counter() - t0
@@ -56,7 +58,7 @@ def measure(sc, connectivity):
     try:
         plan = pl.plan(connectivity=connectivity)
     except PlanningFailed:
-        return None, time.perf_counter() - t0, one
+        return None, time.perf_counter() - t0, one, evals
     dt = time.perf_counter() - t0
     return (
         (
@@ -66,6 +68,7 @@ def measure(sc, connectivity):
         ),
         dt,
         one,
+        evals,
     )
 
 
@@ -80,30 +83,37 @@ def main():
     args = ap.parse_args()
     print(
         "auto: heuristic orders, repair, re-insertion and neighbourhood rounds (the last two\n"
-        f"connectivity off) within time_budget {args.budget:g} s; one order: "
-        "the first heuristic order alone. Times and ratios: median / max over trials.\n"
+        f"connectivity off) within time_budget {args.budget:g} s; one order: the first\n"
+        "heuristic order alone, and its edge evaluations in thousands when it plans (search\n"
+        "effort, which does not vary with the machine's speed as times do).\n"
+        "Times, evaluations and ratios: median / max over trials.\n"
     )
     print(
         f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>13} {'1 order [s]':>13} "
-        f"{'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7}"
+        f"{'1 order evals':>18} {'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7}"
     )
     for n in args.teams:
         n_obs = 30 if n >= 10 else 6
         scale = max(1.0, np.sqrt(n / 10))
         size = (24.0 * scale, 16.0 * scale) if n >= 10 else (18.0, 12.0)
         for conn in (False, True):
-            res, times, ones = [], [], []
+            res, times, ones, evals = [], [], [], []
             for k in range(args.trials):
                 sc = scenario(n, n_obs, size, 6.0 if n >= 10 else 8.0, 10 * n + k, args.budget)
-                r, dt, one = measure(sc, conn)
+                r, dt, one, ev = measure(sc, conn)
                 times.append(dt)
                 ones.append(one)
+                if ev is not None:
+                    evals.append(ev / 1000)
                 if r is not None:
                     res.append(r)
             ok = f"{len(res)}/{args.trials}"
             t_auto = f"{np.median(times):.2f}/{max(times):.2f}"
             t_one = f"{np.median(ones):.2f}/{max(ones):.2f}"
-            head = f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {t_auto:>13} {t_one:>13}"
+            e_one = f"{np.median(evals):.1f}/{max(evals):.1f}" if evals else "-"
+            if len(evals) < args.trials:
+                e_one += f" ({args.trials - len(evals)} fail)"
+            head = f"{n:>6} {n_obs:>4} {conn!s:>5} {ok:>5} {t_auto:>13} {t_one:>13} {e_one:>18}"
             if res:
                 a = np.array(res)
                 mk = f"{np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}"
@@ -114,7 +124,7 @@ def main():
     wins = 0
     for k in range(args.success):
         sc = scenario(5, 8, (24.0, 16.0), 4.0, 1000 + k)
-        r, _, _ = measure(sc, True)
+        r, _, _, _ = measure(sc, True)
         wins += r is not None
     print(
         f"success rate, 5 robots, 24 x 16 m, 8 obstacles, range 4 m, connectivity on: "
