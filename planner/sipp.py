@@ -303,15 +303,21 @@ class SafeIntervalPlanner:
         )
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)
+        g, forb = np.zeros(0, int), np.zeros((0, 2))
         # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
         if len(self.traffic.seg_len):
             blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
+            g, forb = grouped_merge(g, forb)
             groups.append(g)
             parts.append(forb)
         if self._tethered:
+            # an edge the separation forbids for every departure ≥ t_from (a robot parked
+            # on it by then) needs no tether: most of the edges of a crowded team
+            closed = blocked.copy()
+            closed[g[(forb[:, 0] <= t_from) & (forb[:, 1] == np.inf)]] = True
             tethers = self._tether_traffic.after(t_from)
-            g, forb = self._tether_forbidden(edges, blocked, tethers, t_from)
+            g, forb = self._tether_forbidden(edges, closed, tethers, t_from)
             groups.append(g)
             parts.append(forb)
         if blocked.any():
@@ -362,12 +368,15 @@ class SafeIntervalPlanner:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Departures after which the robot is out of reach of every tether robot, per edge.
 
+        ``blocked`` (E,) marks edges forbidden anyway for every departure ≥ ``t_from``:
+        they are not evaluated (and get no intervals here).
+
         Returns:
             (edge of each interval, forbidden departure intervals).
         """
         # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
         vmax = self.limits.max_velocity
-        steps = np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN))
+        steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
         pe, t0, t1, a0, a1 = _pieces(e.table, steps)
         reach = np.where(self.tether[None], self.comm_range - self._table_margin, 0.0)
         reach = np.repeat(reach, len(e.lengths), axis=0)

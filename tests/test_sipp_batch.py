@@ -137,10 +137,20 @@ def test_edge_forbidden_is_sound_and_tight():
                         assert d < 0.6 + 0.05, (u, v, t_dep, d)
 
 
-def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
-    """Skipping traffic segments left before ``t_from`` changes nothing at or after it."""
+def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
+    """Skipping traffic segments left before ``t_from``, encounters that only matter
+    before it, and the tether of edges the separation closes for good by then changes
+    nothing at or after it."""
     from planner.intervals import complement
 
+    closed = []
+    tether = SafeIntervalPlanner._tether_forbidden
+
+    def counted(self, e, blocked, traffic, t_from):
+        closed.append(int(blocked.sum()))
+        return tether(self, e, blocked, traffic, t_from)
+
+    monkeypatch.setattr(SafeIntervalPlanner, "_tether_forbidden", counted)
     rng = np.random.default_rng(8)
     dropped = 0
     for _ in range(4):
@@ -168,7 +178,7 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
                     late.edge_forbidden(0, int(g.neighbors(0)[0][0]), 0.0),
                     full.edge_forbidden(0, int(g.neighbors(0)[0][0])),
                 )
-    assert dropped > 0  # the test exercised the pruning
+    assert dropped > 0 and sum(closed) > 0  # the test exercised the pruning and the skip
 
 
 def test_encounters_that_only_matter_before_t_from_are_skipped():
