@@ -42,6 +42,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
 from planner.errors import PlanningFailed, SearchGaveUp
+from planner.geometry import disc_chords
 from planner.intervals import (
     chain_merge,
     complement,
@@ -212,6 +213,11 @@ class SafeIntervalPlanner:
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # robots that never move block every edge passing near them, for all time
         self._still_mask = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], bool)
+        # where each traffic robot stays for good, and from when
+        self._parked = (
+            np.array([p.waypoints[-1] for p in self.traffic.paths]).reshape(-1, 2),
+            np.array([p.arrival_time for p in self.traffic.paths]),
+        )
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
 
     # -- safe intervals -------------------------------------------------
@@ -342,11 +348,17 @@ class SafeIntervalPlanner:
         piece's capsule, shifted by the piece's time window, bounds the
         forbidden departures exactly (no sampling margin).
 
+        An edge passing a robot's final position (where it stays from its arrival
+        on) is closed for good from then less the time to pass it: when that is
+        at or before ``t_from``, the edge is not evaluated further.
+
         Returns:
-            (edges blocked for good by a robot that never moves (E,), edge of
-            each interval, forbidden departure intervals).
+            (edges blocked for good by a robot that never moves, or closed for
+            every departure from ``t_from`` on (E,), edge of each interval,
+            forbidden departure intervals).
         """
         pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
+        closed = self._closed_by_parked(e, pe, t1, a1, t_from)
         # no distance margin: occupancy times from the arc tables contain the exact ones
         dist = np.broadcast_to(self._sep_cert[None], (len(e.lengths), len(self._sep_cert)))
         extra = None
@@ -355,13 +367,63 @@ class SafeIntervalPlanner:
             mid = e.table.duration[pe] / 2
             extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
         blocked, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, self._still_mask, t0, t_from
+            e.origins,
+            e.dirs,
+            e.lengths,
+            pe,
+            a0,
+            a1,
+            dist,
+            extra,
+            self._still_mask,
+            t0,
+            t_from,
+            skip=closed,
         )
+        blocked = blocked | closed
         occ = traffic.arc_times(seg, s_lo, s_hi)
         forb = occ - np.stack([t1[k], t0[k]], axis=1)
         # the pieces of one edge passing one segment come in a row: merge their chains
         key, forb = chain_merge(pe[k] * len(traffic.seg_len) + seg, forb)
         return blocked, key // max(len(traffic.seg_len), 1), forb
+
+    def _closed_by_parked(
+        self, e: _Edges, pe: np.ndarray, t1: np.ndarray, a1: np.ndarray, t_from: float
+    ) -> np.ndarray:
+        """(E,) edges that robots parked for good close for every departure ≥ ``t_from``.
+
+        Robot r stays at its final position g from its arrival A on. A piece k
+        of an edge within the separation of g is then occupied from A on, so
+        departures from A - t1[k] on are forbidden (the full evaluation forbids
+        them too, from no later): the edge is closed from min over such pieces
+        and robots of A - t1[k], and from the latest such piece at that.
+        """
+        final, arrive = self._parked
+        closed = np.zeros(len(e.lengths), dtype=bool)
+        # only robots parked by then (less the longest edge time) can close an edge
+        soon = np.flatnonzero((arrive <= t_from + float(np.max(t1))) & (self._sep_cert > 0))
+        if len(soon) == 0:
+            return closed
+        final, arrive = final[soon], arrive[soon]
+        lo, hi = disc_chords(
+            e.origins[:, None],
+            e.dirs[:, None],
+            e.lengths[:, None],
+            final[None],
+            np.broadcast_to(self._sep_cert[soon][None], (len(e.lengths), len(soon))),
+        )
+        ej, r = np.nonzero(lo <= hi)
+        if len(ej) == 0:
+            return closed
+        # the last piece reaching the chord (just inside its end, clear of round-off):
+        # the first whose end is at or past that point
+        at = np.maximum(lo[ej, r], hi[ej, r] - 1e-6)
+        span = float(np.max(e.lengths)) + 1.0
+        k = np.searchsorted(pe * span + a1, ej * span + at, side="left")
+        k = np.minimum(k, len(pe) - 1)
+        k = np.where(pe[k] == ej, k, k - 1)  # hi at the edge's end: its last piece
+        closed[ej[arrive[r] - t1[k] <= t_from]] = True
+        return closed
 
     def _tether_forbidden(
         self, e: _Edges, blocked: np.ndarray, traffic: Traffic, t_from: float

@@ -249,6 +249,7 @@ class Traffic:
         piece_t0: np.ndarray | None = None,
         t_from: float = -np.inf,
         lens: bool = False,
+        skip: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where traffic robots come within a distance of pieces of straight edges.
 
@@ -283,6 +284,7 @@ class Traffic:
             lens: return instead the arc range of the segment within the
                 distance of *every* point of the piece (of both its ends: the
                 lens of two discs), where a robot is in range of the whole piece.
+            skip: optional (E,) edges not to evaluate (no pieces of them are returned).
 
         Returns:
             (blocked edges (E,), piece index (n,), segment index (n,), arc range
@@ -303,7 +305,8 @@ class Traffic:
         if still is not None and still.any():
             on_still = still[self.seg_robot[si]]
             blocked[ej[on_still]] = True
-            keep = ~blocked[ej]
+        if blocked.any() or (skip is not None and skip.any()):
+            keep = ~(blocked[ej] if skip is None else blocked[ej] | skip[ej])
             ej, si, lo, hi = ej[keep], si[keep], lo[keep], hi[keep]
         if len(ej) == 0:
             return blocked, z, z, np.zeros(0), np.zeros(0)

@@ -139,18 +139,27 @@ def test_edge_forbidden_is_sound_and_tight():
 
 def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
     """Skipping traffic segments left before ``t_from``, encounters that only matter
-    before it, and the tether of edges the separation closes for good by then changes
-    nothing at or after it."""
+    before it, edges closed for good by then by robots parked on them, and the tether
+    of edges the separation closes changes nothing at or after it."""
     from planner.intervals import complement
 
     closed = []
-    tether = SafeIntervalPlanner._tether_forbidden
+    evaluate = SafeIntervalPlanner._tether_forbidden
 
     def counted(self, e, blocked, traffic, t_from):
         closed.append(int(blocked.sum()))
-        return tether(self, e, blocked, traffic, t_from)
+        return evaluate(self, e, blocked, traffic, t_from)
 
     monkeypatch.setattr(SafeIntervalPlanner, "_tether_forbidden", counted)
+    parked = []
+    by_parked = SafeIntervalPlanner._closed_by_parked
+
+    def counted_parked(self, e, pe, t1, a1, t_from):
+        got = by_parked(self, e, pe, t1, a1, t_from)
+        parked.append(int(got.sum()))
+        return got
+
+    monkeypatch.setattr(SafeIntervalPlanner, "_closed_by_parked", counted_parked)
     rng = np.random.default_rng(8)
     dropped = 0
     for _ in range(4):
@@ -178,7 +187,8 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
                     late.edge_forbidden(0, int(g.neighbors(0)[0][0]), 0.0),
                     full.edge_forbidden(0, int(g.neighbors(0)[0][0])),
                 )
-    assert dropped > 0 and sum(closed) > 0  # the test exercised the pruning and the skip
+    # the test exercised the pruning and both skips
+    assert dropped > 0 and sum(closed) > 0 and sum(parked) > 0
 
 
 def test_encounters_that_only_matter_before_t_from_are_skipped():
