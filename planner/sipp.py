@@ -211,8 +211,6 @@ class SafeIntervalPlanner:
             )
         cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
-        # robots that never move block every edge passing near them, for all time
-        self._still_mask = np.array([len(p.waypoints) == 1 for p in self.traffic.paths], bool)
         # where each traffic robot stays for good, and from when
         self._parked = (
             np.array([p.waypoints[-1] for p in self.traffic.paths]).reshape(-1, 2),
@@ -308,22 +306,16 @@ class SafeIntervalPlanner:
             self.profiles_from(u).subset(idx),
         )
         groups, parts = [], []
-        blocked = np.zeros(len(ws), dtype=bool)
-        g, forb = np.zeros(0, int), np.zeros((0, 2))
+        blocked = np.zeros(len(ws), dtype=bool)  # closed for good by parked robots
         # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
         if len(self.traffic.seg_len):
             blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
-            g, forb = grouped_merge(g, forb)
             groups.append(g)
             parts.append(forb)
         if self._tethered:
-            # an edge the separation forbids for every departure ≥ t_from (a robot parked
-            # on it by then) needs no tether: most of the edges of a crowded team
-            closed = blocked.copy()
-            closed[g[(forb[:, 0] <= t_from) & (forb[:, 1] == np.inf)]] = True
             tethers = self._tether_traffic.after(t_from)
-            g, forb = self._tether_forbidden(edges, closed, tethers, t_from)
+            g, forb = self._tether_forbidden(edges, blocked, tethers, t_from)
             groups.append(g)
             parts.append(forb)
         if blocked.any():
@@ -349,13 +341,13 @@ class SafeIntervalPlanner:
         forbidden departures exactly (no sampling margin).
 
         An edge passing a robot's final position (where it stays from its arrival
-        on) is closed for good from then less the time to pass it: when that is
-        at or before ``t_from``, the edge is not evaluated further.
+        on; a robot that never moves from time 0) is closed for good from then
+        less the time to pass it: when that is at or before ``t_from``, the edge
+        is not evaluated further (:meth:`_closed_by_parked`).
 
         Returns:
-            (edges blocked for good by a robot that never moves, or closed for
-            every departure from ``t_from`` on (E,), edge of each interval,
-            forbidden departure intervals).
+            (edges closed for every departure from ``t_from`` on (E,), edge of
+            each interval, forbidden departure intervals).
         """
         pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
         closed = self._closed_by_parked(e, pe, t1, a1, t_from)
@@ -366,26 +358,14 @@ class SafeIntervalPlanner:
             # the fastest instant of a piece: profiles are symmetric, fastest half-way
             mid = e.table.duration[pe] / 2
             extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
-        blocked, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            e.origins,
-            e.dirs,
-            e.lengths,
-            pe,
-            a0,
-            a1,
-            dist,
-            extra,
-            self._still_mask,
-            t0,
-            t_from,
-            skip=closed,
+        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
+            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, t0, t_from, skip=closed
         )
-        blocked = blocked | closed
         occ = traffic.arc_times(seg, s_lo, s_hi)
         forb = occ - np.stack([t1[k], t0[k]], axis=1)
         # the pieces of one edge passing one segment come in a row: merge their chains
         key, forb = chain_merge(pe[k] * len(traffic.seg_len) + seg, forb)
-        return blocked, key // max(len(traffic.seg_len), 1), forb
+        return closed, key // max(len(traffic.seg_len), 1), forb
 
     def _closed_by_parked(
         self, e: _Edges, pe: np.ndarray, t1: np.ndarray, a1: np.ndarray, t_from: float
@@ -440,11 +420,21 @@ class SafeIntervalPlanner:
         vmax = self.limits.max_velocity
         steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
         pe, t0, t1, a0, a1 = _pieces(e.table, steps)
-        reach = np.where(self.tether[None], self.comm_range - self._table_margin, 0.0)
-        reach = np.repeat(reach, len(e.lengths), axis=0)
-        reach[blocked] = 0.0
-        _, k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, pe, a0, a1, reach, None, None, t0, t_from, lens=True
+        reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
+        reach = np.broadcast_to(reach[None], (len(e.lengths), len(reach)))
+        k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
+            e.origins,
+            e.dirs,
+            e.lengths,
+            pe,
+            a0,
+            a1,
+            reach,
+            None,
+            t0,
+            t_from,
+            lens=True,
+            skip=blocked,
         )
         if self.sight is not None and len(k):
             # the robot is within half a piece (≤ TETHER_MARGIN) of its middle

@@ -245,12 +245,11 @@ class Traffic:
         piece_hi: np.ndarray,
         dist: np.ndarray,
         extra: np.ndarray | None = None,
-        still: np.ndarray | None = None,
         piece_t0: np.ndarray | None = None,
         t_from: float = -np.inf,
         lens: bool = False,
         skip: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where traffic robots come within a distance of pieces of straight edges.
 
         A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
@@ -271,9 +270,6 @@ class Traffic:
             piece_hi: (K,) end of each piece, likewise [m].
             dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
             extra: optional (K,) distance added per piece [m].
-            still: optional (R,) robots that never move: an edge passing within
-                the distance of one (plus the edge's largest ``extra``) is
-                blocked for good, and none of its pieces is returned.
             piece_t0: optional (K,) time since departure at which the piece
                 starts, non-decreasing within an edge [s]; with ``t_from``:
             t_from: departures of interest start here [s]. A (piece, segment)
@@ -287,12 +283,11 @@ class Traffic:
             skip: optional (E,) edges not to evaluate (no pieces of them are returned).
 
         Returns:
-            (blocked edges (E,), piece index (n,), segment index (n,), arc range
-            lo (n,), hi (n,) on the segment [m]).
+            (piece index (n,), segment index (n,), arc range lo (n,), hi (n,) on
+            the segment [m]).
         """
         z = np.zeros(0, int)
-        blocked = np.zeros(len(origins), dtype=bool)
-        empty = blocked, z, z, np.zeros(0), np.zeros(0)
+        empty = z, z, np.zeros(0), np.zeros(0)
         if len(self.seg_len) == 0 or len(piece_edge) == 0:
             return empty
         if extra is not None:
@@ -301,15 +296,14 @@ class Traffic:
             reach = np.where(dist > 0, dist + most[:, None], 0.0)
         else:
             reach = dist
-        ej, si, lo, hi = self.near_pairs(origins, dirs, lengths, reach)
-        if still is not None and still.any():
-            on_still = still[self.seg_robot[si]]
-            blocked[ej[on_still]] = True
-        if blocked.any() or (skip is not None and skip.any()):
-            keep = ~(blocked[ej] if skip is None else blocked[ej] | skip[ej])
-            ej, si, lo, hi = ej[keep], si[keep], lo[keep], hi[keep]
+        if skip is not None and skip.any():
+            todo = np.flatnonzero(~skip)
+            ej, si, lo, hi = self.near_pairs(origins[todo], dirs[todo], lengths[todo], reach[todo])
+            ej = todo[ej]
+        else:
+            ej, si, lo, hi = self.near_pairs(origins, dirs, lengths, reach)
         if len(ej) == 0:
-            return blocked, z, z, np.zeros(0), np.zeros(0)
+            return empty
         # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
         span = float(np.max(lengths)) + 1.0
         base = piece_edge * span
@@ -336,7 +330,7 @@ class Traffic:
         cnt = np.maximum(k1 - k0, 0)
         total = int(cnt.sum())
         if total == 0:
-            return blocked, z, z, np.zeros(0), np.zeros(0)
+            return empty
         starts = np.cumsum(cnt) - cnt
         pk = np.repeat(k0 - starts, cnt) + np.arange(total)
         sg = np.repeat(si, cnt)
@@ -362,7 +356,7 @@ class Traffic:
                 d,
             )
         hit = s_lo <= s_hi
-        return blocked, pk[hit], sg[hit], s_lo[hit], s_hi[hit]
+        return pk[hit], sg[hit], s_lo[hit], s_hi[hit]
 
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

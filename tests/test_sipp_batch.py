@@ -139,8 +139,8 @@ def test_edge_forbidden_is_sound_and_tight():
 
 def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
     """Skipping traffic segments left before ``t_from``, encounters that only matter
-    before it, edges closed for good by then by robots parked on them, and the tether
-    of edges the separation closes changes nothing at or after it."""
+    before it, and edges closed for good by then by robots parked on them (separation
+    and tether) changes nothing at or after it."""
     from planner.intervals import complement
 
     closed = []
@@ -208,11 +208,11 @@ def test_encounters_that_only_matter_before_t_from_are_skipped():
         a0 = tab.arc(pe, t0)
         a1 = tab.arc(pe, t0 + np.repeat(tab.duration / n, n))
         dist = np.full((4, len(traffic)), 0.6)
-        _, k, seg, lo, hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, a0, a1, dist)
+        k, seg, lo, hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, a0, a1, dist)
         full = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, lo, hi, strict=True)}
         t_from = 10.0
-        _, k2, seg2, lo2, hi2 = traffic.edge_piece_ranges(
-            origins, dirs, lengths, pe, a0, a1, dist, None, None, t0, t_from
+        k2, seg2, lo2, hi2 = traffic.edge_piece_ranges(
+            origins, dirs, lengths, pe, a0, a1, dist, None, t0, t_from
         )
         for a, b, x, y in zip(k2, seg2, lo2, hi2, strict=True):
             assert full[(int(a), int(b))] == (x, y)
@@ -249,7 +249,7 @@ def test_edge_piece_ranges_against_dense_points(lens):
             if lens
             else rng.uniform(0.3, 1.5, (3, len(traffic)))
         )
-        _, k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
+        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
             origins, dirs, lengths, pe, lo, hi, dist, lens=lens
         )
         found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
