@@ -364,7 +364,8 @@ class OrderSearch:
         their separation of j's shortest path (alone, on the visibility
         graph). Planned before j, a robot parking on j's path makes j detour
         or wait for it; planned after j, a robot starting on j's path does the
-        same (earlier robots avoid later robots' starts for good). So robots
+        same when its start is protected (earlier robots then avoid it for
+        good), and otherwise must leave before j passes. So robots
         whose goals lie on others' paths should go late and robots whose
         starts do, early: the score is (paths its goal lies on) − (paths its
         start lies on). With ``both_ends`` each precedence counts at both of

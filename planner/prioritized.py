@@ -5,18 +5,26 @@ Collisions are avoided in continuous time.
 Robots are planned one by one in a priority order with :mod:`planner.sipp`.
 Each robot avoids (a) the timed motions of the robots planned before it,
 including the time they wait at their starts and stay at their goals, and
-(b) the starts of the robots planned after it, which are treated as standing
-there for good (revised prioritised planning: the later robots can then
-always wait at their starts, and leave when the way is clear). When a robot
+(b) the *protected* starts of the robots planned after it, which are treated
+as standing there for good (as in revised prioritised planning: those later
+robots can then always wait at their starts). Starts are protected lazily
+(:meth:`PrioritizedPlanner.plan_order`): at first none is (robots that never
+move always are), so an earlier robot may pass through a later robot's
+start, and the later robot must then leave it in time. When a later robot
+finds no plan, its start is protected and the order is planned again from
+the first earlier robot whose path came within their separation of that
+start; when none came near it, or it fails with its start protected, the
+order is planned again with every start protected. When a robot
 finds no plan on the visibility graph, detour vertices around the starts and
 goals near its shortest path are added and the search is repeated, then
-around every start and goal; last, the later robots' starts are ignored
+around every start and goal; last, the later robots' starts are all ignored
 (:data:`PASSES`). A plan without rings that is much later than the robot
 alone on a much longer route is searched again with the near rings, for a
-plan that cuts the delay enough (:data:`LATE_RETRY`). Two searches have
+plan that cuts the delay enough (:data:`LATE_RETRY`). Three searches have
 effort limits: the one without rings when robots parked for good close the
-robot's way (:data:`CLOSED_WAY_EVALUATIONS`), and the one with rings round
-every start and goal (:data:`FULL_RING_EVALUATIONS`).
+robot's way (:data:`CLOSED_WAY_EVALUATIONS`), the one with rings round
+every start and goal (:data:`FULL_RING_EVALUATIONS`), and that search again
+(:data:`RETRY_EVALUATIONS`).
 
 Connectivity (``planner.connectivity: true``) is maintained by a *tether*
 invariant: the k-th robot in the order must be within communication range of
@@ -90,6 +98,10 @@ FULL_RING_EVALUATIONS = 20_000
 #: succeed within a few thousand or fail after exploring the whole graph (about 15 000
 #: on the 265-vertex graphs of 50 robots), and the near rings are tried next.
 CLOSED_WAY_EVALUATIONS = 5_000
+#: A search again with the near rings for a late robot (:data:`LATE_RETRY`) gives up
+#: after this many edge evaluations: the plan in hand is kept (on 50 robots, seed 504,
+#: one such search took 46 900 evaluations and 5 s, and found nothing better).
+RETRY_EVALUATIONS = 10_000
 #: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 
@@ -117,9 +129,10 @@ class PrioritizedPlanner(OrderSearch):
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
-    _prefix: dict[tuple[bool, tuple[str, ...]], RobotPlan | PlanningFailed] = field(
-        default_factory=dict, repr=False
-    )
+    _prefix: dict[
+        tuple[bool, tuple[str, ...], tuple[frozenset[str] | None, ...]],
+        RobotPlan | PlanningFailed,
+    ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
@@ -237,12 +250,27 @@ class PrioritizedPlanner(OrderSearch):
         check: bool = True,
         bound: float | None = None,
         deadline: float | None = None,
+        protect: Literal["lazy", "all"] = "lazy",
     ) -> Plan:
         """Plan robots in the given priority order.
 
+        Later robots' starts are protected lazily (``protect="lazy"``): a robot
+        ignores the starts of the robots after it, except those of robots that
+        never move and those protected so far. When a robot finds no plan,
+        its start is protected and planning resumes at the first robot before
+        it whose path comes within their separation of its start (the robots
+        before that one are unchanged: they kept clear of it anyway); when
+        none does, or its start was protected already, the order is planned
+        again with every later robot's start protected, the behaviour of
+        ``protect="all"`` (revised prioritised planning). On the 10-robot
+        bench the lazy rule cut the sum of arrivals of one order from 1.18×
+        to 1.13× of the bound (median of 10 seeds): early robots no longer
+        detour round the starts of robots that leave long before they pass.
+
         A robot's plan depends only on the robots before it, so plans of order
         prefixes are cached and shared between orders (the repair rounds move
-        one robot and keep most of the prefix).
+        one robot and keep most of the prefix); the key holds the starts each
+        of them protected.
 
         Args:
             order: robot names, highest priority first.
@@ -255,6 +283,7 @@ class PrioritizedPlanner(OrderSearch):
                 their least motion times on the graph, a true lower bound).
             deadline: give up when a robot is planned after this
                 ``time.perf_counter()`` time (the order search's time budget).
+            protect: ``"lazy"`` or ``"all"`` (see above).
 
         Raises:
             PlanningFailed: some robot has no plan, the finished plan breaks
@@ -266,20 +295,34 @@ class PrioritizedPlanner(OrderSearch):
         conn = prob.settings.connectivity if connectivity is None else connectivity
         if sorted(order) != sorted(prob.names):
             raise ValueError(f"order {order} must name every robot exactly once")
+        # protected starts (None: all of them); robots that never move are always protected
+        protected: frozenset[str] | None = None
+        if protect == "lazy":
+            protected = frozenset(r.name for r in prob.robots if r.start == r.goal)
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
-        for k, name in enumerate(order):
-            key = (conn, tuple(order[: k + 1]))
+        keys: list[frozenset[str] | None] = []  # the later starts each robot protected
+        k = 0
+        while k < len(order):
+            name = order[k]
+            del keys[k:]
+            keys.append(None if protected is None else protected & frozenset(order[k + 1 :]))
+            key = (conn, tuple(order[: k + 1]), tuple(keys))
             got = self._prefix.get(key)
             if got is None:
                 try:
-                    got, n_eval = self._plan_robot(name, planned, conn)
+                    got, n_eval = self._plan_robot(name, planned, conn, protected=keys[k])
                     evaluations += n_eval
                 except PlanningFailed as err:
                     got = err
                 self._prefix[key] = got
             if isinstance(got, PlanningFailed):
-                raise got
+                if protected is None:
+                    raise got
+                protected, k = self._protect(name, order[:k], planned, protected)
+                for n in order[k:]:
+                    planned.pop(n, None)
+                continue
             planned[name] = got
             if deadline is not None and k + 1 < len(order) and time.perf_counter() > deadline:
                 raise PlanningFailed(
@@ -295,13 +338,18 @@ class PrioritizedPlanner(OrderSearch):
                         f"order {' > '.join(order)} pruned after {k + 1} robots: it cannot "
                         f"score below {bound:.4f} (bound {lb:.4f})",
                     )
+            k += 1
         plan = Plan(
             prob,
             tuple(order),
             tuple(planned[n] for n in prob.names),
             planning_time=time.perf_counter() - t0,
             connectivity=conn,
-            info={"scenario": self.scenario, "edge_evaluations": evaluations},
+            info={
+                "scenario": self.scenario,
+                "edge_evaluations": evaluations,
+                "protected_starts": "all" if protected is None else sorted(protected),
+            },
         )
         if check:
             return self._checked(plan)
@@ -309,6 +357,31 @@ class PrioritizedPlanner(OrderSearch):
             lam = float(np.min(plan.lambda2(plan.time_grid(COARSE_DT))))
             self._lambda2_ok(plan, lam)
         return plan
+
+    def _protect(
+        self,
+        name: str,
+        before: tuple[str, ...],
+        planned: dict[str, RobotPlan],
+        protected: frozenset[str],
+    ) -> tuple[frozenset[str] | None, int]:
+        """After ``name`` found no plan: the starts to protect and where to resume.
+
+        Returns:
+            (protected starts, or None for all of them; the index in the order
+            of the first robot to plan again).
+        """
+        spec = self.problem.robot(name)
+        c = self.problem.settings.clearance
+        start = np.array([spec.start])
+        near = [
+            i
+            for i, o in enumerate(before)
+            if near_path(start, planned[o].waypoints, spec.radius + planned[o].radius + c)[0]
+        ]
+        if not near or name in protected:
+            return None, 0
+        return protected | {name}, near[0]
 
     def _plan_robot(
         self,
@@ -318,12 +391,16 @@ class PrioritizedPlanner(OrderSearch):
         passes: tuple[tuple[bool | Literal["near"], bool], ...] = PASSES,
         before: float = np.inf,
         deadline: float = np.inf,
+        protected: frozenset[str] | None = None,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
 
         ``passes`` are the searches tried in turn (:data:`PASSES`); with
         ``before``, only a plan arriving before that time is wanted; the
-        searches give up at ``deadline`` (``time.perf_counter()``).
+        searches give up at ``deadline`` (``time.perf_counter()``). Of the
+        robots not planned yet, only those in ``protected`` (all of them when
+        None) are avoided, and those only by the passes that do not ignore
+        them.
 
         Returns:
             (its plan, edge evaluations).
@@ -344,6 +421,9 @@ class PrioritizedPlanner(OrderSearch):
         traffic = Traffic.from_paths(paths)
         sep = np.array([spec.radius + o.radius + c for o in others])
         later = np.array([o.name not in planned for o in others], dtype=bool)
+        ignored = later & np.array(
+            [protected is not None and o.name not in protected for o in others], dtype=bool
+        )
         tether = np.array([conn and o.name in planned for o in others], dtype=bool)
         # the invariant holds with any subset of the earlier robots: the few most often
         # in range make a much cheaper search, and all of them are tried if it fails
@@ -363,7 +443,7 @@ class PrioritizedPlanner(OrderSearch):
         found: RobotPlan | None = None
         found_ignore = False
         bound = before
-        # 1) avoid the starts of later robots for good (they can then always wait);
+        # 1) avoid the protected starts of later robots for good (they can then wait);
         # 2) with detour vertices, first near its path; 3) ignore later robots, which
         #    must then get out of the way themselves (needed when a goal lies on a
         #    later robot's start), the same three graphs; a late, long plan without
@@ -373,8 +453,8 @@ class PrioritizedPlanner(OrderSearch):
         for (detours, ignore_later), ti in itertools.product(passes, range(len(tethers))):
             if found is not None and (detours != "near" or ignore_later != found_ignore):
                 break  # only the near rings of the same pass are tried for a late plan
-            if ignore_later and not later.any():
-                break
+            if ignore_later and not (later & ~ignored).any():
+                break  # the same searches as without ignoring them
             if ti > 0 and (found is not None or detours is False):
                 # all tether robots only on graphs with rings, which contain the plain
                 # one (a failure without rings is most often the way being blocked)
@@ -383,7 +463,7 @@ class PrioritizedPlanner(OrderSearch):
             if (graph.n_vertices, ignore_later, ti) in tried:
                 continue  # graphs are nested: one as large as before is the same search
             tried.add((graph.n_vertices, ignore_later, ti))
-            dist = np.where(later & ignore_later, 0.0, sep)
+            dist = np.where(ignored | (later & ignore_later), 0.0, sep)
             effort = np.inf
             if detours is True:
                 effort = FULL_RING_EVALUATIONS
@@ -392,6 +472,8 @@ class PrioritizedPlanner(OrderSearch):
                 # they park, and a search without rings most often fails after exploring
                 # everything; the graph with the near rings contains this one
                 effort = CLOSED_WAY_EVALUATIONS
+            if found is not None:
+                effort = min(effort, RETRY_EVALUATIONS)  # optional: the plan in hand stays
             sipp = SafeIntervalPlanner(
                 graph,
                 spec.limits,

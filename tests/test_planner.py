@@ -532,3 +532,64 @@ def test_a_failure_reports_the_proof_not_an_effort_limit(monkeypatch):
     with pytest.raises(PlanningFailed, match="no collision-free path") as err:
         pl.plan_order(("a", "b", "c"))
     assert "gave up" not in str(err.value)
+
+
+def _a_drives_over_the_start_of(b):
+    """a drives straight along y = 4 and is planned first; ``b`` starts on that line."""
+    return PrioritizedPlanner(_problem([RobotSpec("a", (1.0, 4.0), (11.0, 4.0)), b]))
+
+
+def test_an_earlier_robot_drives_over_a_later_start_the_later_robot_leaves_in_time():
+    """Lazy start protection: a goes straight over b's start and b leaves it in time;
+    with every later start protected, a detours round b's start and arrives later."""
+    b = RobotSpec("b", (6.0, 4.0), (6.0, 7.0))
+    pl = _a_drives_over_the_start_of(b)
+    lazy = pl.plan_order(("a", "b"))
+    _check(lazy)
+    assert lazy.info["protected_starts"] == []
+    a = lazy.robot("a")
+    assert len(a.waypoints) == 2
+    assert a.arrival_time == pytest.approx(pl.solo_arrivals()["a"])
+    # b has left its start before a comes within their separation of it
+    t = np.linspace(0.0, a.arrival_time, 2001)
+    sep = 2 * b.radius + pl.problem.settings.clearance
+    near = t[np.linalg.norm(a.motion.position(t) - np.array(b.start), axis=1) < sep]
+    assert len(near) and lazy.robot("b").motion.departures[0] < near[0]
+    every = pl.plan_order(("a", "b"), protect="all")
+    _check(every)
+    assert every.info["protected_starts"] == "all"
+    assert every.robot("a").arrival_time > a.arrival_time + 0.1
+    # the prefix cache keeps the two apart: each equals a fresh planner's
+    for mode, plan in (("lazy", lazy), ("all", every)):
+        fresh = _a_drives_over_the_start_of(b).plan_order(("a", "b"), protect=mode)
+        for x, y in zip(plan.robots, fresh.robots, strict=True):
+            assert x.vertex_ids == y.vertex_ids
+            assert np.array_equal(x.motion.departures, y.motion.departures)
+
+
+def test_a_later_robot_that_cannot_leave_in_time_gets_its_start_protected():
+    """b is too slow to clear a's line before a passes: it finds no plan, its start is
+    protected and a is planned again round it."""
+    slow = KinematicLimits(max_velocity=0.05, max_acceleration=0.05)
+    b = RobotSpec("b", (2.5, 4.0), (2.5, 6.0), limits=slow)
+    pl = _a_drives_over_the_start_of(b)
+    plan = pl.plan_order(("a", "b"))
+    _check(plan)
+    assert plan.info["protected_starts"] == ["b"]
+    a = plan.robot("a").motion
+    t = np.linspace(0.0, a.arrival_time, 2001)
+    gap = np.min(np.linalg.norm(a.position(t) - np.array(b.start), axis=1))
+    assert gap >= 2 * b.radius + pl.problem.settings.clearance - 1e-9
+    # without the protection, b has no plan after a's straight run
+    straight = pl._plan_robot("a", {}, False, protected=frozenset())[0]
+    assert len(straight.waypoints) == 2
+    with pytest.raises(PlanningFailed):
+        pl._plan_robot("b", {"a": straight}, False)
+
+
+def test_a_robot_that_never_moves_is_always_protected():
+    b = RobotSpec("b", (6.0, 4.0), (6.0, 4.0))
+    plan = _a_drives_over_the_start_of(b).plan_order(("a", "b"))
+    _check(plan)
+    assert plan.info["protected_starts"] == ["b"]
+    assert len(plan.robot("a").waypoints) > 2
