@@ -181,7 +181,12 @@ class SafeIntervalPlanner:
     sight_standing: Sight | None = field(default=None, repr=False)
     others_vmax: np.ndarray | None = None
     delay_tolerance: float = DELAY_TOLERANCE
+    #: ties of the search go first to states that can wait until it is time to go on;
+    #: None: with a tether only (see :meth:`plan`)
+    wait_ties: bool | None = None
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    # per vertex: the time from which standing there is safe (and connected) for good
+    _free_from: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     # u → (per edge out of u in neighbour order: the departure time from which its
     # forbidden departures are exact (inf: not evaluated), and those departures)
     _ecache: dict[int, tuple[np.ndarray, list[np.ndarray]]] = field(
@@ -247,6 +252,9 @@ class SafeIntervalPlanner:
         order = np.lexsort((safe[:, 0], gi))
         parts = split_groups(gi[order], safe[order], n)
         self._vcache.update(enumerate(parts))
+        self._free_from = np.array(
+            [p[-1, 0] if len(p) and np.isinf(p[-1, 1]) else np.inf for p in parts]
+        )
 
     def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
         """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
@@ -558,23 +566,31 @@ class SafeIntervalPlanner:
         # The robot cannot settle at its goal before the goal's last safe interval opens,
         # so every key is floored there (admissible and still consistent), and ties are
         # broken towards the goal: when the goal is occupied until late, the search
-        # dives to it instead of exploring everything that could arrive earlier.
+        # dives to it instead of exploring everything that could arrive earlier. A
+        # tethered robot can only wait where it stays in range, so its ties go first to
+        # states that need no waiting or can wait there until it is time to go on (the
+        # time to go from the settling time): the dive to the goal alone then meets
+        # vertices it cannot wait at, and on 50 robots (seed 502) one robot that must
+        # leave its start by 8 s and cannot settle before 47.7 s explored 21 300 edges
+        # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
+        # seeds 500-504: the waiting spots drew plans off their way.)
+        wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
         settle = float(goal_iv[-1, 0])
         h0 = float(hv[start])
         tol = self.delay_tolerance
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
         best: dict[tuple[int, int], float] = {(start, 0): 0.0}
-        # heap item: (key, time to go, kind, state id or parent id, neighbour position
-        # for lazy edges)
-        heap: list[tuple[float, float, int, int, int]] = [(max(h0, settle), h0, 0, 0, -1)]
+        # heap item: (key, 1 if it must wait longer than it can (tethered only), time to
+        # go, kind, state id or parent id, neighbour position for lazy edges)
+        heap: list[tuple[float, int, float, int, int, int]] = [(max(h0, settle), 0, h0, 0, 0, -1)]
         closed: set[tuple[int, int]] = set()
         last_goal = len(goal_iv) - 1
         found = -1  # the earliest goal state generated so far (settling for good)
         while heap:
             if len(states) > max_states:
                 break
-            key, _, kind, sid, tgt = heapq.heappop(heap)
+            key, _, _, kind, sid, tgt = heapq.heappop(heap)
             # every plan still to find arrives at ``key`` or later: an arrival found
             # within the tolerance of the least possible delay is good enough
             if found >= 0 and states[found][2] <= key + tol * max(key - h0, 0.0):
@@ -600,9 +616,17 @@ class SafeIntervalPlanner:
                     arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
                 h_all = hv[nbr]
                 f_all = np.maximum(arr_all + h_all, settle)
-                for pos, (f, h) in enumerate(zip(f_all.tolist(), h_all.tolist(), strict=True)):
+                # before evaluating the edge: it must wait and the vertex is not free for good
+                must_wait = (
+                    (arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)
+                    if wait_aware
+                    else np.zeros(len(nbr), dtype=bool)
+                )
+                for pos, (f, wait, h) in enumerate(
+                    zip(f_all.tolist(), must_wait.tolist(), h_all.tolist(), strict=True)
+                ):
                     if f < np.inf:  # a vertex that cannot reach the goal is never entered
-                        heapq.heappush(heap, (f, h, 1, sid, pos))
+                        heapq.heappush(heap, (f, int(wait), h, 1, sid, pos))
                 continue
             # lazy edge: evaluate the real earliest arrivals now
             u, ivi, t_arr, _, _ = states[sid]
@@ -622,7 +646,10 @@ class SafeIntervalPlanner:
                 if arr < best.get((tgt, j), np.inf) - 1e-12:
                     best[(tgt, j)] = arr
                     states.append((tgt, j, arr, sid, t_dep))
-                    heapq.heappush(heap, (max(arr + h, settle), h, 0, len(states) - 1, -1))
+                    wait = wait_aware and arr + h < settle and e_v < settle - h
+                    heapq.heappush(
+                        heap, (max(arr + h, settle), int(wait), h, 0, len(states) - 1, -1)
+                    )
                     if tgt == goal and j == last_goal and arr < before:
                         if found < 0 or arr < states[found][2]:
                             found = len(states) - 1

@@ -370,3 +370,33 @@ def test_max_evaluations_ends_a_long_search():
     with pytest.raises(SearchGaveUp, match="gave up after 20 edge evaluations"):
         capped.plan(0, 1, max_evaluations=20)
     assert capped.edge_evaluations <= 20 + 12  # stops within one batch of the cap
+
+
+def test_waiting_ties_keep_the_earliest_arrival():
+    """The tethered search's tie-break (states that can wait first) only reorders ties:
+    with no delay tolerance both orders of ties find equally early plans."""
+    from planner.errors import PlanningFailed
+
+    rng = np.random.default_rng(21)
+    compared = waited = 0
+    for _ in range(10):
+        traffic, lim = _random_traffic(rng, 5)
+        g = _random_graph(rng)
+        args = (g, lim, traffic, np.full(len(traffic), 0.6), np.ones(len(traffic), bool), 4.0)
+        arrivals = []
+        for ties in (True, False):
+            sipp = SafeIntervalPlanner(*args, delay_tolerance=0.0, wait_ties=ties)
+            try:
+                verts, deps = sipp.plan(0, 1)
+            except PlanningFailed:
+                arrivals.append(None)
+                continue
+            arrivals.append(TimedPath.build(g.points[verts], deps, lim).arrival_time)
+            settle = sipp.vertex_intervals(1)[-1, 0]
+            waited += int(ties and settle > sipp.time_to_go(1)[0] + 1e-9)
+        if arrivals[0] is None:
+            assert arrivals[1] is None
+            continue
+        assert arrivals[0] == pytest.approx(arrivals[1], abs=1e-9)
+        compared += 1
+    assert compared >= 4 and waited >= 1
