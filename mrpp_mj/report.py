@@ -63,6 +63,8 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         "orders_tried": plan.info.get("orders_tried", []),
         "reinserted": list(plan.info.get("reinserted", [])),
         "replanned_groups": [list(g) for g in plan.info.get("replanned_groups", [])],
+        # later robots' starts that earlier robots avoided for good ("all": every one)
+        "protected_starts": plan.info.get("protected_starts", []),
     }
     if baseline is not None:
         off = baseline.makespan
@@ -82,6 +84,11 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
 def format_report(rep: dict[str, Any]) -> str:
     """Plain-text table of :func:`plan_report`."""
     lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}"]
+    prot = rep.get("protected_starts")
+    if prot == "all":
+        lines.append("every later robot's start avoided for good by the robots before it")
+    elif prot:
+        lines.append("starts avoided for good by the robots before them: " + ", ".join(prot))
     if rep.get("reinserted"):
         lines.append(
             "then re-planned against everyone else's final motion (earlier arrival): "

@@ -576,6 +576,11 @@ def test_a_later_robot_that_cannot_leave_in_time_gets_its_start_protected():
     plan = pl.plan_order(("a", "b"))
     _check(plan)
     assert plan.info["protected_starts"] == ["b"]
+    from mrpp_mj.report import format_report, plan_report
+
+    rep = plan_report(pl, plan, None)
+    assert rep["protected_starts"] == ["b"]
+    assert "starts avoided for good by the robots before them: b" in format_report(rep)
     a = plan.robot("a").motion
     t = np.linspace(0.0, a.arrival_time, 2001)
     gap = np.min(np.linalg.norm(a.position(t) - np.array(b.start), axis=1))
