@@ -36,6 +36,7 @@ from __future__ import annotations
 import heapq
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -185,8 +186,6 @@ class SafeIntervalPlanner:
     #: None: with a tether only (see :meth:`plan`)
     wait_ties: bool | None = None
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    # per vertex: the time from which standing there is safe (and connected) for good
-    _free_from: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     # u → (per edge out of u in neighbour order: the departure time from which its
     # forbidden departures are exact (inf: not evaluated), and those departures)
     _ecache: dict[int, tuple[np.ndarray, list[np.ndarray]]] = field(
@@ -252,9 +251,12 @@ class SafeIntervalPlanner:
         order = np.lexsort((safe[:, 0], gi))
         parts = split_groups(gi[order], safe[order], n)
         self._vcache.update(enumerate(parts))
-        self._free_from = np.array(
-            [p[-1, 0] if len(p) and np.isinf(p[-1, 1]) else np.inf for p in parts]
-        )
+
+    @cached_property
+    def _free_from(self) -> np.ndarray:
+        """(n,) per vertex: the time from which standing there is safe (and connected) for good."""
+        parts = [self.vertex_intervals(v) for v in range(self.graph.n_vertices)]
+        return np.array([p[-1, 0] if len(p) and np.isinf(p[-1, 1]) else np.inf for p in parts])
 
     def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
         """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
