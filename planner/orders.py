@@ -348,8 +348,12 @@ class OrderSearch:
         # slowest first re-sorted so that robots parking on others' paths go late and
         # robots starting on others' paths early, both ways of counting (slowest first
         # breaks the ties better than the paper's order: 5.4 s against 15.6 s median for
-        # one order of 50 robots, 5 seeds, the same quality at 10)
-        cands += [self.blocking_order(slow_first, both_ends=b) for b in (False, True)]
+        # one order of 50 robots, 5 seeds, the same quality at 10); counted at both ends
+        # first: with starts protected lazily its one order is the better one (sum of
+        # arrivals 1.108x / 1.111x / 1.160x against 1.121x / 1.116x / 1.192x of the
+        # bound at 10 / 25 / 50 robots, median; makespan at 50 robots 1.04x / 1.08x
+        # against 1.06x / 1.20x, median / max)
+        cands += [self.blocking_order(slow_first, both_ends=b) for b in (True, False)]
         cands.append(self.paper_order(solo))
         cands.append(slow_first)
         cands.append(fast_first)

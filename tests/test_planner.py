@@ -418,10 +418,13 @@ def test_blocking_order_parks_late_and_leaves_early():
             o = pl.blocking_order(base, both_ends=both)
             assert sorted(o) == sorted(base)
             assert o.index("a") > o.index("b") and o.index("c") < o.index("d"), (base, both, o)
-    # with connectivity off, auto starts with it; the plan is valid
+    # with connectivity off, auto starts with them, counted at both ends first; the
+    # plan is valid
     solo = pl.solo_arrivals()
     slow_first = tuple(sorted(p.names, key=lambda n: -solo[n]))
-    assert pl.candidate_orders(connectivity=False)[0] == pl.blocking_order(slow_first)
+    cands = pl.candidate_orders(connectivity=False)
+    assert cands[0] == pl.blocking_order(slow_first, both_ends=True)
+    assert pl.blocking_order(slow_first) in cands[:2]
     _check(pl.plan("auto"))
 
 
