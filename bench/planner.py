@@ -3,7 +3,8 @@
 Quality is measured against the lower bound where every robot runs alone on
 its Ruckig-timed shortest path (makespan and sum of arrival times). Also the
 success rate on random connected 5-robot scenarios (24 x 16 m, 8 obstacles,
-range 4 m).
+range 4 m) with connectivity on, and the makespan and sum ratios of those
+planned (``--teams`` with no value runs only that).
 
     python bench/planner.py [--teams 3 10 25 50] [--trials 3] [--success 20]
 """
@@ -74,7 +75,7 @@ def measure(sc, connectivity):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--teams", type=int, nargs="+", default=[3, 10, 25, 50])
+    ap.add_argument("--teams", type=int, nargs="*", default=[3, 10, 25, 50])
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--success", type=int, default=20, help="5-robot trials for the success rate")
     ap.add_argument(
@@ -121,15 +122,25 @@ def main():
                 print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f}", flush=True)
             else:
                 print(head, flush=True)
-    wins = 0
+    if not args.success:
+        return
+    won = []
     for k in range(args.success):
         sc = scenario(5, 8, (24.0, 16.0), 4.0, 1000 + k)
         r, _, _, _ = measure(sc, True)
-        wins += r is not None
-    print(
+        if r is not None:
+            won.append(r)
+    line = (
         f"success rate, 5 robots, 24 x 16 m, 8 obstacles, range 4 m, connectivity on: "
-        f"{wins}/{args.success}"
+        f"{len(won)}/{args.success}"
     )
+    if won:
+        a = np.array(won)
+        line += (
+            f"; makespan/LB {np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}, "
+            f"sum arr/LB {np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f} (median/max)"
+        )
+    print(line)
 
 
 if __name__ == "__main__":
