@@ -577,6 +577,7 @@ class SafeIntervalPlanner:
         # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
         # seeds 500-504: the waiting spots drew plans off their way.)
         wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
+        no_wait = [False] * g.n_vertices  # the waits of a vertex's edges without the tie-break
         settle = float(goal_iv[-1, 0])
         h0 = float(hv[start])
         tol = self.delay_tolerance
@@ -619,13 +620,12 @@ class SafeIntervalPlanner:
                 h_all = hv[nbr]
                 f_all = np.maximum(arr_all + h_all, settle)
                 # before evaluating the edge: it must wait and the vertex is not free for good
-                must_wait = (
-                    (arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)
-                    if wait_aware
-                    else np.zeros(len(nbr), dtype=bool)
-                )
+                if wait_aware:
+                    waits = ((arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)).tolist()
+                else:
+                    waits = no_wait[: len(nbr)]
                 for pos, (f, wait, h) in enumerate(
-                    zip(f_all.tolist(), must_wait.tolist(), h_all.tolist(), strict=True)
+                    zip(f_all.tolist(), waits, h_all.tolist(), strict=True)
                 ):
                     if f < np.inf:  # a vertex that cannot reach the goal is never entered
                         heapq.heappush(heap, (f, int(wait), h, 1, sid, pos))
