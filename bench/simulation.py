@@ -8,9 +8,15 @@ the same run:
   one call (pure C), from the start state with zero controls;
 * bare+loop: the same steps as a Python loop of ``mj_step(..., nstep=substeps)``
   per control tick (the floor of any Python control loop);
+* bare, no contacts: the same with MuJoCo's collision stage off
+  (``mjDSBL_CONTACT``): the floor for the executor's contact gate;
 * executor: the full loop (reference lookup, vectorised controllers, monitor
   at its rate with its triggers, recording, contact checks) with the monitor
-  on and off; replanning is switched off (``monitor.replan: false``).
+  on and off; replanning is switched off (``monitor.replan: false``). With
+  holonomic robots it switches the collision stage off for the ticks in which
+  no contact can occur (``mrpp_mj.gate``; the share of such ticks is the
+  ``gated`` column); ``ungated`` is the executor with the monitor and without
+  the gate.
 
 Throughput is simulated seconds per wall second (the real-time factor), the
 best of ``--repeat`` runs of each kind, interleaved (this machine's speed
@@ -25,6 +31,7 @@ loop: ``Executor.monitor_wall_time``).
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 import time
 from pathlib import Path
@@ -77,8 +84,8 @@ def run(n, model, repeat):
     world = build_world(sc)
     m = world.model
 
-    def executor(monitor):
-        ex = Executor(world, plan, ExecutorSettings(monitor=monitor))
+    def executor(monitor, gate=True):
+        ex = Executor(world, plan, ExecutorSettings(monitor=monitor, contact_gate=gate))
         res = ex.run()
         assert res.summary["collisions"] == 0, res.reason
         return ex.wall_time / ex.time, ex
@@ -93,6 +100,14 @@ def run(n, model, repeat):
         mujoco.mj_step(m, d, nstep=steps)
         return (time.perf_counter() - t) / sim
 
+    def bare_free():
+        mf = copy.copy(m)
+        mf.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        d = mujoco.MjData(mf)
+        t = time.perf_counter()
+        mujoco.mj_step(mf, d, nstep=steps)
+        return (time.perf_counter() - t) / sim
+
     def bare_loop():
         d = mujoco.MjData(m)
         k = ex.substeps
@@ -102,21 +117,26 @@ def run(n, model, repeat):
         return (time.perf_counter() - t) / sim
 
     # interleaved, so that each kind sees the same spells of a noisy machine
-    w_off = w_bare = w_loop = np.inf
+    w_off = w_bare = w_loop = w_free = w_ungated = np.inf
     for k in range(repeat):
         if k:
             w, got = executor(True)
             if w < w_on:
                 w_on, ex = w, got
         w_off = min(w_off, executor(False)[0])
+        w_ungated = min(w_ungated, executor(True, gate=False)[0])
         w_bare = min(w_bare, bare())
         w_loop = min(w_loop, bare_loop())
+        w_free = min(w_free, bare_free())
     return {
         "n": n,
         "plan": t_plan,
         "sim": sim,
         "bare": 1 / w_bare,
         "loop": 1 / w_loop,
+        "free": 1 / w_free,
+        "ungated": 1 / w_ungated,
+        "gated": ex.gated_ticks / ex.tick,
         "on": 1 / w_on,
         "off": 1 / w_off,
         "tick_us": (w_on - w_bare) * sim / ex.tick * 1e6,
@@ -135,8 +155,9 @@ def main():
         f"{args.repeat}, interleaved"
     )
     print(
-        f"{'robots':>6} {'sim [s]':>8} {'bare':>8} {'bare+loop':>10} {'executor':>9} "
-        f"{'ratio':>6} {'no monitor':>11} {'ratio':>6} {'overhead/tick':>14} {'monitor':>8}"
+        f"{'robots':>6} {'sim [s]':>8} {'bare':>8} {'bare+loop':>10} {'no contacts':>12} "
+        f"{'executor':>9} {'ratio':>6} {'no monitor':>11} {'ratio':>6} {'ungated':>8} "
+        f"{'ratio':>6} {'overhead/tick':>14} {'monitor':>8} {'gated':>6}"
     )
     for n in args.robots:
         r = run(n, args.model, args.repeat)
@@ -144,8 +165,10 @@ def main():
             continue
         print(
             f"{r['n']:>6} {r['sim']:>8.1f} {r['bare']:>7.0f}× {r['loop']:>9.0f}× "
-            f"{r['on']:>8.0f}× {r['on'] / r['bare']:>6.2f} {r['off']:>10.0f}× "
-            f"{r['off'] / r['bare']:>6.2f} {r['tick_us']:>11.1f} µs {100 * r['monitor']:>7.1f}%"
+            f"{r['free']:>11.0f}× {r['on']:>8.0f}× {r['on'] / r['bare']:>6.2f} "
+            f"{r['off']:>10.0f}× {r['off'] / r['bare']:>6.2f} {r['ungated']:>7.0f}× "
+            f"{r['ungated'] / r['bare']:>6.2f} {r['tick_us']:>11.1f} µs "
+            f"{100 * r['monitor']:>7.1f}% {100 * r['gated']:>5.0f}%"
             f"   (planning {r['plan']:.1f} s)",
             flush=True,
         )

@@ -22,6 +22,7 @@ Scripting::
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
@@ -35,6 +36,7 @@ from controllers.diff_drive import Kanayama, wheel_speeds_fast
 from controllers.holonomic import HolonomicPD
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.faults import FaultInjector
+from mrpp_mj.gate import ContactGate
 from mrpp_mj.metrics import (
     arrival_times,
     decentralised_error,
@@ -66,6 +68,9 @@ class ExecutorSettings:
             of its goal [m].
         settle_speed: ... and below this speed [m/s] (for ending the run).
         monitor: run the connectivity monitor hook.
+        contact_gate: switch MuJoCo's collision stage off for the control ticks in
+            which no contact can occur (holonomic teams; :mod:`mrpp_mj.gate`). The
+            physics is the same; it only saves time.
     """
 
     natural_frequency: float = 8.0
@@ -74,6 +79,7 @@ class ExecutorSettings:
     goal_tolerance: float = 0.05
     settle_speed: float = 0.05
     monitor: bool = True
+    contact_gate: bool = True
 
 
 @dataclass
@@ -193,7 +199,8 @@ class Executor(Supervisor):
         sc = world.scenario
         if tuple(r.name for r in plan.robots) != sc.problem.names:
             raise ValueError("the plan's robots do not match the world's")
-        self.model = world.model
+        # a run's own copy: faults change the joint damping, the gate the option flags
+        self.model = copy.copy(world.model)
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)  # geom poses for ray casts at t = 0
         self.team = Team.from_world(world)
@@ -280,6 +287,16 @@ class Executor(Supervisor):
         self._static[self.world.static_geoms] = True
         self._always_check = len(self.team.diff_drive) > 0
         self._is_chassis = self._owner >= 0
+        self._gate = (
+            ContactGate.for_world(self.world, self.model, self.team, self.substeps)
+            if self.settings.contact_gate
+            else None
+        )
+        #: control ticks left in which contacts cannot occur (the collision stage is off)
+        self._gate_ticks = 0
+        self._gate_flags = int(self.model.opt.disableflags)
+        #: control ticks run with the collision stage off
+        self.gated_ticks = 0
 
     def _setup_record(self) -> None:
         tm = self.team
@@ -351,6 +368,8 @@ class Executor(Supervisor):
             self._diff_drive_control(kk)
         if self.faults.any_stalled:
             self.faults.silence(d.ctrl)
+        if self._gate is not None:
+            self._gate_control()
         mujoco.mj_step(self.model, d, nstep=self.substeps)
         if self._always_check or d.ncon:
             self._check_contacts()
@@ -360,6 +379,21 @@ class Executor(Supervisor):
         for f in self.on_tick:
             f(self)
         return not self.done
+
+    def _gate_control(self) -> None:
+        if self._gate_ticks <= 0:
+            assert self._gate is not None
+            d, tm = self.data, self.team
+            self._gate_ticks = self._gate.safe_ticks(d.qpos[tm.qxy], d.qvel[tm.vxy])
+            off = self._gate_flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+            self.model.opt.disableflags = off if self._gate_ticks > 0 else self._gate_flags
+        if self._gate_ticks > 0:
+            self._gate_ticks -= 1
+            self.gated_ticks += 1
+
+    def recheck_contacts(self) -> None:
+        """Compute contacts again from the next tick on (after moving a robot from outside)."""
+        self._gate_ticks = 0
 
     def _diff_drive_control(self, kk: int) -> None:
         d, tm = self.data, self.team

@@ -75,6 +75,7 @@ class Supervisor:
         _dec_rows: list[tuple[float, float, float, np.ndarray]]
 
         def _end(self, reason: str) -> None: ...
+        def recheck_contacts(self) -> None: ...  # noqa: D102
         def _setup_control(self) -> None: ...
 
     def _as_executor(self) -> Executor:
@@ -85,6 +86,7 @@ class Supervisor:
         return self
 
     def _faults(self, t: float) -> None:
+        self.recheck_contacts()  # a push changes a velocity
         for f in self.faults.update(t):
             if f.kind == "robot_failure":
                 self._pending_triggers[f"failure:{f.robots[0]}"] = f"robot_failure of {f.robots[0]}"

@@ -15,8 +15,9 @@ static geometry and each other; what touches the floor is set per model.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -65,6 +66,8 @@ class World:
         robots: robot names in scenario order (prefix ``"<name>/"``).
         static_geoms: ids of obstacle and wall geoms.
         obstacle_height: prism height [m].
+        cache: tables derived from the world, kept for later runs on it (the contact
+            gate's clearance table).
     """
 
     scenario: Scenario
@@ -73,6 +76,7 @@ class World:
     robots: tuple[str, ...]
     static_geoms: np.ndarray
     obstacle_height: float
+    cache: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def to_xml(self) -> str:
         """The world as one standalone MJCF document."""
