@@ -2,7 +2,8 @@
 
 The world is a ground plane, four walls just outside the workspace, every
 obstacle as a prism (a mesh geom whose vertices are the polygon at z=0 and at
-``obstacle_height``), a light, a top-down camera ``top`` and one robot per
+``obstacle_height``; the obstacles of each 10 m square share one static
+body, each wall is one), a light, a top-down camera ``top`` and one robot per
 scenario robot, attached from its model file in ``models/`` with the prefix
 ``"<name>/"``, resized to its radius and placed at its start pose so that the
 compiled model's ``qpos0`` *is* the start state (a user opening the exported
@@ -31,6 +32,10 @@ OBSTACLE_HEIGHT = 0.5
 WALL_THICKNESS = 0.2
 
 FLOOR_BIT, STATIC_BIT, ROBOT_BIT = 1, 2, 4
+#: Side of the squares whose obstacles share one static body [m]. Fewer bodies make the
+#: kinematics and the broad phase cheaper, larger bodies' boxes meet more robots; 10 m
+#: was the fastest of 5-40 m on the 30-obstacle bench world (bench/simulation.py).
+STATIC_CELL = 10.0
 #: Geom group of obstacles and walls (line-of-sight ray casts see only this group).
 STATIC_GROUP = 3
 
@@ -182,8 +187,8 @@ def build_world(
         "wall_east": ([w + t, h / 2, hz], [t, h / 2, hz]),
     }
     for name, (pos, size) in walls.items():
-        # one static body per wall and obstacle: the broad phase then prunes them by their
-        # own bounding boxes (geoms of the world body share one box: the whole world)
+        # static bodies, not geoms of the world body: the broad phase prunes bodies by their
+        # bounding boxes, and the world body's box is the whole world
         world.add_body(name=name, pos=pos).add_geom(
             name=name,
             type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -194,6 +199,7 @@ def build_world(
             group=STATIC_GROUP,
         )
         static.append(name)
+    cells: dict[tuple[int, int], mujoco.MjsBody] = {}
     for i, poly in enumerate(prob.world.obstacles):
         pts = np.asarray(poly, dtype=float)
         verts = np.concatenate(
@@ -201,7 +207,11 @@ def build_world(
         )
         mesh = spec.add_mesh(name=f"obstacle_{i}")
         mesh.uservert = verts.ravel().tolist()
-        world.add_body(name=f"obstacle_{i}").add_geom(
+        # obstacles grouped into one body per STATIC_CELL square (by centroid)
+        cx, cy = (int(v) for v in np.floor(pts.mean(axis=0) / STATIC_CELL))
+        if (cx, cy) not in cells:
+            cells[cx, cy] = world.add_body(name=f"obstacles_{cx}_{cy}")
+        cells[cx, cy].add_geom(
             name=f"obstacle_{i}",
             type=mujoco.mjtGeom.mjGEOM_MESH,
             meshname=mesh.name,

@@ -8,7 +8,7 @@ from mrpp_mj.modelinfo import MODELS, model_info, model_path
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from mrpp_mj.team import Team
-from mrpp_mj.world import build_world, export_mjcf
+from mrpp_mj.world import STATIC_CELL, build_world, export_mjcf
 
 
 def _step_randomly(model, seconds=1.0, seed=0):
@@ -75,6 +75,10 @@ def test_obstacle_prisms_match_polygons():
         top = world_v[world_v[:, 2] > 0.35][:, :2]
         d = np.linalg.norm(top[:, None] - np.asarray(poly)[None], axis=-1)
         assert d.min(axis=1).max() < 1e-5 and d.min(axis=0).max() < 1e-5
+        # static: welded to the world, in the body of its 10 m square
+        cell = np.floor(np.asarray(poly).mean(axis=0) / STATIC_CELL).astype(int)
+        assert m.body(int(g.bodyid[0])).name == f"obstacles_{cell[0]}_{cell[1]}"
+        assert m.body_weldid[g.bodyid[0]] == 0
 
 
 @pytest.mark.parametrize("model_name", MODELS)
