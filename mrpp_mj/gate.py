@@ -4,8 +4,8 @@ In a world of holonomic robots the only geoms that can touch are a robot's
 chassis and a static geom (obstacle or wall), or two chassis: the slide joints
 carry the robots, so nothing touches the floor. While every chassis is farther
 from every static geom and every other chassis than it can move before the
-next check, MuJoCo's collision stage finds nothing, and it is about 40 % of a
-step (about 4 of 9.4 µs for 10 robots among 30 obstacles). :class:`ContactGate`
+next check, MuJoCo's collision stage finds nothing, and it is about 45 % of a
+step (3.7 of 8.2 µs for 10 robots among 30 obstacles). :class:`ContactGate`
 proves that from the positions and speeds at a control tick and the robots'
 acceleration bound, and says for how many control ticks the contact stage can
 be switched off (``mjDSBL_CONTACT``). The physics is then the same, step for
