@@ -175,8 +175,11 @@ class PrioritizedPlanner(OrderSearch):
             pts += [r.start, r.goal]
             kinds += ["start", "goal"]
             labels += [r.name, r.name]
-        extra = self._detour_points(robot, cs, near=detours == "near") if detours else None
-        g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra)  # type: ignore[arg-type]
+        extra, base = None, None
+        if detours:
+            extra = self._detour_points(robot, cs, near=detours == "near")
+            base = self.graph(robot)  # its edges are this graph's among the same vertices
+        g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra, base)  # type: ignore[arg-type]
         self._graphs[key] = g
         return g
 

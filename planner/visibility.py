@@ -270,6 +270,7 @@ def visibility_graph(
     kinds: tuple[VertexKind, ...] = (),
     labels: tuple[str, ...] = (),
     extra_points: np.ndarray | None = None,
+    base: VisibilityGraph | None = None,
 ) -> VisibilityGraph:
     """Build the visibility graph of a configuration space.
 
@@ -282,6 +283,10 @@ def visibility_graph(
         kinds: kind of each special point.
         labels: robot name of each special point.
         extra_points: (e, 2) additional free vertices (e.g. detour points) [m].
+        base: the graph of the same space and special points without extra
+            points: its edges are taken as they are and only the pairs with an
+            extra point are tested (each from its lower-index end, as a full
+            build does: the same graph, for a fraction of the work).
 
     Returns:
         The graph; an edge joins every pair of mutually visible vertices.
@@ -296,12 +301,32 @@ def visibility_graph(
     all_labels = tuple(labels) + ("",) * (len(corners) + len(extra))
     if len(all_kinds) != len(pts) or len(all_labels) != len(pts):
         raise ValueError("kinds and labels must describe every special point")
-    vis = visibility_matrix(pts, pts, cspace.pieces, symmetric=True)
-    iu, ju = np.nonzero(np.triu(vis, k=1))
+    nb = len(pts) - len(extra)
+    reuse = (
+        base is not None
+        and base.cspace is cspace
+        and len(base.points) == nb
+        and np.array_equal(base.points, pts[:nb])
+    )
+    if reuse and base is not None:
+        # pairs with an extra point only: (base, extra), then extra among themselves
+        be = visibility_matrix(pts[:nb], extra, cspace.pieces)
+        ee = visibility_matrix(extra, extra, cspace.pieces, symmetric=True)
+        bi, bj = np.nonzero(be)
+        ei, ej = np.nonzero(np.triu(ee, k=1))
+        iu, ju = np.concatenate([bi, nb + ei]), np.concatenate([nb + bj, nb + ej])
+    else:
+        vis = visibility_matrix(pts, pts, cspace.pieces, symmetric=True)
+        iu, ju = np.nonzero(np.triu(vis, k=1))
     if cspace.merged_groups:
         bad = segments_blocked_by_groups(pts[iu], pts[ju], cspace.merged_groups)
         iu, ju = iu[~bad], ju[~bad]
     w = np.linalg.norm(pts[iu] - pts[ju], axis=1)
+    if reuse and base is not None:
+        old = sp.triu(base.adjacency, k=1).tocoo()
+        iu = np.concatenate([old.row, iu])
+        ju = np.concatenate([old.col, ju])
+        w = np.concatenate([old.data, w])
     n = len(pts)
     adj = sp.csr_matrix(
         (np.concatenate([w, w]), (np.concatenate([iu, ju]), np.concatenate([ju, iu]))),

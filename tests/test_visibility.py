@@ -99,3 +99,26 @@ def test_edges_near_points_and_joined_without_them(small_world):
     assert g.joined(0, g.n_vertices - 1, np.zeros(g.n_edges, bool))
     cut = (e == 0).any(axis=1)  # every edge at vertex 0
     assert not g.joined(0, 1, cut)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    spacing=st.sampled_from([0.0, 0.3, 0.8]),
+    n_extra=st.sampled_from([1, 7, 40, 150]),
+)
+def test_graph_grown_from_a_base_equals_a_full_build(seed, spacing, n_extra):
+    obs = random_obstacles((18.0, 12.0), 9, seed, spacing=spacing)
+    cs = configuration_space((18.0, 12.0), obs, 0.35)
+    rng = np.random.default_rng(seed)
+    pts, extra = free_points(cs, rng, 6), free_points(cs, rng, n_extra)
+    kinds, labels = ("start", "goal") * 3, ("a", "a", "b", "b", "c", "c")
+    base = visibility_graph(cs, pts, kinds, labels)
+    full = visibility_graph(cs, pts, kinds, labels, extra)
+    grown = visibility_graph(cs, pts, kinds, labels, extra, base=base)
+    assert np.array_equal(grown.points, full.points) and grown.kinds == full.kinds
+    assert (grown.adjacency != full.adjacency).nnz == 0
+    # a base of another space is not reused (and the result is still right)
+    other = visibility_graph(configuration_space((18.0, 12.0), obs, 0.2), pts, kinds, labels)
+    again = visibility_graph(cs, pts, kinds, labels, extra, base=other)
+    assert (again.adjacency != full.adjacency).nnz == 0
