@@ -10,6 +10,8 @@ tabulated once on the control grid, and each tick is a few numpy gathers, the
 control law and one scatter into ``data.ctrl``. Contacts are checked after
 every control tick (every ``substeps`` physics steps): any contact between a
 robot chassis and an obstacle, a wall or another robot is a collision event.
+With holonomic robots, MuJoCo's collision stage is switched off for the ticks
+in which no contact can occur (:mod:`mrpp_mj.gate`); the physics is the same.
 
 Scripting::
 
@@ -392,7 +394,12 @@ class Executor(Supervisor):
             self.gated_ticks += 1
 
     def recheck_contacts(self) -> None:
-        """Compute contacts again from the next tick on (after moving a robot from outside)."""
+        """Let the contact gate check again before the next physics step.
+
+        Call it after moving a robot from outside the executor (writing ``qpos`` or
+        ``qvel``, e.g. from an ``on_tick`` callback): the gate's window assumed the
+        robots move only under their drives.
+        """
         self._gate_ticks = 0
 
     def _diff_drive_control(self, kk: int) -> None:
