@@ -14,10 +14,10 @@ step: with no contact there is no constraint either way.
 The bound: a robot of speed ``v`` whose actuators give at most ``a`` (the
 force bound of its planar drive over its mass; joint damping only brakes) moves
 at most ``v τ + a τ (τ + h) / 2`` in ``τ`` seconds of semi-implicit Euler steps
-of length ``h``. Distances to the static world come from a table on a grid of
-``resolution`` (the exact distance to the obstacle polygons and the workspace
-boundary at each node, minus half a cell diagonal), so the table is a lower
-bound everywhere.
+of length ``h``. Distances to the static world come from a table on a grid
+(5 cm; coarser in workspaces over 2 500 m², see :data:`MAX_NODES`): the exact
+distance to the obstacle polygons and the workspace boundary at each node,
+minus half a cell diagonal, so the table is a lower bound everywhere.
 
 Anything else that moves a robot (a ``push`` fault, a user callback that
 writes ``qvel``) must end the current window: :meth:`mrpp_mj.executor.Executor`
@@ -34,8 +34,11 @@ import numpy as np
 from mrpp_mj.team import Team
 from mrpp_mj.world import World
 
-#: Grid step of the static clearance table [m].
+#: Grid step of the static clearance table [m] ...
 RESOLUTION = 0.05
+#: ... coarser in worlds so large that the table would have more nodes than this
+#: (the bound holds at any step; a coarser one is only looser).
+MAX_NODES = 1_000_000
 #: Distances beyond this are stored as this [m] (a window needs no more).
 CAP = 3.0
 #: Extra distance every check keeps [m] (rounding of positions and of the bound).
@@ -47,6 +50,11 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     ab = b - a
     s = np.clip(((p - a) @ ab) / float(ab @ ab), 0.0, 1.0)
     return np.hypot(*(p - a - s[:, None] * ab).T)
+
+
+def table_resolution(size: tuple[float, float]) -> float:
+    """Grid step of the clearance table of a workspace of ``size`` [m]."""
+    return max(RESOLUTION, math.sqrt(size[0] * size[1] / MAX_NODES))
 
 
 def clearance_table(world: World, resolution: float = RESOLUTION) -> np.ndarray:
@@ -184,10 +192,11 @@ class ContactGate:
         accel[h] = force[h] / mass
         dt = float(m.opt.timestep)
         margin = 2.0 * float(m.geom_margin.max(initial=0.0))
+        res = table_resolution(world.scenario.problem.world.size)
         table = world.cache.get("clearance")
         if table is None:
-            table = world.cache["clearance"] = clearance_table(world)
-        return ContactGate(table, RESOLUTION, radius, accel, margin, dt, substeps * dt)
+            table = world.cache["clearance"] = clearance_table(world, res)
+        return ContactGate(table, res, radius, accel, margin, dt, substeps * dt)
 
     def safe_ticks(self, pos: np.ndarray, vel: np.ndarray) -> int:
         """Control ticks from now in which no contact can occur, from (N, 2) pos and vel."""

@@ -7,7 +7,7 @@ import pytest
 import shapely
 
 from mrpp_mj.executor import Executor, ExecutorSettings
-from mrpp_mj.gate import RESOLUTION, ContactGate, clearance_table
+from mrpp_mj.gate import MAX_NODES, RESOLUTION, ContactGate, clearance_table, table_resolution
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from mrpp_mj.team import Team
 from mrpp_mj.world import build_world
@@ -140,3 +140,35 @@ def test_a_failed_robot_does_not_change_the_world():
     plan = PrioritizedPlanner(sc.problem, sc.name).plan()
     Executor(world, plan, ExecutorSettings(monitor=False)).run()
     assert np.array_equal(world.model.dof_damping, before)
+
+
+def test_a_large_world_gets_a_coarser_table_that_still_bounds_from_below():
+    sc = parse_scenario(
+        {
+            "name": "large",
+            "workspace": {"size": [400.0, 300.0]},
+            "obstacles": [[[100.0, 100.0], [104.0, 100.0], [102.0, 103.0]]],
+            "robots": [
+                {"name": "a", "start": [10.0, 10.0], "goal": [390.0, 290.0]},
+                {"name": "b", "start": [10.0, 15.0], "goal": [390.0, 285.0]},
+            ],
+        }
+    )
+    world = build_world(sc)
+    res = table_resolution((400.0, 300.0))
+    assert res > RESOLUTION
+    gate = ContactGate.for_world(world, world.model, Team.from_world(world), 5)
+    assert gate is not None and gate.resolution == res
+    assert gate.table.size <= 1.01 * MAX_NODES
+    rng = np.random.default_rng(1)
+    pts = np.concatenate(
+        [rng.uniform([95, 95], [110, 110], (500, 2)), rng.uniform([0, 0], [400, 300], (500, 2))]
+    )
+    tri = shapely.Polygon(sc.problem.world.obstacles[0])
+    exact = np.minimum(
+        shapely.distance(shapely.points(pts), tri),
+        np.minimum.reduce([pts[:, 0], 400 - pts[:, 0], pts[:, 1], 300 - pts[:, 1]]),
+    )
+    idx = np.rint(pts / res).astype(int)
+    assert (gate.table[idx[:, 0], idx[:, 1]] <= exact + 1e-12).all()
+    assert gate.safe_ticks(np.array([[10.0, 10.0], [10.0, 15.0]]), np.zeros((2, 2))) > 0
