@@ -139,7 +139,7 @@ class ContactGate:
         world: World, model: mujoco.MjModel, team: Team, substeps: int
     ) -> ContactGate | None:
         """The gate of ``world`` at ``substeps`` physics steps per tick, or None."""
-        if len(team.diff_drive) or model.npair or model.nexclude:
+        if len(team.diff_drive) or model.npair:  # (excluded pairs only remove contacts)
             return None
         m = model
         static = np.zeros(m.ngeom, dtype=bool)
@@ -175,21 +175,16 @@ class ContactGate:
         on_planar = np.isin(m.actuator_trnid[:, 0], joint) & on_joint
         if set(np.flatnonzero(on_planar).tolist()) != set(drives.tolist()):
             return None
-        if (m.actuator_trntype[drives] != mujoco.mjtTrn.mjTRN_JOINT).any():
-            return None
         if not m.actuator_ctrllimited[drives].all():
             return None
         bound = np.abs(m.actuator_ctrlrange[drives]).max(axis=1) * np.abs(
             m.actuator_gear[drives, 0]
         )
-        force = np.zeros(team.size)
-        force[team.holonomic] = np.hypot(*bound.reshape(-1, 2).T)
+        # an all-holonomic team: its holonomic rows are the team in order
+        force = np.hypot(*bound.reshape(-1, 2).T)
         if not (force > 0).all():
             return None
-        h = team.holonomic
-        mass = team.h_mass + m.dof_armature[team.vxy[h, 0]]
-        accel = np.zeros(team.size)
-        accel[h] = force[h] / mass
+        accel = force / (team.h_mass + m.dof_armature[team.vxy[:, 0]])
         dt = float(m.opt.timestep)
         margin = 2.0 * float(m.geom_margin.max(initial=0.0))
         res = table_resolution(world.scenario.problem.world.size)

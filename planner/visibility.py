@@ -302,13 +302,11 @@ def visibility_graph(
     if len(all_kinds) != len(pts) or len(all_labels) != len(pts):
         raise ValueError("kinds and labels must describe every special point")
     nb = len(pts) - len(extra)
-    reuse = (
-        base is not None
-        and base.cspace is cspace
-        and len(base.points) == nb
-        and np.array_equal(base.points, pts[:nb])
-    )
-    if reuse and base is not None:
+    if base is not None and not (
+        base.cspace is cspace and len(base.points) == nb and np.array_equal(base.points, pts[:nb])
+    ):
+        base = None  # not the graph of these vertices: build in full
+    if base is not None:
         # pairs with an extra point only: (base, extra), then extra among themselves
         be = visibility_matrix(pts[:nb], extra, cspace.pieces)
         ee = visibility_matrix(extra, extra, cspace.pieces, symmetric=True)
@@ -322,7 +320,7 @@ def visibility_graph(
         bad = segments_blocked_by_groups(pts[iu], pts[ju], cspace.merged_groups)
         iu, ju = iu[~bad], ju[~bad]
     w = np.linalg.norm(pts[iu] - pts[ju], axis=1)
-    if reuse and base is not None:
+    if base is not None:
         old = sp.triu(base.adjacency, k=1).tocoo()
         iu = np.concatenate([old.row, iu])
         ju = np.concatenate([old.col, ju])
