@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner import kernels
+
 
 def merge(iv: np.ndarray) -> np.ndarray:
     """Union of intervals as a sorted, disjoint (m, 2) array (touching ones merge)."""
@@ -49,35 +51,9 @@ def grouped_gaps(
     Returns:
         (group index (g,), gaps (g, 2)).
     """
-    group = np.asarray(group, dtype=np.int64)
-    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
-    g, a, _, run_hi = _sorted_running_max(group, iv)
-    first = np.concatenate([[True], g[1:] != g[:-1]]) if len(g) else np.zeros(0, bool)
-    last = np.concatenate([g[1:] != g[:-1], [True]]) if len(g) else np.zeros(0, bool)
-    prev_hi = np.concatenate([[-np.inf], run_hi[:-1]])
-    inner = (~first) & (a > prev_hi)
-    gaps_g = [g[inner], g[first], g[last]]
-    gaps = [
-        np.stack([prev_hi[inner], a[inner]], axis=1),
-        np.stack(
-            [np.full(int(first.sum()), lo), np.minimum.reduceat(a, np.flatnonzero(first))],
-            axis=1,
-        )
-        if len(g)
-        else np.zeros((0, 2)),
-        np.stack([run_hi[last], np.full(int(last.sum()), hi)], axis=1),
-    ]
-    present = np.zeros(n_groups, dtype=bool)
-    present[g] = True
-    empty_groups = np.flatnonzero(~present)
-    gaps_g.append(empty_groups)
-    gaps.append(np.tile([lo, hi], (len(empty_groups), 1)))
-    gg = np.concatenate(gaps_g)
-    gp = np.concatenate(gaps)
-    gp[:, 0] = np.maximum(gp[:, 0], lo)
-    gp[:, 1] = np.minimum(gp[:, 1], hi)
-    keep = gp[:, 1] > gp[:, 0]
-    return gg[keep], gp[keep]
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    iv = np.ascontiguousarray(iv, dtype=float).reshape(-1, 2)
+    return kernels.grouped_gaps(group, iv, int(n_groups), float(lo), float(hi))
 
 
 def earliest_free(forbidden: np.ndarray, lo: float, hi: float) -> float | None:
@@ -102,21 +78,9 @@ def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.nda
     Returns:
         (group index (m,), merged intervals (m, 2)), sorted by group then start.
     """
-    group = np.asarray(group, dtype=np.int64)
-    iv = np.asarray(iv, dtype=float).reshape(-1, 2)
-    keep = iv[:, 1] >= iv[:, 0]
-    group, iv = group[keep], iv[keep]
-    if len(iv) == 0:
-        return group, iv
-    g, a, b, run_hi = _sorted_running_max(group, iv)
-    first = np.concatenate([[True], g[1:] != g[:-1]])
-    new_block = first.copy()
-    new_block[1:] |= a[1:] > run_hi[:-1]
-    starts = np.flatnonzero(new_block)
-    # a block's start is its least start (near-equal starts may be out of order)
-    return g[starts], np.stack(
-        [np.minimum.reduceat(a, starts), np.maximum.reduceat(b, starts)], axis=1
-    )
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    iv = np.ascontiguousarray(iv, dtype=float).reshape(-1, 2)
+    return kernels.grouped_merge(group, iv)
 
 
 def chain_merge(key: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -144,31 +108,3 @@ def split_groups(group: np.ndarray, iv: np.ndarray, n_groups: int) -> list[np.nd
     """Intervals sorted by ``group`` split into one (k, 2) array per group 0..n_groups-1."""
     cut = np.searchsorted(group, np.arange(n_groups + 1))
     return [iv[cut[i] : cut[i + 1]] for i in range(n_groups)]
-
-
-def _sorted_running_max(
-    group: np.ndarray, iv: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Intervals sorted by (group, start), with the running max of the ends per group.
-
-    The sort key offsets each group by a span larger than all finite values
-    (one argsort instead of a lexsort; starts closer than ~1e-9 s may swap,
-    which the callers tolerate). The running max is exact: it runs over the
-    ends' ranks, offset per group, and maps back to the ends.
-    """
-    if len(iv) == 0:
-        z = np.zeros(0)
-        return group, z, z, z
-    fin = iv[np.isfinite(iv)]
-    lo = float(fin.min()) - 1.0 if len(fin) else -1.0
-    hi = float(fin.max()) + 1.0 if len(fin) else 1.0
-    key = group * (hi - lo + 1.0) + (np.clip(iv[:, 0], lo, hi) - lo)
-    order = np.argsort(key, kind="stable")
-    g, a, b = group[order], iv[order, 0], iv[order, 1]
-    n = len(b)
-    by_end = np.argsort(b, kind="stable")
-    rank = np.empty(n, dtype=np.int64)
-    rank[by_end] = np.arange(n)
-    off = g * n
-    run = np.maximum.accumulate(off + rank) - off
-    return g, a, b, b[by_end][run]

@@ -15,6 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
+from planner import kernels
 from planner.geometry import disc_chords
 from planner.timing import TimedPath
 
@@ -223,7 +224,7 @@ class Traffic:
             & (box[None, :, 1] <= e_hi[:, None, 1])
             & (box[None, :, 3] >= e_lo[:, None, 1])
         )
-        lo, hi = capsule_chords(
+        lo, hi = kernels.capsule_chords_flat(
             origins[ej],
             dirs[ej],
             lengths[ej],
@@ -312,7 +313,7 @@ class Traffic:
         if piece_t0 is not None and t_from > -np.inf:
             # the last time segment si's robot is near edge ej: pieces starting (since
             # departure) later than that less t_from only matter for earlier departures
-            near_lo, near_hi = capsule_chords(
+            near_lo, near_hi = kernels.capsule_chords_flat(
                 self.seg_a[si],
                 self._seg_units[si],
                 self.seg_len[si],
@@ -327,36 +328,24 @@ class Traffic:
             cut = np.clip(last - t_from, -0.5, t_span - 0.5)
             k_t = np.searchsorted(piece_edge * t_span + piece_t0, ej * t_span + cut, side="right")
             k1 = np.minimum(k1, k_t)
-        cnt = np.maximum(k1 - k0, 0)
-        total = int(cnt.sum())
-        if total == 0:
-            return empty
-        starts = np.cumsum(cnt) - cnt
-        pk = np.repeat(k0 - starts, cnt) + np.arange(total)
-        sg = np.repeat(si, cnt)
-        e = piece_edge[pk]
-        d = np.repeat(dist[ej, self.seg_robot[si]], cnt)
-        if extra is not None:
-            d = d + extra[pk]
-        u = dirs[e]
-        centre = origins[e] + piece_lo[pk, None] * u
-        if lens:
-            a, sd, ln = self.seg_a[sg], self._seg_dirs[sg], self.seg_len[sg]
-            lo0, hi0 = disc_chords(a, sd, ln, centre, d)
-            lo1, hi1 = disc_chords(a, sd, ln, origins[e] + piece_hi[pk, None] * u, d)
-            s_lo, s_hi = np.maximum(lo0, lo1), np.minimum(hi0, hi1)
-        else:
-            s_lo, s_hi = capsule_chords(
-                self.seg_a[sg],
-                self._seg_units[sg],
-                self.seg_len[sg],
-                centre,
-                u,
-                piece_hi[pk] - piece_lo[pk],
-                d,
-            )
-        hit = s_lo <= s_hi
-        return pk[hit], sg[hit], s_lo[hit], s_hi[hit]
+        return kernels.piece_chords(
+            ej,
+            si,
+            k0,
+            k1,
+            dist[ej, self.seg_robot[si]],
+            piece_edge,
+            piece_lo,
+            piece_hi,
+            np.zeros(0) if extra is None else extra,
+            origins,
+            dirs,
+            self.seg_a,
+            self._seg_dirs,
+            self._seg_units,
+            self.seg_len,
+            lens,
+        )
 
     @cached_property
     def _tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -399,14 +388,15 @@ class Traffic:
         Returns:
             (Q, 2) intervals [t_first, t_last] [s] that contain the exact ones
             (widened by at most one table step); ``inf`` when the robot stays in
-            range after arriving. One searchsorted over all robots' tables.
+            range after arriving. One binary search per query, in its robot's rows.
         """
         t, s, off, first, end = self._tables
-        lo_i = np.searchsorted(s, s_lo + off[robot] - 1e-12, side="left") - 1
-        hi_i = np.searchsorted(s, s_hi + off[robot] + 1e-12, side="right")
-        t_lo = np.where(lo_i < first[robot], 0.0, t[np.clip(lo_i, 0, len(t) - 1)])
-        t_hi = np.where(hi_i >= end[robot], np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
-        return np.stack([t_lo, t_hi], axis=-1)
+        robot = np.asarray(robot, dtype=np.int64)
+        if len(robot) == 0:
+            return np.zeros((0, 2))
+        return kernels.arc_windows(
+            t, s, off, first, end, robot, np.asarray(s_lo, float), np.asarray(s_hi, float)
+        )
 
 
 def capsule_chords(
@@ -430,54 +420,24 @@ def capsule_chords(
     Returns:
         (lo, hi) [m]; empty as lo > hi (also where ``dist`` ≤ 0).
     """
-    w = origin - core_a
-    ux, uy = core_u[..., 0], core_u[..., 1]
-    ex, ey = direction[..., 0], direction[..., 1]
-    wx, wy = w[..., 0], w[..., 1]
-    al0 = wx * ux + wy * uy  # along the core, at σ = 0, and its rate
-    al1 = ex * ux + ey * uy
-    ac0 = wx * uy - wy * ux  # across the core
-    ac1 = ex * uy - ey * ux
-    c0 = wx * wx + wy * wy  # |w(σ)|² = c0 + 2 c1 σ + σ²
-    c1 = wx * ex + wy * ey
-    d2 = dist * dist
-    inf = np.inf
+    o, e, c, u = (np.asarray(x, dtype=float) for x in (origin, direction, core_a, core_u))
+    length, core_len, dist = (np.asarray(x, dtype=float) for x in (length, core_len, dist))
+    shape = np.broadcast_shapes(
+        o.shape[:-1], e.shape[:-1], c.shape[:-1], u.shape[:-1], length.shape, core_len.shape
+    )
+    shape = np.broadcast_shapes(shape, dist.shape)
 
-    def disc(sc: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        h2 = d2 - (w2 - sc * sc)
-        h = np.sqrt(np.maximum(h2, 0.0))
-        ok = h2 >= 0
-        return np.where(ok, sc - h, inf), np.where(ok, sc + h, -inf)
+    def rows(x: np.ndarray, pts: bool) -> np.ndarray:
+        full = np.broadcast_to(x, (*shape, 2) if pts else shape)
+        return np.ascontiguousarray(full).reshape((-1, 2) if pts else -1)
 
-    ln = core_len
-    lo_a, hi_a = disc(-c1, c0)  # the disc around the core's start
-    lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)  # ... and its end
-    # the rectangle swept by the core: 0 ≤ along ≤ core_len and |across| ≤ dist
-    lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
-    lo_c, hi_c = _linear_range(ac0, ac1, -dist, dist)
-    lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
-    rect = (hi_r >= lo_r) & (ln > 0)
-    lo = np.minimum(np.minimum(lo_a, lo_b), np.where(rect, lo_r, inf))
-    hi = np.maximum(np.maximum(hi_a, hi_b), np.where(rect, hi_r, -inf))
-    on = dist > 0
-    lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
-    hi = np.where(on, np.minimum(hi + 1e-9, length), -inf)
-    return lo, hi
-
-
-def _linear_range(
-    f0: np.ndarray, f1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Interval of x where lo ≤ f0 + f1 x ≤ hi (elementwise; empty as (inf, -inf))."""
-    flat = np.abs(f1) < 1e-12
-    any_flat = bool(flat.any())
-    inv = 1.0 / (np.where(flat, 1.0, f1) if any_flat else f1)
-    x1 = (lo - f0) * inv
-    x2 = (hi - f0) * inv
-    xlo = np.minimum(x1, x2)
-    xhi = np.maximum(x1, x2)
-    if any_flat:  # parallel: everything or nothing
-        inside = (f0 >= lo) & (f0 <= hi)
-        xlo = np.where(flat, np.where(inside, -np.inf, np.inf), xlo)
-        xhi = np.where(flat, np.where(inside, np.inf, -np.inf), xhi)
-    return xlo, xhi
+    lo, hi = kernels.capsule_chords_flat(
+        rows(o, True),
+        rows(e, True),
+        rows(length, False),
+        rows(c, True),
+        rows(u, True),
+        rows(core_len, False),
+        rows(dist, False),
+    )
+    return lo.reshape(shape), hi.reshape(shape)

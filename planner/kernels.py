@@ -1,0 +1,485 @@
+"""Compiled loops for the conflict queries' hot paths (numba).
+
+The planner's conflict queries pair pieces of candidate edges with the
+segments of robots planned before, a few million pairs for a 50-robot team.
+As numpy array expressions every pair costs dozens of passes over temporary
+arrays; these loops do the same arithmetic once per pair, in the same order
+(no fast-math, so the results are the same floating-point numbers as the
+array expressions they replace: :func:`planner.traffic.capsule_chords` and
+:func:`planner.geometry.disc_chords`, which stay the reference and are
+cross-checked in the tests).
+
+Compiled on first use and cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+INF = math.inf
+
+
+@njit(cache=True)
+def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, float]:
+    """Interval of x where lo ≤ f0 + f1 x ≤ hi (empty as (inf, -inf))."""
+    if abs(f1) < 1e-12:
+        if f0 >= lo and f0 <= hi:
+            return -INF, INF
+        return INF, -INF
+    inv = 1.0 / f1
+    x1 = (lo - f0) * inv
+    x2 = (hi - f0) * inv
+    return min(x1, x2), max(x1, x2)
+
+
+@njit(cache=True)
+def _disc(d2: float, sc: float, w2: float) -> tuple[float, float]:
+    h2 = d2 - (w2 - sc * sc)
+    if h2 >= 0:
+        h = math.sqrt(h2)
+        return sc - h, sc + h
+    return INF, -INF
+
+
+@njit(cache=True)
+def capsule_chord(
+    ox: float,
+    oy: float,
+    ex: float,
+    ey: float,
+    length: float,
+    ax: float,
+    ay: float,
+    ux: float,
+    uy: float,
+    ln: float,
+    dist: float,
+) -> tuple[float, float]:
+    """:func:`planner.traffic.capsule_chords` of one line and one segment."""
+    if not dist > 0:
+        return INF, -INF
+    wx = ox - ax
+    wy = oy - ay
+    al0 = wx * ux + wy * uy
+    al1 = ex * ux + ey * uy
+    ac0 = wx * uy - wy * ux
+    ac1 = ex * uy - ey * ux
+    c0 = wx * wx + wy * wy
+    c1 = wx * ex + wy * ey
+    d2 = dist * dist
+    lo_a, hi_a = _disc(d2, -c1, c0)
+    lo_b, hi_b = _disc(d2, ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)
+    lo = min(lo_a, lo_b)
+    hi = max(hi_a, hi_b)
+    if ln > 0:
+        lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
+        lo_c, hi_c = _linear_range(ac0, ac1, -dist, dist)
+        lo_r = max(lo_r, lo_c)
+        hi_r = min(hi_r, hi_c)
+        if hi_r >= lo_r:
+            lo = min(lo, lo_r)
+            hi = max(hi, hi_r)
+    return max(lo - 1e-9, 0.0), min(hi + 1e-9, length)
+
+
+@njit(cache=True)
+def disc_chord(
+    ax: float, ay: float, ux: float, uy: float, length: float, cx: float, cy: float, dist: float
+) -> tuple[float, float]:
+    """:func:`planner.geometry.disc_chords` of one segment and one disc."""
+    wx = cx - ax
+    wy = cy - ay
+    along = wx * ux + wy * uy
+    half2 = dist * dist - (wx * wx + wy * wy - along * along)
+    if half2 <= 0 or dist <= 0:
+        return INF, -INF
+    half = math.sqrt(half2)
+    return max(along - half, 0.0), min(along + half, length)
+
+
+@njit(cache=True)
+def capsule_chords_flat(
+    origin: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray,
+    core_a: np.ndarray,
+    core_u: np.ndarray,
+    core_len: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`planner.traffic.capsule_chords` over rows (no broadcasting): (n, 2) and (n,)."""
+    n = len(length)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    for i in range(n):
+        lo[i], hi[i] = capsule_chord(
+            origin[i, 0],
+            origin[i, 1],
+            direction[i, 0],
+            direction[i, 1],
+            length[i],
+            core_a[i, 0],
+            core_a[i, 1],
+            core_u[i, 0],
+            core_u[i, 1],
+            core_len[i],
+            dist[i],
+        )
+    return lo, hi
+
+
+@njit(cache=True)
+def _passes(s: np.ndarray, i: int, v: float, right: bool) -> bool:
+    return s[i] > v if right else s[i] >= v
+
+
+@njit(cache=True)
+def _search(s: np.ndarray, lo: int, hi: int, v: float, right: bool) -> int:
+    """First index in [lo, hi) with s[i] ≥ v (``right``: s[i] > v), else hi."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if _passes(s, mid, v, right):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True)
+def _gallop(s: np.ndarray, lo: int, hi: int, v: float, right: bool, h: int) -> int:
+    """:func:`_search` starting from a guess ``h`` in [lo, hi] (steps doubling from it)."""
+    if h < lo or h > hi:
+        return _search(s, lo, hi, v, right)
+    step = 1
+    if h < hi and not _passes(s, h, v, right):  # the answer is past h
+        a = h + 1
+        b = a
+        while b < hi and not _passes(s, b, v, right):
+            a = b + 1
+            b = a + step
+            step <<= 1
+        return _search(s, a, min(b, hi), v, right)
+    b = h  # the answer is at or before h
+    probe = h - 1
+    while probe >= lo and _passes(s, probe, v, right):
+        b = probe
+        probe = b - step
+        step <<= 1
+    return _search(s, max(probe + 1, lo), b, v, right)
+
+
+@njit(cache=True)
+def arc_windows(
+    t: np.ndarray,
+    s: np.ndarray,
+    off: np.ndarray,
+    first: np.ndarray,
+    end: np.ndarray,
+    robot: np.ndarray,
+    s_lo: np.ndarray,
+    s_hi: np.ndarray,
+) -> np.ndarray:
+    """:meth:`planner.traffic.Traffic.times_in_arc_range` over concatenated arc tables.
+
+    Each query searches its own robot's rows only (the same answer as a search
+    of the whole concatenation: robots' arc ranges are shifted apart), from the
+    previous query's answer when it was for the same robot (queries come in
+    runs along a segment).
+    """
+    n = len(robot)
+    out = np.empty((n, 2))
+    last = -1
+    h_lo = -1
+    h_hi = -1
+    for i in range(n):
+        r = robot[i]
+        f, e = first[r], end[r]
+        if r != last:
+            h_lo = h_hi = -1
+            last = r
+        h_lo = _gallop(s, f, e, s_lo[i] + off[r] - 1e-12, False, h_lo)
+        h_hi = _gallop(s, f, e, s_hi[i] + off[r] + 1e-12, True, h_hi)
+        out[i, 0] = 0.0 if h_lo - 1 < f else t[h_lo - 1]
+        out[i, 1] = INF if h_hi >= e else t[h_hi]
+    return out
+
+
+@njit(cache=True)
+def piece_chords(
+    ej: np.ndarray,
+    si: np.ndarray,
+    k0: np.ndarray,
+    k1: np.ndarray,
+    pair_dist: np.ndarray,
+    piece_edge: np.ndarray,
+    piece_lo: np.ndarray,
+    piece_hi: np.ndarray,
+    extra: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    seg_a: np.ndarray,
+    seg_dirs: np.ndarray,
+    seg_units: np.ndarray,
+    seg_len: np.ndarray,
+    lens: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The non-empty chords of traffic segments with pieces of edges.
+
+    For near pair i (edge ``ej[i]``, segment ``si[i]``) and each piece k in
+    ``k0[i] .. k1[i] - 1`` (all on that edge), the arc range of the segment
+    within ``pair_dist[i] + extra[k]`` of the piece: its chord of the piece's
+    capsule, or with ``lens`` of both end discs (within range of every point).
+
+    Returns:
+        (piece (n,), segment (n,), lo (n,), hi (n,)), by pair then piece.
+    """
+    total = 0
+    for i in range(len(ej)):
+        if k1[i] > k0[i]:
+            total += k1[i] - k0[i]
+    pk = np.empty(total, dtype=np.int64)
+    sg = np.empty(total, dtype=np.int64)
+    out_lo = np.empty(total)
+    out_hi = np.empty(total)
+    has_extra = len(extra) > 0
+    n = 0
+    for i in range(len(ej)):
+        s = si[i]
+        ax, ay = seg_a[s, 0], seg_a[s, 1]
+        ln = seg_len[s]
+        for k in range(k0[i], k1[i]):
+            e = piece_edge[k]
+            ux, uy = dirs[e, 0], dirs[e, 1]
+            d = pair_dist[i] + extra[k] if has_extra else pair_dist[i]
+            cx = origins[e, 0] + piece_lo[k] * ux
+            cy = origins[e, 1] + piece_lo[k] * uy
+            if lens:
+                sx, sy = seg_dirs[s, 0], seg_dirs[s, 1]
+                lo0, hi0 = disc_chord(ax, ay, sx, sy, ln, cx, cy, d)
+                lo1, hi1 = disc_chord(
+                    ax,
+                    ay,
+                    sx,
+                    sy,
+                    ln,
+                    origins[e, 0] + piece_hi[k] * ux,
+                    origins[e, 1] + piece_hi[k] * uy,
+                    d,
+                )
+                lo = max(lo0, lo1)
+                hi = min(hi0, hi1)
+            else:
+                lo, hi = capsule_chord(
+                    ax,
+                    ay,
+                    seg_units[s, 0],
+                    seg_units[s, 1],
+                    ln,
+                    cx,
+                    cy,
+                    ux,
+                    uy,
+                    piece_hi[k] - piece_lo[k],
+                    d,
+                )
+            if lo <= hi:
+                pk[n] = k
+                sg[n] = s
+                out_lo[n] = lo
+                out_hi[n] = hi
+                n += 1
+    return pk[:n], sg[:n], out_lo[:n], out_hi[:n]
+
+
+@njit(cache=True)
+def _merge_sort(order: np.ndarray, lo: int, hi: int, key: np.ndarray) -> None:
+    """Sort ``order[lo:hi]`` by ``key[order]``, stably (bottom-up merge sort)."""
+    n = hi - lo
+    src = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        src[i] = order[lo + i]
+    dst = np.empty(n, dtype=np.int64)
+    width = 1
+    while width < n:
+        left = 0
+        while left < n:
+            mid = min(left + width, n)
+            right = min(left + 2 * width, n)
+            i = left
+            j = mid
+            for k in range(left, right):
+                if i < mid and (j >= right or key[src[i]] <= key[src[j]]):
+                    dst[k] = src[i]
+                    i += 1
+                else:
+                    dst[k] = src[j]
+                    j += 1
+            left += 2 * width
+        for k in range(n):
+            src[k] = dst[k]
+        width *= 2
+    for i in range(n):
+        order[lo + i] = src[i]
+
+
+@njit(cache=True)
+def _group_order(group: np.ndarray, iv: np.ndarray, n_groups: int) -> np.ndarray:
+    """Rows sorted by group, then by start, stably.
+
+    The start is compared as the key ``group * span + (start - lo)`` (clipped to
+    the finite values' range, as in :mod:`planner.intervals`' sort key): starts
+    that key rounds together keep their input order.
+    """
+    n = len(group)
+    lo = INF
+    hi = -INF
+    for i in range(n):
+        for j in range(2):
+            x = iv[i, j]
+            if math.isfinite(x):
+                lo = min(lo, x)
+                hi = max(hi, x)
+    if lo > hi:
+        lo, hi = -1.0, 1.0
+    else:
+        lo, hi = lo - 1.0, hi + 1.0
+    span = hi - lo + 1.0
+    key = np.empty(n)
+    for i in range(n):
+        key[i] = float(group[i]) * span + (min(max(iv[i, 0], lo), hi) - lo)
+    # counting sort by group, then insertion sort by key within each group (small)
+    start = np.zeros(n_groups + 1, dtype=np.int64)
+    for i in range(n):
+        start[group[i] + 1] += 1
+    for g in range(n_groups):
+        start[g + 1] += start[g]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        g = group[i]
+        order[fill[g]] = i
+        fill[g] += 1
+    for g in range(n_groups):
+        if start[g + 1] - start[g] > 32:  # a large group: merge sort (stable)
+            _merge_sort(order, start[g], start[g + 1], key)
+            continue
+        for i in range(start[g] + 1, start[g + 1]):
+            row = order[i]
+            k = key[row]
+            j = i - 1
+            while j >= start[g] and key[order[j]] > k:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = row
+    return order
+
+
+@njit(cache=True)
+def grouped_gaps(
+    group: np.ndarray, iv: np.ndarray, n_groups: int, lo: float, hi: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`planner.intervals.grouped_gaps` (the same gaps in the same order)."""
+    n = len(group)
+    order = _group_order(group, iv, n_groups)
+    # at most: an inner gap per row, a first and a last per group present, one per empty group
+    out_g = np.empty(n + 2 * n_groups, dtype=np.int64)
+    out = np.empty((n + 2 * n_groups, 2))
+    m = 0
+    run = -INF
+    prev_g = -1
+    for i in range(n):  # inner gaps, in sorted order
+        row = order[i]
+        g = group[row]
+        a = iv[row, 0]
+        if g == prev_g:
+            if a > run:
+                out_g[m] = g
+                out[m, 0] = run
+                out[m, 1] = a
+                m += 1
+            run = max(run, iv[row, 1])
+        else:
+            run = iv[row, 1]
+            prev_g = g
+    first_min = np.full(n_groups, INF)
+    last_run = np.full(n_groups, -INF)
+    present = np.zeros(n_groups, dtype=np.bool_)
+    for i in range(n):
+        row = order[i]
+        g = group[row]
+        present[g] = True
+        first_min[g] = min(first_min[g], iv[row, 0])
+        last_run[g] = max(last_run[g], iv[row, 1])
+    for g in range(n_groups):  # first gaps
+        if present[g]:
+            out_g[m] = g
+            out[m, 0] = lo
+            out[m, 1] = first_min[g]
+            m += 1
+    for g in range(n_groups):  # last gaps
+        if present[g]:
+            out_g[m] = g
+            out[m, 0] = last_run[g]
+            out[m, 1] = hi
+            m += 1
+    for g in range(n_groups):  # groups without intervals: one whole gap
+        if not present[g]:
+            out_g[m] = g
+            out[m, 0] = lo
+            out[m, 1] = hi
+            m += 1
+    keep = 0
+    for i in range(m):
+        a = max(out[i, 0], lo)
+        b = min(out[i, 1], hi)
+        if b > a:
+            out_g[keep] = out_g[i]
+            out[keep, 0] = a
+            out[keep, 1] = b
+            keep += 1
+    return out_g[:keep], out[:keep]
+
+
+@njit(cache=True)
+def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`planner.intervals.grouped_merge` (the same blocks in the same order)."""
+    n_groups = 0
+    rows = 0
+    for i in range(len(group)):
+        if iv[i, 1] >= iv[i, 0]:
+            rows += 1
+            n_groups = max(n_groups, group[i] + 1)
+    g_in = np.empty(rows, dtype=np.int64)
+    iv_in = np.empty((rows, 2))
+    rows = 0
+    for i in range(len(group)):
+        if iv[i, 1] >= iv[i, 0]:
+            g_in[rows] = group[i]
+            iv_in[rows, 0] = iv[i, 0]
+            iv_in[rows, 1] = iv[i, 1]
+            rows += 1
+    order = _group_order(g_in, iv_in, n_groups)
+    out_g = np.empty(rows, dtype=np.int64)
+    out = np.empty((rows, 2))
+    m = -1
+    run = -INF
+    prev_g = -1
+    for i in range(rows):
+        row = order[i]
+        g = g_in[row]
+        a, b = iv_in[row, 0], iv_in[row, 1]
+        if g != prev_g or a > run:  # a new block
+            m += 1
+            out_g[m] = g
+            out[m, 0] = a
+            out[m, 1] = b
+            run = b if g != prev_g else max(run, b)
+            prev_g = g
+        else:
+            out[m, 0] = min(out[m, 0], a)
+            out[m, 1] = max(out[m, 1], b)
+            run = max(run, b)
+    return out_g[: m + 1], out[: m + 1]

@@ -1,0 +1,220 @@
+"""The compiled loops (planner.kernels) against plain numpy references and brute force."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner import kernels
+from planner.geometry import disc_chords
+from planner.intervals import grouped_gaps, grouped_merge, merge
+from planner.traffic import capsule_chords
+
+
+def _capsule_reference(origin, direction, length, core_a, core_u, core_len, dist):
+    """The array expression the kernel replaces (hull of disc and rectangle chords)."""
+    w = origin - core_a
+    ux, uy, ex, ey, wx, wy = core_u[:, 0], core_u[:, 1], direction[:, 0], direction[:, 1], *w.T
+    al0, al1 = wx * ux + wy * uy, ex * ux + ey * uy
+    ac0, ac1 = wx * uy - wy * ux, ex * uy - ey * ux
+    c0, c1 = wx * wx + wy * wy, wx * ex + wy * ey
+    d2 = dist * dist
+
+    def disc(sc, w2):
+        h2 = d2 - (w2 - sc * sc)
+        h = np.sqrt(np.maximum(h2, 0.0))
+        return np.where(h2 >= 0, sc - h, np.inf), np.where(h2 >= 0, sc + h, -np.inf)
+
+    def linear(f0, f1, lo, hi):
+        flat = np.abs(f1) < 1e-12
+        inv = 1.0 / np.where(flat, 1.0, f1)
+        x1, x2 = (lo - f0) * inv, (hi - f0) * inv
+        inside = (f0 >= lo) & (f0 <= hi)
+        return (
+            np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(x1, x2)),
+            np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(x1, x2)),
+        )
+
+    ln = core_len
+    lo_a, hi_a = disc(-c1, c0)
+    lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)
+    lo_r, hi_r = linear(al0, al1, 0.0, ln)
+    lo_c, hi_c = linear(ac0, ac1, -dist, dist)
+    lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
+    rect = (hi_r >= lo_r) & (ln > 0)
+    lo = np.minimum(np.minimum(lo_a, lo_b), np.where(rect, lo_r, np.inf))
+    hi = np.maximum(np.maximum(hi_a, hi_b), np.where(rect, hi_r, -np.inf))
+    on = dist > 0
+    return (
+        np.where(on, np.maximum(lo - 1e-9, 0.0), np.inf),
+        np.where(on, np.minimum(hi + 1e-9, length), -np.inf),
+    )
+
+
+def _units(rng, n):
+    a = rng.uniform(0, 2 * np.pi, n)
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def test_capsule_chords_equal_the_array_expression_and_brute_force():
+    rng = np.random.default_rng(3)
+    n = 4000
+    o, e, c, u = (
+        rng.uniform(-4, 4, (n, 2)),
+        _units(rng, n),
+        rng.uniform(-4, 4, (n, 2)),
+        _units(rng, n),
+    )
+    length, core_len, dist = rng.uniform(0, 6, n), rng.uniform(0, 3, n), rng.uniform(-0.5, 3, n)
+    core_len[::7] = 0.0  # points
+    e[::11] = u[::11]  # parallel
+    e[::13] = -u[::13]
+    lo, hi = capsule_chords(o, e, length, c, u, core_len, dist)
+    ref_lo, ref_hi = _capsule_reference(o, e, length, c, u, core_len, dist)
+    hit = ref_lo <= ref_hi
+    assert np.array_equal(lo <= hi, hit)
+    assert np.array_equal(lo[hit], ref_lo[hit]) and np.array_equal(hi[hit], ref_hi[hit])
+    # brute force: sampled points of the line against their distance to the segment
+    sig = np.linspace(0, 1, 200)[None] * length[:, None]
+    p = o[:, None] + sig[..., None] * e[:, None]
+    x = np.clip(np.einsum("nkd,nd->nk", p - c[:, None], u), 0, core_len[:, None])
+    d = np.linalg.norm(p - (c[:, None] + x[..., None] * u[:, None]), axis=2)
+    inside = (sig >= lo[:, None]) & (sig <= hi[:, None])
+    assert not np.any((d < dist[:, None] - 1e-7) & ~inside)
+    assert not np.any((d > dist[:, None] + 1e-7) & inside)
+
+
+def test_capsule_chords_broadcast():
+    rng = np.random.default_rng(4)
+    o, e = rng.uniform(-4, 4, (5, 1, 2)), _units(rng, 5)[:, None]
+    c, u = rng.uniform(-4, 4, (1, 7, 2)), _units(rng, 7)[None]
+    lo, hi = capsule_chords(o, e, np.full((5, 1), 4.0), c, u, np.full((1, 7), 2.0), 1.5)
+    assert lo.shape == hi.shape == (5, 7)
+    for i in range(5):
+        for j in range(7):
+            one = capsule_chords(o[i, 0], e[i, 0], 4.0, c[0, j], u[0, j], 2.0, 1.5)
+            assert (one[0], one[1]) == (lo[i, j], hi[i, j])
+
+
+def test_piece_chords_equal_the_per_pair_chords():
+    rng = np.random.default_rng(5)
+    e_n, s_n = 6, 9
+    origins, dirs, lengths = rng.uniform(0, 8, (e_n, 2)), _units(rng, e_n), rng.uniform(1, 6, e_n)
+    seg_a, seg_u, seg_len = rng.uniform(0, 8, (s_n, 2)), _units(rng, s_n), rng.uniform(0, 4, s_n)
+    seg_len[0] = 0.0
+    seg_dirs = np.where(seg_len[:, None] > 0, seg_u, 0.0)
+    cuts = [np.linspace(0, lengths[k], 5) for k in range(e_n)]
+    piece_edge = np.repeat(np.arange(e_n), 4)
+    piece_lo = np.concatenate([c[:-1] for c in cuts])
+    piece_hi = np.concatenate([c[1:] for c in cuts])
+    extra = rng.uniform(0, 0.3, len(piece_edge))
+    ej, si = np.repeat(np.arange(e_n), s_n), np.tile(np.arange(s_n), e_n)
+    k0, k1 = ej * 4, ej * 4 + 4
+    dist = rng.uniform(0.5, 2.5, len(ej))
+    for lens in (False, True):
+        pk, sg, lo, hi = kernels.piece_chords(
+            ej, si, k0, k1, dist, piece_edge, piece_lo, piece_hi, extra,
+            origins, dirs, seg_a, seg_dirs, seg_u, seg_len, lens,
+        )  # fmt: skip
+        rows = np.repeat(np.arange(len(ej)), 4)
+        k = (k0[:, None] + np.arange(4)).ravel()
+        s, d = si[rows], dist[rows] + extra[k]
+        u = dirs[piece_edge[k]]
+        a = origins[piece_edge[k]] + piece_lo[k, None] * u
+        if lens:
+            b = origins[piece_edge[k]] + piece_hi[k, None] * u
+            l0, h0 = disc_chords(seg_a[s], seg_dirs[s], seg_len[s], a, d)
+            l1, h1 = disc_chords(seg_a[s], seg_dirs[s], seg_len[s], b, d)
+            ref_lo, ref_hi = np.maximum(l0, l1), np.minimum(h0, h1)
+        else:
+            ref_lo, ref_hi = capsule_chords(
+                seg_a[s], seg_u[s], seg_len[s], a, u, piece_hi[k] - piece_lo[k], d
+            )
+        hit = ref_lo <= ref_hi
+        assert hit.any() and not hit.all()
+        assert np.array_equal(pk, k[hit]) and np.array_equal(sg, s[hit])
+        assert np.array_equal(lo, ref_lo[hit]) and np.array_equal(hi, ref_hi[hit])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    rows=st.lists(
+        st.tuples(st.integers(0, 3), st.sampled_from([0.0, 0.0, 0.01, 0.5, 2.0])), min_size=1
+    ),
+    queries=st.lists(
+        st.tuples(st.integers(0, 3), st.floats(-0.5, 1.0), st.floats(0.0, 1.0)), min_size=1
+    ),
+    sort=st.booleans(),
+)
+def test_arc_windows_equal_a_search_of_the_whole_table(rows, queries, sort):
+    # four robots' monotone arc tables (with waits: repeated values), shifted apart
+    t_parts, s_parts, off, first, end, top = [], [], [], [], [], []
+    shift, row = 0.0, 0
+    for r in range(4):
+        steps = [step for rr, step in rows if rr == r] or [0.0]
+        s = np.concatenate([[0.0], np.cumsum(steps)])
+        t_parts.append(np.arange(len(s)) * 0.01)
+        s_parts.append(s + shift)
+        off.append(shift)
+        first.append(row)
+        row += len(s)
+        end.append(row)
+        top.append(s[-1])
+        shift += s[-1] + 1.0
+    t, s = np.concatenate(t_parts), np.concatenate(s_parts)
+    off, first, end, top = np.array(off), np.array(first), np.array(end), np.array(top)
+    if sort:
+        queries = sorted(queries)
+    robot = np.array([q[0] for q in queries])
+    # queries stay within a robot's own arc range (give or take half a metre), as the
+    # planner's do: robots are shifted 1 m apart
+    s_lo = np.maximum(np.array([q[1] for q in queries]) * (top[robot] + 0.5), -0.5)
+    s_hi = np.minimum(s_lo + np.array([q[2] for q in queries]) * top[robot], top[robot] + 0.5)
+    got = kernels.arc_windows(t, s, off, first, end, robot, s_lo, s_hi)
+    lo_i = np.searchsorted(s, s_lo + off[robot] - 1e-12, side="left") - 1
+    hi_i = np.searchsorted(s, s_hi + off[robot] + 1e-12, side="right")
+    t_lo = np.where(lo_i < first[robot], 0.0, t[np.clip(lo_i, 0, len(t) - 1)])
+    t_hi = np.where(hi_i >= end[robot], np.inf, t[np.clip(hi_i, 0, len(t) - 1)])
+    assert np.array_equal(got, np.stack([t_lo, t_hi], axis=1))
+
+
+def _sorted_reference(group, iv):
+    """Rows by group, then by the planner's start key, stably (what the kernels follow)."""
+    fin = iv[np.isfinite(iv)]
+    lo = float(fin.min()) - 1.0 if len(fin) else -1.0
+    hi = float(fin.max()) + 1.0 if len(fin) else 1.0
+    key = group * (hi - lo + 1.0) + (np.clip(iv[:, 0], lo, hi) - lo)
+    return np.argsort(key, kind="stable")
+
+
+def test_group_order_is_a_stable_sort_of_the_key():
+    rng = np.random.default_rng(6)
+    for n_groups, n in ((3, 40), (2, 500), (4000, 3000)):  # small groups, large ones, big keys
+        group = rng.integers(0, n_groups, n)
+        iv = np.sort(rng.uniform(0, 50, (n, 2)), axis=1)
+        iv[::3, 0] = np.round(iv[::3, 0])  # ties
+        iv[::5] += 1e-10 * rng.random((len(iv[::5]), 2))  # starts the key rounds together
+        iv[::17, 0] = -np.inf
+        got = kernels._group_order(group, iv, n_groups)
+        assert np.array_equal(got, _sorted_reference(group, iv))
+
+
+def test_grouped_gaps_and_merge_against_merge_and_sampled_cover_per_group():
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-3, 26, 3000)  # sample instants (never on an interval's end)
+    for trial in range(300):
+        n_groups, n = int(rng.integers(1, 8)), int(rng.integers(0, 60))
+        group = rng.integers(0, n_groups, n)
+        a = np.where(rng.random(n) < 0.3, np.round(rng.uniform(-2, 20, n)), rng.uniform(-2, 20, n))
+        iv = np.stack([a, a + rng.choice([0.0, 0.5, 3.0, -1.0, np.inf], n)], axis=1)
+        lo, hi = (0.0, 25.0) if trial % 2 else (-np.inf, np.inf)
+        gi, gaps = grouped_gaps(group, iv, n_groups, lo, hi)
+        g, m = grouped_merge(group, iv)
+        assert np.all(np.diff(g) >= 0)
+        for k in range(n_groups):
+            mine = iv[group == k]
+            assert np.array_equal(m[g == k], merge(mine))
+            covered = np.any((x[:, None] >= mine[:, 0]) & (x[:, None] <= mine[:, 1]), axis=1)
+            gk = gaps[gi == k]
+            in_gap = np.any((x[:, None] > gk[:, 0]) & (x[:, None] < gk[:, 1]), axis=1)
+            horizon = (x > lo) & (x < hi)
+            assert np.array_equal(in_gap, ~covered & horizon)
