@@ -61,3 +61,7 @@ class SearchGaveUp(PlanningFailed):
 
 class TimingError(MrppError):
     """Ruckig failed to time a path segment."""
+
+
+class OutOfTime(SearchGaveUp):
+    """A search stopped at its deadline (the order search's time budget)."""

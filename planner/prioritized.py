@@ -52,7 +52,7 @@ from typing import Literal
 import numpy as np
 
 from planner.connectivity import communication_links
-from planner.errors import PlanningFailed, SearchGaveUp
+from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
@@ -284,8 +284,8 @@ class PrioritizedPlanner(OrderSearch):
             bound: give up as soon as the order provably cannot reach a
                 :meth:`score` below this (the robots still to plan counted at
                 their least motion times on the graph, a true lower bound).
-            deadline: give up when a robot is planned after this
-                ``time.perf_counter()`` time (the order search's time budget).
+            deadline: give up at this ``time.perf_counter()`` time (the order
+                search's time budget), also in the middle of a robot's search.
             protect: ``"lazy"`` or ``"all"`` (see above).
 
         Raises:
@@ -314,8 +314,20 @@ class PrioritizedPlanner(OrderSearch):
             got = self._prefix.get(key)
             if got is None:
                 try:
-                    got, n_eval = self._plan_robot(name, planned, conn, protected=keys[k])
+                    got, n_eval = self._plan_robot(
+                        name,
+                        planned,
+                        conn,
+                        deadline=np.inf if deadline is None else deadline,
+                        protected=keys[k],
+                    )
                     evaluations += n_eval
+                except OutOfTime as err:
+                    raise PlanningFailed(
+                        None,
+                        f"order {' > '.join(order)} given up at robot {k + 1}: out of the "
+                        "time budget",
+                    ) from err
                 except PlanningFailed as err:
                     got = err
                 self._prefix[key] = got
@@ -409,6 +421,7 @@ class PrioritizedPlanner(OrderSearch):
             (its plan, edge evaluations).
 
         Raises:
+            OutOfTime: ``deadline`` passed before a plan was found.
             PlanningFailed: it has no plan.
         """
         prob = self.problem
@@ -504,6 +517,8 @@ class PrioritizedPlanner(OrderSearch):
             except PlanningFailed as err:
                 if found is not None:
                     break  # the rings gave nothing earlier: keep the late plan
+                if isinstance(err, OutOfTime):
+                    raise  # not a failure of this robot: the budget ended
                 if failure is None or not isinstance(err, SearchGaveUp):
                     failure = err  # the reason told is a proof over a graph when there is one
                 continue

@@ -42,7 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
-from planner.errors import PlanningFailed, SearchGaveUp
+from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
 from planner.geometry import disc_chords
 from planner.intervals import (
     chain_merge,
@@ -601,7 +601,7 @@ class SafeIntervalPlanner:
             if key >= before:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
             if deadline < np.inf and time.perf_counter() > deadline:
-                raise PlanningFailed(self.robot, "its search ran out of the time budget")
+                raise OutOfTime(self.robot, "its search ran out of the time budget")
             if self.edge_evaluations > max_evaluations:
                 raise SearchGaveUp(
                     self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"

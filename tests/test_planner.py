@@ -364,15 +364,22 @@ def test_near_path_matches_shapely_distances():
 
 
 def test_time_budget_ends_the_order_search():
-    """Past the deadline an order is given up after its next robot; with no budget
-    left ``auto`` still completes its first order and returns that plan."""
+    """Past the deadline an order is given up in its next robot's search, which is not
+    taken for that robot's failure (nothing is cached); with no budget left ``auto``
+    still completes its first order and returns that plan."""
     import dataclasses
     import time
 
     sc = load_scenario("random-10")
     pl = PrioritizedPlanner(sc.problem, sc.name)
-    with pytest.raises(PlanningFailed, match="time budget"):
-        pl.plan_order(sc.problem.names, False, check=False, deadline=time.perf_counter() - 1)
+    names = sc.problem.names
+    with pytest.raises(PlanningFailed, match="given up at robot 1: out of the time budget"):
+        pl.plan_order(names, False, check=False, deadline=time.perf_counter() - 1)
+    assert not pl._prefix
+    fresh = PrioritizedPlanner(sc.problem, sc.name).plan_order(names, False, check=False)
+    again = pl.plan_order(names, False, check=False)
+    assert [r.vertex_ids for r in again.robots] == [r.vertex_ids for r in fresh.robots]
+    assert [r.arrival_time for r in again.robots] == [r.arrival_time for r in fresh.robots]
     settings = dataclasses.replace(sc.problem.settings, time_budget=0.0)
     prob = dataclasses.replace(sc.problem, settings=settings)
     plan = PrioritizedPlanner(prob, sc.name).plan("auto", connectivity=False)
