@@ -83,27 +83,6 @@ def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.nda
     return kernels.grouped_merge(group, iv)
 
 
-def chain_merge(key: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Merge runs of consecutive rows with the same key whose intervals overlap in turn.
-
-    A cheap exact pre-merge before :func:`grouped_merge` when rows come in chains
-    (the pieces of one edge passing one traffic segment): a run in which every
-    interval meets the next one covers exactly the hull of the run.
-
-    Returns:
-        (key of each merged row, merged intervals), in input order.
-    """
-    if len(iv) < 2:
-        return key, iv
-    a, b = iv[:, 0], iv[:, 1]
-    joins = (key[1:] == key[:-1]) & (a[1:] <= b[:-1]) & (a[:-1] <= b[1:])
-    if not joins.any():
-        return key, iv
-    starts = np.flatnonzero(np.concatenate([[True], ~joins]))
-    merged = np.stack([np.minimum.reduceat(a, starts), np.maximum.reduceat(b, starts)], axis=1)
-    return key[starts], merged
-
-
 def split_groups(group: np.ndarray, iv: np.ndarray, n_groups: int) -> list[np.ndarray]:
     """Intervals sorted by ``group`` split into one (k, 2) array per group 0..n_groups-1."""
     cut = np.searchsorted(group, np.arange(n_groups + 1))

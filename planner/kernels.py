@@ -172,6 +172,30 @@ def _gallop(s: np.ndarray, lo: int, hi: int, v: float, right: bool, h: int) -> i
 
 
 @njit(cache=True)
+def _arc_window(
+    t: np.ndarray,
+    s: np.ndarray,
+    off: float,
+    first: int,
+    end: int,
+    s_lo: float,
+    s_hi: float,
+    h_lo: int,
+    h_hi: int,
+) -> tuple[float, float, int, int]:
+    """One robot's times in arc range [s_lo, s_hi] (its rows ``first:end``).
+
+    Searched from the guesses ``h_lo``, ``h_hi`` (-1: none); returns the two
+    times and the two search answers (the next query's guesses).
+    """
+    h_lo = _gallop(s, first, end, s_lo + off - 1e-12, False, h_lo)
+    h_hi = _gallop(s, first, end, s_hi + off + 1e-12, True, h_hi)
+    t_lo = 0.0 if h_lo - 1 < first else t[h_lo - 1]
+    t_hi = INF if h_hi >= end else t[h_hi]
+    return t_lo, t_hi, h_lo, h_hi
+
+
+@njit(cache=True)
 def arc_windows(
     t: np.ndarray,
     s: np.ndarray,
@@ -192,18 +216,15 @@ def arc_windows(
     n = len(robot)
     out = np.empty((n, 2))
     last = -1
-    h_lo = -1
-    h_hi = -1
+    h_lo = h_hi = -1
     for i in range(n):
         r = robot[i]
-        f, e = first[r], end[r]
         if r != last:
             h_lo = h_hi = -1
             last = r
-        h_lo = _gallop(s, f, e, s_lo[i] + off[r] - 1e-12, False, h_lo)
-        h_hi = _gallop(s, f, e, s_hi[i] + off[r] + 1e-12, True, h_hi)
-        out[i, 0] = 0.0 if h_lo - 1 < f else t[h_lo - 1]
-        out[i, 1] = INF if h_hi >= e else t[h_hi]
+        out[i, 0], out[i, 1], h_lo, h_hi = _arc_window(
+            t, s, off[r], first[r], end[r], s_lo[i], s_hi[i], h_lo, h_hi
+        )
     return out
 
 
@@ -483,3 +504,293 @@ def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.nda
             out[m, 1] = max(out[m, 1], b)
             run = max(run, b)
     return out_g[: m + 1], out[: m + 1]
+
+
+@njit(cache=True)
+def _profile_eval(
+    prof: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    span: float,
+    w: int,
+    t: float,
+    order: int,
+) -> float:
+    """:meth:`planner.timing.ProfileTable.arc` (``order`` 0) or ``speed`` (1) of one row.
+
+    The phase is chosen as the table's search does: the last phase whose start,
+    offset by ``span`` per row, is at or before the offset time.
+    """
+    t0, p0, v0, a0, jerk, duration, length = prof
+    tt = min(max(t, 0.0), duration[w])
+    base = span * float(w)
+    key = tt + base
+    k = 0
+    for q in range(7):
+        if t0[w, q] + base <= key:
+            k = q
+    d = tt - t0[w, k]
+    jk = jerk[w, k]
+    if order == 1:
+        return max(v0[w, k] + d * (a0[w, k] + d * jk / 2), 0.0)
+    s = p0[w, k] + d * (v0[w, k] + d * (a0[w, k] / 2 + d * jk / 6))
+    return min(max(s, 0.0), length[w])
+
+
+@njit(cache=True)
+def separation_forbidden(
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    tab_length: np.ndarray,
+    tab_duration: np.ndarray,
+    tab_t0: np.ndarray,
+    tab_p0: np.ndarray,
+    tab_v0: np.ndarray,
+    tab_a0: np.ndarray,
+    tab_jerk: np.ndarray,
+    block_time: float,
+    sep: np.ndarray,
+    parked_at: np.ndarray,
+    parked_from: np.ndarray,
+    t_from: float,
+    headway: float,
+    seg_a: np.ndarray,
+    seg_dirs: np.ndarray,
+    seg_units: np.ndarray,
+    seg_len: np.ndarray,
+    seg_s0: np.ndarray,
+    seg_robot: np.ndarray,
+    seg_box: np.ndarray,
+    t: np.ndarray,
+    s: np.ndarray,
+    off: np.ndarray,
+    first: np.ndarray,
+    end: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`planner.sipp.SafeIntervalPlanner._separation_forbidden` of a batch of edges.
+
+    One pass over what the search did as array expressions, in the same order
+    of operations: pieces of ``block_time`` of motion per edge, the edges closed
+    for good by parked robots, the (edge, segment) pairs whose capsules meet,
+    the pieces within each pair's chord (less those only earlier departures
+    could meet), the segment's chord of each piece's capsule, its occupancy
+    times from the arc tables, the departures they forbid, and the chains of
+    one edge passing one segment merged.
+
+    Returns:
+        (edges closed for every departure from ``t_from`` on (E,), edge of
+        each interval (n,), forbidden departure intervals (n, 2)).
+    """
+    prof = (tab_t0, tab_p0, tab_v0, tab_a0, tab_jerk, tab_duration, tab_length)
+    n_edges = len(lengths)
+    span_t = 1.0
+    longest = 0.0
+    for e in range(n_edges):
+        span_t = max(span_t, tab_duration[e] + 1.0)
+        longest = max(longest, lengths[e])
+    span_l = longest + 1.0
+    # the pieces: n equal steps of motion time per edge, instants shared
+    n_of = np.empty(n_edges, dtype=np.int64)
+    start = np.zeros(n_edges + 1, dtype=np.int64)
+    for e in range(n_edges):
+        n_of[e] = max(math.ceil(tab_duration[e] / block_time), 1)
+        start[e + 1] = start[e] + n_of[e]
+    n_pieces = start[n_edges]
+    pe = np.empty(n_pieces, dtype=np.int64)
+    p_t0 = np.empty(n_pieces)
+    p_t1 = np.empty(n_pieces)
+    p_a0 = np.empty(n_pieces)
+    p_a1 = np.empty(n_pieces)
+    for e in range(n_edges):
+        h = tab_duration[e] / n_of[e]
+        tau = 0.0
+        arc = _profile_eval(prof, span_t, e, tau, 0)
+        for i in range(n_of[e]):
+            k = start[e] + i
+            nxt = float(i + 1) * h
+            arc_n = _profile_eval(prof, span_t, e, nxt, 0)
+            pe[k] = e
+            p_t0[k] = tau
+            p_t1[k] = nxt
+            p_a0[k] = arc
+            p_a1[k] = arc_n
+            tau, arc = nxt, arc_n
+    max_t1 = -INF
+    max_t0 = -INF
+    for k in range(n_pieces):
+        max_t1 = max(max_t1, p_t1[k])
+        max_t0 = max(max_t0, p_t0[k])
+    t_span = max_t0 + 1.0  # the time offset per edge of the pieces' start-time keys
+    # edges robots parked for good close for every departure from t_from on
+    closed = np.zeros(n_edges, dtype=np.bool_)
+    for r in range(len(sep)):
+        if not (parked_from[r] <= t_from + max_t1 and sep[r] > 0):
+            continue
+        for e in range(n_edges):
+            lo, hi = disc_chord(
+                origins[e, 0],
+                origins[e, 1],
+                dirs[e, 0],
+                dirs[e, 1],
+                lengths[e],
+                parked_at[r, 0],
+                parked_at[r, 1],
+                sep[r],
+            )
+            if not lo <= hi:
+                continue
+            at = max(lo, hi - 1e-6)
+            key = float(e) * span_l + at
+            k = start[e + 1] - 1  # the last piece reaching the chord's end
+            for q in range(start[e], start[e + 1]):
+                if float(e) * span_l + p_a1[q] >= key:
+                    k = q
+                    break
+            if parked_from[r] - p_t1[k] <= t_from:
+                closed[e] = True
+    out_e = np.empty(0, dtype=np.int64)
+    out = np.empty((0, 2))
+    n_segs = len(seg_len)
+    if n_segs == 0:
+        return closed, out_e, out
+    # the headway's distance per piece, at its fastest instant (profiles peak half-way)
+    extra = np.zeros(n_pieces)
+    most = np.zeros(n_edges)
+    if headway > 0:
+        for k in range(n_pieces):
+            e = pe[k]
+            mid = min(max(tab_duration[e] / 2, p_t0[k]), p_t1[k])
+            v = _profile_eval(prof, span_t, e, mid, 1)
+            extra[k] = headway * v
+            most[e] = max(most[e], extra[k])
+    cap = 64
+    out_e = np.empty(cap, dtype=np.int64)
+    out = np.empty((cap, 2))
+    m = 0
+    for e in range(n_edges):
+        if closed[e]:
+            continue
+        grow = 0.0
+        for r in range(len(sep)):
+            if sep[r] > 0:
+                grow = max(grow, sep[r] + most[e])
+        ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
+        ex, ey = ox + ln * ux, oy + ln * uy
+        x_lo, x_hi = min(ox, ex) - grow, max(ox, ex) + grow
+        y_lo, y_hi = min(oy, ey) - grow, max(oy, ey) + grow
+        for sg in range(n_segs):
+            if not (
+                seg_box[sg, 0] <= x_hi
+                and seg_box[sg, 2] >= x_lo
+                and seg_box[sg, 1] <= y_hi
+                and seg_box[sg, 3] >= y_lo
+            ):
+                continue
+            r = seg_robot[sg]
+            reach = sep[r] + most[e] if sep[r] > 0 else 0.0
+            lo, hi = capsule_chord(
+                ox,
+                oy,
+                ux,
+                uy,
+                ln,
+                seg_a[sg, 0],
+                seg_a[sg, 1],
+                seg_dirs[sg, 0],
+                seg_dirs[sg, 1],
+                seg_len[sg],
+                reach,
+            )
+            if not lo <= hi:
+                continue
+            # the pieces overlapping the edge's chord [lo, hi] of the segment's capsule
+            k0 = start[e + 1]
+            key = float(e) * span_l + lo
+            for q in range(start[e], start[e + 1]):
+                if float(e) * span_l + p_a1[q] >= key:
+                    k0 = q
+                    break
+            k1 = start[e + 1]
+            key = float(e) * span_l + hi
+            for q in range(k0, start[e + 1]):
+                if float(e) * span_l + p_a0[q] > key:
+                    k1 = q
+                    break
+            if t_from > -INF:
+                # the last time the segment's robot is near the edge: pieces starting
+                # later than that less t_from only matter for earlier departures
+                n_lo, n_hi = capsule_chord(
+                    seg_a[sg, 0],
+                    seg_a[sg, 1],
+                    seg_units[sg, 0],
+                    seg_units[sg, 1],
+                    seg_len[sg],
+                    ox,
+                    oy,
+                    ux,
+                    uy,
+                    ln,
+                    reach,
+                )
+                last = INF
+                if n_lo <= n_hi:
+                    s0 = seg_s0[sg]
+                    last = _arc_window(
+                        t, s, off[r], first[r], end[r], s0 + n_lo, s0 + n_hi, -1, -1
+                    )[1]
+                cut = min(max(last - t_from, -0.5), t_span - 0.5)
+                key = float(e) * t_span + cut
+                kt = start[e + 1]
+                for q in range(start[e], start[e + 1]):
+                    if float(e) * t_span + p_t0[q] > key:
+                        kt = q
+                        break
+                k1 = min(k1, kt)
+            # each piece's capsule against the segment; chains of overlapping rows merged
+            d0 = sep[r]
+            h_lo = h_hi = -1
+            prev_a = 0.0
+            prev_b = 0.0
+            chain = False
+            for k in range(k0, k1):
+                d = d0 + extra[k] if headway > 0 else d0
+                cx = ox + p_a0[k] * ux
+                cy = oy + p_a0[k] * uy
+                s_lo, s_hi = capsule_chord(
+                    seg_a[sg, 0],
+                    seg_a[sg, 1],
+                    seg_units[sg, 0],
+                    seg_units[sg, 1],
+                    seg_len[sg],
+                    cx,
+                    cy,
+                    ux,
+                    uy,
+                    p_a1[k] - p_a0[k],
+                    d,
+                )
+                if not s_lo <= s_hi:
+                    continue
+                s0 = seg_s0[sg]
+                w_lo, w_hi, h_lo, h_hi = _arc_window(
+                    t, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
+                )
+                a = w_lo - p_t1[k]
+                b = w_hi - p_t0[k]
+                if chain and a <= prev_b and prev_a <= b:
+                    out[m - 1, 0] = min(out[m - 1, 0], a)
+                    out[m - 1, 1] = max(out[m - 1, 1], b)
+                else:
+                    if m == cap:
+                        cap *= 2
+                        grown_e = np.empty(cap, dtype=np.int64)
+                        grown = np.empty((cap, 2))
+                        grown_e[:m] = out_e[:m]
+                        grown[:m] = out[:m]
+                        out_e, out = grown_e, grown
+                    out_e[m] = e
+                    out[m, 0] = a
+                    out[m, 1] = b
+                    m += 1
+                chain = True
+                prev_a, prev_b = a, b
+    return closed, out_e[:m], out[:m]

@@ -42,10 +42,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
+from planner import kernels
 from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
-from planner.geometry import disc_chords
 from planner.intervals import (
-    chain_merge,
     complement,
     earliest_free,
     grouped_gaps,
@@ -353,67 +352,51 @@ class SafeIntervalPlanner:
         An edge passing a robot's final position (where it stays from its arrival
         on; a robot that never moves from time 0) is closed for good from then
         less the time to pass it: when that is at or before ``t_from``, the edge
-        is not evaluated further (:meth:`_closed_by_parked`).
+        is not evaluated further. Robot r stays at its final position g from its
+        arrival A on; a piece k of an edge within the separation of g is then
+        occupied from A on, so departures from A - t1[k] on are forbidden (the
+        full evaluation forbids them too, from no later): the edge is closed from
+        the latest such piece at that.
+
+        Traffic segments are paired with the edges whose capsules they meet
+        (bounding boxes first), and with the pieces of each edge overlapping
+        that chord, less the pieces only departures before ``t_from`` could meet
+        there (the segment's robot has left the edge's neighbourhood by then):
+        the cost grows with the encounters, not with pieces × segments. The
+        pieces of one edge passing one segment come in a row: their chains of
+        overlapping intervals are merged. All in one compiled pass
+        (:func:`planner.kernels.separation_forbidden`).
 
         Returns:
             (edges closed for every departure from ``t_from`` on (E,), edge of
             each interval, forbidden departure intervals).
         """
-        pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
-        closed = self._closed_by_parked(e, pe, t1, a1, t_from)
-        # no distance margin: occupancy times from the arc tables contain the exact ones
-        dist = np.broadcast_to(self._sep_cert[None], (len(e.lengths), len(self._sep_cert)))
-        extra = None
-        if self.headway > 0:
-            # the fastest instant of a piece: profiles are symmetric, fastest half-way
-            mid = e.table.duration[pe] / 2
-            extra = self.headway * e.table.speed(pe, np.clip(mid, t0, t1))
-        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, t0, t_from, skip=closed
+        tab = e.table
+        return kernels.separation_forbidden(
+            e.origins,
+            e.dirs,
+            e.lengths,
+            tab.length,
+            tab.duration,
+            tab.t0,
+            tab.p0,
+            tab.v0,
+            tab.a0,
+            tab.jerk,
+            BLOCK_TIME,
+            self._sep_cert,
+            *self._parked,
+            t_from,
+            self.headway,
+            traffic.seg_a,
+            traffic._seg_dirs,
+            traffic._seg_units,
+            traffic.seg_len,
+            traffic.seg_s0,
+            traffic.seg_robot,
+            traffic._seg_box,
+            *traffic._tables,
         )
-        occ = traffic.arc_times(seg, s_lo, s_hi)
-        forb = occ - np.stack([t1[k], t0[k]], axis=1)
-        # the pieces of one edge passing one segment come in a row: merge their chains
-        key, forb = chain_merge(pe[k] * len(traffic.seg_len) + seg, forb)
-        return closed, key // max(len(traffic.seg_len), 1), forb
-
-    def _closed_by_parked(
-        self, e: _Edges, pe: np.ndarray, t1: np.ndarray, a1: np.ndarray, t_from: float
-    ) -> np.ndarray:
-        """(E,) edges that robots parked for good close for every departure ≥ ``t_from``.
-
-        Robot r stays at its final position g from its arrival A on. A piece k
-        of an edge within the separation of g is then occupied from A on, so
-        departures from A - t1[k] on are forbidden (the full evaluation forbids
-        them too, from no later): the edge is closed from min over such pieces
-        and robots of A - t1[k], and from the latest such piece at that.
-        """
-        final, arrive = self._parked
-        closed = np.zeros(len(e.lengths), dtype=bool)
-        # only robots parked by then (less the longest edge time) can close an edge
-        soon = np.flatnonzero((arrive <= t_from + float(np.max(t1))) & (self._sep_cert > 0))
-        if len(soon) == 0:
-            return closed
-        final, arrive = final[soon], arrive[soon]
-        lo, hi = disc_chords(
-            e.origins[:, None],
-            e.dirs[:, None],
-            e.lengths[:, None],
-            final[None],
-            np.broadcast_to(self._sep_cert[soon][None], (len(e.lengths), len(soon))),
-        )
-        ej, r = np.nonzero(lo <= hi)
-        if len(ej) == 0:
-            return closed
-        # the last piece reaching the chord (just inside its end, clear of round-off):
-        # the first whose end is at or past that point
-        at = np.maximum(lo[ej, r], hi[ej, r] - 1e-6)
-        span = float(np.max(e.lengths)) + 1.0
-        k = np.searchsorted(pe * span + a1, ej * span + at, side="left")
-        k = np.minimum(k, len(pe) - 1)
-        k = np.where(pe[k] == ej, k, k - 1)  # hi at the edge's end: its last piece
-        closed[ej[arrive[r] - t1[k] <= t_from]] = True
-        return closed
 
     def _tether_forbidden(
         self, e: _Edges, blocked: np.ndarray, traffic: Traffic, t_from: float

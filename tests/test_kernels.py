@@ -1,6 +1,7 @@
 """The compiled loops (planner.kernels) against plain numpy references and brute force."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -218,3 +219,55 @@ def test_grouped_gaps_and_merge_against_merge_and_sampled_cover_per_group():
             in_gap = np.any((x[:, None] > gk[:, 0]) & (x[:, None] < gk[:, 1]), axis=1)
             horizon = (x > lo) & (x < hi)
             assert np.array_equal(in_gap, ~covered & horizon)
+
+
+@pytest.mark.parametrize("headway", [0.0, 0.8])
+def test_separation_kernel_equals_the_array_composition(headway):
+    """The compiled separation pass forbids exactly what the array steps forbid
+    (pieces, edge_piece_ranges, arc tables, windows), and closes an edge only where
+    a parked robot forbids every departure from t_from on."""
+    from planner.sipp import BLOCK_TIME, SafeIntervalPlanner, _Edges, _pieces
+    from tests.test_sipp_batch import _random_graph, _random_traffic
+
+    rng = np.random.default_rng(11)
+    checked = closed_seen = 0
+    for _ in range(8):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        sep = np.full(len(traffic), 0.6)
+        sep[0] = 0.0  # one robot ignored
+        sipp = SafeIntervalPlanner(
+            g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0, headway=headway
+        )
+        for u in range(4):
+            nbr, lengths = g.neighbors(u)
+            o = np.repeat(g.points[u][None], len(nbr), axis=0)
+            e = _Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
+            for t_from in (0.0, 6.0, 20.0):
+                view = traffic.after(t_from)
+                closed, edge, forb = sipp._separation_forbidden(e, view, t_from)
+                pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
+                dist = np.broadcast_to(sipp._sep_cert[None], (len(lengths), len(sep)))
+                extra = None
+                if headway:
+                    mid = np.clip(e.table.duration[pe] / 2, t0, t1)
+                    extra = headway * e.table.speed(pe, mid)
+                k, seg, lo, hi = view.edge_piece_ranges(
+                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, t0, t_from, skip=closed
+                )
+                ref = view.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
+                g_ref, m_ref = grouped_merge(pe[k], ref)
+                g_got, m_got = grouped_merge(edge, forb)
+                assert np.array_equal(g_ref, g_got) and np.array_equal(m_ref, m_got)
+                checked += len(g_ref)
+                # a closed edge: the full evaluation forbids every departure from t_from on
+                k, seg, lo, hi = traffic.edge_piece_ranges(
+                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
+                )
+                full = traffic.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
+                g_all, m_all = grouped_merge(pe[k], full)
+                for c in np.flatnonzero(closed):
+                    mine = m_all[g_all == c]
+                    assert np.any((mine[:, 0] <= t_from) & np.isinf(mine[:, 1]))
+                    closed_seen += 1
+    assert checked > 100 and closed_seen > 0

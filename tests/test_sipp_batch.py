@@ -152,14 +152,14 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
 
     monkeypatch.setattr(SafeIntervalPlanner, "_tether_forbidden", counted)
     parked = []
-    by_parked = SafeIntervalPlanner._closed_by_parked
+    separation = SafeIntervalPlanner._separation_forbidden
 
-    def counted_parked(self, e, pe, t1, a1, t_from):
-        got = by_parked(self, e, pe, t1, a1, t_from)
-        parked.append(int(got.sum()))
+    def counted_parked(self, e, traffic, t_from):
+        got = separation(self, e, traffic, t_from)
+        parked.append(int(got[0].sum()))  # edges closed for good by parked robots
         return got
 
-    monkeypatch.setattr(SafeIntervalPlanner, "_closed_by_parked", counted_parked)
+    monkeypatch.setattr(SafeIntervalPlanner, "_separation_forbidden", counted_parked)
     rng = np.random.default_rng(8)
     dropped = 0
     for _ in range(4):
