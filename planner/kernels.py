@@ -536,6 +536,25 @@ def _profile_eval(
 
 
 @njit(cache=True)
+def _first_reaching(
+    vals: np.ndarray, lo: int, hi: int, base: float, key: float, strict: bool
+) -> int:
+    """First q in [lo, hi) with base + vals[q] ≥ key (``strict``: >), else hi.
+
+    ``vals`` is non-decreasing there. The offset ``base`` is added as the array
+    searches over offset keys did (rounding included).
+    """
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        x = base + vals[mid]
+        if x > key or (not strict and x == key):
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@njit(cache=True)
 def separation_forbidden(
     origins: np.ndarray,
     dirs: np.ndarray,
@@ -640,11 +659,9 @@ def separation_forbidden(
                 continue
             at = max(lo, hi - 1e-6)
             key = float(e) * span_l + at
-            k = start[e + 1] - 1  # the last piece reaching the chord's end
-            for q in range(start[e], start[e + 1]):
-                if float(e) * span_l + p_a1[q] >= key:
-                    k = q
-                    break
+            # the first piece reaching the chord's end, else the edge's last
+            k = _first_reaching(p_a1, start[e], start[e + 1], float(e) * span_l, key, False)
+            k = min(k, start[e + 1] - 1)
             if parked_from[r] - p_t1[k] <= t_from:
                 closed[e] = True
     out_e = np.empty(0, dtype=np.int64)
@@ -703,18 +720,9 @@ def separation_forbidden(
             if not lo <= hi:
                 continue
             # the pieces overlapping the edge's chord [lo, hi] of the segment's capsule
-            k0 = start[e + 1]
-            key = float(e) * span_l + lo
-            for q in range(start[e], start[e + 1]):
-                if float(e) * span_l + p_a1[q] >= key:
-                    k0 = q
-                    break
-            k1 = start[e + 1]
-            key = float(e) * span_l + hi
-            for q in range(k0, start[e + 1]):
-                if float(e) * span_l + p_a0[q] > key:
-                    k1 = q
-                    break
+            base = float(e) * span_l
+            k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo, False)
+            k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
             if t_from > -INF:
                 # the last time the segment's robot is near the edge: pieces starting
                 # later than that less t_from only matter for earlier departures
@@ -738,13 +746,8 @@ def separation_forbidden(
                         t, s, off[r], first[r], end[r], s0 + n_lo, s0 + n_hi, -1, -1
                     )[1]
                 cut = min(max(last - t_from, -0.5), t_span - 0.5)
-                key = float(e) * t_span + cut
-                kt = start[e + 1]
-                for q in range(start[e], start[e + 1]):
-                    if float(e) * t_span + p_t0[q] > key:
-                        kt = q
-                        break
-                k1 = min(k1, kt)
+                base = float(e) * t_span
+                k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
             # each piece's capsule against the segment; chains of overlapping rows merged
             d0 = sep[r]
             h_lo = h_hi = -1
