@@ -560,7 +560,7 @@ class SafeIntervalPlanner:
         # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
         # seeds 500-504: the waiting spots drew plans off their way.)
         wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
-        no_wait = [False] * g.n_vertices  # the waits of a vertex's edges without the tie-break
+        no_wait = np.zeros(g.n_vertices, dtype=bool)  # the waits without the tie-break
         settle = float(goal_iv[-1, 0])
         h0 = float(hv[start])
         tol = self.delay_tolerance
@@ -571,6 +571,10 @@ class SafeIntervalPlanner:
         # go, kind, state id or parent id, neighbour position for lazy edges)
         heap: list[tuple[float, int, float, int, int, int]] = [(max(h0, settle), 0, h0, 0, 0, -1)]
         closed: set[tuple[int, int]] = set()
+        # per expanded state: its lazy edges in heap order (key, wait, time to go,
+        # neighbour position), and the next one to push
+        lazy: dict[int, tuple[list[float], list[int], list[float], list[int]]] = {}
+        nxt: dict[int, int] = {}
         last_goal = len(goal_iv) - 1
         found = -1  # the earliest goal state generated so far (settling for good)
         while heap:
@@ -604,16 +608,29 @@ class SafeIntervalPlanner:
                 f_all = np.maximum(arr_all + h_all, settle)
                 # before evaluating the edge: it must wait and the vertex is not free for good
                 if wait_aware:
-                    waits = ((arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)).tolist()
+                    waits = (arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)
                 else:
                     waits = no_wait[: len(nbr)]
-                for pos, (f, wait, h) in enumerate(
-                    zip(f_all.tolist(), waits, h_all.tolist(), strict=True)
-                ):
-                    if f < np.inf:  # a vertex that cannot reach the goal is never entered
-                        heapq.heappush(heap, (f, int(wait), h, 1, sid, pos))
+                # the lazy edges in the heap's order; only the next one is in the heap at a
+                # time (pushed when the one before it pops: the same pops as pushing all)
+                pos = np.lexsort((h_all, waits, f_all))
+                pos = pos[f_all[pos] < np.inf]  # a vertex that cannot reach the goal: never
+                if len(pos):
+                    row = (
+                        f_all[pos].tolist(),
+                        waits[pos].astype(int).tolist(),
+                        h_all[pos].tolist(),
+                        pos.tolist(),
+                    )
+                    lazy[sid] = row
+                    heapq.heappush(heap, (row[0][0], row[1][0], row[2][0], 1, sid, row[3][0]))
+                    nxt[sid] = 1
                 continue
-            # lazy edge: evaluate the real earliest arrivals now
+            # lazy edge: push the state's next one, evaluate this one's real arrivals now
+            row, i = lazy[sid], nxt[sid]
+            if i < len(row[0]):
+                heapq.heappush(heap, (row[0][i], row[1][i], row[2][i], 1, sid, row[3][i]))
+                nxt[sid] = i + 1
             u, ivi, t_arr, _, _ = states[sid]
             e_u = self.vertex_intervals(u)[ivi, 1]
             dur = float(self.durations_from(u)[tgt])
