@@ -156,6 +156,12 @@ def main():
             "(visilibity not installed: pip install swig; "
             "pip install --no-build-isolation visilibity)"
         )
+    from extremitypathfinder import utils_numba
+
+    using_numba = getattr(utils_numba, "using_numba", True)  # set (False) only without it
+    # extremitypathfinder compiles its loops with numba when it is installed (numba is a
+    # dependency of mrpp-mj): about twice as fast as without it on this machine
+    print(f"(extremitypathfinder with numba: {using_numba})")
     print(
         f"{'obstacles':>9} {'vertices':>8} {'tool':<20} {'build [s]':>10} {'50 queries [s]':>14} "
         f"{'total [s]':>10} {'peer/ours':>9} {'max len diff':>12} {'equal':>7}"
