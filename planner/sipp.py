@@ -577,17 +577,26 @@ class SafeIntervalPlanner:
         nxt: dict[int, int] = {}
         last_goal = len(goal_iv) - 1
         found = -1  # the earliest goal state generated so far (settling for good)
+        # per vertex, as Python lists (the loop reads them one number at a time):
+        # safe intervals, motion times and neighbours of its edges
+        iv_of: dict[int, list[list[float]]] = {}
+        dur_of: dict[int, list[float]] = {}
+        nbr_of: dict[int, list[int]] = {}
+        h_of = hv.tolist()
+        timed = deadline < np.inf
+        turns = self.turn_limits is not None
+        pop, push = heapq.heappop, heapq.heappush
         while heap:
             if len(states) > max_states:
                 break
-            key, _, _, kind, sid, tgt = heapq.heappop(heap)
+            key, _, _, kind, sid, tgt = pop(heap)
             # every plan still to find arrives at ``key`` or later: an arrival found
             # within the tolerance of the least possible delay is good enough
             if found >= 0 and states[found][2] <= key + tol * max(key - h0, 0.0):
                 return self._reconstruct(states, found)
             if key >= before:
                 raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
-            if deadline < np.inf and time.perf_counter() > deadline:
+            if timed and time.perf_counter() > deadline:
                 raise OutOfTime(self.robot, "its search ran out of the time budget")
             if self.edge_evaluations > max_evaluations:
                 raise SearchGaveUp(
@@ -602,7 +611,7 @@ class SafeIntervalPlanner:
                     return self._reconstruct(states, sid)
                 nbr, _ = g.neighbors(v)
                 arr_all = t_arr + self.durations_from(v)
-                if self.turn_limits is not None:
+                if turns:
                     arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
                 h_all = hv[nbr]
                 f_all = np.maximum(arr_all + h_all, settle)
@@ -623,22 +632,29 @@ class SafeIntervalPlanner:
                         pos.tolist(),
                     )
                     lazy[sid] = row
-                    heapq.heappush(heap, (row[0][0], row[1][0], row[2][0], 1, sid, row[3][0]))
+                    push(heap, (row[0][0], row[1][0], row[2][0], 1, sid, row[3][0]))
                     nxt[sid] = 1
                 continue
             # lazy edge: push the state's next one, evaluate this one's real arrivals now
             row, i = lazy[sid], nxt[sid]
             if i < len(row[0]):
-                heapq.heappush(heap, (row[0][i], row[1][i], row[2][i], 1, sid, row[3][i]))
+                push(heap, (row[0][i], row[1][i], row[2][i], 1, sid, row[3][i]))
                 nxt[sid] = i + 1
             u, ivi, t_arr, _, _ = states[sid]
-            e_u = self.vertex_intervals(u)[ivi, 1]
-            dur = float(self.durations_from(u)[tgt])
+            if u not in dur_of:
+                dur_of[u] = self.durations_from(u).tolist()
+                nbr_of[u] = g.neighbors(u)[0].tolist()
+            if u not in iv_of:
+                iv_of[u] = self.vertex_intervals(u).tolist()
+            e_u = iv_of[u][ivi][1]
+            dur = dur_of[u][tgt]
             forb = self._forbidden_at(u, tgt, t_arr)
-            tgt = int(g.neighbors(u)[0][tgt])
-            t_ready = t_arr + self._turn(states, sid, tgt)
-            h = float(hv[tgt])
-            for j, (s_v, e_v) in enumerate(self.vertex_intervals(tgt)):
+            tgt = nbr_of[u][tgt]
+            t_ready = t_arr + self._turn(states, sid, tgt) if turns else t_arr
+            h = h_of[tgt]
+            if tgt not in iv_of:
+                iv_of[tgt] = self.vertex_intervals(tgt).tolist()
+            for j, (s_v, e_v) in enumerate(iv_of[tgt]):
                 if (tgt, j) in closed:
                     continue
                 t_dep = earliest_free(forb, max(t_ready, s_v - dur), min(e_u, e_v - dur))
@@ -649,9 +665,7 @@ class SafeIntervalPlanner:
                     best[(tgt, j)] = arr
                     states.append((tgt, j, arr, sid, t_dep))
                     wait = wait_aware and arr + h < settle and e_v < settle - h
-                    heapq.heappush(
-                        heap, (max(arr + h, settle), int(wait), h, 0, len(states) - 1, -1)
-                    )
+                    push(heap, (max(arr + h, settle), int(wait), h, 0, len(states) - 1, -1))
                     if tgt == goal and j == last_goal and arr < before:
                         if found < 0 or arr < states[found][2]:
                             found = len(states) - 1
