@@ -1,7 +1,10 @@
 """Compiled loops for the conflict queries' hot paths (numba).
 
 The planner's conflict queries pair pieces of candidate edges with the
-segments of robots planned before, a few million pairs for a 50-robot team.
+segments of robots planned before, a few million pairs for a 50-robot team:
+:func:`separation_forbidden` and :func:`tether_pieces` do that for a batch of
+edges in one pass each (their array forms, :meth:`planner.traffic.Traffic.
+edge_piece_ranges` and friends, are the tests' reference).
 As numpy array expressions every pair costs dozens of passes over temporary
 arrays; these loops do the same arithmetic once per pair, in the same order
 (no fast-math, so the results are the same floating-point numbers as the
@@ -555,6 +558,115 @@ def _first_reaching(
 
 
 @njit(cache=True)
+def _longest(lengths: np.ndarray) -> float:
+    longest = 0.0
+    for x in lengths:
+        longest = max(longest, x)
+    return longest
+
+
+@njit(cache=True)
+def _cut_pieces(
+    prof: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    n_of: np.ndarray,
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`planner.sipp._pieces`: edge e cut into ``n_of[e]`` pieces of equal motion time.
+
+    Returns:
+        (the profile table's row offset, first piece of each edge (E + 1,), edge
+        of each piece, its start and end time, its start and end arc length).
+    """
+    duration = prof[5]
+    n_edges = len(n_of)
+    span_t = 1.0
+    for e in range(n_edges):
+        span_t = max(span_t, duration[e] + 1.0)
+    start = np.zeros(n_edges + 1, dtype=np.int64)
+    for e in range(n_edges):
+        start[e + 1] = start[e] + n_of[e]
+    n_pieces = start[n_edges]
+    pe = np.empty(n_pieces, dtype=np.int64)
+    p_t0 = np.empty(n_pieces)
+    p_t1 = np.empty(n_pieces)
+    p_a0 = np.empty(n_pieces)
+    p_a1 = np.empty(n_pieces)
+    for e in range(n_edges):
+        h = duration[e] / n_of[e]
+        tau = 0.0
+        arc = _profile_eval(prof, span_t, e, tau, 0)
+        for i in range(n_of[e]):
+            k = start[e] + i
+            nxt = float(i + 1) * h
+            arc_n = _profile_eval(prof, span_t, e, nxt, 0)
+            pe[k] = e
+            p_t0[k] = tau
+            p_t1[k] = nxt
+            p_a0[k] = arc
+            p_a1[k] = arc_n
+            tau, arc = nxt, arc_n
+    return span_t, start, pe, p_t0, p_t1, p_a0, p_a1
+
+
+@njit(cache=True)
+def _pair_pieces(
+    e: int,
+    sg: int,
+    reach: float,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    seg_a: np.ndarray,
+    seg_dirs: np.ndarray,
+    seg_units: np.ndarray,
+    seg_len: np.ndarray,
+    seg_s0: np.ndarray,
+    start: np.ndarray,
+    p_t0: np.ndarray,
+    p_a0: np.ndarray,
+    p_a1: np.ndarray,
+    span_l: float,
+    t_span: float,
+    t_from: float,
+    t: np.ndarray,
+    s: np.ndarray,
+    off: float,
+    first: int,
+    end: int,
+) -> tuple[int, int]:
+    """The pieces k0 .. k1 - 1 of edge e that segment sg can come within ``reach`` of.
+
+    Those overlapping the edge's chord of the segment's capsule, less those
+    starting (since departure) after the last time the segment's robot is
+    near the edge less ``t_from`` (they only matter for earlier departures);
+    an empty range when the capsule misses the edge (:meth:`planner.traffic.
+    Traffic.edge_piece_ranges`, whose offset-key searches this repeats).
+    """
+    ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
+    lo, hi = capsule_chord(
+        ox, oy, ux, uy, ln, seg_a[sg, 0], seg_a[sg, 1], seg_dirs[sg, 0], seg_dirs[sg, 1],
+        seg_len[sg], reach,
+    )  # fmt: skip
+    if not lo <= hi:
+        return 0, 0
+    base = float(e) * span_l
+    k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo, False)
+    k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
+    if t_from > -INF:
+        n_lo, n_hi = capsule_chord(
+            seg_a[sg, 0], seg_a[sg, 1], seg_units[sg, 0], seg_units[sg, 1], seg_len[sg],
+            ox, oy, ux, uy, ln, reach,
+        )  # fmt: skip
+        last = INF
+        if n_lo <= n_hi:
+            s0 = seg_s0[sg]
+            last = _arc_window(t, s, off, first, end, s0 + n_lo, s0 + n_hi, -1, -1)[1]
+        cut = min(max(last - t_from, -0.5), t_span - 0.5)
+        base = float(e) * t_span
+        k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
+    return k0, k1
+
+
+@njit(cache=True)
 def separation_forbidden(
     origins: np.ndarray,
     dirs: np.ndarray,
@@ -601,38 +713,12 @@ def separation_forbidden(
     """
     prof = (tab_t0, tab_p0, tab_v0, tab_a0, tab_jerk, tab_duration, tab_length)
     n_edges = len(lengths)
-    span_t = 1.0
-    longest = 0.0
-    for e in range(n_edges):
-        span_t = max(span_t, tab_duration[e] + 1.0)
-        longest = max(longest, lengths[e])
-    span_l = longest + 1.0
-    # the pieces: n equal steps of motion time per edge, instants shared
     n_of = np.empty(n_edges, dtype=np.int64)
-    start = np.zeros(n_edges + 1, dtype=np.int64)
     for e in range(n_edges):
         n_of[e] = max(math.ceil(tab_duration[e] / block_time), 1)
-        start[e + 1] = start[e] + n_of[e]
-    n_pieces = start[n_edges]
-    pe = np.empty(n_pieces, dtype=np.int64)
-    p_t0 = np.empty(n_pieces)
-    p_t1 = np.empty(n_pieces)
-    p_a0 = np.empty(n_pieces)
-    p_a1 = np.empty(n_pieces)
-    for e in range(n_edges):
-        h = tab_duration[e] / n_of[e]
-        tau = 0.0
-        arc = _profile_eval(prof, span_t, e, tau, 0)
-        for i in range(n_of[e]):
-            k = start[e] + i
-            nxt = float(i + 1) * h
-            arc_n = _profile_eval(prof, span_t, e, nxt, 0)
-            pe[k] = e
-            p_t0[k] = tau
-            p_t1[k] = nxt
-            p_a0[k] = arc
-            p_a1[k] = arc_n
-            tau, arc = nxt, arc_n
+    span_t, start, pe, p_t0, p_t1, p_a0, p_a1 = _cut_pieces(prof, n_of)
+    n_pieces = len(pe)
+    span_l = _longest(lengths) + 1.0
     max_t1 = -INF
     max_t0 = -INF
     for k in range(n_pieces):
@@ -704,50 +790,11 @@ def separation_forbidden(
                 continue
             r = seg_robot[sg]
             reach = sep[r] + most[e] if sep[r] > 0 else 0.0
-            lo, hi = capsule_chord(
-                ox,
-                oy,
-                ux,
-                uy,
-                ln,
-                seg_a[sg, 0],
-                seg_a[sg, 1],
-                seg_dirs[sg, 0],
-                seg_dirs[sg, 1],
-                seg_len[sg],
-                reach,
-            )
-            if not lo <= hi:
-                continue
-            # the pieces overlapping the edge's chord [lo, hi] of the segment's capsule
-            base = float(e) * span_l
-            k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo, False)
-            k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
-            if t_from > -INF:
-                # the last time the segment's robot is near the edge: pieces starting
-                # later than that less t_from only matter for earlier departures
-                n_lo, n_hi = capsule_chord(
-                    seg_a[sg, 0],
-                    seg_a[sg, 1],
-                    seg_units[sg, 0],
-                    seg_units[sg, 1],
-                    seg_len[sg],
-                    ox,
-                    oy,
-                    ux,
-                    uy,
-                    ln,
-                    reach,
-                )
-                last = INF
-                if n_lo <= n_hi:
-                    s0 = seg_s0[sg]
-                    last = _arc_window(
-                        t, s, off[r], first[r], end[r], s0 + n_lo, s0 + n_hi, -1, -1
-                    )[1]
-                cut = min(max(last - t_from, -0.5), t_span - 0.5)
-                base = float(e) * t_span
-                k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
+            k0, k1 = _pair_pieces(
+                e, sg, reach, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
+                seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
+                first[r], end[r],
+            )  # fmt: skip
             # each piece's capsule against the segment; chains of overlapping rows merged
             d0 = sep[r]
             h_lo = h_hi = -1
@@ -797,3 +844,127 @@ def separation_forbidden(
                 chain = True
                 prev_a, prev_b = a, b
     return closed, out_e[:m], out[:m]
+
+
+@njit(cache=True)
+def tether_pieces(
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    tab_length: np.ndarray,
+    tab_duration: np.ndarray,
+    tab_t0: np.ndarray,
+    tab_p0: np.ndarray,
+    tab_v0: np.ndarray,
+    tab_a0: np.ndarray,
+    tab_jerk: np.ndarray,
+    steps: np.ndarray,
+    reach: np.ndarray,
+    skip: np.ndarray,
+    t_from: float,
+    seg_a: np.ndarray,
+    seg_dirs: np.ndarray,
+    seg_units: np.ndarray,
+    seg_len: np.ndarray,
+    seg_s0: np.ndarray,
+    seg_robot: np.ndarray,
+    seg_box: np.ndarray,
+    t: np.ndarray,
+    s: np.ndarray,
+    off: np.ndarray,
+    first: np.ndarray,
+    end: np.ndarray,
+) -> tuple[
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+    np.ndarray,
+]:
+    """The pieces of a batch of edges and where tether robots are in range of them.
+
+    Edge e is cut into ``steps[e]`` pieces of equal motion time (``_pieces``);
+    for every (piece, traffic segment) pair that can be in range (``reach``
+    per robot; the pairs :func:`_pair_pieces` leaves, edges with ``skip``
+    left out), the segment's arc range within range of *every* point of the
+    piece (the lens of its two end discs): what
+    :meth:`planner.traffic.Traffic.edge_piece_ranges` with ``lens`` returns.
+
+    Returns:
+        (edge, start and end time, start and end arc of each piece; piece,
+        segment, arc lo and hi of each non-empty range, by edge, segment, piece).
+    """
+    prof = (tab_t0, tab_p0, tab_v0, tab_a0, tab_jerk, tab_duration, tab_length)
+    n_edges = len(lengths)
+    n_of = np.empty(n_edges, dtype=np.int64)
+    for e in range(n_edges):
+        n_of[e] = max(int(steps[e]), 1)
+    _, start, pe, p_t0, p_t1, p_a0, p_a1 = _cut_pieces(prof, n_of)
+    span_l = _longest(lengths) + 1.0
+    max_t0 = -INF
+    for k in range(len(pe)):
+        max_t0 = max(max_t0, p_t0[k])
+    t_span = max_t0 + 1.0
+    grow = 0.0
+    for r in range(len(reach)):
+        grow = max(grow, reach[r])
+    cap = 64
+    out_k = np.empty(cap, dtype=np.int64)
+    out_s = np.empty(cap, dtype=np.int64)
+    out = np.empty((cap, 2))
+    m = 0
+    for e in range(n_edges if len(seg_len) else 0):
+        if skip[e]:
+            continue
+        ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
+        ex, ey = ox + ln * ux, oy + ln * uy
+        x_lo, x_hi = min(ox, ex) - grow, max(ox, ex) + grow
+        y_lo, y_hi = min(oy, ey) - grow, max(oy, ey) + grow
+        for sg in range(len(seg_len)):
+            if not (
+                seg_box[sg, 0] <= x_hi
+                and seg_box[sg, 2] >= x_lo
+                and seg_box[sg, 1] <= y_hi
+                and seg_box[sg, 3] >= y_lo
+            ):
+                continue
+            r = seg_robot[sg]
+            d = reach[r]
+            k0, k1 = _pair_pieces(
+                e, sg, d, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
+                seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
+                first[r], end[r],
+            )  # fmt: skip
+            ax, ay, sx, sy, sl = (
+                seg_a[sg, 0],
+                seg_a[sg, 1],
+                seg_dirs[sg, 0],
+                seg_dirs[sg, 1],
+                seg_len[sg],
+            )
+            for k in range(k0, k1):
+                lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
+                lo1, hi1 = disc_chord(ax, ay, sx, sy, sl, ox + p_a1[k] * ux, oy + p_a1[k] * uy, d)
+                lo = max(lo0, lo1)
+                hi = min(hi0, hi1)
+                if not lo <= hi:
+                    continue
+                if m == cap:
+                    cap *= 2
+                    grown_k = np.empty(cap, dtype=np.int64)
+                    grown_s = np.empty(cap, dtype=np.int64)
+                    grown = np.empty((cap, 2))
+                    grown_k[:m] = out_k[:m]
+                    grown_s[:m] = out_s[:m]
+                    grown[:m] = out[:m]
+                    out_k, out_s, out = grown_k, grown_s, grown
+                out_k[m] = k
+                out_s[m] = sg
+                out[m, 0] = lo
+                out[m, 1] = hi
+                m += 1
+    return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()

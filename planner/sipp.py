@@ -412,22 +412,31 @@ class SafeIntervalPlanner:
         # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
         vmax = self.limits.max_velocity
         steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
-        pe, t0, t1, a0, a1 = _pieces(e.table, steps)
         reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
-        reach = np.broadcast_to(reach[None], (len(e.lengths), len(reach)))
-        k, seg, a_lo, a_hi = traffic.edge_piece_ranges(
+        tab = e.table
+        pe, t0, t1, a0, a1, k, seg, a_lo, a_hi = kernels.tether_pieces(
             e.origins,
             e.dirs,
             e.lengths,
-            pe,
-            a0,
-            a1,
+            tab.length,
+            tab.duration,
+            tab.t0,
+            tab.p0,
+            tab.v0,
+            tab.a0,
+            tab.jerk,
+            steps.astype(float),
             reach,
-            None,
-            t0,
+            blocked,
             t_from,
-            lens=True,
-            skip=blocked,
+            traffic.seg_a,
+            traffic._seg_dirs,
+            traffic._seg_units,
+            traffic.seg_len,
+            traffic.seg_s0,
+            traffic.seg_robot,
+            traffic._seg_box,
+            *traffic._tables,
         )
         if self.sight is not None and len(k):
             # the robot is within half a piece (≤ TETHER_MARGIN) of its middle

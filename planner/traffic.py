@@ -253,6 +253,10 @@ class Traffic:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where traffic robots come within a distance of pieces of straight edges.
 
+        The array form of what the search's compiled passes do per batch of
+        edges (:func:`planner.kernels.separation_forbidden`,
+        :func:`planner.kernels.tether_pieces`), and their reference in the tests.
+
         A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
         point when they are equal: a sample of a motion). For
         each (piece, traffic segment) pair that can be closer than the

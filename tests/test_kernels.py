@@ -271,3 +271,48 @@ def test_separation_kernel_equals_the_array_composition(headway):
                     assert np.any((mine[:, 0] <= t_from) & np.isinf(mine[:, 1]))
                     closed_seen += 1
     assert checked > 100 and closed_seen > 0
+
+
+def test_tether_kernel_equals_the_array_composition():
+    """The compiled tether pass cuts the same pieces and returns the same lens ranges
+    as ``_pieces`` and ``edge_piece_ranges(lens=True)``, skipped edges left out."""
+    from planner.sipp import SafeIntervalPlanner, _Edges, _pieces
+    from tests.test_sipp_batch import _random_graph, _random_traffic
+
+    rng = np.random.default_rng(13)
+    rows = 0
+    for _ in range(6):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        tether = rng.random(len(traffic)) < 0.7
+        sipp = SafeIntervalPlanner(g, lim, traffic, np.full(len(traffic), 0.6), tether, 4.0)
+        reach = np.where(tether, 4.0 - sipp._table_margin, 0.0)
+        for u in range(3):
+            nbr, lengths = g.neighbors(u)
+            o = np.repeat(g.points[u][None], len(nbr), axis=0)
+            e = _Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
+            skip = rng.random(len(nbr)) < 0.2
+            steps = np.where(skip, 1, np.ceil(e.table.duration * 1.0 / 0.3))
+            tab = e.table
+            for t_from in (0.0, 7.0):
+                view = traffic.after(t_from)
+                got = kernels.tether_pieces(
+                    e.origins, e.dirs, e.lengths, tab.length, tab.duration, tab.t0, tab.p0,
+                    tab.v0, tab.a0, tab.jerk, steps.astype(float), reach, skip, t_from,
+                    view.seg_a, view._seg_dirs, view._seg_units, view.seg_len, view.seg_s0,
+                    view.seg_robot, view._seg_box, *view._tables,
+                )  # fmt: skip
+                pieces = _pieces(tab, steps)
+                for a, b in zip(got[:5], pieces, strict=True):
+                    assert np.array_equal(a, b)
+                pe, t0, _, a0, a1 = pieces
+                dist = np.broadcast_to(reach[None], (len(lengths), len(reach)))
+                ref = view.edge_piece_ranges(
+                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, None, t0, t_from,
+                    lens=True, skip=skip,
+                )  # fmt: skip
+                for a, b in zip(got[5:], ref, strict=True):
+                    assert np.array_equal(a, b)
+                assert not skip[pe[got[5]]].any()
+                rows += len(ref[0])
+    assert rows > 100
