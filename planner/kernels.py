@@ -24,6 +24,14 @@ from numba import njit
 
 INF = math.inf
 
+#: A profile table's columns (t0, p0, v0, a0, jerk, duration, length):
+#: :attr:`planner.timing.ProfileTable.columns`.
+Profiles = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: Traffic segments' columns: :attr:`planner.traffic.Traffic.columns`.
+Segments = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+#: Traffic arc tables (times, shifted arcs, shift, first row, end row per robot).
+Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
 
 @njit(cache=True)
 def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, float]:
@@ -511,7 +519,7 @@ def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.nda
 
 @njit(cache=True)
 def _profile_eval(
-    prof: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    prof: Profiles,
     span: float,
     w: int,
     t: float,
@@ -567,7 +575,7 @@ def _longest(lengths: np.ndarray) -> float:
 
 @njit(cache=True)
 def _cut_pieces(
-    prof: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    prof: Profiles,
     n_of: np.ndarray,
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`planner.sipp._pieces`: edge e cut into ``n_of[e]`` pieces of equal motion time.
@@ -605,6 +613,27 @@ def _cut_pieces(
             p_a1[k] = arc_n
             tau, arc = nxt, arc_n
     return span_t, start, pe, p_t0, p_t1, p_a0, p_a1
+
+
+@njit(cache=True)
+def _edge_box(
+    origins: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, e: int, grow: float
+) -> tuple[float, float, float, float]:
+    """Bounding box (x lo, x hi, y lo, y hi) of edge e grown by ``grow``."""
+    ox, oy, ln = origins[e, 0], origins[e, 1], lengths[e]
+    ex, ey = ox + ln * dirs[e, 0], oy + ln * dirs[e, 1]
+    return min(ox, ex) - grow, max(ox, ex) + grow, min(oy, ey) - grow, max(oy, ey) + grow
+
+
+@njit(cache=True)
+def _boxes_meet(seg_box: np.ndarray, sg: int, box: tuple[float, float, float, float]) -> bool:
+    """Whether segment sg's bounding box (x min, y min, x max, y max) meets ``box``."""
+    return (
+        seg_box[sg, 0] <= box[1]
+        and seg_box[sg, 2] >= box[0]
+        and seg_box[sg, 1] <= box[3]
+        and seg_box[sg, 3] >= box[2]
+    )
 
 
 @njit(cache=True)
@@ -671,31 +700,15 @@ def separation_forbidden(
     origins: np.ndarray,
     dirs: np.ndarray,
     lengths: np.ndarray,
-    tab_length: np.ndarray,
-    tab_duration: np.ndarray,
-    tab_t0: np.ndarray,
-    tab_p0: np.ndarray,
-    tab_v0: np.ndarray,
-    tab_a0: np.ndarray,
-    tab_jerk: np.ndarray,
+    prof: Profiles,
     block_time: float,
     sep: np.ndarray,
     parked_at: np.ndarray,
     parked_from: np.ndarray,
     t_from: float,
     headway: float,
-    seg_a: np.ndarray,
-    seg_dirs: np.ndarray,
-    seg_units: np.ndarray,
-    seg_len: np.ndarray,
-    seg_s0: np.ndarray,
-    seg_robot: np.ndarray,
-    seg_box: np.ndarray,
-    t: np.ndarray,
-    s: np.ndarray,
-    off: np.ndarray,
-    first: np.ndarray,
-    end: np.ndarray,
+    segs: Segments,
+    tables: Tables,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`planner.sipp.SafeIntervalPlanner._separation_forbidden` of a batch of edges.
 
@@ -711,7 +724,9 @@ def separation_forbidden(
         (edges closed for every departure from ``t_from`` on (E,), edge of
         each interval (n,), forbidden departure intervals (n, 2)).
     """
-    prof = (tab_t0, tab_p0, tab_v0, tab_a0, tab_jerk, tab_duration, tab_length)
+    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
+    t, s, off, first, end = tables
+    tab_duration = prof[5]
     n_edges = len(lengths)
     n_of = np.empty(n_edges, dtype=np.int64)
     for e in range(n_edges):
@@ -776,17 +791,10 @@ def separation_forbidden(
         for r in range(len(sep)):
             if sep[r] > 0:
                 grow = max(grow, sep[r] + most[e])
-        ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
-        ex, ey = ox + ln * ux, oy + ln * uy
-        x_lo, x_hi = min(ox, ex) - grow, max(ox, ex) + grow
-        y_lo, y_hi = min(oy, ey) - grow, max(oy, ey) + grow
+        ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
+        box = _edge_box(origins, dirs, lengths, e, grow)
         for sg in range(n_segs):
-            if not (
-                seg_box[sg, 0] <= x_hi
-                and seg_box[sg, 2] >= x_lo
-                and seg_box[sg, 1] <= y_hi
-                and seg_box[sg, 3] >= y_lo
-            ):
+            if not _boxes_meet(seg_box, sg, box):
                 continue
             r = seg_robot[sg]
             reach = sep[r] + most[e] if sep[r] > 0 else 0.0
@@ -851,29 +859,13 @@ def tether_pieces(
     origins: np.ndarray,
     dirs: np.ndarray,
     lengths: np.ndarray,
-    tab_length: np.ndarray,
-    tab_duration: np.ndarray,
-    tab_t0: np.ndarray,
-    tab_p0: np.ndarray,
-    tab_v0: np.ndarray,
-    tab_a0: np.ndarray,
-    tab_jerk: np.ndarray,
+    prof: Profiles,
     steps: np.ndarray,
     reach: np.ndarray,
     skip: np.ndarray,
     t_from: float,
-    seg_a: np.ndarray,
-    seg_dirs: np.ndarray,
-    seg_units: np.ndarray,
-    seg_len: np.ndarray,
-    seg_s0: np.ndarray,
-    seg_robot: np.ndarray,
-    seg_box: np.ndarray,
-    t: np.ndarray,
-    s: np.ndarray,
-    off: np.ndarray,
-    first: np.ndarray,
-    end: np.ndarray,
+    segs: Segments,
+    tables: Tables,
 ) -> tuple[
     np.ndarray,
     np.ndarray,
@@ -898,7 +890,8 @@ def tether_pieces(
         (edge, start and end time, start and end arc of each piece; piece,
         segment, arc lo and hi of each non-empty range, by edge, segment, piece).
     """
-    prof = (tab_t0, tab_p0, tab_v0, tab_a0, tab_jerk, tab_duration, tab_length)
+    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
+    t, s, off, first, end = tables
     n_edges = len(lengths)
     n_of = np.empty(n_edges, dtype=np.int64)
     for e in range(n_edges):
@@ -920,17 +913,10 @@ def tether_pieces(
     for e in range(n_edges if len(seg_len) else 0):
         if skip[e]:
             continue
-        ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
-        ex, ey = ox + ln * ux, oy + ln * uy
-        x_lo, x_hi = min(ox, ex) - grow, max(ox, ex) + grow
-        y_lo, y_hi = min(oy, ey) - grow, max(oy, ey) + grow
+        ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
+        box = _edge_box(origins, dirs, lengths, e, grow)
         for sg in range(len(seg_len)):
-            if not (
-                seg_box[sg, 0] <= x_hi
-                and seg_box[sg, 2] >= x_lo
-                and seg_box[sg, 1] <= y_hi
-                and seg_box[sg, 3] >= y_lo
-            ):
+            if not _boxes_meet(seg_box, sg, box):
                 continue
             r = seg_robot[sg]
             d = reach[r]

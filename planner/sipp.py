@@ -371,31 +371,18 @@ class SafeIntervalPlanner:
             (edges closed for every departure from ``t_from`` on (E,), edge of
             each interval, forbidden departure intervals).
         """
-        tab = e.table
         return kernels.separation_forbidden(
             e.origins,
             e.dirs,
             e.lengths,
-            tab.length,
-            tab.duration,
-            tab.t0,
-            tab.p0,
-            tab.v0,
-            tab.a0,
-            tab.jerk,
+            e.table.columns,
             BLOCK_TIME,
             self._sep_cert,
             *self._parked,
             t_from,
             self.headway,
-            traffic.seg_a,
-            traffic._seg_dirs,
-            traffic._seg_units,
-            traffic.seg_len,
-            traffic.seg_s0,
-            traffic.seg_robot,
-            traffic._seg_box,
-            *traffic._tables,
+            traffic.columns,
+            traffic._tables,
         )
 
     def _tether_forbidden(
@@ -413,30 +400,17 @@ class SafeIntervalPlanner:
         vmax = self.limits.max_velocity
         steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
         reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
-        tab = e.table
         pe, t0, t1, a0, a1, k, seg, a_lo, a_hi = kernels.tether_pieces(
             e.origins,
             e.dirs,
             e.lengths,
-            tab.length,
-            tab.duration,
-            tab.t0,
-            tab.p0,
-            tab.v0,
-            tab.a0,
-            tab.jerk,
+            e.table.columns,
             steps.astype(float),
             reach,
             blocked,
             t_from,
-            traffic.seg_a,
-            traffic._seg_dirs,
-            traffic._seg_units,
-            traffic.seg_len,
-            traffic.seg_s0,
-            traffic.seg_robot,
-            traffic._seg_box,
-            *traffic._tables,
+            traffic.columns,
+            traffic._tables,
         )
         if self.sight is not None and len(k):
             # the robot is within half a piece (≤ TETHER_MARGIN) of its middle

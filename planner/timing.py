@@ -187,6 +187,13 @@ class ProfileTable:
         s = p0 + d * (v0 + d * (a0 / 2 + d * jk / 6))
         return np.clip(s, 0.0, self.length[which])
 
+    @property
+    def columns(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t0, p0, v0, a0, jerk, duration, length): the table as the compiled loops take it."""
+        return self.t0, self.p0, self.v0, self.a0, self.jerk, self.duration, self.length
+
     def subset(self, idx: np.ndarray) -> ProfileTable:
         """The profiles of segments ``idx``."""
         return ProfileTable(

@@ -91,6 +91,24 @@ class Traffic:
     def _views(self) -> dict[int, Traffic]:
         return {}
 
+    @property
+    def columns(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The segments as the compiled loops take them (with :attr:`_tables`).
+
+        (starts, directions, unit directions, lengths, arc starts, robots, boxes).
+        """
+        return (
+            self.seg_a,
+            self._seg_dirs,
+            self._seg_units,
+            self.seg_len,
+            self.seg_s0,
+            self.seg_robot,
+            self._seg_box,
+        )
+
     def only(self, robots: np.ndarray) -> Traffic:
         """The segments of some robots (``robots``: (R,) mask), a view sharing the arc tables.
 

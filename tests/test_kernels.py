@@ -297,10 +297,8 @@ def test_tether_kernel_equals_the_array_composition():
             for t_from in (0.0, 7.0):
                 view = traffic.after(t_from)
                 got = kernels.tether_pieces(
-                    e.origins, e.dirs, e.lengths, tab.length, tab.duration, tab.t0, tab.p0,
-                    tab.v0, tab.a0, tab.jerk, steps.astype(float), reach, skip, t_from,
-                    view.seg_a, view._seg_dirs, view._seg_units, view.seg_len, view.seg_s0,
-                    view.seg_robot, view._seg_box, *view._tables,
+                    e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
+                    skip, t_from, view.columns, view._tables,
                 )  # fmt: skip
                 pieces = _pieces(tab, steps)
                 for a, b in zip(got[:5], pieces, strict=True):
