@@ -3,14 +3,14 @@
 The planner's conflict queries pair pieces of candidate edges with the
 segments of robots planned before, a few million pairs for a 50-robot team:
 :func:`separation_forbidden` and :func:`tether_pieces` do that for a batch of
-edges in one pass each (their array forms, :meth:`planner.traffic.Traffic.
-edge_piece_ranges` and friends, are the tests' reference).
-As numpy array expressions every pair costs dozens of passes over temporary
-arrays; these loops do the same arithmetic once per pair, in the same order
-(no fast-math, so the results are the same floating-point numbers as the
-array expressions they replace: :func:`planner.traffic.capsule_chords` and
-:func:`planner.geometry.disc_chords`, which stay the reference and are
-cross-checked in the tests).
+edges in one pass each; :func:`arc_windows`, :func:`grouped_gaps` and
+:func:`grouped_merge` serve the rest of the search. As numpy array
+expressions every pair cost dozens of passes over temporary arrays; these
+loops do the same arithmetic once per pair, in the same order (no fast-math),
+so the results are the same floating-point numbers as those expressions. The
+expressions themselves (the planner's code before these loops) are kept in
+``tests/reference.py``, checked against dense sampling and compared with
+these loops number for number.
 
 Compiled on first use and cached on disk (``cache=True``).
 """
@@ -69,7 +69,15 @@ def capsule_chord(
     ln: float,
     dist: float,
 ) -> tuple[float, float]:
-    """:func:`planner.traffic.capsule_chords` of one line and one segment."""
+    """Where a line comes within a distance of a segment: its chord of the capsule.
+
+    The points ``(ox, oy) + σ (ex, ey)`` (σ in [0, length], a unit direction)
+    within ``dist`` of the segment ``(ax, ay) + x (ux, uy)`` (x in [0, ln], a
+    unit direction, or anything when ``ln`` is 0) form one interval of σ (the
+    capsule is convex): the hull of the line's chords of the two end discs and
+    of the swept rectangle, widened by 1e-9 against round-off; empty as
+    lo > hi (also when ``dist`` ≤ 0).
+    """
     if not dist > 0:
         return INF, -INF
     wx = ox - ax
@@ -109,37 +117,6 @@ def disc_chord(
         return INF, -INF
     half = math.sqrt(half2)
     return max(along - half, 0.0), min(along + half, length)
-
-
-@njit(cache=True)
-def capsule_chords_flat(
-    origin: np.ndarray,
-    direction: np.ndarray,
-    length: np.ndarray,
-    core_a: np.ndarray,
-    core_u: np.ndarray,
-    core_len: np.ndarray,
-    dist: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`planner.traffic.capsule_chords` over rows (no broadcasting): (n, 2) and (n,)."""
-    n = len(length)
-    lo = np.empty(n)
-    hi = np.empty(n)
-    for i in range(n):
-        lo[i], hi[i] = capsule_chord(
-            origin[i, 0],
-            origin[i, 1],
-            direction[i, 0],
-            direction[i, 1],
-            length[i],
-            core_a[i, 0],
-            core_a[i, 1],
-            core_u[i, 0],
-            core_u[i, 1],
-            core_len[i],
-            dist[i],
-        )
-    return lo, hi
 
 
 @njit(cache=True)
@@ -237,93 +214,6 @@ def arc_windows(
             t, s, off[r], first[r], end[r], s_lo[i], s_hi[i], h_lo, h_hi
         )
     return out
-
-
-@njit(cache=True)
-def piece_chords(
-    ej: np.ndarray,
-    si: np.ndarray,
-    k0: np.ndarray,
-    k1: np.ndarray,
-    pair_dist: np.ndarray,
-    piece_edge: np.ndarray,
-    piece_lo: np.ndarray,
-    piece_hi: np.ndarray,
-    extra: np.ndarray,
-    origins: np.ndarray,
-    dirs: np.ndarray,
-    seg_a: np.ndarray,
-    seg_dirs: np.ndarray,
-    seg_units: np.ndarray,
-    seg_len: np.ndarray,
-    lens: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The non-empty chords of traffic segments with pieces of edges.
-
-    For near pair i (edge ``ej[i]``, segment ``si[i]``) and each piece k in
-    ``k0[i] .. k1[i] - 1`` (all on that edge), the arc range of the segment
-    within ``pair_dist[i] + extra[k]`` of the piece: its chord of the piece's
-    capsule, or with ``lens`` of both end discs (within range of every point).
-
-    Returns:
-        (piece (n,), segment (n,), lo (n,), hi (n,)), by pair then piece.
-    """
-    total = 0
-    for i in range(len(ej)):
-        if k1[i] > k0[i]:
-            total += k1[i] - k0[i]
-    pk = np.empty(total, dtype=np.int64)
-    sg = np.empty(total, dtype=np.int64)
-    out_lo = np.empty(total)
-    out_hi = np.empty(total)
-    has_extra = len(extra) > 0
-    n = 0
-    for i in range(len(ej)):
-        s = si[i]
-        ax, ay = seg_a[s, 0], seg_a[s, 1]
-        ln = seg_len[s]
-        for k in range(k0[i], k1[i]):
-            e = piece_edge[k]
-            ux, uy = dirs[e, 0], dirs[e, 1]
-            d = pair_dist[i] + extra[k] if has_extra else pair_dist[i]
-            cx = origins[e, 0] + piece_lo[k] * ux
-            cy = origins[e, 1] + piece_lo[k] * uy
-            if lens:
-                sx, sy = seg_dirs[s, 0], seg_dirs[s, 1]
-                lo0, hi0 = disc_chord(ax, ay, sx, sy, ln, cx, cy, d)
-                lo1, hi1 = disc_chord(
-                    ax,
-                    ay,
-                    sx,
-                    sy,
-                    ln,
-                    origins[e, 0] + piece_hi[k] * ux,
-                    origins[e, 1] + piece_hi[k] * uy,
-                    d,
-                )
-                lo = max(lo0, lo1)
-                hi = min(hi0, hi1)
-            else:
-                lo, hi = capsule_chord(
-                    ax,
-                    ay,
-                    seg_units[s, 0],
-                    seg_units[s, 1],
-                    ln,
-                    cx,
-                    cy,
-                    ux,
-                    uy,
-                    piece_hi[k] - piece_lo[k],
-                    d,
-                )
-            if lo <= hi:
-                pk[n] = k
-                sg[n] = s
-                out_lo[n] = lo
-                out_hi[n] = hi
-                n += 1
-    return pk[:n], sg[:n], out_lo[:n], out_hi[:n]
 
 
 @njit(cache=True)
@@ -578,7 +468,7 @@ def _cut_pieces(
     prof: Profiles,
     n_of: np.ndarray,
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`planner.sipp._pieces`: edge e cut into ``n_of[e]`` pieces of equal motion time.
+    """Edge e cut into ``n_of[e]`` pieces of equal motion time (instants shared).
 
     Returns:
         (the profile table's row offset, first piece of each edge (E + 1,), edge
@@ -667,8 +557,8 @@ def _pair_pieces(
     Those overlapping the edge's chord of the segment's capsule, less those
     starting (since departure) after the last time the segment's robot is
     near the edge less ``t_from`` (they only matter for earlier departures);
-    an empty range when the capsule misses the edge (:meth:`planner.traffic.
-    Traffic.edge_piece_ranges`, whose offset-key searches this repeats).
+    an empty range when the capsule misses the edge (the array form's
+    searches over offset keys repeated, rounding included).
     """
     ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
     lo, hi = capsule_chord(
@@ -879,12 +769,11 @@ def tether_pieces(
 ]:
     """The pieces of a batch of edges and where tether robots are in range of them.
 
-    Edge e is cut into ``steps[e]`` pieces of equal motion time (``_pieces``);
+    Edge e is cut into ``steps[e]`` pieces of equal motion time;
     for every (piece, traffic segment) pair that can be in range (``reach``
     per robot; the pairs :func:`_pair_pieces` leaves, edges with ``skip``
     left out), the segment's arc range within range of *every* point of the
-    piece (the lens of its two end discs): what
-    :meth:`planner.traffic.Traffic.edge_piece_ranges` with ``lens`` returns.
+    piece (the lens of its two end discs).
 
     Returns:
         (edge, start and end time, start and end arc of each piece; piece,

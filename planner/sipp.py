@@ -693,25 +693,6 @@ class SafeIntervalPlanner:
         return verts[::-1], deps[::-1]
 
 
-def _pieces(
-    table: ProfileTable, steps: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Edges cut into ``steps`` pieces of equal motion time each (at least one).
-
-    Returns:
-        (edge of each piece (K,), its start and end time since departure (K,),
-        its start and end arc length (K,)).
-    """
-    n = np.maximum(steps.astype(int), 1)
-    # the n + 1 instants of each edge, once: a piece ends where the next one starts
-    at = np.repeat(np.arange(len(n)), n + 1)
-    first = np.cumsum(n + 1) - (n + 1)
-    tau = (np.arange(len(at)) - first[at]) * (table.duration / n)[at]
-    arc = table.arc(at, tau)
-    start = np.flatnonzero(at[1:] == at[:-1])
-    return at[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
-
-
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:
     """Obstacles for line-of-sight tethers: (moving, standing).
 

@@ -6,49 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner import kernels
-from planner.geometry import disc_chords
 from planner.intervals import grouped_gaps, grouped_merge, merge
-from planner.traffic import capsule_chords
-
-
-def _capsule_reference(origin, direction, length, core_a, core_u, core_len, dist):
-    """The array expression the kernel replaces (hull of disc and rectangle chords)."""
-    w = origin - core_a
-    ux, uy, ex, ey, wx, wy = core_u[:, 0], core_u[:, 1], direction[:, 0], direction[:, 1], *w.T
-    al0, al1 = wx * ux + wy * uy, ex * ux + ey * uy
-    ac0, ac1 = wx * uy - wy * ux, ex * uy - ey * ux
-    c0, c1 = wx * wx + wy * wy, wx * ex + wy * ey
-    d2 = dist * dist
-
-    def disc(sc, w2):
-        h2 = d2 - (w2 - sc * sc)
-        h = np.sqrt(np.maximum(h2, 0.0))
-        return np.where(h2 >= 0, sc - h, np.inf), np.where(h2 >= 0, sc + h, -np.inf)
-
-    def linear(f0, f1, lo, hi):
-        flat = np.abs(f1) < 1e-12
-        inv = 1.0 / np.where(flat, 1.0, f1)
-        x1, x2 = (lo - f0) * inv, (hi - f0) * inv
-        inside = (f0 >= lo) & (f0 <= hi)
-        return (
-            np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(x1, x2)),
-            np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(x1, x2)),
-        )
-
-    ln = core_len
-    lo_a, hi_a = disc(-c1, c0)
-    lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)
-    lo_r, hi_r = linear(al0, al1, 0.0, ln)
-    lo_c, hi_c = linear(ac0, ac1, -dist, dist)
-    lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
-    rect = (hi_r >= lo_r) & (ln > 0)
-    lo = np.minimum(np.minimum(lo_a, lo_b), np.where(rect, lo_r, np.inf))
-    hi = np.maximum(np.maximum(hi_a, hi_b), np.where(rect, hi_r, -np.inf))
-    on = dist > 0
-    return (
-        np.where(on, np.maximum(lo - 1e-9, 0.0), np.inf),
-        np.where(on, np.minimum(hi + 1e-9, length), -np.inf),
-    )
+from tests import reference as ref
 
 
 def _units(rng, n):
@@ -69,8 +28,12 @@ def test_capsule_chords_equal_the_array_expression_and_brute_force():
     core_len[::7] = 0.0  # points
     e[::11] = u[::11]  # parallel
     e[::13] = -u[::13]
-    lo, hi = capsule_chords(o, e, length, c, u, core_len, dist)
-    ref_lo, ref_hi = _capsule_reference(o, e, length, c, u, core_len, dist)
+    got = [
+        kernels.capsule_chord(*o[i], *e[i], length[i], *c[i], *u[i], core_len[i], dist[i])
+        for i in range(n)
+    ]
+    lo, hi = np.array(got).T
+    ref_lo, ref_hi = ref.capsule_chords(o, e, length, c, u, core_len, dist)
     hit = ref_lo <= ref_hi
     assert np.array_equal(lo <= hi, hit)
     assert np.array_equal(lo[hit], ref_lo[hit]) and np.array_equal(hi[hit], ref_hi[hit])
@@ -82,58 +45,6 @@ def test_capsule_chords_equal_the_array_expression_and_brute_force():
     inside = (sig >= lo[:, None]) & (sig <= hi[:, None])
     assert not np.any((d < dist[:, None] - 1e-7) & ~inside)
     assert not np.any((d > dist[:, None] + 1e-7) & inside)
-
-
-def test_capsule_chords_broadcast():
-    rng = np.random.default_rng(4)
-    o, e = rng.uniform(-4, 4, (5, 1, 2)), _units(rng, 5)[:, None]
-    c, u = rng.uniform(-4, 4, (1, 7, 2)), _units(rng, 7)[None]
-    lo, hi = capsule_chords(o, e, np.full((5, 1), 4.0), c, u, np.full((1, 7), 2.0), 1.5)
-    assert lo.shape == hi.shape == (5, 7)
-    for i in range(5):
-        for j in range(7):
-            one = capsule_chords(o[i, 0], e[i, 0], 4.0, c[0, j], u[0, j], 2.0, 1.5)
-            assert (one[0], one[1]) == (lo[i, j], hi[i, j])
-
-
-def test_piece_chords_equal_the_per_pair_chords():
-    rng = np.random.default_rng(5)
-    e_n, s_n = 6, 9
-    origins, dirs, lengths = rng.uniform(0, 8, (e_n, 2)), _units(rng, e_n), rng.uniform(1, 6, e_n)
-    seg_a, seg_u, seg_len = rng.uniform(0, 8, (s_n, 2)), _units(rng, s_n), rng.uniform(0, 4, s_n)
-    seg_len[0] = 0.0
-    seg_dirs = np.where(seg_len[:, None] > 0, seg_u, 0.0)
-    cuts = [np.linspace(0, lengths[k], 5) for k in range(e_n)]
-    piece_edge = np.repeat(np.arange(e_n), 4)
-    piece_lo = np.concatenate([c[:-1] for c in cuts])
-    piece_hi = np.concatenate([c[1:] for c in cuts])
-    extra = rng.uniform(0, 0.3, len(piece_edge))
-    ej, si = np.repeat(np.arange(e_n), s_n), np.tile(np.arange(s_n), e_n)
-    k0, k1 = ej * 4, ej * 4 + 4
-    dist = rng.uniform(0.5, 2.5, len(ej))
-    for lens in (False, True):
-        pk, sg, lo, hi = kernels.piece_chords(
-            ej, si, k0, k1, dist, piece_edge, piece_lo, piece_hi, extra,
-            origins, dirs, seg_a, seg_dirs, seg_u, seg_len, lens,
-        )  # fmt: skip
-        rows = np.repeat(np.arange(len(ej)), 4)
-        k = (k0[:, None] + np.arange(4)).ravel()
-        s, d = si[rows], dist[rows] + extra[k]
-        u = dirs[piece_edge[k]]
-        a = origins[piece_edge[k]] + piece_lo[k, None] * u
-        if lens:
-            b = origins[piece_edge[k]] + piece_hi[k, None] * u
-            l0, h0 = disc_chords(seg_a[s], seg_dirs[s], seg_len[s], a, d)
-            l1, h1 = disc_chords(seg_a[s], seg_dirs[s], seg_len[s], b, d)
-            ref_lo, ref_hi = np.maximum(l0, l1), np.minimum(h0, h1)
-        else:
-            ref_lo, ref_hi = capsule_chords(
-                seg_a[s], seg_u[s], seg_len[s], a, u, piece_hi[k] - piece_lo[k], d
-            )
-        hit = ref_lo <= ref_hi
-        assert hit.any() and not hit.all()
-        assert np.array_equal(pk, k[hit]) and np.array_equal(sg, s[hit])
-        assert np.array_equal(lo, ref_lo[hit]) and np.array_equal(hi, ref_hi[hit])
 
 
 @settings(max_examples=150, deadline=None)
@@ -226,7 +137,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
     """The compiled separation pass forbids exactly what the array steps forbid
     (pieces, edge_piece_ranges, arc tables, windows), and closes an edge only where
     a parked robot forbids every departure from t_from on."""
-    from planner.sipp import BLOCK_TIME, SafeIntervalPlanner, _Edges, _pieces
+    from planner.sipp import BLOCK_TIME, SafeIntervalPlanner, _Edges
     from tests.test_sipp_batch import _random_graph, _random_traffic
 
     rng = np.random.default_rng(11)
@@ -246,23 +157,34 @@ def test_separation_kernel_equals_the_array_composition(headway):
             for t_from in (0.0, 6.0, 20.0):
                 view = traffic.after(t_from)
                 closed, edge, forb = sipp._separation_forbidden(e, view, t_from)
-                pe, t0, t1, a0, a1 = _pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
+                pe, t0, t1, a0, a1 = ref.pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
                 dist = np.broadcast_to(sipp._sep_cert[None], (len(lengths), len(sep)))
                 extra = None
                 if headway:
                     mid = np.clip(e.table.duration[pe] / 2, t0, t1)
                     extra = headway * e.table.speed(pe, mid)
-                k, seg, lo, hi = view.edge_piece_ranges(
-                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra, t0, t_from, skip=closed
+                k, seg, lo, hi = ref.edge_piece_ranges(
+                    view,
+                    e.origins,
+                    e.dirs,
+                    e.lengths,
+                    pe,
+                    a0,
+                    a1,
+                    dist,
+                    extra,
+                    t0,
+                    t_from,
+                    skip=closed,
                 )
-                ref = view.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
-                g_ref, m_ref = grouped_merge(pe[k], ref)
+                want = view.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
+                g_ref, m_ref = grouped_merge(pe[k], want)
                 g_got, m_got = grouped_merge(edge, forb)
                 assert np.array_equal(g_ref, g_got) and np.array_equal(m_ref, m_got)
                 checked += len(g_ref)
                 # a closed edge: the full evaluation forbids every departure from t_from on
-                k, seg, lo, hi = traffic.edge_piece_ranges(
-                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
+                k, seg, lo, hi = ref.edge_piece_ranges(
+                    traffic, e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
                 )
                 full = traffic.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
                 g_all, m_all = grouped_merge(pe[k], full)
@@ -276,7 +198,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
 def test_tether_kernel_equals_the_array_composition():
     """The compiled tether pass cuts the same pieces and returns the same lens ranges
     as ``_pieces`` and ``edge_piece_ranges(lens=True)``, skipped edges left out."""
-    from planner.sipp import SafeIntervalPlanner, _Edges, _pieces
+    from planner.sipp import SafeIntervalPlanner, _Edges
     from tests.test_sipp_batch import _random_graph, _random_traffic
 
     rng = np.random.default_rng(13)
@@ -300,17 +222,18 @@ def test_tether_kernel_equals_the_array_composition():
                     e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
                     skip, t_from, view.columns, view._tables,
                 )  # fmt: skip
-                pieces = _pieces(tab, steps)
+                pieces = ref.pieces(tab, steps)
                 for a, b in zip(got[:5], pieces, strict=True):
                     assert np.array_equal(a, b)
                 pe, t0, _, a0, a1 = pieces
                 dist = np.broadcast_to(reach[None], (len(lengths), len(reach)))
-                ref = view.edge_piece_ranges(
+                want = ref.edge_piece_ranges(
+                    view,
                     e.origins, e.dirs, e.lengths, pe, a0, a1, dist, None, t0, t_from,
                     lens=True, skip=skip,
                 )  # fmt: skip
-                for a, b in zip(got[5:], ref, strict=True):
+                for a, b in zip(got[5:], want, strict=True):
                     assert np.array_equal(a, b)
                 assert not skip[pe[got[5]]].any()
-                rows += len(ref[0])
+                rows += len(want[0])
     assert rows > 100

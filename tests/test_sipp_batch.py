@@ -8,6 +8,7 @@ from planner.problem import KinematicLimits
 from planner.sipp import SafeIntervalPlanner
 from planner.timing import ProfileTable, TimedPath, rest_to_rest_durations, segment_profile
 from planner.traffic import Traffic
+from tests import reference as ref
 
 
 def test_closed_form_profiles_equal_ruckig():
@@ -79,7 +80,7 @@ def test_near_pairs_against_dense_points():
         traffic, _ = _random_traffic(rng)
         origins, dirs, lengths = _random_edges(rng, 5)
         dist = rng.uniform(0.2, 1.5, (5, len(traffic)))
-        ej, si, lo_n, hi_n = traffic.near_pairs(origins, dirs, lengths, dist)
+        ej, si, lo_n, hi_n = ref.near_pairs(traffic, origins, dirs, lengths, dist)
         lo = np.full((5, len(traffic.seg_len)), np.inf)
         hi = np.full((5, len(traffic.seg_len)), -np.inf)
         lo[ej, si], hi[ej, si] = lo_n, hi_n
@@ -208,11 +209,11 @@ def test_encounters_that_only_matter_before_t_from_are_skipped():
         a0 = tab.arc(pe, t0)
         a1 = tab.arc(pe, t0 + np.repeat(tab.duration / n, n))
         dist = np.full((4, len(traffic)), 0.6)
-        k, seg, lo, hi = traffic.edge_piece_ranges(origins, dirs, lengths, pe, a0, a1, dist)
+        k, seg, lo, hi = ref.edge_piece_ranges(traffic, origins, dirs, lengths, pe, a0, a1, dist)
         full = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, lo, hi, strict=True)}
         t_from = 10.0
-        k2, seg2, lo2, hi2 = traffic.edge_piece_ranges(
-            origins, dirs, lengths, pe, a0, a1, dist, None, t0, t_from
+        k2, seg2, lo2, hi2 = ref.edge_piece_ranges(
+            traffic, origins, dirs, lengths, pe, a0, a1, dist, None, t0, t_from
         )
         for a, b, x, y in zip(k2, seg2, lo2, hi2, strict=True):
             assert full[(int(a), int(b))] == (x, y)
@@ -249,8 +250,8 @@ def test_edge_piece_ranges_against_dense_points(lens):
             if lens
             else rng.uniform(0.3, 1.5, (3, len(traffic)))
         )
-        k, seg, s_lo, s_hi = traffic.edge_piece_ranges(
-            origins, dirs, lengths, pe, lo, hi, dist, lens=lens
+        k, seg, s_lo, s_hi = ref.edge_piece_ranges(
+            traffic, origins, dirs, lengths, pe, lo, hi, dist, lens=lens
         )
         found = {(int(a), int(b)): (x, y) for a, b, x, y in zip(k, seg, s_lo, s_hi, strict=True)}
         piece = np.linspace(0, 1, 60)

@@ -1,0 +1,276 @@
+"""Array (numpy) forms of the planner's compiled conflict queries: the tests' reference.
+
+The search runs the compiled passes of :mod:`planner.kernels`; these are the array
+expressions they replaced (the planner's own code before them): ``test_sipp_batch``
+checks them against dense sampling, ``test_kernels`` compares the compiled passes
+with them number for number.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.geometry import disc_chords
+from planner.timing import ProfileTable
+from planner.traffic import Traffic
+
+
+def pieces(
+    table: ProfileTable, steps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edges cut into ``steps`` pieces of equal motion time each (at least one).
+
+    Returns:
+        (edge of each piece (K,), its start and end time since departure (K,),
+        its start and end arc length (K,)).
+    """
+    n = np.maximum(steps.astype(int), 1)
+    # the n + 1 instants of each edge, once: a piece ends where the next one starts
+    at = np.repeat(np.arange(len(n)), n + 1)
+    first = np.cumsum(n + 1) - (n + 1)
+    tau = (np.arange(len(at)) - first[at]) * (table.duration / n)[at]
+    arc = table.arc(at, tau)
+    start = np.flatnonzero(at[1:] == at[:-1])
+    return at[start], tau[start], tau[start + 1], arc[start], arc[start + 1]
+
+
+def near_pairs(
+    traffic: Traffic, origins: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where straight edges pass closer than a distance to traffic segments.
+
+    The points of edge j, ``origins[j] + σ dirs[j]`` with σ in [0, lengths[j]],
+    within ``dist[j, robot]`` of segment s form one interval of σ (the
+    segment's capsule is convex). Pairs whose bounding boxes (grown by the
+    distance) are apart are skipped before the exact test.
+
+    Args:
+        origins: (E, 2) edge starts [m].
+        dirs: (E, 2) unit directions.
+        lengths: (E,) edge lengths [m].
+        dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
+
+    Returns:
+        (edge index (n,), segment index (n,), lo (n,), hi (n,) [m]): the
+        non-empty intervals.
+    """
+    ends = origins + lengths[:, None] * dirs
+    grow = np.max(dist, axis=1, initial=0.0)[:, None]
+    e_lo = np.minimum(origins, ends) - grow
+    e_hi = np.maximum(origins, ends) + grow
+    box = traffic._seg_box
+    ej, si = np.nonzero(
+        (box[None, :, 0] <= e_hi[:, None, 0])
+        & (box[None, :, 2] >= e_lo[:, None, 0])
+        & (box[None, :, 1] <= e_hi[:, None, 1])
+        & (box[None, :, 3] >= e_lo[:, None, 1])
+    )
+    lo, hi = capsule_chords(
+        origins[ej],
+        dirs[ej],
+        lengths[ej],
+        traffic.seg_a[si],
+        traffic._seg_dirs[si],
+        traffic.seg_len[si],
+        dist[ej, traffic.seg_robot[si]],
+    )
+    near = lo <= hi
+    return ej[near], si[near], lo[near], hi[near]
+
+
+def edge_piece_ranges(
+    traffic: Traffic,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    piece_edge: np.ndarray,
+    piece_lo: np.ndarray,
+    piece_hi: np.ndarray,
+    dist: np.ndarray,
+    extra: np.ndarray | None = None,
+    piece_t0: np.ndarray | None = None,
+    t_from: float = -np.inf,
+    lens: bool = False,
+    skip: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where traffic robots come within a distance of pieces of straight edges.
+
+    A piece is the part [piece_lo, piece_hi] (arc length) of an edge (a
+    point when they are equal: a sample of a motion). For
+    each (piece, traffic segment) pair that can be closer than the
+    distance — found from :meth:`near_pairs`, so the cost grows with
+    the encounters, not with pieces × segments — the arc range of the
+    segment within the distance of the piece (the segment's chord of the
+    piece's capsule, exact) is returned.
+
+    Args:
+        origins: (E, 2) edge starts [m].
+        dirs: (E, 2) unit directions.
+        lengths: (E,) edge lengths [m].
+        piece_edge: (K,) edge of each piece, non-decreasing.
+        piece_lo: (K,) start of each piece on its edge (arc length),
+            non-decreasing within an edge [m].
+        piece_hi: (K,) end of each piece, likewise [m].
+        dist: (E, R) distance per edge and traffic robot [m] (≤ 0 disables).
+        extra: optional (K,) distance added per piece [m].
+        piece_t0: optional (K,) time since departure at which the piece
+            starts, non-decreasing within an edge [s]; with ``t_from``:
+        t_from: departures of interest start here [s]. A (piece, segment)
+            pair is skipped when the segment's robot is never within the
+            distance of the piece's whole edge after ``t_from`` plus the
+            piece's start time (it only matters for earlier departures):
+            most pairs, since the robots planned before are mostly ahead.
+        lens: return instead the arc range of the segment within the
+            distance of *every* point of the piece (of both its ends: the
+            lens of two discs), where a robot is in range of the whole piece.
+        skip: optional (E,) edges not to evaluate (no pieces of them are returned).
+
+    Returns:
+        (piece index (n,), segment index (n,), arc range lo (n,), hi (n,) on
+        the segment [m]).
+    """
+    z = np.zeros(0, int)
+    empty = z, z, np.zeros(0), np.zeros(0)
+    if len(traffic.seg_len) == 0 or len(piece_edge) == 0:
+        return empty
+    if extra is not None:
+        most = np.zeros(len(origins))
+        np.maximum.at(most, piece_edge, extra)
+        reach = np.where(dist > 0, dist + most[:, None], 0.0)
+    else:
+        reach = dist
+    if skip is not None and skip.any():
+        todo = np.flatnonzero(~skip)
+        ej, si, lo, hi = near_pairs(traffic, origins[todo], dirs[todo], lengths[todo], reach[todo])
+        ej = todo[ej]
+    else:
+        ej, si, lo, hi = near_pairs(traffic, origins, dirs, lengths, reach)
+    if len(ej) == 0:
+        return empty
+    # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
+    span = float(np.max(lengths)) + 1.0
+    base = piece_edge * span
+    k0 = np.searchsorted(base + piece_hi, ej * span + lo, side="left")
+    k1 = np.searchsorted(base + piece_lo, ej * span + hi, side="right")
+    if piece_t0 is not None and t_from > -np.inf:
+        # the last time segment si's robot is near edge ej: pieces starting (since
+        # departure) later than that less t_from only matter for earlier departures
+        near_lo, near_hi = capsule_chords(
+            traffic.seg_a[si],
+            traffic._seg_units[si],
+            traffic.seg_len[si],
+            origins[ej],
+            dirs[ej],
+            lengths[ej],
+            reach[ej, traffic.seg_robot[si]],
+        )
+        last = traffic.arc_times(si, near_lo, near_hi)[:, 1]
+        last = np.where(near_lo <= near_hi, last, np.inf)  # round-off: keep the pair
+        t_span = float(np.max(piece_t0)) + 1.0
+        cut = np.clip(last - t_from, -0.5, t_span - 0.5)
+        k_t = np.searchsorted(piece_edge * t_span + piece_t0, ej * t_span + cut, side="right")
+        k1 = np.minimum(k1, k_t)
+    cnt = np.maximum(k1 - k0, 0)
+    total = int(cnt.sum())
+    if total == 0:
+        return empty
+    starts = np.cumsum(cnt) - cnt
+    pk = np.repeat(k0 - starts, cnt) + np.arange(total)
+    sg = np.repeat(si, cnt)
+    e = piece_edge[pk]
+    d = np.repeat(dist[ej, traffic.seg_robot[si]], cnt)
+    if extra is not None:
+        d = d + extra[pk]
+    u = dirs[e]
+    centre = origins[e] + piece_lo[pk, None] * u
+    if lens:
+        a, sd, ln = traffic.seg_a[sg], traffic._seg_dirs[sg], traffic.seg_len[sg]
+        lo0, hi0 = disc_chords(a, sd, ln, centre, d)
+        lo1, hi1 = disc_chords(a, sd, ln, origins[e] + piece_hi[pk, None] * u, d)
+        s_lo, s_hi = np.maximum(lo0, lo1), np.minimum(hi0, hi1)
+    else:
+        s_lo, s_hi = capsule_chords(
+            traffic.seg_a[sg],
+            traffic._seg_units[sg],
+            traffic.seg_len[sg],
+            centre,
+            u,
+            piece_hi[pk] - piece_lo[pk],
+            d,
+        )
+    hit = s_lo <= s_hi
+    return pk[hit], sg[hit], s_lo[hit], s_hi[hit]
+
+
+def capsule_chords(
+    origin: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray,
+    core_a: np.ndarray,
+    core_u: np.ndarray,
+    core_len: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where lines come within a distance of segments, elementwise (broadcasting).
+
+    The points ``origin + σ direction`` (σ in [0, length], ``direction`` a unit
+    vector) within ``dist`` of the segment ``core_a + x core_u`` (x in
+    [0, core_len], ``core_u`` a unit vector, or anything when ``core_len`` is 0)
+    form one interval of σ, the line's chord of the segment's capsule (convex):
+    the hull of its chords of the two end discs and of the swept rectangle.
+    Widened by 1e-9 against round-off.
+
+    Returns:
+        (lo, hi) [m]; empty as lo > hi (also where ``dist`` ≤ 0).
+    """
+    w = origin - core_a
+    ux, uy = core_u[..., 0], core_u[..., 1]
+    ex, ey = direction[..., 0], direction[..., 1]
+    wx, wy = w[..., 0], w[..., 1]
+    al0 = wx * ux + wy * uy  # along the core, at σ = 0, and its rate
+    al1 = ex * ux + ey * uy
+    ac0 = wx * uy - wy * ux  # across the core
+    ac1 = ex * uy - ey * ux
+    c0 = wx * wx + wy * wy  # |w(σ)|² = c0 + 2 c1 σ + σ²
+    c1 = wx * ex + wy * ey
+    d2 = dist * dist
+    inf = np.inf
+
+    def disc(sc: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h2 = d2 - (w2 - sc * sc)
+        h = np.sqrt(np.maximum(h2, 0.0))
+        ok = h2 >= 0
+        return np.where(ok, sc - h, inf), np.where(ok, sc + h, -inf)
+
+    ln = core_len
+    lo_a, hi_a = disc(-c1, c0)  # the disc around the core's start
+    lo_b, hi_b = disc(ln * al1 - c1, c0 - 2 * ln * al0 + ln * ln)  # ... and its end
+    # the rectangle swept by the core: 0 ≤ along ≤ core_len and |across| ≤ dist
+    lo_r, hi_r = _linear_range(al0, al1, 0.0, ln)
+    lo_c, hi_c = _linear_range(ac0, ac1, -dist, dist)
+    lo_r, hi_r = np.maximum(lo_r, lo_c), np.minimum(hi_r, hi_c)
+    rect = (hi_r >= lo_r) & (ln > 0)
+    lo = np.minimum(np.minimum(lo_a, lo_b), np.where(rect, lo_r, inf))
+    hi = np.maximum(np.maximum(hi_a, hi_b), np.where(rect, hi_r, -inf))
+    on = dist > 0
+    lo = np.where(on, np.maximum(lo - 1e-9, 0.0), inf)
+    hi = np.where(on, np.minimum(hi + 1e-9, length), -inf)
+    return lo, hi
+
+
+def _linear_range(
+    f0: np.ndarray, f1: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Interval of x where lo ≤ f0 + f1 x ≤ hi (elementwise; empty as (inf, -inf))."""
+    flat = np.abs(f1) < 1e-12
+    any_flat = bool(flat.any())
+    inv = 1.0 / (np.where(flat, 1.0, f1) if any_flat else f1)
+    x1 = (lo - f0) * inv
+    x2 = (hi - f0) * inv
+    xlo = np.minimum(x1, x2)
+    xhi = np.maximum(x1, x2)
+    if any_flat:  # parallel: everything or nothing
+        inside = (f0 >= lo) & (f0 <= hi)
+        xlo = np.where(flat, np.where(inside, -np.inf, np.inf), xlo)
+        xhi = np.where(flat, np.where(inside, np.inf, -np.inf), xhi)
+    return xlo, xhi
