@@ -21,8 +21,9 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from mrpp_mj.scenario import load_scenario, parse_scenario  # noqa: E402
+from mrpp_mj.scenario import parse_scenario  # noqa: E402
 from planner.errors import PlanningFailed  # noqa: E402
+from planner.kernels import warm_up  # noqa: E402
 from planner.prioritized import PrioritizedPlanner  # noqa: E402
 
 
@@ -82,12 +83,9 @@ def main():
         "--budget", type=float, default=10.0, help="planner.time_budget of auto [s] (default 10)"
     )
     args = ap.parse_args()
-    # the first plan compiles the planner's loops (numba, cached on disk afterwards): not
+    # the planner's loops compile on first use (numba, cached on disk afterwards): not
     # part of any trial's time
-    t0 = time.perf_counter()
-    warm = load_scenario("paper-s1")
-    PrioritizedPlanner(warm.problem, warm.name).plan()
-    print(f"(warm-up, paper-s1 planned once: {time.perf_counter() - t0:.1f} s)")
+    print(f"(warm-up: the planner's compiled loops ready in {warm_up():.1f} s)")
     print(
         "auto: heuristic orders, repair, re-insertion and neighbourhood rounds (the last two\n"
         f"connectivity off) within time_budget {args.budget:g} s; one order: the first\n"

@@ -49,6 +49,18 @@ def _validate_order(scenario, order: Any) -> None:
         )
 
 
+def _warm_planner() -> None:
+    """Compile the planner's loops before planning (numba caches them on disk: once)."""
+    from planner.kernels import warm_up
+
+    took = warm_up()
+    if took > 1.0:
+        print(
+            f"mrpp-mj: compiled the planner's loops in {took:.1f} s (once per installation)",
+            file=sys.stderr,
+        )
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """Plan a scenario, write the plan JSON and print the paper-style report."""
     from mrpp_mj.report import format_report, plan_report
@@ -61,6 +73,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise InputError(f"--sample-dt: must be positive, got {args.sample_dt}")
     if args.no_connectivity:
         sc = sc.with_settings(connectivity=False)
+    _warm_planner()
     planner = PrioritizedPlanner(sc.problem, sc.name)
     try:
         plan = planner.plan(order)
@@ -118,6 +131,7 @@ def cmd_orders(args: argparse.Namespace) -> int:
             f"{sc.source}: {len(names)} robots; orders evaluates every order for at most "
             f"{args.max_robots} robots (--max-robots)"
         )
+    _warm_planner()
     planner = PrioritizedPlanner(sc.problem, sc.name)
     rows = []
     for order in itertools.permutations(names):
@@ -298,6 +312,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         sc = replace(sc, simulation=replace(sc.simulation, max_time=args.max_time))
     out = Path(args.out)
+    _warm_planner()
     mission = run_mission(sc, out, monitor=not args.no_monitor, order=order)
     if args.figure and (out / "trajectory.npz").is_file():
         from mrpp_mj.figures import run_figure

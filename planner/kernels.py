@@ -18,6 +18,7 @@ Compiled on first use and cached on disk (``cache=True``).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit
@@ -843,3 +844,27 @@ def tether_pieces(
                 out[m, 1] = hi
                 m += 1
     return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()
+
+
+def warm_up() -> float:
+    """Compile every loop the search uses, or load it from numba's on-disk cache.
+
+    Runs each on a one-row input of the types the search passes. The first call
+    after an installation compiles (about 12 s on the development machine); then
+    it loads the cache (well under a second).
+
+    Returns:
+        the time it took [s].
+    """
+    t0 = time.perf_counter()
+    f1, f2, i1 = np.zeros(1), np.zeros((1, 2)), np.zeros(1, dtype=np.int64)
+    f7 = np.zeros((1, 7))
+    prof = (f7, f7, f7, f7, f7, f1, f1)
+    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
+    tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
+    separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables)
+    tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
+    arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1)
+    grouped_gaps(i1, f2, 1, 0.0, INF)
+    grouped_merge(i1, f2)
+    return time.perf_counter() - t0

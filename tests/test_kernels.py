@@ -237,3 +237,24 @@ def test_tether_kernel_equals_the_array_composition():
                 assert not skip[pe[got[5]]].any()
                 rows += len(want[0])
     assert rows > 100
+
+
+def test_warm_up_compiles_what_the_search_uses():
+    """After warm_up a plan (with connectivity, line of sight and headway) needs no
+    other compiled specialisation: warm_up passes the search's types."""
+    import dataclasses
+
+    from mrpp_mj.scenario import load_scenario
+    from planner.prioritized import PrioritizedPlanner
+
+    assert kernels.warm_up() >= 0.0
+    names = ("separation_forbidden", "tether_pieces", "arc_windows", "grouped_gaps")
+    names += ("grouped_merge",)
+    before = {n: len(getattr(kernels, n).signatures) for n in names}
+    assert all(v == 1 for v in before.values())
+    for scenario, headway in (("line-of-sight", 0.0), ("paper-s1", 0.4)):
+        sc = load_scenario(scenario)
+        p = sc.problem
+        p = dataclasses.replace(p, settings=dataclasses.replace(p.settings, headway=headway))
+        PrioritizedPlanner(p, sc.name).plan()
+    assert {n: len(getattr(kernels, n).signatures) for n in names} == before
