@@ -8,7 +8,7 @@ robot). Moving along an edge is a Ruckig-timed rest-to-rest segment; the set
 of departure times at which that motion would come too close to anyone is
 computed in continuous time and the earliest feasible departure is taken.
 Successors are evaluated lazily (when popped); the first pop from a vertex
-evaluates a batch of its edges at once, vectorised (those with the least time
+evaluates a batch of its edges at once, in one compiled pass (those with the least time
 to the goal first), since the next pops are most likely among them. Keys are
 floored at the opening of the goal's last safe interval, ties go towards the
 goal, and a plan whose delay is within :data:`DELAY_TOLERANCE` of the least
@@ -71,7 +71,7 @@ CERT_MARGIN = 1e-4
 #: Obstacles blocking communication are inflated by this much for a moving robot's
 #: tether, plus twice the arc-table step times the fastest speed (:func:`sight_model`) [m].
 SIGHT_MARGIN = TETHER_MARGIN + 1e-6
-#: Edges evaluated together in one vectorised batch.
+#: Edges evaluated together in one batch (one compiled pass of each kind).
 BATCH = 12
 #: Edges are cut into pieces of this much motion time [s] for the separation: a
 #: piece's whole time window is forbidden when someone comes close to any point of
@@ -260,7 +260,7 @@ class SafeIntervalPlanner:
     def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
         """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
 
-        A query evaluates, in one vectorised batch, up to :data:`BATCH` edges
+        A query evaluates, in one batch, up to :data:`BATCH` edges
         out of ``u`` not yet evaluated: ``u → v`` and those most likely to be
         needed next (least time via them to the goal). Traffic segments left
         for good before ``t_from``, and encounters
