@@ -94,18 +94,13 @@ def run(n, model, repeat):
     steps = ex.tick * ex.substeps
     sim = steps * m.opt.timestep
 
-    def bare():
-        d = mujoco.MjData(m)
-        t = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=steps)
-        return (time.perf_counter() - t) / sim
+    free = copy.copy(m)  # the same world with the collision stage off
+    free.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
 
-    def bare_free():
-        mf = copy.copy(m)
-        mf.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-        d = mujoco.MjData(mf)
+    def bare(model=m):
+        d = mujoco.MjData(model)
         t = time.perf_counter()
-        mujoco.mj_step(mf, d, nstep=steps)
+        mujoco.mj_step(model, d, nstep=steps)
         return (time.perf_counter() - t) / sim
 
     def bare_loop():
@@ -127,7 +122,7 @@ def run(n, model, repeat):
         w_ungated = min(w_ungated, executor(True, gate=False)[0])
         w_bare = min(w_bare, bare())
         w_loop = min(w_loop, bare_loop())
-        w_free = min(w_free, bare_free())
+        w_free = min(w_free, bare(free))
     return {
         "n": n,
         "plan": t_plan,

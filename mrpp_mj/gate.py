@@ -33,6 +33,7 @@ import numpy as np
 
 from mrpp_mj.team import Team
 from mrpp_mj.world import World
+from planner.geometry import point_segment_distance
 
 #: Grid step of the static clearance table [m] ...
 RESOLUTION = 0.05
@@ -43,13 +44,6 @@ MAX_NODES = 1_000_000
 CAP = 3.0
 #: Extra distance every check keeps [m] (rounding of positions and of the bound).
 EPS = 1e-4
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points ``p`` (M, 2) to the segment ``a``-``b``."""
-    ab = b - a
-    s = np.clip(((p - a) @ ab) / float(ab @ ab), 0.0, 1.0)
-    return np.hypot(*(p - a - s[:, None] * ab).T)
 
 
 def table_resolution(size: tuple[float, float]) -> float:
@@ -89,7 +83,7 @@ def clearance_table(world: World, resolution: float = RESOLUTION) -> np.ndarray:
             e = b - a
             if not e.any():
                 continue  # a repeated vertex
-            d = np.minimum(d, _segment_distance(win, a, b))
+            d = np.minimum(d, point_segment_distance(win, a, b))
             cross = e[0] * (win[:, 1] - a[1]) - e[1] * (win[:, 0] - a[0])
             inside &= cross * math.copysign(1.0, area2) >= 0.0
         d[inside] = 0.0

@@ -321,6 +321,22 @@ def disc_chords(
     return np.where(bad, np.inf, lo), np.where(bad, -np.inf, hi)
 
 
+def point_segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``c`` to segments ``a``→``b`` (..., 2), elementwise (broadcasting).
+
+    A segment may be a point (a = b).
+    """
+    ab = b - a
+    t = np.clip(
+        np.einsum("...d,...d->...", c - a, ab)
+        / np.maximum(np.einsum("...d,...d->...", ab, ab), 1e-300),
+        0.0,
+        1.0,
+    )
+    r = c - (a + t[..., None] * ab)
+    return np.hypot(r[..., 0], r[..., 1])
+
+
 def segments_near(
     a: np.ndarray, b: np.ndarray, points: np.ndarray, dist: np.ndarray | float
 ) -> np.ndarray:

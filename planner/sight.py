@@ -27,6 +27,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from planner.geometry import point_segment_distance
+
 
 def links_blocked(positions: np.ndarray, obstacles: Sequence[np.ndarray]) -> np.ndarray:
     """(..., N, N) True where the segment between two robots crosses an obstacle interior.
@@ -164,7 +166,8 @@ class Sight:
         c, rho = self.centroid[oi], self.radius[oi]
         a, b, d = p[qi], x0[qi], x1[qi]
         dist = np.minimum(
-            np.minimum(_point_segment(c, a, b), _point_segment(c, b, d)), _point_segment(c, d, a)
+            np.minimum(point_segment_distance(c, a, b), point_segment_distance(c, b, d)),
+            point_segment_distance(c, d, a),
         )
         s1, s2, s3 = _cross(b - a, c - a), _cross(d - b, c - b), _cross(a - d, c - d)
         inside = ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
@@ -221,18 +224,6 @@ class Sight:
         lo = np.where(inside, -np.inf, lo)
         hi = np.where(inside, np.inf, hi)
         return np.maximum(lo, 0.0), np.minimum(hi, length)
-
-
-def _point_segment(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n,) distance from points c to segments a→b."""
-    ab = b - a
-    t = np.clip(
-        np.einsum("nd,nd->n", c - a, ab) / np.maximum(np.einsum("nd,nd->n", ab, ab), 1e-300),
-        0.0,
-        1.0,
-    )
-    r = c - (a + t[:, None] * ab)
-    return np.hypot(r[:, 0], r[:, 1])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -405,7 +405,7 @@ class SafeIntervalPlanner:
             e.dirs,
             e.lengths,
             e.table.columns,
-            steps.astype(float),
+            steps,
             reach,
             blocked,
             t_from,
