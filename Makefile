@@ -30,7 +30,13 @@ test: $(VENV)/.installed-dev
 	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
-bench: $(VENV)/.installed-dev
+# VisiLibity (a bench peer) builds only with swig present and without build isolation
+$(VENV)/.installed-bench: $(VENV)/.installed-dev
+	$(BIN)/pip install --quiet swig setuptools wheel
+	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/pip install --quiet --no-build-isolation visilibity
+	touch $@
+
+bench: $(VENV)/.installed-bench
 	$(BIN)/python bench/visibility.py
 	$(BIN)/python bench/planner.py
 	$(BIN)/python bench/simulation.py
