@@ -183,17 +183,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         raise InputError(f"{args.plan}: cannot read file: {err.strerror}") from None
     except json.JSONDecodeError as err:
         raise InputError(f"{args.plan}: not valid JSON: {err}") from None
-    if not isinstance(doc, dict) or doc.get("schema") != "mrpp-mj/plan/1":
-        raise InputError(f"{args.plan}: schema: expected 'mrpp-mj/plan/1'")
-    if doc.get("success") is False or not doc.get("robots"):
-        raise InputError(f"{args.plan}: robots: the file holds no plan")
-    names = [r.get("name") for r in doc["robots"]]
-    if sorted(names) != sorted(sc.problem.names):
-        raise InputError(
-            f"{args.plan}: robots: names {names} do not match the scenario's "
-            f"{list(sc.problem.names)}"
-        )
-    res = verify_plan_json(doc, sc.problem)
+    res = verify_plan_json(doc, sc.problem, args.plan)
     out = {
         "ok": res.ok,
         "violations": list(res.violations),

@@ -20,6 +20,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from planner.connectivity import lambda2_series, link_weights
+from planner.errors import InputError
 from planner.problem import Problem
 from planner.sight import Sight, links_blocked
 
@@ -194,19 +195,103 @@ def verify_plan(plan: Any, dt: float = VERIFY_DT) -> Verification:
     )
 
 
-def verify_plan_json(doc: dict[str, Any], problem: Problem) -> Verification:
+def _numbers(value: Any, shape: tuple[int | None, ...], where: str) -> np.ndarray:
+    """``value`` as a float array of ``shape`` (None: any length), or InputError at ``where``."""
+    want = " x ".join("n" if d is None else str(d) for d in shape)
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.ndim != len(shape) or a.dtype == object:
+        raise InputError(f"{where}: expected an array of numbers of shape {want}")
+    if any(d is not None and n != d for n, d in zip(a.shape, shape, strict=True)):
+        raise InputError(f"{where}: expected shape {want}, got {' x '.join(map(str, a.shape))}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{where}: must be finite numbers")
+    return a
+
+
+def plan_json_arrays(
+    doc: Any, label: str = "plan"
+) -> tuple[list[str], np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The checked arrays of a plan JSON document (contract 2).
+
+    Returns:
+        (robot names, the shared sample times (T,), positions (T, N, 2),
+        each robot's waypoints (k, 2)).
+
+    Raises:
+        InputError: naming ``label`` and the key path, when the document is not
+            a plan: missing keys, values that are not numbers or have the wrong
+            shape, samples of unequal length, robots on different time grids,
+            or times that do not increase.
+    """
+    if not isinstance(doc, dict) or doc.get("schema") != "mrpp-mj/plan/1":
+        raise InputError(f"{label}: schema: expected 'mrpp-mj/plan/1'")
+    robots = doc.get("robots")
+    if doc.get("success") is False or not robots:
+        raise InputError(f"{label}: robots: the file holds no plan")
+    if not isinstance(robots, list):
+        raise InputError(f"{label}: robots: expected a list of robots")
+    names, wps, xy = [], [], []
+    t0: np.ndarray | None = None
+    for i, r in enumerate(robots):
+        at = f"{label}: robots[{i}]"
+        if not isinstance(r, dict):
+            raise InputError(f"{at}: expected a mapping")
+        for key in ("name", "waypoints", "samples"):
+            if key not in r:
+                raise InputError(f"{at}: missing key {key!r}")
+        if not isinstance(r["name"], str):
+            raise InputError(f"{at}.name: expected a string")
+        names.append(r["name"])
+        wp = _numbers(r["waypoints"], (None, 2), f"{at}.waypoints")
+        if len(wp) == 0:
+            raise InputError(f"{at}.waypoints: expected at least one point")
+        wps.append(wp)
+        smp = r["samples"]
+        if not isinstance(smp, dict):
+            raise InputError(f"{at}.samples: expected a mapping with t, x and y")
+        cols = {}
+        for key in ("t", "x", "y"):
+            if key not in smp:
+                raise InputError(f"{at}.samples: missing key {key!r}")
+            cols[key] = _numbers(smp[key], (None,), f"{at}.samples.{key}")
+        t = cols["t"]
+        for key in ("x", "y"):
+            if len(cols[key]) != len(t):
+                raise InputError(f"{at}.samples.{key}: {len(cols[key])} values for {len(t)} times")
+        if len(t) == 0:
+            raise InputError(f"{at}.samples.t: no samples")
+        if np.any(np.diff(t) <= 0):
+            k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+            raise InputError(f"{at}.samples.t[{k}]: times must increase")
+        if t0 is None:
+            t0 = t
+        elif len(t) != len(t0) or not np.allclose(t, t0, rtol=0.0, atol=1e-9):
+            raise InputError(
+                f"{at}.samples.t: not the time grid of robots[0] (all robots share one grid)"
+            )
+        xy.append(np.stack([cols["x"], cols["y"]], axis=1))
+    assert t0 is not None
+    return names, t0, np.stack(xy, axis=1), wps
+
+
+def verify_plan_json(doc: dict[str, Any], problem: Problem, label: str = "plan") -> Verification:
     """Check a plan JSON document (contract 2) against a problem, at its samples.
 
     The samples of a plan file are coarse, so separation is checked at the
     samples only (no continuous-time allowance).
+
+    Raises:
+        InputError: the document is not a plan (:func:`plan_json_arrays`), or its
+            robots are not the problem's.
     """
-    robots = doc["robots"]
-    names = [r["name"] for r in robots]
-    t = np.asarray(robots[0]["samples"]["t"], dtype=float)
-    pos = np.stack(
-        [np.stack([r["samples"]["x"], r["samples"]["y"]], axis=1) for r in robots], axis=1
-    )
-    wps = [np.asarray(r["waypoints"], dtype=float) for r in robots]
+    names, t, pos, wps = plan_json_arrays(doc, label)
+    if sorted(names) != sorted(problem.names):
+        raise InputError(
+            f"{label}: robots: names {names} do not match the scenario's {list(problem.names)}"
+        )
     return verify_samples(
         problem, names, t, pos, wps, bool(doc.get("connectivity", True)), continuous=False
     )

@@ -25,6 +25,63 @@ def test_plan_writes_contract_and_figure(tmp_path, capsys):
     assert main(["verify", "paper-s1", str(out)]) == 0
 
 
+def _edit(doc, edit):
+    doc = json.loads(json.dumps(doc))
+    edit(doc)
+    return doc
+
+
+def _del(d, k):
+    del d[k]
+
+
+BAD_PLANS = [
+    (lambda d: d.update(schema="x"), "schema: expected 'mrpp-mj/plan/1'"),
+    (lambda d: d.update(robots=[]), "robots: the file holds no plan"),
+    (lambda d: d.update(robots={"a": 1}), "robots: expected a list of robots"),
+    (lambda d: d["robots"].__setitem__(0, "x"), "robots[0]: expected a mapping"),
+    (lambda d: _del(d["robots"][1], "samples"), "robots[1]: missing key 'samples'"),
+    (lambda d: _del(d["robots"][1]["samples"], "y"), "robots[1].samples: missing key 'y'"),
+    (
+        lambda d: d["robots"][0]["waypoints"][1].__setitem__(1, "x"),
+        "robots[0].waypoints: expected an array of numbers of shape n x 2",
+    ),
+    (
+        lambda d: d["robots"][0].update(waypoints=[[1, 2, 3]]),
+        "robots[0].waypoints: expected shape n x 2, got 1 x 3",
+    ),
+    (
+        lambda d: d["robots"][2]["samples"]["y"].__setitem__(0, None),
+        "robots[2].samples.y: must be finite numbers",
+    ),
+    (lambda d: d["robots"][0]["samples"]["x"].pop(), "robots[0].samples.x: "),  # one x short
+    (
+        lambda d: d["robots"][0]["samples"]["t"].__setitem__(3, 0.0),
+        "robots[0].samples.t[3]: times must increase",
+    ),
+    (
+        lambda d: d["robots"][1]["samples"]["t"].__setitem__(5, 0.26),
+        "robots[1].samples.t: not the time grid of robots[0]",
+    ),
+    (lambda d: d["robots"][0].update(name="zz"), "do not match the scenario's"),
+]
+
+
+def test_verify_rejects_malformed_plan_files_with_the_key(tmp_path, capsys):
+    """A plan file that is not a plan: exit 2 and one line naming the file and key path."""
+    good = tmp_path / "plan.json"
+    assert main(["plan", "paper-s1", "--out", str(good)]) == 0
+    doc = json.loads(good.read_text())
+    capsys.readouterr()
+    for k, (edit, message) in enumerate(BAD_PLANS):
+        bad = tmp_path / f"bad{k}.json"
+        bad.write_text(json.dumps(_edit(doc, edit)))
+        assert main(["verify", "paper-s1", str(bad)]) == 2, message
+        err = capsys.readouterr().err
+        assert f"{bad}: " in err and message in err, (message, err)
+        assert "Traceback" not in err
+
+
 def test_plan_json_output_and_order(capsys):
     assert main(["plan", "paper-s2", "--order", "r3,r1,r2", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
