@@ -518,7 +518,7 @@ class SafeIntervalPlanner:
         g = self.graph
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
-            raise PlanningFailed(self.robot, "its start is not safe (or not connected) at t=0")
+            raise PlanningFailed(self.robot, self._why_start_unsafe(start))
         goal_iv = self.vertex_intervals(goal)
         if not (len(goal_iv) and np.isinf(goal_iv[-1, 1])):
             raise PlanningFailed(self.robot, self._why_goal_unsafe(goal))
@@ -659,6 +659,20 @@ class SafeIntervalPlanner:
             "no collision-free"
             + (" and connected" if self._tethered else "")
             + " path to the goal exists on the visibility graph given the robots planned before it",
+        )
+
+    def _why_start_unsafe(self, start: int) -> str:
+        """Why the robot cannot stand at its start at t=0 (for the error message)."""
+        pt = self.graph.points[start][None]
+        _, _, occ = self.traffic.occupancy(pt, self._sep_cert)
+        if len(occ) and np.any((occ[:, 0] <= 0.0) & (occ[:, 1] > 0.0)):
+            return "its start is within the separation of another robot at t=0"
+        sight = " (with line of sight)" if self.sight is not None else ""
+        return (
+            f"at t=0 its start is out of communication range{sight} of every robot planned "
+            f"before it that it may stay tethered to (range {self.comm_range:g} m less the "
+            f"planner's {self._table_margin:.3f} m margin): with connectivity, each robot "
+            "must start in range of an earlier one in the order"
         )
 
     def _why_goal_unsafe(self, goal: int) -> str:

@@ -93,6 +93,20 @@ def test_connectivity_tether_keeps_team_connected():
     assert on.robot("b").arrival_time > off.robot("b").arrival_time + 5
 
 
+def test_a_given_order_whose_prefix_is_disconnected_at_the_start_says_so():
+    """a and c start out of range of each other, b links them: the order a, c, b cannot
+    tether c at t=0, and the failure says that (not a vague "start not safe")."""
+    robots = [
+        RobotSpec("a", (1.0, 4.0), (1.0, 6.0)),
+        RobotSpec("b", (4.0, 4.0), (4.0, 6.0)),
+        RobotSpec("c", (7.0, 4.0), (7.0, 6.0)),
+    ]
+    pl = PrioritizedPlanner(_problem(robots, comm=4.0, connectivity=True))
+    with pytest.raises(PlanningFailed, match="at t=0 its start is out of communication range"):
+        pl.plan(order=("a", "c", "b"))
+    _check(pl.plan(order=("a", "b", "c")))
+
+
 def test_infeasible_is_reported():
     # goal walled in
     obstacles = [[[8.0, 0.0], [9.0, 0.0], [9.0, 8.0], [8.0, 8.0]]]
@@ -237,7 +251,7 @@ def test_prefix_cache_and_bound_do_not_change_plans():
     again = pl.plan_order(names, check=False, bound=score + 1e-6)
     assert pl.score(again) == pytest.approx(score)
     # the bound's per-robot times are true lower bounds, tighter than straight lines
-    least = pl._least_times()
+    least = pl.least_arrivals()
     for plan in (first, shared, fresh):
         for r in plan.robots:
             assert least[r.name] <= r.motion.arrival_time + 1e-9
