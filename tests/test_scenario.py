@@ -153,6 +153,16 @@ def _set(path, value):
             "faster than model diff_drive can drive",
         ),
         (_set(["robots", 1, "start_yaw"], "north"), "robots[1].start_yaw", "expected a number"),
+        (
+            _set(["random_obstacles"], {"count": 2, "seed": 1, "min_radius": 1e-5}),
+            "random_obstacles.min_radius",
+            "must be at least 0.001 m",
+        ),
+        (
+            _set(["random_obstacles"], {"count": 2, "seed": 1, "max_vertices": 1000}),
+            "random_obstacles.max_vertices",
+            "must be at most 64",
+        ),
     ],
 )
 def test_bad_input_names_key(mutate, key, needle):
@@ -233,3 +243,55 @@ def test_faults_parse_and_resolve():
     again = parse_scenario(sc.to_dict(), "again.yaml")
     assert again.faults == sc.faults and again.monitor == sc.monitor
     assert again.problem == sc.problem
+
+
+def test_random_worlds_stay_the_same():
+    """The random worlds of a seed do not change between versions (the bench's seeds,
+    resolved scenarios): pinned digests of the obstacles, and a crowded map's failure."""
+    import hashlib
+
+    import numpy as np
+
+    from planner.errors import GeometryError
+    from planner.worldgen import random_obstacles
+
+    pinned = {0: "5bdea4a935019eb0", 1: "37e75649ebb83348", 2: "871532f364148d29"}
+    for seed, digest in pinned.items():
+        obs = random_obstacles((24.0, 16.0), 30, seed, spacing=1.0, max_tries=3000)
+        got = hashlib.sha256(np.round(np.concatenate(obs), 9).tobytes()).hexdigest()[:16]
+        assert got == digest, seed
+    with pytest.raises(GeometryError, match=r"could not place 12 obstacles .* \(placed 3\)"):
+        random_obstacles((6.0, 6.0), 12, 0, spacing=1.0, max_tries=3000)
+
+
+def test_plainly_convex_random_polygons_are_what_normalize_returns():
+    """The random worlds' shortcut past normalize_polygon: whenever it takes the points
+    as they are, normalize_polygon returns them unchanged; degenerate draws (tiny,
+    closing, collinear, clockwise) are left to normalize_polygon."""
+    import numpy as np
+
+    from planner.errors import GeometryError
+    from planner.geometry import normalize_polygon
+    from planner.worldgen import _plainly_convex
+
+    rng = np.random.default_rng(3)
+    taken = 0
+    for k in range(3000):
+        n = int(rng.integers(3, 9))
+        r = float(10.0 ** rng.uniform(-6, 1))
+        gaps = rng.uniform(0.01 if k % 3 == 0 else 0.4, 1.0, n)
+        ang = np.cumsum(gaps / gaps.sum() * 2 * np.pi) * (-1 if k % 7 == 0 else 1)
+        pts = rng.uniform(0, 100, 2) + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        if k % 11 == 0:
+            pts[-1] = pts[0] + 1e-7  # closes on itself
+        if not _plainly_convex(pts.tolist()):
+            continue
+        taken += 1
+        try:
+            norm = normalize_polygon(pts, "p")
+        except GeometryError as err:  # pragma: no cover - the failure this test is for
+            raise AssertionError(f"draw {k}: taken as it is but {err}") from None
+        assert np.array_equal(norm, pts), k
+    assert 1000 < taken < 3000
+    assert not _plainly_convex([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])  # collinear
+    assert not _plainly_convex([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # clockwise

@@ -655,6 +655,12 @@ def _obstacles(rd: _Reader, raw: Any, size: tuple[float, float]) -> list[np.ndar
     return out
 
 
+#: Smallest circumradius of a random obstacle [m].
+MIN_OBSTACLE_RADIUS = 0.001
+#: Most vertices of a random obstacle.
+MAX_OBSTACLE_VERTICES = 64
+
+
 def _random_obstacles(
     rd: _Reader, raw: Any, size: tuple[float, float], existing: list[np.ndarray]
 ) -> list[np.ndarray]:
@@ -667,8 +673,18 @@ def _random_obstacles(
     min_v = rd.integer(m.get("min_vertices", 3), f"{key}.min_vertices", minimum=3)
     max_v = rd.integer(m.get("max_vertices", 7), f"{key}.max_vertices", minimum=3)
     spacing = rd.number(m.get("spacing", 0.8), f"{key}.spacing", nonneg=True)
+    if min_r < MIN_OBSTACLE_RADIUS:
+        raise rd.fail(
+            f"{key}.min_radius",
+            f"must be at least {MIN_OBSTACLE_RADIUS} m (smaller random obstacles are "
+            f"degenerate), got {min_r:g}",
+        )
     if max_r < min_r:
         raise rd.fail(f"{key}.max_radius", f"must be >= min_radius ({min_r}), got {max_r}")
+    if max_v > MAX_OBSTACLE_VERTICES:
+        raise rd.fail(
+            f"{key}.max_vertices", f"must be at most {MAX_OBSTACLE_VERTICES}, got {max_v}"
+        )
     if max_v < min_v:
         raise rd.fail(f"{key}.max_vertices", f"must be >= min_vertices ({min_v}), got {max_v}")
     import shapely
