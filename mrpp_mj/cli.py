@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -69,8 +70,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     sc = _load(args.scenario)
     order = _order_arg(args.order)
     _validate_order(sc, order)
-    if args.sample_dt <= 0:
-        raise InputError(f"--sample-dt: must be positive, got {args.sample_dt}")
+    if not (args.sample_dt > 0 and math.isfinite(args.sample_dt)):
+        raise InputError(f"--sample-dt: must be a positive number, got {args.sample_dt}")
     if args.no_connectivity:
         sc = sc.with_settings(connectivity=False)
     _warm_planner()
@@ -99,6 +100,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             baseline = None
     rep = plan_report(planner, plan, baseline)
     if args.out:
+        plan.check_sample_dt(args.sample_dt, "--sample-dt")
         doc = plan.to_json(args.sample_dt)
         doc["success"] = True
         _write_json(Path(args.out), doc)

@@ -10,10 +10,13 @@ from typing import Any
 import numpy as np
 
 from planner.connectivity import communication_weights, lambda2_series
+from planner.errors import InputError
 from planner.problem import Problem
 from planner.timing import TimedPath
 
 PLAN_SCHEMA = "mrpp-mj/plan/1"
+#: Most samples (times x robots) a plan document may hold: about 160 MB of JSON.
+MAX_SAMPLES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -138,8 +141,31 @@ class Plan:
             "planning_time": self.planning_time,
         }
 
+    def check_sample_dt(self, sample_dt: float, key: str = "sample_dt") -> None:
+        """Check that ``sample_dt`` gives a document of at most :data:`MAX_SAMPLES` samples.
+
+        Raises:
+            InputError: naming ``key``, when it does not (or is not a positive number).
+        """
+        if not (sample_dt > 0 and np.isfinite(sample_dt)):
+            raise InputError(f"{key}: must be a positive number, got {sample_dt}")
+        times = int(np.ceil(self.makespan / sample_dt)) + 1
+        n = times * max(len(self.robots), 1)
+        if n > MAX_SAMPLES:
+            least = self.makespan * max(len(self.robots), 1) / (MAX_SAMPLES - 1)
+            raise InputError(
+                f"{key}: {sample_dt:g} s gives {n} samples ({times} times x "
+                f"{len(self.robots)} robot(s)) for this {self.makespan:.2f} s plan, more than "
+                f"{MAX_SAMPLES}; use at least {least:.2g} s"
+            )
+
     def to_json(self, sample_dt: float = 0.05) -> dict[str, Any]:
-        """The plan as a ``mrpp-mj/plan/1`` document."""
+        """The plan as a ``mrpp-mj/plan/1`` document.
+
+        Raises:
+            InputError: ``sample_dt`` gives too many samples (:meth:`check_sample_dt`).
+        """
+        self.check_sample_dt(sample_dt)
         t = self.time_grid(sample_dt)
         robots = []
         for r in self.robots:

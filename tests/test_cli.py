@@ -82,6 +82,19 @@ def test_verify_rejects_malformed_plan_files_with_the_key(tmp_path, capsys):
         assert "Traceback" not in err
 
 
+def test_a_sample_step_too_fine_for_the_plan_is_an_input_error(tmp_path, capsys):
+    """--sample-dt 1e-7 would write millions of samples (it ran out of memory with a
+    traceback): exit 2 naming the option and the least step for this plan."""
+    out = tmp_path / "p.json"
+    for dt in ("1e-7", "nan", "inf"):
+        assert main(["plan", "paper-s1", "--out", str(out), "--sample-dt", dt]) == 2
+        err = capsys.readouterr().err
+        assert "--sample-dt: " in err and "Traceback" not in err, err
+    assert main(["plan", "paper-s1", "--out", str(out), "--sample-dt", "1e-7"]) == 2
+    assert "more than 2000000; use at least" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_plan_json_output_and_order(capsys):
     assert main(["plan", "paper-s2", "--order", "r3,r1,r2", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
