@@ -237,7 +237,10 @@ def build_world(
         frame = world.add_frame(
             pos=[robot.start[0], robot.start[1], 0.0], quat=_yaw_quat(robot.start_yaw)
         )
-        spec.attach(_robot_spec(robot, i), prefix=f"{robot.name}/", frame=frame)
+        child = _robot_spec(robot, i)
+        # the world's step for all (a different one in the model file makes the compiler warn)
+        child.option.timestep = spec.option.timestep
+        spec.attach(child, prefix=f"{robot.name}/", frame=frame)
 
     model = spec.compile()
     static_ids = np.array(

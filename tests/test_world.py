@@ -56,6 +56,18 @@ def test_every_bundled_world_compiles_and_steps(scenario, model_name):
         assert "floor" in names, names
 
 
+@pytest.mark.parametrize("model_name", MODELS)
+def test_a_world_step_other_than_the_model_files_compiles_without_a_warning(
+    model_name, recwarn
+):
+    """The robots' model files say 0.002 s; a scenario's 0.003 s is the world's step
+    for all (the compiler warned 'parent has 0.003, child has 0.002' before)."""
+    sc = load_scenario("paper-s1").with_model(model_name)
+    world = build_world(sc, timestep=0.003)
+    assert world.model.opt.timestep == 0.003
+    assert not [w for w in recwarn if "timestep" in str(w.message)]
+
+
 def test_obstacle_prisms_match_polygons():
     sc = load_scenario("paper-s1")
     world = build_world(sc, obstacle_height=0.7)
