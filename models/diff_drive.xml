@@ -17,6 +17,9 @@
     <numeric name="mrpp_max_yaw_rate" data="1.5"/>
     <numeric name="mrpp_max_yaw_acceleration" data="3.0"/>
     <numeric name="mrpp_max_yaw_jerk" data="15.0"/>
+    <!-- longest physics step it is driven with: at 0.0035 s and above the wheels lose
+         traction (0.31 m off the reference; see diff_drive.README.md) -->
+    <numeric name="mrpp_max_timestep" data="0.003"/>
   </custom>
 
   <default>

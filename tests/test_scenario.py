@@ -154,6 +154,13 @@ def _set(path, value):
         ),
         (_set(["robots", 1, "start_yaw"], "north"), "robots[1].start_yaw", "expected a number"),
         (
+            lambda d: d.update(
+                robot_defaults={"model": "diff_drive"}, simulation={"timestep": 0.004}
+            ),
+            "simulation.timestep",
+            "longer than model diff_drive (robot a) is driven with: at most 0.003 s",
+        ),
+        (
             _set(["random_obstacles"], {"count": 2, "seed": 1, "min_radius": 1e-5}),
             "random_obstacles.min_radius",
             "must be at least 0.001 m",
@@ -295,3 +302,20 @@ def test_plainly_convex_random_polygons_are_what_normalize_returns():
     assert 1000 < taken < 3000
     assert not _plainly_convex([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])  # collinear
     assert not _plainly_convex([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])  # clockwise
+
+
+def test_exponent_numbers_without_a_dot_are_numbers(tmp_path):
+    """PyYAML (YAML 1.1) reads 1e-3 as a string; the scenario loader reads it as YAML
+    1.2 does, a number. A quoted "1e-3" stays a string (an error where a number is due)."""
+    f = tmp_path / "e.yaml"
+    data = copy.deepcopy(BASE)
+    data["simulation"] = {"timestep": "TS"}
+    text = yaml.safe_dump(data)
+    f.write_text(text.replace("TS", "1e-3"))
+    assert load_scenario(f).simulation.timestep == 1e-3
+    f.write_text(text.replace("TS", "2E+0").replace("range: 5.0", "range: 5e0"))
+    with pytest.raises(ScenarioError, match=r"faster than the physics rate 0\.5 Hz"):
+        load_scenario(f)  # a timestep of 2 s, read as a number
+    f.write_text(text.replace("TS", '"1e-3"'))
+    with pytest.raises(ScenarioError, match="timestep: expected a number, got a string"):
+        load_scenario(f)

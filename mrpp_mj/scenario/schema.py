@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -395,6 +396,21 @@ def _short(value: Any) -> str:
     return s if len(s) <= 40 else s[:37] + "..."
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e-3`` as a number as YAML 1.2 does.
+
+    PyYAML follows YAML 1.1, where a float needs a dot (``1.0e-3``), and
+    returns ``1e-3`` as the string '1e-3'.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def load_yaml(path: Path) -> Any:
     """Read YAML safely; syntax errors become ScenarioError with the line."""
     try:
@@ -402,7 +418,7 @@ def load_yaml(path: Path) -> Any:
     except OSError as err:
         raise ScenarioError(str(path), "", f"cannot read file: {err.strerror}") from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_Loader)  # a subclass of the safe loader
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
@@ -454,6 +470,14 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         robots += _random_robots(rd, top["random_robots"], world, defaults, settings, comm, robots)
     if not robots:
         raise rd.fail("robots", "the team is empty")
+    for r in robots:
+        longest = model_info(r.model).numerics.get("max_timestep")
+        if longest is not None and simulation.timestep > longest + 1e-12:
+            raise rd.fail(
+                "simulation.timestep",
+                f"{simulation.timestep:g} s is longer than model {r.model} (robot {r.name}) "
+                f"is driven with: at most {longest:g} s",
+            )
     _check_robots(rd, robots, world, settings, comm)
     if order_names is not None:
         names = [r.name for r in robots]
