@@ -31,7 +31,9 @@ from planner.geometry import configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 from planner.problem import KinematicLimits, Problem, World
+from planner.sipp import CERT_MARGIN
 from planner.timing import Brake, brake
+from planner.verify import VERIFY_DT
 
 if TYPE_CHECKING:
     from mrpp_mj.executor import Executor
@@ -109,7 +111,10 @@ def _usable_clearance(world: World, robots: list, nominal: float) -> float:
     if len(robots) >= 2:
         iu, ju = np.triu_indices(len(robots), 1)
         gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju]
-        c = min(c, max(0.0, float(gap.min()) - 1e-3))
+        # the planner keeps its certification margin beyond the clearance, at the starts too
+        vmax = np.array([r.limits.max_velocity for r in robots])
+        cert = (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
+        c = min(c, max(0.0, float(np.min(gap - cert))))
     for r in robots:
         for trial in (c, c / 2, 0.0):
             cs = configuration_space(world.size, world.obstacles, r.radius + trial)

@@ -32,6 +32,11 @@ if TYPE_CHECKING:
 SLOW_TRIGGER_PERIOD = 1.0
 #: A robot within this distance of its reference is on track [m].
 ON_TRACK = 0.1
+#: A live robot whose actuators are off (stalled) and that moves faster than this is
+#: coasting [m/s]: where it stops is up to its drive losses, not to a brake, so a replan
+#: waits until it is at rest, the others braked and holding, for at most COAST_WAIT [s].
+COAST_SPEED = 0.02
+COAST_WAIT = 10.0
 
 
 class Supervisor:
@@ -240,6 +245,7 @@ class Supervisor:
         self._troubled: set[str] = set()
         self._last_replan = -np.inf
         self._attempts = 0
+        self._coast_since: float | None = None  # when a replan began to wait for coasting
         self._last_progress = np.zeros(self.team.size)
         #: every robot made progress at this time (applied to _last_progress when read)
         self._progress_floor = 0.0
@@ -376,6 +382,34 @@ class Supervisor:
         self._slow_conds = slow
         conds.update(slow)
 
+    def _wait_for_coasting(self, t: float, reason: str, urgent: bool, held: str | None) -> bool:
+        """Whether the replan waits for stalled robots to come to rest (see COAST_SPEED).
+
+        The first time, every robot brakes to rest and holds; the triggers stay pending and
+        the replan runs at the first monitor tick with no robot coasting (or after
+        COAST_WAIT). A replan from a coasting robot's brake point plans the others past a
+        place it overshoots (1 m of coasting from 1 m/s with the holonomic drive's losses).
+        """
+        vel = self.data.qvel[self.team.vxy]
+        speed2 = np.einsum("ij,ij->i", vel, vel)
+        coasting = self.faults.alive & self.faults.stalled & (speed2 > COAST_SPEED**2)
+        if not coasting.any() or (
+            self._coast_since is not None and t - self._coast_since >= COAST_WAIT
+        ):
+            self._coast_since = None
+            return False
+        self._pending_triggers["hold"] = held or reason
+        if self._coast_since is None:
+            self._coast_since = t
+            names = [n for n, c in zip(self.team.names, coasting, strict=True) if c]
+            self.events.log(t, "replan_deferred", reason=reason, coasting=names, action="hold")
+            self.ref = self.ref.spliced(
+                self.tick, *hold_rows(self._as_executor(), self.tick, urgent)
+            )
+            self._nref = len(self.ref)
+            self._setup_control()
+        return True
+
     def _replan(self, t: float, lam: float) -> None:
         mon = self.world.scenario.monitor
         pending_keys = list(self._pending_triggers)
@@ -389,6 +423,9 @@ class Supervisor:
                 f"{len(self.replans)} succeeded); last trigger: {reason}"
             )
             return
+        urgent = any(k.startswith(("failure:", "separation:")) for k in pending_keys)
+        if self._wait_for_coasting(t, reason, urgent, held):
+            return
         self._attempts += 1
         self._last_replan = t
         troubled = sorted(
@@ -396,7 +433,6 @@ class Supervisor:
             | {n for n, s in zip(self.team.names, self.faults.stalled, strict=True) if s}
         )
         self._troubled = set()
-        urgent = any(k.startswith(("failure:", "separation:")) for k in pending_keys)
         try:
             rp = replan_from_state(self._as_executor(), reason, troubled, urgent)
         except MrppError as err:

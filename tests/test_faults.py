@@ -49,6 +49,19 @@ def test_fault_scenarios_complete_without_collisions(scenario, model, tmp_path):
         assert doc["start_time"] == pytest.approx(e["start_time"])
     if scenario in ("faults-stall", "faults-push", "faults-failure"):
         assert s["replans"] >= 1
+    if scenario == "faults-stall" and model == "holonomic":
+        # r3 coasts after its actuators go off: the replan waits until it is at rest
+        # (the others braked and holding) instead of planning past its brake point
+        deferred = [e for e in events if e["kind"] == "replan_deferred"]
+        assert deferred and deferred[0]["coasting"] == ["r3"]
+        assert deferred[0]["t"] < replans[0]["t"]
+        traj = np.load(tmp_path / "trajectory.npz")
+        k = int(np.searchsorted(traj["t"], replans[0]["t"]))
+        i3 = list(traj["names"]).index("r3")
+        v = np.linalg.norm(traj["pos"][k, i3] - traj["pos"][k - 1, i3]) / (
+            traj["t"][k] - traj["t"][k - 1]
+        )
+        assert v <= 0.03, v
     if scenario == "faults-failure":
         assert s["failed_robots"] == ["r4"]
         last = json.loads((tmp_path / "plan.json").read_text())
@@ -181,3 +194,28 @@ def test_line_of_sight_plan_stays_connected_under_ray_casts(tmp_path):
     with np.load(tmp_path / "trajectory.npz") as npz:
         tr = dict(npz)
     assert tr["lambda2"].min() > 0.5  # measured with the obstacle blocking rays
+
+
+def test_replanning_clearance_keeps_the_planners_certification_margin():
+    """Stop points closer than the nominal clearance: the replan's clearance leaves the
+    planner its certification margin beyond it, so the starts are valid and it plans (a
+    margin of 1 mm made every such replan fail: 'start within the separation at t=0')."""
+    from mrpp_mj.replan import _usable_clearance
+    from planner.prioritized import PrioritizedPlanner
+    from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
+
+    world = World((10.0, 6.0), ())
+    robots = [
+        RobotSpec("a", (4.0, 3.0), (1.0, 3.0)),
+        RobotSpec("b", (4.512, 3.0), (9.0, 3.0)),  # 12 mm between the discs
+    ]
+    c = _usable_clearance(world, robots, 0.1)
+    assert 0.0 < c < 0.012
+    prob = Problem(
+        world,
+        tuple(robots),
+        CommunicationSpec(range=8.0),
+        PlannerSettings(clearance=c, connectivity=False),
+    )
+    plan = PrioritizedPlanner(prob).plan()
+    assert {r.name for r in plan.robots} == {"a", "b"}
