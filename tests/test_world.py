@@ -57,9 +57,7 @@ def test_every_bundled_world_compiles_and_steps(scenario, model_name):
 
 
 @pytest.mark.parametrize("model_name", MODELS)
-def test_a_world_step_other_than_the_model_files_compiles_without_a_warning(
-    model_name, recwarn
-):
+def test_a_world_step_other_than_the_model_files_compiles_without_a_warning(model_name, recwarn):
     """The robots' model files say 0.002 s; a scenario's 0.003 s is the world's step
     for all (the compiler warned 'parent has 0.003, child has 0.002' before)."""
     sc = load_scenario("paper-s1").with_model(model_name)
