@@ -42,11 +42,12 @@ def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
 
 
 def measure(sc, connectivity):
-    """(makespan/LB, sum/LB, min λ2) of ``auto`` or None, its time, and the time and the
-    edge evaluations (None when it fails) of one order."""
+    """(makespan/LB, sum/LB, min λ2, sum/least) of ``auto`` or None, its time, and the time
+    and the edge evaluations (None when it fails) of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = list(pl.solo_arrivals().values())
     lb_make, lb_sum = max(solo), sum(solo)
+    least = sum(pl.least_arrivals().values())
     first = pl.candidate_orders(connectivity)[0]
     t0 = time.perf_counter()
     evals = None
@@ -67,6 +68,7 @@ def measure(sc, connectivity):
             plan.makespan / lb_make,
             plan.sum_of_arrival_times / lb_sum,
             plan.metrics()["min_lambda2"],
+            plan.sum_of_arrival_times / least,
         ),
         dt,
         one,
@@ -91,11 +93,15 @@ def main():
         f"connectivity off) within time_budget {args.budget:g} s; one order: the first\n"
         "heuristic order alone, and its edge evaluations in thousands when it plans (search\n"
         "effort, which does not vary with the machine's speed as times do).\n"
+        "LB: each robot alone on its Ruckig-timed shortest path; least: each robot's least\n"
+        "motion time on the graph with every detour vertex (a true lower bound on what the\n"
+        "planner can reach, below LB where a route with fewer stops is faster).\n"
         "Times, evaluations and ratios: median / max over trials.\n"
     )
     print(
         f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>13} {'1 order [s]':>13} "
-        f"{'1 order evals':>18} {'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7}"
+        f"{'1 order evals':>18} {'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7} "
+        f"{'sum/least':>11}"
     )
     for n in args.teams:
         n_obs = 30 if n >= 10 else 6
@@ -123,7 +129,8 @@ def main():
                 a = np.array(res)
                 mk = f"{np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}"
                 sm = f"{np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f}"
-                print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f}", flush=True)
+                sl = f"{np.median(a[:, 3]):.3f}/{a[:, 3].max():.3f}"
+                print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11}", flush=True)
             else:
                 print(head, flush=True)
     if not args.success:

@@ -104,19 +104,21 @@ class OrderSearch:
 
     def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
         """Least :meth:`score` of any plan extending ``planned`` (a true lower bound)."""
-        least = self._least_times()
+        least = self.least_arrivals()
         arr = [p.motion.arrival_time for p in planned.values()]
         return self._score_arrivals(
             arr + [least[n] for n in self.problem.names if n not in planned]
         )
 
-    def _least_times(self) -> dict[str, float]:
+    def least_arrivals(self) -> dict[str, float]:
         """Each robot's least motion time to its goal on any graph it may plan on [s].
 
         The least sum of rest-to-rest segment times from start to goal on the
         robot's visibility graph with detour vertices (a superset of the plain
         one), ignoring turns and everyone else: no plan of that robot arrives
-        earlier.
+        earlier. It can be below :meth:`solo_arrivals` (the shortest path,
+        timed): every vertex is a stop, and a longer route through a detour
+        vertex with fewer of them can be faster.
         """
         if not self._least:
             for r in self.problem.robots:
