@@ -3,7 +3,8 @@
 At every monitor sample the executor hands the robot positions read from the
 simulation to :meth:`ConnectivityMonitor.sample`, which measures every
 pairwise range (optionally with Gaussian noise ``communication.range_noise``
-and per-link dropout ``communication.dropout``; links blocked by obstacles
+and per-link dropout ``communication.dropout``, a lost packet holding the
+link for ``communication.link_timeout``; links blocked by obstacles
 (MuJoCo ray casts, ``communication.line_of_sight``) or dropped by a
 ``link_drop`` fault carry nothing), builds the weighted communication graph
 of the robots still alive (DESIGN.md weights), computes λ₂ and, on demand,
@@ -56,9 +57,19 @@ class ConnectivityMonitor:
         self._changed: str | None = None
         self.last_components: list[list[str]] = []
         self._diag = np.arange(len(names))
+        # per link: when its packet was last heard and the weight it had then (dropout)
+        self._heard_at = np.full((len(names), len(names)), -np.inf)
+        self._heard_w = np.zeros((len(names), len(names)))
 
-    def measured_weights(self, d2: np.ndarray, blocked: np.ndarray | None = None) -> np.ndarray:
-        """(N, N) weights from squared true ranges ``d2``: + noise, − dropped/blocked links."""
+    def measured_weights(
+        self, d2: np.ndarray, blocked: np.ndarray | None = None, t: float = 0.0
+    ) -> np.ndarray:
+        """(N, N) weights at time ``t`` from squared true ranges ``d2``.
+
+        Measured ranges get the noise; a link whose packet is lost (``dropout``) keeps
+        the weight it had when last heard for ``link_timeout``, then carries nothing;
+        blocked links (line of sight, link faults) carry nothing at once.
+        """
         n = len(d2)
         dist = np.sqrt(d2)
         if self.comm.range_noise > 0:
@@ -70,6 +81,12 @@ class ConnectivityMonitor:
         if self.comm.dropout > 0:
             lost[self._iu] = self.rng.random(len(self._iu[0])) < self.comm.dropout
             lost |= lost.T
+            heard = ~lost
+            self._heard_at[heard] = t
+            self._heard_w[heard] = w[heard]
+            held = lost & (t - self._heard_at <= self.comm.link_timeout + 1e-9)
+            w = np.where(held, self._heard_w, w)
+            lost &= ~held
         if blocked is not None:
             lost |= blocked
         w = np.where(lost, 0.0, w)
@@ -123,7 +140,7 @@ class ConnectivityMonitor:
             self.graph_changed_at = t
         else:
             self._last_adj = None
-            w = self.measured_weights(d2, blocked)
+            w = self.measured_weights(d2, blocked, t)
             if not np.array_equal(w, self.last_weights):
                 self.graph_changed_at = t
         self.last_weights = w

@@ -71,6 +71,10 @@ class CommunicationSpec:
         line_of_sight: links also need a segment free of obstacles.
         range_noise: standard deviation of measured ranges [m] (monitor only).
         dropout: probability that a link is lost at one monitor sample (monitor only).
+        link_timeout: a link whose packet was lost by ``dropout`` still counts, with
+            its last measured weight, until this long after it was last heard [s]
+            (a neighbour table's timeout; monitor only). Range, line of sight and
+            link faults cut a link at once.
     """
 
     range: float = 8.0
@@ -80,6 +84,7 @@ class CommunicationSpec:
     line_of_sight: bool = False
     range_noise: float = 0.0
     dropout: float = 0.0
+    link_timeout: float = 0.25
 
 
 @dataclass(frozen=True)

@@ -122,6 +122,28 @@ def test_range_noise_and_dropout_change_only_the_measurement(tmp_path):
     assert mission.summary["collisions"] == 0
 
 
+@pytest.mark.parametrize("timeout", [0.0, 0.25])
+def test_a_lost_packet_is_not_a_lost_link(timeout, tmp_path):
+    """10 % packet dropout on paper-s1: without a link timeout every dropped packet on a
+    bridge reads as a disconnection (48 'connectivity_lost' events, 10 replans, the
+    mission gives up); with the default 0.25 s a link lasts until it is not heard for
+    that long, and the team stays connected."""
+    from dataclasses import replace
+
+    sc = load_scenario("paper-s1")
+    comm = replace(sc.problem.communication, dropout=0.1, link_timeout=timeout)
+    mission = run_mission(replace(sc, problem=replace(sc.problem, communication=comm)), tmp_path)
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    lost = sum(e["kind"] == "connectivity_lost" for e in events)
+    if timeout == 0.0:
+        assert not mission.success and "gave up" in mission.summary["reason"]
+        assert lost > 20
+    else:
+        assert mission.success, mission.summary["reason"]
+        assert lost == 0 and mission.summary["replans"] <= 1
+    assert mission.summary["collisions"] == 0
+
+
 def test_monitor_off_runs_the_faults_without_replanning(tmp_path):
     mission = run_mission(load_scenario("faults-push"), tmp_path, monitor=False)
     s = mission.summary

@@ -83,6 +83,7 @@ COMM_KEYS = (
     "line_of_sight",
     "range_noise",
     "dropout",
+    "link_timeout",
 )
 FAULT_KINDS = ("stall", "push", "link_drop", "robot_failure")
 FAULT_KEYS = {
@@ -258,6 +259,7 @@ class Scenario:
                 "line_of_sight": c.line_of_sight,
                 "range_noise": c.range_noise,
                 "dropout": c.dropout,
+                "link_timeout": c.link_timeout,
             },
             "planner": {
                 "clearance": s.clearance,
@@ -520,7 +522,10 @@ def _communication(rd: _Reader, raw: Any) -> CommunicationSpec:
     dropout = rd.number(m.get("dropout", 0.0), "communication.dropout", nonneg=True)
     if dropout >= 1.0:
         raise rd.fail("communication.dropout", f"must be a probability below 1, got {dropout}")
-    return replace(spec, range_noise=noise, dropout=dropout)
+    timeout = rd.number(
+        m.get("link_timeout", d.link_timeout), "communication.link_timeout", nonneg=True
+    )
+    return replace(spec, range_noise=noise, dropout=dropout, link_timeout=timeout)
 
 
 def _monitor(rd: _Reader, raw: Any) -> MonitorSpec:
