@@ -206,9 +206,10 @@ def replan_from_state(
         )
     settings = replace(prob.settings, clearance=c, time_budget=min(prob.settings.time_budget, 10.0))
     problem = Problem(world, tuple(robots), prob.communication, settings)
-    planner = PrioritizedPlanner(problem, sc.name)
     names = [r.name for r in robots]
     late = [n for n in troubled if n in names]
+    # the robots in trouble cannot be relied on to leave their stop points in time
+    planner = PrioritizedPlanner(problem, sc.name, held=frozenset(late))
     order = tuple([n for n in ex.plan.order if n in names and n not in late] + late)
     plan: Plan | None = None
     err: PlanningFailed | None = None

@@ -37,6 +37,10 @@ ON_TRACK = 0.1
 #: waits until it is at rest, the others braked and holding, for at most COAST_WAIT [s].
 COAST_SPEED = 0.02
 COAST_WAIT = 10.0
+#: Step of the predicted-separation trigger over the monitor's horizon [s].
+CONFLICT_DT = 0.1
+#: A robot faster than this times its speed limit (pushed) makes a replan brake urgently.
+OVERSPEED = 1.2
 
 
 class Supervisor:
@@ -273,6 +277,9 @@ class Supervisor:
         comm = self.world.scenario.problem.communication
         self._lambda2_trigger = comm.min_lambda2 + mon.lambda2_margin + CONNECTED_ABOVE
         self._predict_steps = np.linspace(0, mon.horizon / self.control_dt, 5).astype(int)[1:]
+        # the separation prediction looks every CONFLICT_DT over the horizon
+        every = max(1, round(CONFLICT_DT / self.control_dt))
+        self._conflict_steps = every * np.arange(1, int(mon.horizon / CONFLICT_DT + 1e-9) + 1)
         self._slow_conds: dict[str, str] = {}
 
     def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
@@ -360,6 +367,12 @@ class Supervisor:
                 f"{names[i]} has not moved for {t - self._last_progress[i]:.1f} s"
             )
             troubled.add(names[i])
+        off = alive & (err2 > ON_TRACK**2)
+        if mon.horizon > 0 and off.any() and alive.sum() >= 2:
+            conflict = self._predicted_conflict(pos, kk, off)
+            if conflict is not None:
+                slow["separation_prediction"] = conflict[0]
+                troubled.add(conflict[1])
         if mon.horizon > 0 and alive.sum() >= 2:
             # the current deviation carried along the plan, at 4 instants within the horizon
             steps = self._predict_steps
@@ -381,6 +394,38 @@ class Supervisor:
                 )
         self._slow_conds = slow
         conds.update(slow)
+
+    def _predicted_conflict(
+        self, pos: np.ndarray, kk: int, off: np.ndarray
+    ) -> tuple[str, str] | None:
+        """A pair predicted below the separation threshold within the horizon, if any.
+
+        The robots on their reference follow it (with their current deviation); a robot
+        off it (``off``: stalled, blocked, pushed) is taken to stay where it is: the
+        others' plans assumed it would move on. Only pairs with such a robot count.
+
+        Returns:
+            (the trigger's reason, the name of the robot off its reference) or None.
+        """
+        alive = self.faults.alive
+        rows = np.minimum(kk + self._conflict_steps, len(self.ref) - 1)
+        future = self.ref.pos[rows] + (pos - self.ref.pos[kk])[None]
+        future[:, off] = pos[off][None]
+        diff = future[:, :, None, :] - future[:, None, :, :]
+        d2 = np.einsum("sijk,sijk->sij", diff, diff)
+        pair = (off[:, None] | off[None, :]) & alive[:, None] & alive[None, :]
+        hit = (d2 < self._sep2[None]) & pair[None]
+        if not hit.any():
+            return None
+        s_, a, b = (int(x[0]) for x in np.nonzero(hit))
+        names = self.team.names
+        stuck = names[a] if off[a] else names[b]
+        ahead = self._conflict_steps[s_] * self.control_dt
+        return (
+            f"{names[a]}–{names[b]} predicted within the separation in {ahead:.1f} s "
+            f"({stuck} is off its reference)",
+            stuck,
+        )
 
     def _wait_for_coasting(self, t: float, reason: str, urgent: bool, held: str | None) -> bool:
         """Whether the replan waits for stalled robots to come to rest (see COAST_SPEED).
@@ -423,7 +468,14 @@ class Supervisor:
                 f"{len(self.replans)} succeeded); last trigger: {reason}"
             )
             return
-        urgent = any(k.startswith(("failure:", "separation:")) for k in pending_keys)
+        # emergency braking: a robot failed, two robots are (or will soon be) too close, or
+        # a robot moves much faster than it may (pushed): normal braking takes too long
+        vel = self.data.qvel[self.team.vxy]
+        vmax = np.array([r.limits.max_velocity for r in self.world.scenario.problem.robots])
+        urgent = any(
+            k.startswith(("failure:", "separation:")) or k == "separation_prediction"
+            for k in pending_keys
+        ) or bool(np.any(np.einsum("ij,ij->i", vel, vel) > (OVERSPEED * vmax) ** 2))
         if self._wait_for_coasting(t, reason, urgent, held):
             return
         self._attempts += 1

@@ -113,10 +113,14 @@ class PrioritizedPlanner(OrderSearch):
     Attributes:
         problem: the planning problem.
         scenario: scenario name recorded in plans.
+        held: robots whose starts every robot planned before them avoids for good,
+            as if they never moved (replanning: a stalled robot cannot leave its
+            start in time for a robot that would drive over it).
     """
 
     problem: Problem
     scenario: str = ""
+    held: frozenset[str] = frozenset()
     _cspaces: dict[float, ConfigurationSpace] = field(default_factory=dict, repr=False)
     _graphs: dict[tuple[float, bool | str], VisibilityGraph] = field(
         default_factory=dict, repr=False
@@ -298,10 +302,11 @@ class PrioritizedPlanner(OrderSearch):
         conn = prob.settings.connectivity if connectivity is None else connectivity
         if sorted(order) != sorted(prob.names):
             raise ValueError(f"order {order} must name every robot exactly once")
-        # protected starts (None: all of them); robots that never move are always protected
+        # protected starts (None: all of them); robots that never move, and the held ones,
+        # are always protected
         protected: frozenset[str] | None = None
         if protect == "lazy":
-            protected = frozenset(r.name for r in prob.robots if r.start == r.goal)
+            protected = self.held | frozenset(r.name for r in prob.robots if r.start == r.goal)
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
         keys: list[frozenset[str] | None] = []  # the later starts each robot protected

@@ -241,3 +241,33 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
     )
     plan = PrioritizedPlanner(prob).plan()
     assert {r.name for r in plan.robots} == {"a", "b"}
+
+
+def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
+    """Found by fuzzing (6 robots, r6 stalled 7.7 s while r1's plan passes where r6 should
+    have gone on): the predicted-separation trigger fires while r6 is 0.1 m off its
+    reference, the replan waits until r6 has stopped coasting, and plans round where
+    it stands (its start held: the others avoid it for good). Before: r1 ran into r6."""
+    sc = parse_scenario(
+        {
+            "name": "stalled-in-the-way",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 12, "seed": 40, "spacing": 1.0},
+            "random_robots": {"count": 6, "seed": 43, "connected": True},
+            "communication": {"range": 10.0, "range_noise": 0.05},
+            "planner": {"connectivity": True, "time_budget": 10.0},
+            "simulation": {"max_time": 90},
+            "faults": [
+                {"kind": "push", "robot": "r3", "at": 3.21, "impulse": [-17.8, 19.5]},
+                {"kind": "stall", "robot": "r6", "at": 6.13, "duration": 7.7},
+            ],
+        }
+    )
+    mission = run_mission(sc, tmp_path)
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["collisions"] == 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    predicted = [e for e in events if e["kind"] == "trigger" and "predicted within" in e["reason"]]
+    assert predicted and "r6 is off its reference" in predicted[0]["reason"]
+    assert predicted[0]["t"] < 8.0  # long before the 0.3 m tracking trigger would fire
+    assert any(e["kind"] == "replan_deferred" and e["coasting"] == ["r6"] for e in events)

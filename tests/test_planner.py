@@ -591,6 +591,21 @@ def test_an_earlier_robot_drives_over_a_later_start_the_later_robot_leaves_in_ti
             assert np.array_equal(x.motion.departures, y.motion.departures)
 
 
+def test_a_held_robots_start_is_avoided_for_good():
+    """``held`` (replanning: a stalled robot cannot leave in time): a keeps clear of b's
+    start at every instant instead of driving over it."""
+    b = RobotSpec("b", (6.0, 4.0), (6.0, 7.0))
+    pl = PrioritizedPlanner(_a_drives_over_the_start_of(b).problem, held=frozenset({"b"}))
+    plan = pl.plan_order(("a", "b"))
+    _check(plan)
+    assert plan.info["protected_starts"] == ["b"]
+    a = plan.robot("a")
+    t = np.linspace(0.0, a.arrival_time, 4001)
+    sep = 2 * b.radius + pl.problem.settings.clearance
+    assert np.linalg.norm(a.motion.position(t) - np.array(b.start), axis=1).min() >= sep - 1e-6
+    assert a.arrival_time > pl.solo_arrivals()["a"] + 0.1
+
+
 def test_a_later_robot_that_cannot_leave_in_time_gets_its_start_protected():
     """b is too slow to clear a's line before a passes: it finds no plan, its start is
     protected and a is planned again round it."""
