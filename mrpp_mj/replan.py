@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from planner.errors import PlanningFailed
+from planner.errors import PlanningFailed, Unreachable
 from planner.geometry import configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
@@ -217,6 +217,10 @@ def replan_from_state(
         try:
             plan = planner.plan(attempt)
             break
+        except Unreachable as e:
+            failed = [prob.robots[i].name for i in np.flatnonzero(~alive).tolist()]
+            why = f" (failed robots, now obstacles: {', '.join(failed)})" if failed else ""
+            raise Unreachable(e.robot, e.reason + why, e.conflicts) from None
         except PlanningFailed as e:
             err = e
     if plan is None and settings.connectivity:

@@ -17,7 +17,7 @@ from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.monitor import CONNECTED_ABOVE, ReferenceBands
 from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
 from planner.connectivity import communication_weights, connected_stack, lambda2_series
-from planner.errors import MrppError
+from planner.errors import MrppError, Unreachable
 
 if TYPE_CHECKING:
     from mrpp_mj.executor import Executor, ExecutorSettings, Reference
@@ -487,6 +487,14 @@ class Supervisor:
         self._troubled = set()
         try:
             rp = replan_from_state(self._as_executor(), reason, troubled, urgent)
+        except Unreachable as err:
+            # a goal cut off for good (a failed robot blocks the only way): no later replan
+            # can change that, so the mission ends now instead of after max_replans holds
+            self.events.log(
+                t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="end"
+            )
+            self._end(f"no plan: {err}")
+            return
         except MrppError as err:
             # safe fallback: everyone brakes to rest and holds; the trigger stays pending
             self.events.log(

@@ -55,6 +55,10 @@ class PlanningFailed(MissionFailed):
         super().__init__(f"{who}{reason}{extra}")
 
 
+class Unreachable(PlanningFailed):
+    """A goal cannot be reached in the free space at all, whatever the others do."""
+
+
 class SearchGaveUp(PlanningFailed):
     """A search stopped at its effort limit (not a proof that no plan exists)."""
 

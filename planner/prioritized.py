@@ -52,7 +52,7 @@ from typing import Literal
 import numpy as np
 
 from planner.connectivity import communication_links
-from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
+from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp, Unreachable
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
@@ -232,7 +232,7 @@ class PrioritizedPlanner(OrderSearch):
             g = self.graph(robot)
             got = dijkstra(g, g.vertex("start", robot.name), g.vertex("goal", robot.name))
             if got is None:
-                raise PlanningFailed(robot.name, "its goal is not reachable from its start")
+                raise Unreachable(robot.name, "its goal is not reachable from its start")
             self._shortest[robot.name] = got
         return got
 

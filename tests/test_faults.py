@@ -271,3 +271,29 @@ def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     assert predicted and "r6 is off its reference" in predicted[0]["reason"]
     assert predicted[0]["t"] < 8.0  # long before the 0.3 m tracking trigger would fire
     assert any(e["kind"] == "replan_deferred" and e["coasting"] == ["r6"] for e in events)
+
+
+def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
+    """Found by fuzzing: r5 fails on r1's only way to its goal; every replan can only
+    say so again, so the mission ends at the first one (it held and retried 10 times,
+    20 s, before), naming the failed robot."""
+    sc = parse_scenario(
+        {
+            "name": "cut-off",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 12, "seed": 12, "spacing": 1.0},
+            "random_robots": {"count": 6, "seed": 15, "connected": True},
+            "communication": {"range": 4.0},
+            "planner": {"connectivity": True, "time_budget": 10.0},
+            "simulation": {"max_time": 90},
+            "faults": [{"kind": "robot_failure", "robot": "r5", "at": 17.26}],
+        }
+    )
+    mission = run_mission(sc, tmp_path)
+    s = mission.summary
+    assert not mission.success
+    assert "not reachable" in s["reason"] and "failed robots, now obstacles: r5" in s["reason"]
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    ends = [e for e in events if e["kind"] == "replan_failed"]
+    assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < 18.0
+    assert (tmp_path / "summary.json").exists()
