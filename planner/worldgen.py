@@ -173,6 +173,7 @@ def random_robot_positions(
     separation: float,
     connected_range: float | None = None,
     max_tries: int = 200000,
+    reachable: Callable[[np.ndarray, np.ndarray], bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Random starts and goals in the free space, pairwise separated.
 
@@ -185,6 +186,8 @@ def random_robot_positions(
         connected_range: if given, starts (and goals) each form a connected
             communication graph under this range [m].
         max_tries: give up after this many rejected draws.
+        reachable: if given, robot k's goal is drawn again until
+            ``reachable(start_k, goal)`` (e.g. in the same free-space component).
 
     Returns:
         (starts (count, 2), goals (count, 2)) [m].
@@ -195,7 +198,8 @@ def random_robot_positions(
     rng = np.random.default_rng(seed)
     w, h = size
     out = []
-    for _ in range(2):
+    starts = np.zeros((0, 2))  # the starts as drawn (before rounding), for ``reachable``
+    for phase in range(2):
         pts: list[np.ndarray] = []
         placed = np.zeros((count, 2))  # pts as one array, for the separation test
         tries = 0
@@ -217,7 +221,10 @@ def random_robot_positions(
                 continue
             if free_clearance(p[None])[0] <= 0.0:
                 continue
+            if phase == 1 and reachable is not None and not reachable(starts[len(pts)], p):
+                continue
             placed[len(pts)] = p
             pts.append(p)
+        starts = placed.copy()
         out.append(np.round(np.array(pts), 3))
     return out[0], out[1]

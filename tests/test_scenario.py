@@ -319,3 +319,22 @@ def test_exponent_numbers_without_a_dot_are_numbers(tmp_path):
     f.write_text(text.replace("TS", '"1e-3"'))
     with pytest.raises(ScenarioError, match="timestep: expected a number, got a string"):
         load_scenario(f)
+
+
+def test_random_robots_get_goals_they_can_reach():
+    """A wall splits the map: each random robot's goal is drawn in its start's part
+    (found by fuzzing: random teams whose goal was walled off, 'its goal is not
+    reachable from its start')."""
+    for seed in range(6):
+        sc = parse_scenario(
+            {
+                "name": "split",
+                "workspace": {"size": [12.0, 8.0]},
+                "obstacles": [[[5.8, 0.0], [6.2, 0.0], [6.2, 8.0], [5.8, 8.0]]],
+                "random_robots": {"count": 4, "seed": seed, "connected": False},
+                "planner": {"connectivity": False},
+            },
+            "split.yaml",
+        )
+        for r in sc.problem.robots:
+            assert (r.start[0] < 6.0) == (r.goal[0] < 6.0), (seed, r)
