@@ -427,7 +427,7 @@ class Supervisor:
             stuck,
         )
 
-    def _wait_for_coasting(self, t: float, reason: str, urgent: bool, held: str | None) -> bool:
+    def _wait_for_coasting(self, t: float, reason: str, urgent: bool) -> bool:
         """Whether the replan waits for stalled robots to come to rest (see COAST_SPEED).
 
         The first time, every robot brakes to rest and holds; the triggers stay pending and
@@ -443,7 +443,6 @@ class Supervisor:
         ):
             self._coast_since = None
             return False
-        self._pending_triggers["hold"] = held or reason
         if self._coast_since is None:
             self._coast_since = t
             names = [n for n, c in zip(self.team.names, coasting, strict=True) if c]
@@ -457,7 +456,8 @@ class Supervisor:
 
     def _replan(self, t: float, lam: float) -> None:
         mon = self.world.scenario.monitor
-        pending_keys = list(self._pending_triggers)
+        pending = dict(self._pending_triggers)
+        pending_keys = list(pending)
         held = self._pending_triggers.pop("hold", None)
         reason = "; ".join(self._pending_triggers.values()) or held or "retry"
         self._pending_triggers = {}
@@ -476,7 +476,9 @@ class Supervisor:
             k.startswith(("failure:", "separation:")) or k == "separation_prediction"
             for k in pending_keys
         ) or bool(np.any(np.einsum("ij,ij->i", vel, vel) > (OVERSPEED * vmax) ** 2))
-        if self._wait_for_coasting(t, reason, urgent, held):
+        if self._wait_for_coasting(t, reason, urgent):
+            # the triggers stay pending (and the hold, so that it replans once at rest)
+            self._pending_triggers = {**pending, "hold": held or reason}
             return
         self._attempts += 1
         self._last_replan = t
