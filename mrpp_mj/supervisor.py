@@ -48,6 +48,7 @@ class Supervisor:
 
     # set by _setup_triggers
     _lambda2_trigger: float
+    _off_goal_since: float | None  # since when a robot rests off its goal, its plan over
     _bands: ReferenceBands | None
     _quiet_adj: np.ndarray | None
     _quiet_key: bytes
@@ -129,10 +130,38 @@ class Supervisor:
             self._mon_t.append(t)
         if kk >= self._nref - 2:  # at or past the planned makespan
             vel = self.data.qvel[self.team.vxy]
-            far = np.linalg.norm(pos - self.goals, axis=1) > self.settings.goal_tolerance
+            off = np.linalg.norm(pos - self.goals, axis=1)
+            far = off > self.settings.goal_tolerance
             fast = np.linalg.norm(vel, axis=1) > self.settings.settle_speed
             if not ((far & alive).any() or (fast & alive).any()):
                 self._end("")
+            elif on and not (fast & alive).any():
+                self._settle_trigger(t, off, far & alive)
+            else:
+                self._off_goal_since = None
+
+    def _settle_trigger(self, t: float, off: np.ndarray, far: np.ndarray) -> None:
+        """A robot at rest off its goal after the plan has ended: after ``stall_time``, replan.
+
+        Within 0.1 m of its reference (the goal) it counts as on track, so no other trigger
+        fires, and a diff-drive robot left beside its goal (by a push) cannot move sideways:
+        the run would time out. The replan brings it the rest of the way.
+        """
+        mon = self.world.scenario.monitor
+        if self._off_goal_since is None:
+            self._off_goal_since = t
+            return
+        if t - self._off_goal_since < mon.stall_time - 1e-9:
+            return
+        self._off_goal_since = None
+        names = [n for n, f in zip(self.team.names, far, strict=True) if f]
+        for i in np.flatnonzero(far).tolist():
+            why = f"{self.team.names[i]} stopped {off[i]:.3f} m from its goal after its plan"
+            self._pending_triggers[f"settle:{self.team.names[i]}"] = why
+            self.events.log(t, "trigger", reason=why, lambda2=self.monitor.lambda2)
+        self._troubled |= set(names)
+        if mon.replan and t - self._last_replan >= mon.min_replan_interval:
+            self._replan(t, self.monitor.lambda2)
 
     def _monitor_quiet(self, t: float, pos: np.ndarray, kk: int) -> bool:
         """The common monitor sample in one pass; False when the full path is needed.
@@ -250,6 +279,7 @@ class Supervisor:
         self._last_replan = -np.inf
         self._attempts = 0
         self._coast_since: float | None = None  # when a replan began to wait for coasting
+        self._off_goal_since = None
         self._last_progress = np.zeros(self.team.size)
         #: every robot made progress at this time (applied to _last_progress when read)
         self._progress_floor = 0.0
@@ -332,7 +362,7 @@ class Supervisor:
         self._pending_triggers = {
             k: v
             for k, v in self._pending_triggers.items()
-            if k in self._active or k.startswith("failure:") or k == "hold"
+            if k in self._active or k.startswith(("failure:", "settle:")) or k == "hold"
         }
         if self._pending_triggers and mon.replan:
             if t - self._last_replan >= mon.min_replan_interval:

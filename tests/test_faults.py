@@ -297,3 +297,34 @@ def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
     ends = [e for e in events if e["kind"] == "replan_failed"]
     assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < 18.0
     assert (tmp_path / "summary.json").exists()
+
+
+def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
+    """Found by fuzzing: r2 (diff-drive) is pushed after it has arrived; its replan ends
+    with it 0.075 m from its goal: on track (within 0.1 m of the reference), so no trigger
+    fired, and it cannot move sideways, so the run timed out at max_time. Now, at rest off
+    its goal once the plan is over, it is replanned after stall_time."""
+    sc = parse_scenario(
+        {
+            "name": "pushed-beside-its-goal",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 4, "seed": 13, "spacing": 1.0},
+            "random_robots": {"count": 5, "seed": 16, "connected": True},
+            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
+            "communication": {"range": 10.0, "dropout": 0.1},
+            "planner": {"connectivity": True, "time_budget": 10.0},
+            "simulation": {"max_time": 60},
+            "faults": [
+                {"kind": "push", "robot": "r1", "at": 1.77, "impulse": [27.7, 19.6]},
+                {"kind": "push", "robot": "r2", "at": 16.3, "impulse": [13.3, 29.5]},
+            ],
+        }
+    )
+    mission = run_mission(sc, tmp_path)
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["robots"]["r2"]["final_error"] <= 0.05
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert any(
+        e["kind"] == "replan" and "r2 stopped" in e["reason"] and "from its goal" in e["reason"]
+        for e in events
+    )
