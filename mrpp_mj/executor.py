@@ -129,9 +129,15 @@ class Reference:
         yaw: np.ndarray,
         yaw_rate: np.ndarray,
     ) -> Reference:
-        """Rows before ``first`` from this table, then the given rows."""
+        """Rows before ``first`` from this table, then the given rows (row ``first`` on).
+
+        A table that ends before ``first`` is held at its last row up to there, as the
+        executor holds it: the new rows must start at tick ``first``.
+        """
 
         def cat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            if first > len(a):  # held at the end until ``first``
+                a = np.concatenate([a, np.repeat(a[-1:], first - len(a), axis=0)])
             return np.concatenate([a[:first], b])
 
         return Reference(

@@ -304,3 +304,31 @@ def test_quiet_monitor_path_changes_nothing(monkeypatch):
     for key in ("t", "pos", "lambda2", "lambda2_decentralised", "monitor_t"):
         assert np.array_equal(a.arrays[key], b.arrays[key], equal_nan=True), key
     assert [e["kind"] for e in fast.events.events] == [e["kind"] for e in slow.events.events]
+
+
+def test_a_splice_after_the_end_of_a_shorter_table_starts_at_its_tick():
+    """Found by fuzzing: a hold table that ended before the next replan had the new plan's
+    rows appended at its end, so they ran 1.8 s early (1.2 m reference jumps and a
+    collision). The table is held at its last row up to the splice."""
+    import numpy as np
+
+    from mrpp_mj.executor import Reference
+
+    k, n = 5, 2
+    old = Reference(
+        0.01,
+        np.arange(k * n * 2, dtype=float).reshape(k, n, 2),
+        np.ones((k, n, 2)),
+        np.ones((k, n, 2)),
+        np.zeros((k, n)),
+        np.zeros((k, n)),
+        np.ones((k, n)),
+    )
+    rows = (np.full((3, n, 2), -1.0), np.zeros((3, n, 2)), np.zeros((3, n, 2)))
+    new = old.spliced(8, *rows, np.zeros((3, n)), np.zeros((3, n)))
+    assert len(new.pos) == 11
+    assert np.array_equal(new.pos[:5], old.pos)
+    assert np.array_equal(new.pos[5:8], np.repeat(old.pos[-1:], 3, axis=0))  # held
+    assert np.all(new.pos[8:] == -1.0)  # the new rows from tick 8 on
+    inner = old.spliced(2, *rows, np.zeros((3, n)), np.zeros((3, n)))
+    assert len(inner.pos) == 5 and np.all(inner.pos[2:] == -1.0)
