@@ -99,6 +99,61 @@ def _nudge_free(world: World, robots: list) -> list:
     return out
 
 
+def _cert_gap(robots: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs (i < j) and the gap between their discs the planner needs at the starts [m].
+
+    Beyond the clearance the planner keeps its certification margin at the starts too.
+    """
+    iu, ju = np.triu_indices(len(robots), 1)
+    vmax = np.array([r.limits.max_velocity for r in robots])
+    return iu, ju, (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
+
+
+def _nudge_apart(world: World, robots: list) -> tuple[list, list[str]]:
+    """Stop points too close for any plan to start (touching), moved apart (≤ NUDGE each).
+
+    Each such pair moves along the line between them, half the shortfall each, when
+    both new points are free of obstacles (the reference steps there, as for
+    :func:`_nudge_free`).
+
+    Returns:
+        (the robots, a note per pair moved).
+    """
+    if len(robots) < 2:
+        return robots, []
+    out = list(robots)
+    notes = []
+    iu, ju, need = _cert_gap(out)
+    for i, j, gap_need in zip(iu.tolist(), ju.tolist(), need.tolist(), strict=True):
+        a, b = np.asarray(out[i].start), np.asarray(out[j].start)
+        d = float(np.linalg.norm(b - a))
+        short = out[i].radius + out[j].radius + gap_need - d
+        if short <= 0 or d < 1e-9 or short / 2 + 1e-3 > NUDGE:
+            continue
+        u = (b - a) / d
+        step = short / 2 + 1e-3
+        moved = [
+            replace(out[i], start=tuple((a - step * u).tolist())),
+            replace(out[j], start=tuple((b + step * u).tolist())),
+        ]
+        free = all(
+            float(
+                configuration_space(world.size, world.obstacles, r.radius).point_clearance(
+                    np.array([r.start])
+                )[0]
+            )
+            > 1e-4
+            for r in moved
+        )
+        if free:
+            out[i], out[j] = moved
+            notes.append(
+                f"{out[i].name} and {out[j].name} moved apart by {step:.3f} m each at the "
+                "stop points (closer than any plan can start)"
+            )
+    return out, notes
+
+
 def _usable_clearance(world: World, robots: list, nominal: float) -> float:
     """Largest clearance ≤ nominal at which every stop point is a valid start.
 
@@ -109,11 +164,8 @@ def _usable_clearance(world: World, robots: list, nominal: float) -> float:
     radii = np.array([r.radius for r in robots])
     c = nominal
     if len(robots) >= 2:
-        iu, ju = np.triu_indices(len(robots), 1)
+        iu, ju, cert = _cert_gap(robots)
         gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju]
-        # the planner keeps its certification margin beyond the clearance, at the starts too
-        vmax = np.array([r.limits.max_velocity for r in robots])
-        cert = (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
         c = min(c, max(0.0, float(np.min(gap - cert))))
     for r in robots:
         for trial in (c, c / 2, 0.0):
@@ -199,6 +251,8 @@ def replan_from_state(
         start_yaw = float(yaw[i]) if spec.turn_limits is not None else spec.start_yaw
         robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
     robots = _nudge_free(world, robots)
+    robots, moved = _nudge_apart(world, robots)
+    notes += moved
     c = _usable_clearance(world, robots, prob.settings.clearance)
     if c < prob.settings.clearance:
         notes.append(
