@@ -477,12 +477,14 @@ class Supervisor:
             self._coast_since = t
             names = [n for n, c in zip(self.team.names, coasting, strict=True) if c]
             self.events.log(t, "replan_deferred", reason=reason, coasting=names, action="hold")
-            self.ref = self.ref.spliced(
-                self.tick, *hold_rows(self._as_executor(), self.tick, urgent)
-            )
-            self._nref = len(self.ref)
-            self._setup_control()
+            self._splice(hold_rows(self._as_executor(), self.tick, urgent))
         return True
+
+    def _splice(self, rows: tuple[np.ndarray, ...]) -> None:
+        """Replace the reference from the current tick on and set up the control for it."""
+        self.ref = self.ref.spliced(self.tick, *rows)
+        self._nref = len(self.ref)
+        self._setup_control()
 
     def _replan(self, t: float, lam: float) -> None:
         mon = self.world.scenario.monitor
@@ -532,17 +534,10 @@ class Supervisor:
             self.events.log(
                 t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="hold"
             )
-            self.ref = self.ref.spliced(
-                self.tick, *hold_rows(self._as_executor(), self.tick, urgent)
-            )
-            self._nref = len(self.ref)
-            self._setup_control()
+            self._splice(hold_rows(self._as_executor(), self.tick, urgent))
             self._pending_triggers["hold"] = reason
             return
-        rows = splice_rows(self._as_executor(), rp, self.tick)
-        self.ref = self.ref.spliced(self.tick, *rows)
-        self._nref = len(self.ref)
-        self._setup_control()
+        self._splice(splice_rows(self._as_executor(), rp, self.tick))
         self.replans.append(rp)
         self._last_progress[:] = t
         self.events.log(

@@ -9,6 +9,7 @@ the workspace boundary by the same amount.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -48,6 +49,13 @@ def normalize_polygon(points: Sequence[Sequence[float]] | np.ndarray, label: str
         raise GeometryError(f"{label}: expected a list of [x, y] points, got shape {pts.shape}")
     if not np.all(np.isfinite(pts)):
         raise GeometryError(f"{label}: coordinates must be finite numbers")
+    if _plainly_convex(pts.tolist()):
+        return np.array(pts, order="C")  # what the full checks return for it (a copy)
+    return _normalize_checked(pts, label)
+
+
+def _normalize_checked(pts: np.ndarray, label: str) -> np.ndarray:
+    """:func:`normalize_polygon`'s full checks of (n, 2) finite points."""
     if len(pts) > 1 and np.allclose(pts[0], pts[-1]):
         pts = pts[:-1]
     # drop consecutive duplicates
@@ -82,6 +90,44 @@ def normalize_polygon(points: Sequence[Sequence[float]] | np.ndarray, label: str
             f"{pts[bad].tolist()}); split it into convex pieces"
         )
     return np.ascontiguousarray(pts)
+
+
+def _plainly_convex(pts: list[list[float]]) -> bool:
+    """Whether :func:`normalize_polygon`'s checks would return these points as they are.
+
+    True when they are counter-clockwise, do not close on themselves, are far
+    apart, span an area and turn left at every vertex by a wide margin, once
+    round (points on a circle in angular order): then there is nothing to drop
+    or reverse. Anything closer to a degenerate case is left to
+    :func:`normalize_polygon`. Plain Python: the random worlds draw thousands of
+    small candidates, where array calls cost more than the arithmetic.
+    """
+    n = len(pts)
+    if n < 3:
+        return False
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    if not all(math.isfinite(v) for v in xs + ys):
+        return False
+    scale = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+    # normalize_polygon drops a last point np.allclose to the first
+    (x0, y0), (xl, yl) = pts[0], pts[-1]
+    tol_x = 1e-6 + 1e-5 * max(abs(x0), abs(xl))
+    tol_y = 1e-6 + 1e-5 * max(abs(y0), abs(yl))
+    if abs(x0 - xl) <= tol_x and abs(y0 - yl) <= tol_y:
+        return False
+    total, area2 = 0.0, 0.0
+    for k in range(n):
+        ax, ay = pts[k - 1]
+        bx, by = pts[k]
+        cx, cy = pts[(k + 1) % n]
+        ux, uy, vx, vy = bx - ax, by - ay, cx - bx, cy - by
+        lu, lv = math.hypot(ux, uy), math.hypot(vx, vy)
+        turn = ux * vy - uy * vx
+        if lu <= 1e-6 * scale or turn <= 1e-6 * lu * lv:
+            return False
+        total += math.atan2(turn, ux * vx + uy * vy)
+        area2 += bx * cy - cx * by
+    return abs(total - 2.0 * math.pi) < 1e-6 and area2 > 4e-9 * scale * scale
 
 
 def polygon_outside_workspace(poly: np.ndarray, size: tuple[float, float]) -> list[int]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -28,8 +27,6 @@ def random_convex_polygon(
         gaps = rng.uniform(0.4, 1.0, n_vertices)
         ang = np.cumsum(gaps / gaps.sum() * 2.0 * np.pi) + rng.uniform(0, 2 * np.pi)
         pts = centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        if _plainly_convex(pts.tolist()):
-            return pts  # what normalize_polygon returns for it, unchanged
         try:
             return normalize_polygon(pts, "random obstacle")
         except GeometryError:
@@ -38,44 +35,6 @@ def random_convex_polygon(
         f"random obstacles of radius {radius:g} m are degenerate at ({centre[0]:g}, "
         f"{centre[1]:g}) ({MAX_REDRAWS} draws)"
     )
-
-
-def _plainly_convex(pts: list[list[float]]) -> bool:
-    """Whether :func:`normalize_polygon` would return these points (n >= 3) as they are.
-
-    True when they are counter-clockwise, do not close on themselves, are far
-    apart, span an area and turn left at every vertex by a wide margin, once
-    round (points on a circle in angular order): then there is nothing to drop
-    or reverse. Anything closer to a degenerate case is left to
-    :func:`normalize_polygon`. Plain Python: the random worlds draw thousands of
-    small candidates, where array calls cost more than the arithmetic.
-    """
-    n = len(pts)
-    if n < 3:
-        return False
-    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
-    if not all(math.isfinite(v) for v in xs + ys):
-        return False
-    scale = max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
-    # normalize_polygon drops a last point np.allclose to the first
-    (x0, y0), (xl, yl) = pts[0], pts[-1]
-    tol_x = 1e-6 + 1e-5 * max(abs(x0), abs(xl))
-    tol_y = 1e-6 + 1e-5 * max(abs(y0), abs(yl))
-    if abs(x0 - xl) <= tol_x and abs(y0 - yl) <= tol_y:
-        return False
-    total, area2 = 0.0, 0.0
-    for k in range(n):
-        ax, ay = pts[k - 1]
-        bx, by = pts[k]
-        cx, cy = pts[(k + 1) % n]
-        ux, uy, vx, vy = bx - ax, by - ay, cx - bx, cy - by
-        lu, lv = math.hypot(ux, uy), math.hypot(vx, vy)
-        turn = ux * vy - uy * vx
-        if lu <= 1e-6 * scale or turn <= 1e-6 * lu * lv:
-            return False
-        total += math.atan2(turn, ux * vx + uy * vy)
-        area2 += bx * cy - cx * by
-    return abs(total - 2.0 * math.pi) < 1e-6 and area2 > 4e-9 * scale * scale
 
 
 def random_obstacles(
@@ -197,34 +156,31 @@ def random_robot_positions(
     """
     rng = np.random.default_rng(seed)
     w, h = size
-    out = []
-    starts = np.zeros((0, 2))  # the starts as drawn (before rounding), for ``reachable``
+    out: list[tuple[np.ndarray, np.ndarray]] = []  # (rounded, as drawn) per phase
     for phase in range(2):
-        pts: list[np.ndarray] = []
-        placed = np.zeros((count, 2))  # pts as one array, for the separation test
-        tries = 0
-        while len(pts) < count:
+        placed = np.zeros((count, 2))  # the first k are placed (before rounding)
+        k = tries = 0
+        while k < count:
             tries += 1
             if tries > max_tries:
                 raise GeometryError(
-                    f"could not place {count} robots (placed {len(pts)}) in the free space"
+                    f"could not place {count} robots (placed {k}) in the free space"
                 )
-            if connected_range is not None and pts:
-                anchor = pts[int(rng.integers(len(pts)))]
+            if connected_range is not None and k:
+                anchor = placed[int(rng.integers(k))]
                 ang = rng.uniform(0, 2 * np.pi)
                 rad = rng.uniform(separation, 0.9 * connected_range)
                 p = anchor + rad * np.array([np.cos(ang), np.sin(ang)])
             else:
                 p = rng.uniform([0, 0], [w, h])
             # the separation first: it is the cheaper test (either rejection draws again)
-            if pts and np.min(np.linalg.norm(placed[: len(pts)] - p, axis=1)) < separation:
+            if k and np.min(np.linalg.norm(placed[:k] - p, axis=1)) < separation:
                 continue
             if free_clearance(p[None])[0] <= 0.0:
                 continue
-            if phase == 1 and reachable is not None and not reachable(starts[len(pts)], p):
+            if phase == 1 and reachable is not None and not reachable(out[0][1][k], p):
                 continue
-            placed[len(pts)] = p
-            pts.append(p)
-        starts = placed.copy()
-        out.append(np.round(np.array(pts), 3))
-    return out[0], out[1]
+            placed[k] = p
+            k += 1
+        out.append((np.round(placed, 3), placed))
+    return out[0][0], out[1][0]

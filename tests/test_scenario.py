@@ -272,14 +272,14 @@ def test_random_worlds_stay_the_same():
 
 
 def test_plainly_convex_random_polygons_are_what_normalize_returns():
-    """The random worlds' shortcut past normalize_polygon: whenever it takes the points
-    as they are, normalize_polygon returns them unchanged; degenerate draws (tiny,
-    closing, collinear, clockwise) are left to normalize_polygon."""
+    """normalize_polygon's shortcut: whenever it takes the points as they are, the full
+    checks return them unchanged; degenerate draws (tiny, closing, collinear,
+    clockwise) are left to the full checks."""
     import numpy as np
 
     from planner.errors import GeometryError
-    from planner.geometry import normalize_polygon
-    from planner.worldgen import _plainly_convex
+    from planner.geometry import _normalize_checked as normalize_polygon
+    from planner.geometry import _plainly_convex
 
     rng = np.random.default_rng(3)
     taken = 0
