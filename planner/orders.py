@@ -546,22 +546,22 @@ class OrderSearch:
                 if o not in seen:
                     seen.add(o)
                     attempt(o)
+        ranked = sorted(found, key=self.score)
+        if ranked and mode == "auto" and not exhaustive and not ranked[0].connectivity:
+            end = t0 + budget  # a re-plan running past it is given up
+            better = self._neighbourhoods(self._reinsert(ranked[0], room, end), room, end)
+            if better is not ranked[0]:
+                ranked.insert(0, better)  # it scores better
+        # only the plan returned is checked (if it fails, the next best: λ₂ can dip
+        # between the screening samples; the improved plan falls back to its base)
         best: Plan | None = None
-        for p in sorted(found, key=self.score):
+        for p in ranked:
             try:
                 best = self._checked(p)
                 break
-            except PlanningFailed as err:  # λ₂ dips between the screening samples
+            except PlanningFailed as err:
                 tried.append((p.order, f"failed the final check: {err}"))
                 last_error = err
-        if best is not None and mode == "auto" and not exhaustive and not best.connectivity:
-            end = t0 + budget  # a re-plan running past it is given up
-            better = self._neighbourhoods(self._reinsert(best, room, end), room, end)
-            if better is not best:
-                try:
-                    best = self._checked(better)
-                except PlanningFailed as err:  # keep the plan without re-insertion
-                    tried.append((best.order, f"re-insertion failed the final check: {err}"))
         if best is None:
             reason = (
                 f"no priority order gave a valid plan ({len(tried)} tried"
