@@ -177,7 +177,30 @@ def _arc_window(
     Searched from the guesses ``h_lo``, ``h_hi`` (-1: none); returns the two
     times and the two search answers (the next query's guesses).
     """
-    h_lo = _gallop(s, first, end, s_lo + off - 1e-12, False, h_lo)
+    return _fronts_window(t, s, s, off, first, end, s_lo, s_hi, h_lo, h_hi)
+
+
+@njit(cache=True)
+def _fronts_window(
+    t: np.ndarray,
+    fronts: np.ndarray,
+    s: np.ndarray,
+    off: float,
+    first: int,
+    end: int,
+    s_lo: float,
+    s_hi: float,
+    h_lo: int,
+    h_hi: int,
+) -> tuple[float, float, int, int]:
+    """:func:`_arc_window` with the lower end searched in ``fronts`` instead of ``s``.
+
+    ``fronts`` (non-decreasing, ≥ ``s`` row by row) is where a robot's braking
+    region reaches (:meth:`planner.traffic.Traffic.fronts`): the times from the
+    first one at which it reaches ``s_lo`` to the last one at which the robot
+    is at or before ``s_hi``.
+    """
+    h_lo = _gallop(fronts, first, end, s_lo + off - 1e-12, False, h_lo)
     h_hi = _gallop(s, first, end, s_hi + off + 1e-12, True, h_hi)
     t_lo = 0.0 if h_lo - 1 < first else t[h_lo - 1]
     t_hi = INF if h_hi >= end else t[h_hi]
@@ -194,8 +217,11 @@ def arc_windows(
     robot: np.ndarray,
     s_lo: np.ndarray,
     s_hi: np.ndarray,
+    fronts: np.ndarray,
 ) -> np.ndarray:
     """:meth:`planner.traffic.Traffic.times_in_arc_range` over concatenated arc tables.
+
+    The lower ends are searched in ``fronts`` (``s`` itself: the plain arc range).
 
     Each query searches its own robot's rows only (the same answer as a search
     of the whole concatenation: robots' arc ranges are shifted apart), from the
@@ -211,8 +237,8 @@ def arc_windows(
         if r != last:
             h_lo = h_hi = -1
             last = r
-        out[i, 0], out[i, 1], h_lo, h_hi = _arc_window(
-            t, s, off[r], first[r], end[r], s_lo[i], s_hi[i], h_lo, h_hi
+        out[i, 0], out[i, 1], h_lo, h_hi = _fronts_window(
+            t, fronts, s, off[r], first[r], end[r], s_lo[i], s_hi[i], h_lo, h_hi
         )
     return out
 
@@ -552,10 +578,12 @@ def _pair_pieces(
     off: float,
     first: int,
     end: int,
+    ahead: float,
 ) -> tuple[int, int]:
     """The pieces k0 .. k1 - 1 of edge e that segment sg can come within ``reach`` of.
 
-    Those overlapping the edge's chord of the segment's capsule, less those
+    Those overlapping the edge's chord of the segment's capsule (pieces
+    reaching up to ``ahead`` further along the edge than they end), less those
     starting (since departure) after the last time the segment's robot is
     near the edge less ``t_from`` (they only matter for earlier departures);
     an empty range when the capsule misses the edge (the array form's
@@ -569,7 +597,7 @@ def _pair_pieces(
     if not lo <= hi:
         return 0, 0
     base = float(e) * span_l
-    k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo, False)
+    k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo - ahead, False)
     k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
     if t_from > -INF:
         n_lo, n_hi = capsule_chord(
@@ -600,6 +628,7 @@ def separation_forbidden(
     headway: float,
     segs: Segments,
     tables: Tables,
+    fronts: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`planner.sipp.SafeIntervalPlanner._separation_forbidden` of a batch of edges.
 
@@ -661,7 +690,9 @@ def separation_forbidden(
     n_segs = len(seg_len)
     if n_segs == 0:
         return closed, out_e, out
-    # the headway's distance per piece, at its fastest instant (profiles peak half-way)
+    # the headway's braking distance per piece, at its fastest instant (profiles peak
+    # half-way): the piece's capsule reaches that much further along the edge, up to
+    # its end (the robot stops there anyway)
     extra = np.zeros(n_pieces)
     most = np.zeros(n_edges)
     if headway > 0:
@@ -681,18 +712,18 @@ def separation_forbidden(
         grow = 0.0
         for r in range(len(sep)):
             if sep[r] > 0:
-                grow = max(grow, sep[r] + most[e])
+                grow = max(grow, sep[r])
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
         box = _edge_box(origins, dirs, lengths, e, grow)
         for sg in range(n_segs):
             if not _boxes_meet(seg_box, sg, box):
                 continue
             r = seg_robot[sg]
-            reach = sep[r] + most[e] if sep[r] > 0 else 0.0
+            reach = sep[r] if sep[r] > 0 else 0.0
             k0, k1 = _pair_pieces(
                 e, sg, reach, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
                 seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r],
+                first[r], end[r], most[e],
             )  # fmt: skip
             # each piece's capsule against the segment; chains of overlapping rows merged
             d0 = sep[r]
@@ -701,7 +732,7 @@ def separation_forbidden(
             prev_b = 0.0
             chain = False
             for k in range(k0, k1):
-                d = d0 + extra[k] if headway > 0 else d0
+                reach_k = min(p_a1[k] + extra[k], lengths[e]) if headway > 0 else p_a1[k]
                 cx = ox + p_a0[k] * ux
                 cy = oy + p_a0[k] * uy
                 s_lo, s_hi = capsule_chord(
@@ -714,14 +745,14 @@ def separation_forbidden(
                     cy,
                     ux,
                     uy,
-                    p_a1[k] - p_a0[k],
-                    d,
+                    max(reach_k - p_a0[k], 0.0),
+                    d0,
                 )
                 if not s_lo <= s_hi:
                     continue
                 s0 = seg_s0[sg]
-                w_lo, w_hi, h_lo, h_hi = _arc_window(
-                    t, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
+                w_lo, w_hi, h_lo, h_hi = _fronts_window(
+                    t, fronts, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
                 )
                 a = w_lo - p_t1[k]
                 b = w_hi - p_t0[k]
@@ -813,7 +844,7 @@ def tether_pieces(
             k0, k1 = _pair_pieces(
                 e, sg, d, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
                 seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r],
+                first[r], end[r], 0.0,
             )  # fmt: skip
             ax, ay, sx, sy, sl = (
                 seg_a[sg, 0],
@@ -862,9 +893,9 @@ def warm_up() -> float:
     prof = (f7, f7, f7, f7, f7, f1, f1)
     segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
-    separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables)
+    separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
-    arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1)
+    arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)
     return time.perf_counter() - t0

@@ -96,9 +96,10 @@ class PlannerSettings:
         order: ``given``, ``auto``, ``best`` or an explicit list of names.
         connectivity: keep the communication graph connected while moving.
         time_budget: wall-clock budget for order search [s].
-        headway: time headway [s]: a moving robot keeps ``headway * speed``
-            more than the required separation from the others, so that it can
-            brake for a robot that stops dead ahead of it (0: off).
+        headway: time headway [s]: a robot moving at speed v keeps the
+            required separation from the others over the ``headway * v``
+            ahead of it (up to where its segment ends), so that it can brake
+            for a robot that stops dead in front of it (0: off).
     """
 
     clearance: float = 0.1

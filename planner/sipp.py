@@ -145,9 +145,12 @@ class SafeIntervalPlanner:
         start_yaw: heading at the start [rad].
         profiles: the graph's edge profiles under ``limits`` (robots sharing the
             graph and the limits can share them); made if not given.
-        headway: time headway [s]: while moving at speed v the robot keeps
-            ``separation + headway * v`` from the others (a robot that stops
-            dead ahead can then be avoided by braking); 0 disables.
+        headway: time headway [s]: braking room, ``headway * v`` ahead of a
+            robot moving at speed v (up to the end of its segment, where it
+            stops anyway), stays the separation away from the others: the
+            robot keeps it clear of everyone, and keeps clear of the traffic
+            robots' own (:meth:`planner.traffic.Traffic.fronts`), so that
+            either can brake for the other stopping dead; 0 disables.
         sight: obstacles that block communication (``line_of_sight``), inflated
             for the motion between samples (:func:`sight_model`); the tether
             then needs range and line of sight.
@@ -383,6 +386,7 @@ class SafeIntervalPlanner:
             self.headway,
             traffic.columns,
             traffic._tables,
+            traffic.fronts(self.headway),
         )
 
     def _tether_forbidden(

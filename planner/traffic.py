@@ -132,6 +132,7 @@ class Traffic:
         got.__dict__["_seg_units"] = self._seg_units[keep]
         got.__dict__["seg_leave"] = self.seg_leave[keep]
         got.__dict__["_seg_box"] = self._seg_box[keep]
+        got.__dict__["_fronts"] = self._fronts  # shared: indexed like the arc tables
         return got
 
     def after(self, t: float) -> Traffic:
@@ -186,10 +187,16 @@ class Traffic:
         pi, si = np.nonzero(lo <= hi)
         return pi, si, lo[pi, si], hi[pi, si]
 
-    def arc_times(self, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(n, 2) conservative times at which a robot is in arc range [lo, hi] of a segment."""
+    def arc_times(
+        self, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, headway: float = 0.0
+    ) -> np.ndarray:
+        """(n, 2) conservative times at which a robot is in arc range [lo, hi] of a segment.
+
+        With ``headway`` > 0, from the first time its braking region reaches ``lo``
+        (:meth:`fronts`).
+        """
         s0 = self.seg_s0[seg]
-        return self.times_in_arc_range(self.seg_robot[seg], s0 + lo, s0 + hi)
+        return self.times_in_arc_range(self.seg_robot[seg], s0 + lo, s0 + hi, headway)
 
     @cached_property
     def _seg_dirs(self) -> np.ndarray:
@@ -239,8 +246,45 @@ class Traffic:
             np.array(end),
         )
 
+    @cached_property
+    def _fronts(self) -> dict[float, np.ndarray]:
+        return {}
+
+    def fronts(self, headway: float) -> np.ndarray:
+        """How far each robot's braking region reaches, row by row of :attr:`_tables` [m].
+
+        With time headway h, a robot at arc s moving at speed v may need up
+        to s + h·v to stop (it stops at the end of its segment in any case:
+        the plan does). Row i holds the running maximum of that reach up to
+        its time, over the interval since the row before (its speed then is
+        at most the larger of the two rows' speeds, and its arc at most row
+        i's), capped at the end of the segment; it is non-decreasing and at
+        least the arc. The first time a robot's braking region reaches an
+        arc is then searched in it as the arc itself is (shifted the same
+        way). ``h`` ≤ 0: the arcs themselves. Cached per ``h``.
+        """
+        t_all, s_all, off, first, end = self._tables
+        if headway <= 0:
+            return s_all
+        got = self._fronts.get(headway)
+        if got is not None:
+            return got
+        parts = []
+        for r, p in enumerate(self.paths):
+            t = t_all[first[r] : end[r]]
+            s = s_all[first[r] : end[r]] - off[r]
+            v = np.linalg.norm(p.velocity(t), axis=1)
+            v = np.maximum(v, np.concatenate([v[:1], v[:-1]]))  # the larger of two rows
+            cum = p.cumulative
+            seg_end = cum[np.minimum(np.searchsorted(cum, s, side="right"), len(cum) - 1)]
+            seg_end = np.maximum(seg_end, np.concatenate([seg_end[:1], seg_end[:-1]]))
+            reach = np.minimum(s + headway * v + 1e-9, np.maximum(seg_end, s))
+            parts.append(np.maximum.accumulate(np.maximum(reach, s)) + off[r])
+        got = self._fronts[headway] = np.concatenate(parts) if parts else s_all
+        return got
+
     def times_in_arc_range(
-        self, robot: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray
+        self, robot: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray, headway: float = 0.0
     ) -> np.ndarray:
         """Conservative time intervals during which robots' arc lengths lie in [s_lo, s_hi].
 
@@ -248,6 +292,8 @@ class Traffic:
             robot: (Q,) robot index.
             s_lo: (Q,) lower cumulative arc lengths [m].
             s_hi: (Q,) upper cumulative arc lengths [m].
+            headway: with > 0, from the first time the robot's braking region
+                reaches ``s_lo`` (:meth:`fronts`) instead.
 
         Returns:
             (Q, 2) intervals [t_first, t_last] [s] that contain the exact ones
@@ -259,5 +305,13 @@ class Traffic:
         if len(robot) == 0:
             return np.zeros((0, 2))
         return kernels.arc_windows(
-            t, s, off, first, end, robot, np.asarray(s_lo, float), np.asarray(s_hi, float)
+            t,
+            s,
+            off,
+            first,
+            end,
+            robot,
+            np.asarray(s_lo, float),
+            np.asarray(s_hi, float),
+            self.fronts(headway),
         )

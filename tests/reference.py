@@ -133,12 +133,10 @@ def edge_piece_ranges(
     empty = z, z, np.zeros(0), np.zeros(0)
     if len(traffic.seg_len) == 0 or len(piece_edge) == 0:
         return empty
+    most = np.zeros(len(origins))
     if extra is not None:
-        most = np.zeros(len(origins))
         np.maximum.at(most, piece_edge, extra)
-        reach = np.where(dist > 0, dist + most[:, None], 0.0)
-    else:
-        reach = dist
+    reach = dist
     if skip is not None and skip.any():
         todo = np.flatnonzero(~skip)
         ej, si, lo, hi = near_pairs(traffic, origins[todo], dirs[todo], lengths[todo], reach[todo])
@@ -150,7 +148,7 @@ def edge_piece_ranges(
     # the pieces of edge ej overlapping its chord [lo, hi] of segment si's capsule
     span = float(np.max(lengths)) + 1.0
     base = piece_edge * span
-    k0 = np.searchsorted(base + piece_hi, ej * span + lo, side="left")
+    k0 = np.searchsorted(base + piece_hi, ej * span + lo - most[ej], side="left")
     k1 = np.searchsorted(base + piece_lo, ej * span + hi, side="right")
     if piece_t0 is not None and t_from > -np.inf:
         # the last time segment si's robot is near edge ej: pieces starting (since
@@ -179,8 +177,9 @@ def edge_piece_ranges(
     sg = np.repeat(si, cnt)
     e = piece_edge[pk]
     d = np.repeat(dist[ej, traffic.seg_robot[si]], cnt)
-    if extra is not None:
-        d = d + extra[pk]
+    reach_hi = piece_hi[pk]
+    if extra is not None:  # braking room ahead along the edge, up to its end
+        reach_hi = np.minimum(piece_hi[pk] + extra[pk], lengths[e])
     u = dirs[e]
     centre = origins[e] + piece_lo[pk, None] * u
     if lens:
@@ -195,7 +194,7 @@ def edge_piece_ranges(
             traffic.seg_len[sg],
             centre,
             u,
-            piece_hi[pk] - piece_lo[pk],
+            np.maximum(reach_hi - piece_lo[pk], 0.0),
             d,
         )
     hit = s_lo <= s_hi

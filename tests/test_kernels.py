@@ -81,7 +81,7 @@ def test_arc_windows_equal_a_search_of_the_whole_table(rows, queries, sort):
     # planner's do: robots are shifted 1 m apart
     s_lo = np.maximum(np.array([q[1] for q in queries]) * (top[robot] + 0.5), -0.5)
     s_hi = np.minimum(s_lo + np.array([q[2] for q in queries]) * top[robot], top[robot] + 0.5)
-    got = kernels.arc_windows(t, s, off, first, end, robot, s_lo, s_hi)
+    got = kernels.arc_windows(t, s, off, first, end, robot, s_lo, s_hi, s)
     lo_i = np.searchsorted(s, s_lo + off[robot] - 1e-12, side="left") - 1
     hi_i = np.searchsorted(s, s_hi + off[robot] + 1e-12, side="right")
     t_lo = np.where(lo_i < first[robot], 0.0, t[np.clip(lo_i, 0, len(t) - 1)])
@@ -177,7 +177,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
                     t_from,
                     skip=closed,
                 )
-                want = view.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
+                want = view.arc_times(seg, lo, hi, headway) - np.stack([t1[k], t0[k]], axis=1)
                 g_ref, m_ref = grouped_merge(pe[k], want)
                 g_got, m_got = grouped_merge(edge, forb)
                 assert np.array_equal(g_ref, g_got) and np.array_equal(m_ref, m_got)
@@ -186,7 +186,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
                 k, seg, lo, hi = ref.edge_piece_ranges(
                     traffic, e.origins, e.dirs, e.lengths, pe, a0, a1, dist, extra
                 )
-                full = traffic.arc_times(seg, lo, hi) - np.stack([t1[k], t0[k]], axis=1)
+                full = traffic.arc_times(seg, lo, hi, headway) - np.stack([t1[k], t0[k]], axis=1)
                 g_all, m_all = grouped_merge(pe[k], full)
                 for c in np.flatnonzero(closed):
                     mine = m_all[g_all == c]

@@ -138,8 +138,10 @@ def test_bundled_scenarios_plan_and_verify(name):
 
 
 @pytest.mark.parametrize("headway", [0.0, 0.6])
-def test_time_headway_grows_the_gap_with_speed(headway):
-    """A follower keeps separation + headway * speed behind its leader."""
+@pytest.mark.parametrize("order", [("lead", "follow"), ("follow", "lead")])
+def test_time_headway_grows_the_gap_with_speed(headway, order):
+    """A follower keeps separation + headway * speed behind its leader, up to where it
+    stops anyway (the end of its segment), whichever of the two is planned first."""
     from dataclasses import replace
 
     slow = KinematicLimits(max_velocity=0.4)
@@ -149,19 +151,63 @@ def test_time_headway_grows_the_gap_with_speed(headway):
     ]
     p = _problem(robots, size=(17.0, 8.0))
     p = replace(p, settings=replace(p.settings, headway=headway))
-    plan = PrioritizedPlanner(p).plan()
+    plan = PrioritizedPlanner(p).plan(order)
     _check(plan)
-    t = plan.time_grid(0.01)
-    lead, follow = (r.motion for r in plan.robots)
-    gap = np.linalg.norm(lead.position(t) - follow.position(t), axis=1)
-    speed = np.linalg.norm(follow.velocity(t), axis=1)
     need = 2 * 0.25 + p.settings.clearance
-    assert speed.max() > 0.35  # it does drive at speed
-    excess = gap - need - headway * speed
+    slack = _braking_slack(plan, 0.6, need)
     if headway:
-        assert excess.min() >= -1e-6
-    else:  # without headway it tails as closely as the separation allows
-        assert (gap - need - 0.6 * speed).min() < -0.1
+        assert slack >= -1e-6
+    elif order == ("lead", "follow"):  # without headway it tails as closely as it may
+        assert slack < -0.1
+
+
+def _braking_slack(plan, headway, need):
+    """Least distance, less ``need``, from a robot to where another one moving at speed v
+    may still go while it brakes (``headway * v`` ahead, up to its segment's end)."""
+    t = plan.time_grid(0.01)
+    least = np.inf
+    for x in plan.robots:
+        m = x.motion
+        vel = m.velocity(t)
+        speed = np.linalg.norm(vel, axis=1)
+        arc = m.arc(t)
+        cum = m.cumulative
+        seg_end = cum[np.minimum(np.searchsorted(cum, arc, side="right"), len(cum) - 1)]
+        room = np.minimum(headway * speed, np.maximum(seg_end - arc, 0.0))
+        u = vel / np.maximum(speed, 1e-12)[:, None]
+        a = m.position(t)
+        for y in plan.robots:
+            if y is x:
+                continue
+            q = y.motion.position(t) - a
+            along = np.clip(np.sum(q * u, axis=1), 0.0, room)
+            d = np.linalg.norm(q - along[:, None] * u, axis=1)
+            least = min(least, float(np.min(d - need)))
+    return least
+
+
+def test_time_headway_is_room_ahead_not_around():
+    """Braking room lies ahead of a moving robot: two robots starting side by side drive
+    off in parallel lanes at the bare separation, each at its time alone (a headway
+    around them, as before, held the second back until the first was a headway ahead),
+    and still keep each other's braking room."""
+    from dataclasses import replace
+
+    need = 2 * 0.25 + 0.1
+    robots = [
+        RobotSpec("a", (2.0, 4.0), (14.0, 4.0)),
+        RobotSpec("b", (2.0, 4.0 + need + 0.02), (14.0, 4.0 + need + 0.02)),
+    ]
+    p = _problem(robots, size=(17.0, 8.0))
+    p = replace(p, settings=replace(p.settings, headway=0.6))
+    pl = PrioritizedPlanner(p)
+    plan = pl.plan("given")
+    _check(plan)
+    solo = pl.solo_arrivals()
+    for r in plan.robots:
+        assert len(r.waypoints) == 2  # straight on
+        assert r.arrival_time == pytest.approx(solo[r.name], abs=1e-9)
+    assert _braking_slack(plan, 0.6, need) >= -1e-6
 
 
 def _sight_problem(line_of_sight):

@@ -401,3 +401,40 @@ def test_waiting_ties_keep_the_earliest_arrival():
         assert arrivals[0] == pytest.approx(arrivals[1], abs=1e-9)
         compared += 1
     assert compared >= 4 and waited >= 1
+
+
+def test_braking_fronts_bound_the_braking_room_between_table_rows():
+    """Traffic.fronts: at least the arc, non-decreasing, and at each row at least where
+    the robot's braking room (headway * speed ahead, up to its segment's end) reached
+    at any time since the row before; the times it gives contain the exact ones."""
+    rng = np.random.default_rng(5)
+    h = 0.6
+    for _ in range(10):
+        traffic, _ = _random_traffic(rng, 4)
+        fronts = traffic.fronts(h)
+        t_all, s_all, off, first, end = traffic._tables
+        assert np.all(fronts >= s_all) and traffic.fronts(0.0) is s_all
+        for r, p in enumerate(traffic.paths):
+            f = fronts[first[r] : end[r]] - off[r]
+            t = t_all[first[r] : end[r]]
+            assert np.all(np.diff(f) >= 0)
+            fine = np.linspace(0.0, t[-1], 20 * len(t))
+            s = p.arc(fine)
+            v = np.linalg.norm(p.velocity(fine), axis=1)
+            cum = p.cumulative
+            seg_end = cum[np.minimum(np.searchsorted(cum, s, side="right"), len(cum) - 1)]
+            reach = s + np.minimum(h * v, np.maximum(seg_end - s, 0.0))
+            row = np.minimum(np.searchsorted(t, fine, side="left"), len(t) - 1)
+            assert np.all(reach <= f[row] + 1e-6)
+            # the first time the braking room reaches an arc is not missed
+            for target in rng.uniform(0, cum[-1], 5):
+                hit = np.flatnonzero(reach >= target)
+                if len(hit) == 0:
+                    continue
+                seg = int(min(np.searchsorted(cum, target, side="right") - 1, len(cum) - 2))
+                if seg < 0 or len(cum) < 2:
+                    continue
+                k = int(np.flatnonzero(traffic.seg_robot == r)[seg])
+                lo = target - traffic.seg_s0[k]
+                got = traffic.arc_times(np.array([k]), np.array([lo]), np.array([lo]), h)
+                assert got[0, 0] <= fine[hit[0]] + 1e-9
