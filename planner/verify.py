@@ -6,7 +6,11 @@ samples a robot moves at most ``v_max * dt``, so a sampled distance is turned
 into a continuous-time bound by subtracting the motion allowance
 ``(v_i + v_j) * dt / 2``; the checker reports the certified minimum slack.
 Connectivity is certified the same way on a coarser grid: distances are
-raised by the allowance, which can only lower the weights and so λ₂.
+raised by the allowance, which can only lower the weights and so λ₂. With a
+time headway h (``planner.headway``) on a fine grid, every robot's braking
+room (the ``h * v`` ahead of it, up to the end of its segment, v its mean
+speed over the next step) must stay the separation and the same allowance
+away from every other robot at every sample.
 """
 
 from __future__ import annotations
@@ -48,6 +52,9 @@ class Verification:
             distance - (r_i + r_j + c) [m].
         min_lambda2: minimum sampled λ₂ (range only).
         max_speed_ratio: max sampled speed / limit.
+        min_braking_slack: with a time headway, min over ordered pairs and
+            time of the distance from a robot to another's braking room less
+            r_i + r_j + c [m] (``inf`` without headway, or on a coarse grid).
     """
 
     ok: bool
@@ -55,6 +62,7 @@ class Verification:
     min_separation_slack: float = np.inf
     min_lambda2: float = 0.0
     max_speed_ratio: float = 0.0
+    min_braking_slack: float = np.inf
 
 
 def verify_samples(
@@ -154,6 +162,18 @@ def verify_samples(
                     f"{names[a_]} and {names[b_]} closer than r_i + r_j + clearance "
                     f"at t={t[k]:.3f}s (slack {worst[0]:.4f} m)"
                 )
+    braking = np.inf
+    headway = problem.settings.headway
+    if n >= 2 and headway > 0 and continuous and len(t) > 1:
+        rad = np.array([r.radius for r in robots])
+        need = rad[:, None] + rad[None] + c + allow * dt
+        braking, k, a_, b_ = _braking_slack(t, pos, waypoints, headway, need)
+        if braking < -TOL:
+            out.append(
+                f"{names[b_]} within r_i + r_j + clearance of the braking room of "
+                f"{names[a_]} (headway {headway:g} s) at t={t[k]:.3f}s "
+                f"(slack {braking:.4f} m)"
+            )
     lam_min = 0.0
     if n >= 2:
         # λ₂ on a coarser grid, certified for the instants between: every distance
@@ -182,7 +202,49 @@ def verify_samples(
                 f"communication graph λ₂ = {lam_min:.4g} at t={t[k]:.3f}s, not above "
                 f"{comm.min_lambda2}"
             )
-    return Verification(not out, tuple(out), slack, lam_min, speed_ratio)
+    return Verification(not out, tuple(out), slack, lam_min, speed_ratio, braking)
+
+
+def _braking_slack(
+    t: np.ndarray,
+    pos: np.ndarray,
+    waypoints: Sequence[np.ndarray],
+    headway: float,
+    need: np.ndarray,
+) -> tuple[float, int, int, int]:
+    """Least distance from a robot to another's braking room, less ``need`` [a, b].
+
+    A robot's speed and direction over each sample step come from the
+    positions, its arc from the summed steps, and its segment from the arc
+    and its path's vertices; its braking room at a sample is the segment from
+    its position ``min(h * v, left of its segment)`` along its direction.
+
+    Returns:
+        (slack, sample, robot braking, robot in its way), or ``inf`` and zeros.
+    """
+    step = np.diff(pos, axis=0)  # (T-1, N, 2)
+    length = np.linalg.norm(step, axis=-1)
+    speed = length / np.diff(t)[:, None]
+    unit = np.where(length[..., None] > 1e-12, step / np.maximum(length, 1e-300)[..., None], 0.0)
+    arc = np.concatenate([np.zeros((1, pos.shape[1])), np.cumsum(length, axis=0)])[:-1]
+    best = (np.inf, 0, 0, 0)
+    for a in range(pos.shape[1]):
+        wp = np.asarray(waypoints[a])
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+        end = cum[np.minimum(np.searchsorted(cum, arc[:, a] + 1e-9, side="right"), len(cum) - 1)]
+        room = np.minimum(headway * speed[:, a], np.maximum(end - arc[:, a], 0.0))
+        ks = np.flatnonzero(room > 1e-9)
+        if len(ks) == 0:
+            continue
+        p, u = pos[ks, a], unit[ks, a]
+        q = pos[ks] - p[:, None]  # (K, N, 2) the others relative to it
+        along = np.clip(np.einsum("knd,kd->kn", q, u), 0.0, room[ks, None])
+        d = np.linalg.norm(q - along[..., None] * u[:, None], axis=-1) - need[a][None]
+        d[:, a] = np.inf
+        i, b = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[i, b] < best[0]:
+            best = (float(d[i, b]), int(ks[i]), a, int(b))
+    return best
 
 
 def verify_plan(plan: Any, dt: float = VERIFY_DT) -> Verification:

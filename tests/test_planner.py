@@ -683,3 +683,25 @@ def test_a_robot_that_never_moves_is_always_protected():
     _check(plan)
     assert plan.info["protected_starts"] == ["b"]
     assert len(plan.robot("a").waypoints) > 2
+
+
+def test_checker_finds_a_follower_without_braking_room():
+    """The checker measures the braking room: a plan made without headway, where the
+    follower tails its leader at the separation, fails it once the problem asks for a
+    headway; planned with that headway it passes."""
+    from dataclasses import replace
+
+    slow = KinematicLimits(max_velocity=0.4)
+    robots = [
+        RobotSpec("lead", (3.0, 4.0), (15.0, 4.0), limits=slow),
+        RobotSpec("follow", (1.5, 4.0), (13.5, 4.0)),
+    ]
+    p = _problem(robots, size=(17.0, 8.0))
+    tail = PrioritizedPlanner(p).plan(("lead", "follow"))
+    assert verify_plan(tail).min_braking_slack == np.inf  # no headway: not measured
+    with_h = replace(p, settings=replace(p.settings, headway=0.6))
+    res = verify_plan(replace(tail, problem=with_h))
+    assert not res.ok and res.min_braking_slack < -0.1
+    assert any("braking room of follow" in v for v in res.violations), res.violations
+    good = verify_plan(PrioritizedPlanner(with_h).plan(("lead", "follow")))
+    assert good.ok and good.min_braking_slack >= -1e-9
