@@ -317,6 +317,24 @@ class OrderSearch:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
 
+    def _failed_first(
+        self, order: tuple[str, ...], err: PlanningFailed, connectivity: bool | None
+    ) -> tuple[str, ...] | None:
+        """The order to try after ``order`` failed at robot ``err.robot``: that robot first.
+
+        With connectivity, the greedy tether-compatible order from it
+        (:meth:`_connected_order`, robots blocking others' paths late); without,
+        ``order`` with it moved to the front. ``None`` when the failure names no
+        robot, the robot is first already, or no compatible order starts there.
+        """
+        name = err.robot
+        if name is None or name not in order or order[0] == name:
+            return None
+        conn = self.problem.settings.connectivity if connectivity is None else connectivity
+        if conn:
+            return self._connected_order(name, self.solo_arrivals(), score=self.blocking_scores())
+        return (name, *(n for n in order if n != name))
+
     def candidate_orders(self, connectivity: bool | None = None) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates.
 
@@ -525,14 +543,22 @@ class OrderSearch:
                 expect = max(spent, default=0.0)
             return time.perf_counter() - t0 + expect <= budget
 
-        for i, o in enumerate(cands):
+        i = 0
+        while i < len(cands):
+            o = cands[i]
             # out of budget the search ends, except that without a plan in hand the
             # first two heuristic orders are always tried (the first can fail late)
             if i > 0 and not room() and (found or i >= MIN_ORDERS or exhaustive):
                 break
             attempt(o)
-            if not exhaustive and mode == "auto" and found and i >= AUTO_CANDIDATES - 1:
-                break
+            if not exhaustive and mode == "auto":
+                if found and i >= AUTO_CANDIDATES - 1:
+                    break
+                if not found and last_error is not None:
+                    nxt = self._failed_first(o, last_error, connectivity)
+                    if nxt is not None and nxt not in cands:
+                        cands.insert(i + 1, nxt)  # tried next
+            i += 1
         if found and mode == "auto" and not exhaustive:
             self._improve(found, tried, attempt, room)
         if not found and not exhaustive:

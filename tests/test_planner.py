@@ -705,3 +705,33 @@ def test_checker_finds_a_follower_without_braking_room():
     assert any("braking room of follow" in v for v in res.violations), res.violations
     good = verify_plan(PrioritizedPlanner(with_h).plan(("lead", "follow")))
     assert good.ok and good.min_braking_slack >= -1e-9
+
+
+def test_auto_tries_the_robot_that_failed_first_next():
+    """While no order has worked, an order failing at some robot is followed by the
+    tether-compatible order that starts with that robot. In this team (a fuzzing case:
+    connectivity with line of sight) the first two heuristic orders fail at r4 and r6,
+    and the order from r6 works; within a 3 s budget the plain heuristics never got
+    that far."""
+    from mrpp_mj.scenario import parse_scenario
+
+    doc = {
+        "name": "fuzz-17",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 8, "seed": 17, "spacing": 1.0},
+        "random_robots": {"count": 6, "seed": 20, "connected": True},
+        "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
+        "communication": {"range": 10.0, "line_of_sight": True},
+        "planner": {"connectivity": True, "time_budget": 30.0},
+    }
+    sc = parse_scenario(doc, "fuzz-17")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan()
+    _check(plan)
+    tried = plan.info["orders_tried"]
+    heuristic = pl.candidate_orders()
+    assert [tuple(t["order"]) for t in tried[:2]] == heuristic[:2]
+    assert tried[0]["result"].startswith("failed: robot r4:")
+    assert tried[1]["result"].startswith("failed: robot r6:")
+    from_r6 = pl._connected_order("r6", pl.solo_arrivals(), score=pl.blocking_scores())
+    assert tuple(tried[2]["order"]) == from_r6 and tried[2]["result"] == "ok"
