@@ -253,6 +253,13 @@ def replan_from_state(
     robots = _nudge_free(world, robots)
     robots, moved = _nudge_apart(world, robots)
     notes += moved
+    # a stalled robot cannot move, so no plan may rely on it moving (not even one that
+    # plans it first): it stays at its stop point, and once the stall is over and it is
+    # at rest off its goal the settle trigger replans it to its goal
+    stalled = {tm.names[i] for i in np.flatnonzero(ex.faults.stalled & alive).tolist()}
+    if stalled:
+        robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
+        notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
     c = _usable_clearance(world, robots, prob.settings.clearance)
     if c < prob.settings.clearance:
         notes.append(
@@ -277,6 +284,15 @@ def replan_from_state(
             raise Unreachable(e.robot, e.reason + why, e.conflicts) from None
         except PlanningFailed as e:
             err = e
+    if plan is None and stalled:
+        # a stall ends: waiting for it (the team holds, the trigger stays pending) beats
+        # a plan that gives up the connectivity or leaves the stalled robots behind
+        assert err is not None
+        raise PlanningFailed(
+            None,
+            f"no plan with the stalled robots ({', '.join(sorted(stalled))}) kept where they "
+            f"stopped: {err}",
+        )
     if plan is None and settings.connectivity:
         try:
             plan = planner.plan("auto", connectivity=False)

@@ -445,6 +445,10 @@ class PrioritizedPlanner(OrderSearch):
         ignored = later & np.array(
             [protected is not None and o.name not in protected for o in others], dtype=bool
         )
+        # robots that cannot get out of the way (held, or never moving): no pass ignores them
+        fixed = later & np.array(
+            [o.name in self.held or o.start == o.goal for o in others], dtype=bool
+        )
         tether = np.array([conn and o.name in planned for o in others], dtype=bool)
         # the invariant holds with any subset of the earlier robots: the few most often
         # in range make a much cheaper search, and all of them are tried if it fails
@@ -467,14 +471,15 @@ class PrioritizedPlanner(OrderSearch):
         # 1) avoid the protected starts of later robots for good (they can then wait);
         # 2) with detour vertices, first near its path; 3) ignore later robots, which
         #    must then get out of the way themselves (needed when a goal lies on a
-        #    later robot's start), the same three graphs; a late, long plan without
+        #    later robot's start; never the held ones, nor robots that never move:
+        #    they cannot), the same three graphs; a late, long plan without
         #    rings is searched again with the near ones (LATE_RETRY)
         sight, sight_standing = self._sight() if conn else (None, None)
         tried: set[tuple[int, bool, int]] = set()
         for (detours, ignore_later), ti in itertools.product(passes, range(len(tethers))):
             if found is not None and (detours != "near" or ignore_later != found_ignore):
                 break  # only the near rings of the same pass are tried for a late plan
-            if ignore_later and not (later & ~ignored).any():
+            if ignore_later and not (later & ~ignored & ~fixed).any():
                 break  # the same searches as without ignoring them
             if ti > 0 and (found is not None or detours is False):
                 # all tether robots only on graphs with rings, which contain the plain
@@ -484,7 +489,7 @@ class PrioritizedPlanner(OrderSearch):
             if (graph.n_vertices, ignore_later, ti) in tried:
                 continue  # graphs are nested: one as large as before is the same search
             tried.add((graph.n_vertices, ignore_later, ti))
-            dist = np.where(ignored | (later & ignore_later), 0.0, sep)
+            dist = np.where(ignored | (later & ignore_later & ~fixed), 0.0, sep)
             effort = np.inf
             if detours is True:
                 effort = FULL_RING_EVALUATIONS

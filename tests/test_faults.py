@@ -273,6 +273,40 @@ def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     assert any(e["kind"] == "replan_deferred" and e["coasting"] == ["r6"] for e in events)
 
 
+def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
+    """Found by fuzzing (seed 20): r1 stalls at 10.29 s for 7.95 s where r4 must pass.
+    Before, the replan put r1 last with its start held, found no plan (the held start
+    was ignored by the last search pass, so r4 drove over it; then, with that fixed,
+    the fallback order planned r1 first, moving), and r4 hit the stalled r1. Now a
+    stalled robot stays where it stopped in every replan; the team holds until the
+    stall is over and then finishes."""
+    sc = parse_scenario(
+        {
+            "name": "fuzz-20",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 8, "seed": 20, "spacing": 1.0},
+            "random_robots": {"count": 4, "seed": 23, "connected": True},
+            "communication": {"range": 6.0, "range_noise": 0.05, "dropout": 0.1},
+            "planner": {"connectivity": True, "time_budget": 3.0, "headway": 0.4},
+            "simulation": {"max_time": 90},
+            "faults": [
+                {"kind": "stall", "robot": "r1", "at": 10.29, "duration": 7.95},
+                {"kind": "stall", "robot": "r2", "at": 21.8, "duration": 4.63},
+            ],
+        }
+    )
+    mission = run_mission(sc, tmp_path)
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["collisions"] == 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    stall_end = {e["robots"][0]: e["t"] for e in events if e["kind"] == "fault_end"}
+    for e in events:
+        if e["kind"] == "replan" and e["t"] < stall_end["r1"]:
+            raise AssertionError(f"replanned while r1 was stalled: {e}")
+    kept = [e for e in events if e["kind"] == "replan" and "stalled" in str(e["notes"])]
+    assert kept and "kept where they stopped: r2" in str(kept[0]["notes"])
+
+
 def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
     """Found by fuzzing: r5 fails on r1's only way to its goal; every replan can only
     say so again, so the mission ends at the first one (it held and retried 10 times,
