@@ -63,7 +63,7 @@ from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
 from planner.verify import verify_plan
-from planner.visibility import VisibilityGraph, visibility_graph
+from planner.visibility import BURIED, VisibilityGraph, visibility_graph
 
 DETOUR_POINTS = 8
 #: Detour rings of the ``"near"`` graph: around starts and goals this close to the
@@ -232,6 +232,15 @@ class PrioritizedPlanner(OrderSearch):
             g = self.graph(robot)
             got = dijkstra(g, g.vertex("start", robot.name), g.vertex("goal", robot.name))
             if got is None:
+                cs = self.cspace(robot)
+                for what in ("start", "goal"):
+                    depth = -float(cs.point_clearance(np.array([getattr(robot, what)]))[0])
+                    if depth > BURIED:
+                        raise Unreachable(
+                            robot.name,
+                            f"its {what} lies {depth:.3f} m deep inside an obstacle (or a "
+                            "failed robot) inflated by its radius and the clearance",
+                        )
                 raise Unreachable(robot.name, "its goal is not reachable from its start")
             self._shortest[robot.name] = got
         return got

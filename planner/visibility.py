@@ -27,6 +27,8 @@ from planner.geometry import EPS, ConfigurationSpace, ConvexPieces, cross2, segm
 
 ANGLE_EPS = 1e-10
 _ROW_STRIDE = 8.0  # > 2π: separates rows when sorting angles of many sources at once
+#: A start or goal deeper than this inside an inflated obstacle gets no edges [m].
+BURIED = 1e-7
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -279,7 +281,8 @@ def visibility_graph(
 
     Args:
         cspace: configuration space (obstacles inflated by radius + clearance).
-        special_points: (k, 2) starts/goals [m], all in the free space.
+        special_points: (k, 2) starts/goals [m]; one inside an inflated obstacle
+            (replanning: a failed robot became an obstacle over it) gets no edges.
         kinds: kind of each special point.
         labels: robot name of each special point.
         extra_points: (e, 2) additional free vertices (e.g. detour points) [m].
@@ -319,6 +322,12 @@ def visibility_graph(
     if cspace.merged_groups:
         bad = segments_blocked_by_groups(pts[iu], pts[ju], cspace.merged_groups)
         iu, ju = iu[~bad], ju[~bad]
+    if len(special):
+        # a point inside an obstacle sees "out" through the boundary it never crosses
+        buried = np.zeros(len(pts), dtype=bool)
+        buried[: len(special)] = cspace.point_clearance(special.reshape(-1, 2)) < -BURIED
+        keep = ~(buried[iu] | buried[ju])
+        iu, ju = iu[keep], ju[keep]
     w = np.linalg.norm(pts[iu] - pts[ju], axis=1)
     if base is not None:
         old = sp.triu(base.adjacency, k=1).tocoo()

@@ -308,9 +308,10 @@ def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
 
 
 def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
-    """Found by fuzzing: r5 fails on r1's only way to its goal; every replan can only
-    say so again, so the mission ends at the first one (it held and retried 10 times,
-    20 s, before), naming the failed robot."""
+    """Found by fuzzing: r5 fails beside r1's goal (r1's goal is then 0.10 m inside r5's
+    disc inflated by r1's radius and the clearance); every replan can only say so again,
+    so the mission ends at the first one (it held and retried 10 times, 20 s, before),
+    naming the failed robot and the depth."""
     sc = parse_scenario(
         {
             "name": "cut-off",
@@ -326,7 +327,8 @@ def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
     mission = run_mission(sc, tmp_path)
     s = mission.summary
     assert not mission.success
-    assert "not reachable" in s["reason"] and "failed robots, now obstacles: r5" in s["reason"]
+    assert "robot r1: its goal lies 0.101 m deep inside" in s["reason"]
+    assert "failed robots, now obstacles: r5" in s["reason"]
     events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     ends = [e for e in events if e["kind"] == "replan_failed"]
     assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < 18.0

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -122,3 +123,27 @@ def test_graph_grown_from_a_base_equals_a_full_build(seed, spacing, n_extra):
     other = visibility_graph(configuration_space((18.0, 12.0), obs, 0.2), pts, kinds, labels)
     again = visibility_graph(cs, pts, kinds, labels, extra, base=other)
     assert (again.adjacency != full.adjacency).nnz == 0
+
+
+def test_a_start_or_goal_inside_an_obstacle_gets_no_edges():
+    """Replanning turns a failed robot into an obstacle, which may cover another robot's
+    goal. Such a point used to see out through the boundary it never crosses (fuzz seed
+    119: a plan through it failed the checker ten times until the mission gave up); now
+    it has no edges, and the robot whose goal it is is unreachable, with the depth."""
+    from planner.errors import Unreachable
+    from planner.prioritized import PrioritizedPlanner
+    from planner.problem import PlannerSettings, Problem, RobotSpec, World
+
+    box = np.array([[4.0, 2.0], [6.0, 2.0], [6.0, 4.0], [4.0, 4.0]])
+    cs = configuration_space((10.0, 6.0), [box], 0.35)
+    pts = np.array([[1.0, 3.0], [5.0, 3.2], [9.0, 3.0], [8.0, 1.0]])
+    g = visibility_graph(cs, pts, ("start", "goal", "start", "goal"), ("a", "a", "b", "b"))
+    assert g.adjacency[1].nnz == 0  # a's goal, inside the box: isolated
+    assert g.adjacency[0].nnz > 0 and g.adjacency[2, 3] > 0
+    prob = Problem(
+        World((10.0, 6.0), (box,)),
+        (RobotSpec("a", (1.0, 3.0), (5.0, 3.2)), RobotSpec("b", (9.0, 3.0), (8.0, 1.0))),
+        settings=PlannerSettings(connectivity=False),
+    )
+    with pytest.raises(Unreachable, match=r"robot a: its goal lies 1\.150 m deep inside"):
+        PrioritizedPlanner(prob).plan("given")
