@@ -9,7 +9,9 @@
   a large joint damping) and becomes an obstacle for the others; it leaves
   the communication graph and the mission.
 
-Every start and end is logged as an event.
+A diff-drive robot that tips over (a hard push) fails the same way
+(:meth:`FaultInjector.tipped`, a ``tipped_over`` event). Every start and end
+is logged as an event.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ if TYPE_CHECKING:
 #: planar joints of a holonomic robot [N s/m per kg], and for wheel hinges [N m s/rad].
 LOCK_DAMPING_PER_KG = 20.0
 LOCK_DAMPING_WHEEL = 1.0
+#: A diff-drive robot whose up axis tilts below this (its z component: cos 60°) has
+#: tipped over, and fails.
+TIP_UP = 0.5
 
 
 class FaultInjector:
@@ -110,16 +115,42 @@ class FaultInjector:
             details["duration"] = f.duration
             self.active.append(f)
         elif f.kind == "robot_failure":
-            i = idx[0]
-            self.alive[i] = False
-            self.stalled[i] = True
-            name = f.robots[0]
-            if ex.world.scenario.problem.robots[i].model == "holonomic":
-                mass = float(ex.model.body_subtreemass[ex.model.body(f"{name}/base").id])
-                ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_PER_KG * mass
-            else:
-                ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_WHEEL
+            self._fail(idx[0])
         ex.events.log(t, "fault", **details)
+
+    def _fail(self, i: int) -> None:
+        """Robot ``i`` stops for good: actuators off, drive locked."""
+        ex = self.ex
+        self.alive[i] = False
+        self.stalled[i] = True
+        self.all_alive = False
+        self.any_stalled = True
+        name = ex.team.names[i]
+        if ex.world.scenario.problem.robots[i].model == "holonomic":
+            mass = float(ex.model.body_subtreemass[ex.model.body(f"{name}/base").id])
+            ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_PER_KG * mass
+        else:
+            ex.model.dof_damping[self._dofs[i]] = LOCK_DAMPING_WHEEL
+
+    def tipped(self, t: float) -> list[str]:
+        """Diff-drive robots tipped over since the last call: they fail (see :data:`TIP_UP`).
+
+        A robot on its side or back has no grip: its wheels drive it anywhere (fuzz
+        seed 227: pushed at 5.2 m/s, r2 lay on its back and drove away from every new
+        reference until the mission gave up). Each is logged as a ``tipped_over`` event.
+        """
+        tm = self.ex.team
+        if not len(tm.diff_drive):
+            return []
+        q = self.ex.data.qpos[tm.d_qquat[:, None] + np.arange(4)]
+        up = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)  # z of the body's z axis
+        out = []
+        for k in np.flatnonzero((up < TIP_UP) & self.alive[tm.diff_drive]).tolist():
+            i = int(tm.diff_drive[k])
+            self._fail(i)
+            self.ex.events.log(t, "tipped_over", robots=[tm.names[i]], up=round(float(up[k]), 3))
+            out.append(tm.names[i])
+        return out
 
     def _end(self, f: Fault, t: float) -> None:
         idx = [self.index[r] for r in f.robots]

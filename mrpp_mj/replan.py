@@ -213,6 +213,10 @@ def _brake_alive(ex: Executor, urgent: bool) -> dict[int, Brake]:
     }
 
 
+class WaitForStall(PlanningFailed):
+    """No plan while some robots are stalled: the team holds until the stall is over."""
+
+
 def replan_from_state(
     ex: Executor, reason: str, troubled: list[str], urgent: bool = False
 ) -> Replan:
@@ -288,7 +292,7 @@ def replan_from_state(
         # a stall ends: waiting for it (the team holds, the trigger stays pending) beats
         # a plan that gives up the connectivity or leaves the stalled robots behind
         assert err is not None
-        raise PlanningFailed(
+        raise WaitForStall(
             None,
             f"no plan with the stalled robots ({', '.join(sorted(stalled))}) kept where they "
             f"stopped: {err}",

@@ -15,7 +15,7 @@ import numpy as np
 
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.monitor import CONNECTED_ABOVE, ReferenceBands
-from mrpp_mj.replan import Replan, hold_rows, replan_from_state, splice_rows
+from mrpp_mj.replan import Replan, WaitForStall, hold_rows, replan_from_state, splice_rows
 from planner.connectivity import communication_weights, connected_stack, lambda2_series
 from planner.errors import MrppError, Unreachable
 
@@ -105,6 +105,10 @@ class Supervisor:
 
     def _monitor(self, pos: np.ndarray, kk: int) -> None:
         t = float(self.data.time)
+        for name in self.faults.tipped(t):
+            self._pending_triggers[f"failure:{name}"] = f"{name} tipped over"
+            self._troubled.add(name)
+            self._fault_times.append((t, self.faults.alive.copy()))
         alive = self.faults.alive
         if self._bad_qacc.number:
             self.events.log(t, "simulation_unstable", warning="mjWARN_BADQACC")
@@ -534,6 +538,8 @@ class Supervisor:
             self.events.log(
                 t, "replan_failed", reason=reason, error=str(err), lambda2=lam, action="hold"
             )
+            if isinstance(err, WaitForStall):
+                self._attempts -= 1  # waiting for a stall to end is not a failed attempt
             self._splice(hold_rows(self._as_executor(), self.tick, urgent))
             self._pending_triggers["hold"] = reason
             return

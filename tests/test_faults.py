@@ -393,3 +393,34 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     # 12 cm deep is more than two nudges: left as it is (the replan then fails and holds)
     deep = [robots[0], RobotSpec("b", (4.38, 3.0), (9.0, 3.0))]
     assert _nudge_apart(world, deep) == (deep, [])
+
+
+def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
+    """Found by fuzzing (seed 227): a 5.2 m/s push threw a diff-drive robot on its back;
+    lying there it drove away from every new reference until the mission gave up.
+    Now a robot whose up axis tilts more than 60° fails: it becomes an obstacle and
+    the others finish."""
+    sc = parse_scenario(
+        {
+            "name": "tip",
+            "workspace": {"size": [16.0, 10.0]},
+            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
+            "robots": [
+                {"name": "a", "start": [2.0, 3.0], "goal": [14.0, 3.0]},
+                {"name": "b", "start": [2.0, 6.0], "goal": [14.0, 6.0]},
+            ],
+            "communication": {"range": 8.0},
+            "planner": {"connectivity": False},
+            "simulation": {"max_time": 40},
+            "faults": [{"kind": "push", "robot": "b", "at": 4.0, "impulse": [38.5, 35.0]}],
+        }
+    )
+    mission = run_mission(sc, tmp_path)
+    s = mission.summary
+    assert mission.success, s["reason"]
+    assert s["failed_robots"] == ["b"] and s["collisions"] == 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    tipped = [e for e in events if e["kind"] == "tipped_over"]
+    assert len(tipped) == 1 and tipped[0]["robots"] == ["b"] and tipped[0]["up"] < 0.5
+    after = [e for e in events if e["kind"] == "replan" and e["t"] >= tipped[0]["t"]]
+    assert after and after[0]["reason"] == "b tipped over" and after[0]["robots"] == ["a"]
