@@ -19,9 +19,11 @@ started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate; without a plan in hand the first :data:`MIN_ORDERS` are always
 tried), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
-up as soon as it provably cannot beat the best so far. ``best`` tries every order (up to
-:data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
-returned.
+up as soon as it provably cannot beat the best so far. While no order has
+worked, one that fails at some robot is followed by the order starting with
+that robot (:meth:`OrderSearch._failed_first`). ``best`` tries every order (up
+to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
+returned only (the improvement rounds start from the best plan unchecked).
 """
 
 from __future__ import annotations
