@@ -163,6 +163,7 @@ def _gallop(s: np.ndarray, lo: int, hi: int, v: float, right: bool, h: int) -> i
 @njit(cache=True)
 def _arc_window(
     t: np.ndarray,
+    fronts: np.ndarray,
     s: np.ndarray,
     off: float,
     first: int,
@@ -175,27 +176,9 @@ def _arc_window(
     """One robot's times in arc range [s_lo, s_hi] (its rows ``first:end``).
 
     Searched from the guesses ``h_lo``, ``h_hi`` (-1: none); returns the two
-    times and the two search answers (the next query's guesses).
-    """
-    return _fronts_window(t, s, s, off, first, end, s_lo, s_hi, h_lo, h_hi)
-
-
-@njit(cache=True)
-def _fronts_window(
-    t: np.ndarray,
-    fronts: np.ndarray,
-    s: np.ndarray,
-    off: float,
-    first: int,
-    end: int,
-    s_lo: float,
-    s_hi: float,
-    h_lo: int,
-    h_hi: int,
-) -> tuple[float, float, int, int]:
-    """:func:`_arc_window` with the lower end searched in ``fronts`` instead of ``s``.
-
-    ``fronts`` (non-decreasing, ≥ ``s`` row by row) is where a robot's braking
+    times and the two search answers (the next query's guesses). The lower
+    end is searched in ``fronts`` (``s`` itself for the plain range):
+    non-decreasing, ≥ ``s`` row by row, where a robot's braking
     region reaches (:meth:`planner.traffic.Traffic.fronts`): the times from the
     first one at which it reaches ``s_lo`` to the last one at which the robot
     is at or before ``s_hi``.
@@ -237,7 +220,7 @@ def arc_windows(
         if r != last:
             h_lo = h_hi = -1
             last = r
-        out[i, 0], out[i, 1], h_lo, h_hi = _fronts_window(
+        out[i, 0], out[i, 1], h_lo, h_hi = _arc_window(
             t, fronts, s, off[r], first[r], end[r], s_lo[i], s_hi[i], h_lo, h_hi
         )
     return out
@@ -607,7 +590,7 @@ def _pair_pieces(
         last = INF
         if n_lo <= n_hi:
             s0 = seg_s0[sg]
-            last = _arc_window(t, s, off, first, end, s0 + n_lo, s0 + n_hi, -1, -1)[1]
+            last = _arc_window(t, s, s, off, first, end, s0 + n_lo, s0 + n_hi, -1, -1)[1]
         cut = min(max(last - t_from, -0.5), t_span - 0.5)
         base = float(e) * t_span
         k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
@@ -751,7 +734,7 @@ def separation_forbidden(
                 if not s_lo <= s_hi:
                     continue
                 s0 = seg_s0[sg]
-                w_lo, w_hi, h_lo, h_hi = _fronts_window(
+                w_lo, w_hi, h_lo, h_hi = _arc_window(
                     t, fronts, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
                 )
                 a = w_lo - p_t1[k]
