@@ -203,14 +203,49 @@ def _brake_limits(spec: Any, urgent: bool) -> KinematicLimits:
 
 
 def _brake_alive(ex: Executor, urgent: bool) -> dict[int, Brake]:
-    """A stop from the measured position, velocity and acceleration for every live robot."""
+    """A stop from the measured position, velocity and acceleration for every live robot.
+
+    Without ``urgent``, the emergency limits are used all the same when the normal
+    stops bring two robots within :func:`_brakes_meet` of each other: braking along
+    their directions of travel, two robots can run into each other (fuzz seed 219:
+    r1 and r5, both diff-drive, braking for a stalled robot's replan, 5 contacts).
+    """
     d, tm = ex.data, ex.team
     robots = ex.world.scenario.problem.robots
     pos, vel, acc = d.qpos[tm.qxy], d.qvel[tm.vxy], d.qacc[tm.vxy]
-    return {
-        i: brake(pos[i], vel[i], acc[i], _brake_limits(robots[i], urgent))
-        for i in np.flatnonzero(ex.faults.alive).tolist()
-    }
+    alive = np.flatnonzero(ex.faults.alive).tolist()
+    for hard in dict.fromkeys((urgent, True)):
+        out = {i: brake(pos[i], vel[i], acc[i], _brake_limits(robots[i], hard)) for i in alive}
+        if hard or not _brakes_meet(out, pos, ex):
+            break
+    return out
+
+
+#: Stops closer than the sum of the radii plus this share of the clearance meet [-].
+BRAKE_MARGIN = 0.5
+
+
+def _brakes_meet(brakes: dict[int, Brake], pos: np.ndarray, ex: Executor) -> bool:
+    """Whether two robots' stops come too close (failed robots standing).
+
+    Too close: within their radii plus :data:`BRAKE_MARGIN` of the clearance,
+    sampled every control step; pairs that close already are left out.
+    """
+    prob = ex.world.scenario.problem
+    n = len(prob.robots)
+    if n < 2:
+        return False
+    rad = np.array([r.radius for r in prob.robots])
+    need = rad[:, None] + rad[None] + BRAKE_MARGIN * prob.settings.clearance
+    np.fill_diagonal(need, -np.inf)
+    horizon = max((b.duration for b in brakes.values()), default=0.0)
+    t = np.arange(0.0, horizon + ex.control_dt, ex.control_dt)
+    at = np.repeat(pos[None], len(t), axis=0)
+    for i, b in brakes.items():
+        at[:, i] = b.state(t)[0]
+    gap = np.linalg.norm(at[:, :, None] - at[:, None], axis=-1)
+    start_ok = gap[0] >= need
+    return bool(np.any((gap < need) & start_ok[None]))
 
 
 class WaitForStall(PlanningFailed):

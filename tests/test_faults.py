@@ -424,3 +424,45 @@ def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
     assert len(tipped) == 1 and tipped[0]["robots"] == ["b"] and tipped[0]["up"] < 0.5
     after = [e for e in events if e["kind"] == "replan" and e["t"] >= tipped[0]["t"]]
     assert after and after[0]["reason"] == "b tipped over" and after[0]["robots"] == ["a"]
+
+
+def test_brakes_that_would_meet_use_the_emergency_limits(tmp_path):
+    """Found by fuzzing (seed 219, diff-drive): braking at the normal limits for a
+    stalled robot's replan, r1 and r5 ran into each other (5 contacts). When the
+    normal stops of two robots come within their radii plus half the clearance, the
+    emergency limits are used: no contact, and the mission completes."""
+    from mrpp_mj.replan import _brakes_meet
+
+    sc = parse_scenario(
+        {
+            "name": "fuzz-219",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 12, "seed": 219, "spacing": 1.0},
+            "random_robots": {"count": 5, "seed": 222, "connected": True},
+            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
+            "communication": {"range": 4.0, "line_of_sight": True},
+            "planner": {"connectivity": True, "time_budget": 3.0},
+            "simulation": {"max_time": 90},
+            "faults": [
+                {"kind": "stall", "robot": "r4", "at": 3.34, "duration": 5.14},
+                {"kind": "stall", "robot": "r3", "at": 8.22, "duration": 5.89},
+                {"kind": "robot_failure", "robot": "r4", "at": 8.49},
+            ],
+        }
+    )
+    import mrpp_mj.replan as rp
+
+    met = []
+
+    def spy(brakes, pos, ex):
+        met.append(_brakes_meet(brakes, pos, ex))
+        return met[-1]
+
+    orig, rp._brakes_meet = rp._brakes_meet, spy
+    try:
+        mission = run_mission(sc, tmp_path)
+    finally:
+        rp._brakes_meet = orig
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["collisions"] == 0
+    assert any(met)  # the normal stops would have met at least once
