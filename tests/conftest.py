@@ -18,3 +18,24 @@ def free_points(cs, rng, n):
         p = rng.uniform([xmin, ymin], [xmax, ymax], (4 * n, 2))
         out.extend(p[cs.point_clearance(p) > 1e-3])
     return np.array(out[:n])
+
+
+def fuzz_team(name, obstacles, robots, *, model=None, **sections):
+    """A scenario document like those of ``bench/fuzz.py``: a random team on 24 x 16 m.
+
+    ``obstacles`` and ``robots`` are (count, seed) of the random obstacles (spacing
+    1 m) and of the random connected team; ``sections`` are further top-level keys
+    (``communication``, ``planner``, ``faults``...). ``simulation.max_time`` is 90 s
+    unless given.
+    """
+    doc = {
+        "name": name,
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": obstacles[0], "seed": obstacles[1], "spacing": 1.0},
+        "random_robots": {"count": robots[0], "seed": robots[1], "connected": True},
+        "simulation": {"max_time": 90},
+    }
+    if model is not None:
+        doc["robot_defaults"] = {"model": model, "max_velocity": 1.0}
+    doc.update(sections)
+    return doc

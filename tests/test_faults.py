@@ -11,6 +11,8 @@ from mrpp_mj.run import run_mission
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from planner.connectivity import communication_weights, lambda2_series
 
+from .conftest import fuzz_team
+
 FAULT_SCENARIOS = sorted(n for n in bundled_scenarios() if n.startswith("faults-"))
 
 
@@ -249,19 +251,17 @@ def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     reference, the replan waits until r6 has stopped coasting, and plans round where
     it stands (its start held: the others avoid it for good). Before: r1 ran into r6."""
     sc = parse_scenario(
-        {
-            "name": "stalled-in-the-way",
-            "workspace": {"size": [24.0, 16.0]},
-            "random_obstacles": {"count": 12, "seed": 40, "spacing": 1.0},
-            "random_robots": {"count": 6, "seed": 43, "connected": True},
-            "communication": {"range": 10.0, "range_noise": 0.05},
-            "planner": {"connectivity": True, "time_budget": 10.0},
-            "simulation": {"max_time": 90},
-            "faults": [
+        fuzz_team(
+            "stalled-in-the-way",
+            (12, 40),
+            (6, 43),
+            communication={"range": 10.0, "range_noise": 0.05},
+            planner={"connectivity": True, "time_budget": 10.0},
+            faults=[
                 {"kind": "push", "robot": "r3", "at": 3.21, "impulse": [-17.8, 19.5]},
                 {"kind": "stall", "robot": "r6", "at": 6.13, "duration": 7.7},
             ],
-        }
+        )
     )
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
@@ -281,19 +281,17 @@ def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
     stalled robot stays where it stopped in every replan; the team holds until the
     stall is over and then finishes."""
     sc = parse_scenario(
-        {
-            "name": "fuzz-20",
-            "workspace": {"size": [24.0, 16.0]},
-            "random_obstacles": {"count": 8, "seed": 20, "spacing": 1.0},
-            "random_robots": {"count": 4, "seed": 23, "connected": True},
-            "communication": {"range": 6.0, "range_noise": 0.05, "dropout": 0.1},
-            "planner": {"connectivity": True, "time_budget": 3.0, "headway": 0.4},
-            "simulation": {"max_time": 90},
-            "faults": [
+        fuzz_team(
+            "fuzz-20",
+            (8, 20),
+            (4, 23),
+            communication={"range": 6.0, "range_noise": 0.05, "dropout": 0.1},
+            planner={"connectivity": True, "time_budget": 3.0, "headway": 0.4},
+            faults=[
                 {"kind": "stall", "robot": "r1", "at": 10.29, "duration": 7.95},
                 {"kind": "stall", "robot": "r2", "at": 21.8, "duration": 4.63},
             ],
-        }
+        )
     )
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
@@ -313,16 +311,14 @@ def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
     so the mission ends at the first one (it held and retried 10 times, 20 s, before),
     naming the failed robot and the depth."""
     sc = parse_scenario(
-        {
-            "name": "cut-off",
-            "workspace": {"size": [24.0, 16.0]},
-            "random_obstacles": {"count": 12, "seed": 12, "spacing": 1.0},
-            "random_robots": {"count": 6, "seed": 15, "connected": True},
-            "communication": {"range": 4.0},
-            "planner": {"connectivity": True, "time_budget": 10.0},
-            "simulation": {"max_time": 90},
-            "faults": [{"kind": "robot_failure", "robot": "r5", "at": 17.26}],
-        }
+        fuzz_team(
+            "cut-off",
+            (12, 12),
+            (6, 15),
+            communication={"range": 4.0},
+            planner={"connectivity": True, "time_budget": 10.0},
+            faults=[{"kind": "robot_failure", "robot": "r5", "at": 17.26}],
+        )
     )
     mission = run_mission(sc, tmp_path)
     s = mission.summary
@@ -341,20 +337,19 @@ def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
     fired, and it cannot move sideways, so the run timed out at max_time. Now, at rest off
     its goal once the plan is over, it is replanned after stall_time."""
     sc = parse_scenario(
-        {
-            "name": "pushed-beside-its-goal",
-            "workspace": {"size": [24.0, 16.0]},
-            "random_obstacles": {"count": 4, "seed": 13, "spacing": 1.0},
-            "random_robots": {"count": 5, "seed": 16, "connected": True},
-            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
-            "communication": {"range": 10.0, "dropout": 0.1},
-            "planner": {"connectivity": True, "time_budget": 10.0},
-            "simulation": {"max_time": 60},
-            "faults": [
+        fuzz_team(
+            "pushed-beside-its-goal",
+            (4, 13),
+            (5, 16),
+            model="diff_drive",
+            communication={"range": 10.0, "dropout": 0.1},
+            planner={"connectivity": True, "time_budget": 10.0},
+            simulation={"max_time": 60},
+            faults=[
                 {"kind": "push", "robot": "r1", "at": 1.77, "impulse": [27.7, 19.6]},
                 {"kind": "push", "robot": "r2", "at": 16.3, "impulse": [13.3, 29.5]},
             ],
-        }
+        )
     )
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
@@ -434,21 +429,19 @@ def test_brakes_that_would_meet_use_the_emergency_limits(tmp_path):
     from mrpp_mj.replan import _brakes_meet
 
     sc = parse_scenario(
-        {
-            "name": "fuzz-219",
-            "workspace": {"size": [24.0, 16.0]},
-            "random_obstacles": {"count": 12, "seed": 219, "spacing": 1.0},
-            "random_robots": {"count": 5, "seed": 222, "connected": True},
-            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
-            "communication": {"range": 4.0, "line_of_sight": True},
-            "planner": {"connectivity": True, "time_budget": 3.0},
-            "simulation": {"max_time": 90},
-            "faults": [
+        fuzz_team(
+            "fuzz-219",
+            (12, 219),
+            (5, 222),
+            model="diff_drive",
+            communication={"range": 4.0, "line_of_sight": True},
+            planner={"connectivity": True, "time_budget": 3.0},
+            faults=[
                 {"kind": "stall", "robot": "r4", "at": 3.34, "duration": 5.14},
                 {"kind": "stall", "robot": "r3", "at": 8.22, "duration": 5.89},
                 {"kind": "robot_failure", "robot": "r4", "at": 8.49},
             ],
-        }
+        )
     )
     import mrpp_mj.replan as rp
 

@@ -715,15 +715,16 @@ def test_auto_tries_the_robot_that_failed_first_next():
     that far."""
     from mrpp_mj.scenario import parse_scenario
 
-    doc = {
-        "name": "fuzz-17",
-        "workspace": {"size": [24.0, 16.0]},
-        "random_obstacles": {"count": 8, "seed": 17, "spacing": 1.0},
-        "random_robots": {"count": 6, "seed": 20, "connected": True},
-        "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
-        "communication": {"range": 10.0, "line_of_sight": True},
-        "planner": {"connectivity": True, "time_budget": 30.0},
-    }
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "fuzz-17",
+        (8, 17),
+        (6, 20),
+        model="diff_drive",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 30.0},
+    )
     sc = parse_scenario(doc, "fuzz-17")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     plan = pl.plan()
