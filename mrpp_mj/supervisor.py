@@ -369,7 +369,10 @@ class Supervisor:
             if k in self._active or k.startswith(("failure:", "settle:")) or k == "hold"
         }
         if self._pending_triggers and mon.replan:
-            if t - self._last_replan >= mon.min_replan_interval:
+            # a robot failure replans at once (the others' plans may run into it); its
+            # trigger is consumed by that replan, so this adds one replan per failure
+            failure = any(k.startswith("failure:") for k in self._pending_triggers)
+            if failure or t - self._last_replan >= mon.min_replan_interval:
                 self._replan(t, lam)
 
     def _slow_triggers(

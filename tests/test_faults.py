@@ -459,3 +459,38 @@ def test_brakes_that_would_meet_use_the_emergency_limits(tmp_path):
     assert mission.success, mission.summary["reason"]
     assert mission.summary["collisions"] == 0
     assert any(met)  # the normal stops would have met at least once
+
+
+def test_a_robot_failure_replans_at_once(tmp_path):
+    """Found by fuzzing (seed 315): r3 failed 0.4 s after a replan, and the failure's
+    replan waited for min_replan_interval (2 s); meanwhile r5 drove into r3. A failure
+    now replans at once (one extra replan per failure): no contact."""
+    sc = parse_scenario(
+        fuzz_team(
+            "fuzz-315",
+            (12, 315),
+            (6, 318),
+            model="holonomic",
+            communication={
+                "range": 4.0,
+                "line_of_sight": True,
+                "range_noise": 0.05,
+                "dropout": 0.1,
+            },
+            planner={"connectivity": True, "time_budget": 3.0},
+            faults=[
+                {"kind": "stall", "robot": "r2", "at": 1.97, "duration": 5.96},
+                {"kind": "link_drop", "robots": ["r1", "r6"], "at": 2.37, "duration": 4.07},
+                {"kind": "robot_failure", "robot": "r3", "at": 8.4},
+            ],
+        )
+    )
+    mission = run_mission(sc, tmp_path)
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["collisions"] == 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    replans = [e for e in events if e["kind"] == "replan"]
+    failed = next(e for e in replans if e["reason"] == "robot_failure of r3")
+    before = [e for e in replans if e["t"] < failed["t"]]
+    assert failed["t"] - 8.4 < 0.11  # within one monitor period of the failure
+    assert before and failed["t"] - before[-1]["t"] < sc.monitor.min_replan_interval
