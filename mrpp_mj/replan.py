@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from planner.errors import PlanningFailed, Unreachable
-from planner.geometry import configuration_space
+from planner.geometry import ConfigurationSpace, configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 from planner.problem import KinematicLimits, Problem, World
@@ -81,14 +81,35 @@ def _disc_polygon(centre: np.ndarray, radius: float) -> np.ndarray:
 NUDGE = 0.05
 
 
-def _nudge_free(world: World, robots: list) -> list:
+class _Spaces:
+    """The configuration spaces of one world, each inflation built once.
+
+    A replan needs them per robot radius in several steps (about 6 ms a build with
+    30 obstacles: up to a second per replan of 50 robots when built per robot).
+    """
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self._got: dict[float, ConfigurationSpace] = {}
+
+    def __call__(self, inflation: float) -> ConfigurationSpace:
+        key = round(inflation, 12)
+        cs = self._got.get(key)
+        if cs is None:
+            w = self.world
+            cs = self._got[key] = configuration_space(w.size, w.obstacles, key)
+        return cs
+
+
+def _nudge_free(world: World, robots: list, spaces: _Spaces | None = None) -> list:
     """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE)."""
     from shapely.geometry import Point
     from shapely.ops import nearest_points
 
+    spaces = spaces or _Spaces(world)
     out = []
     for r in robots:
-        cs = configuration_space(world.size, world.obstacles, r.radius)
+        cs = spaces(r.radius)
         clear = float(cs.point_clearance(np.array([r.start]))[0])
         if -NUDGE <= clear <= 1e-4:
             free = cs.free.buffer(-2e-3)
@@ -109,7 +130,9 @@ def _cert_gap(robots: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return iu, ju, (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
 
 
-def _nudge_apart(world: World, robots: list) -> tuple[list, list[str]]:
+def _nudge_apart(
+    world: World, robots: list, spaces: _Spaces | None = None
+) -> tuple[list, list[str]]:
     """Stop points too close for any plan to start (touching), moved apart (≤ NUDGE each).
 
     Each such pair moves along the line between them, half the shortfall each, when
@@ -121,6 +144,7 @@ def _nudge_apart(world: World, robots: list) -> tuple[list, list[str]]:
     """
     if len(robots) < 2:
         return robots, []
+    spaces = spaces or _Spaces(world)
     out = list(robots)
     notes = []
     iu, ju, need = _cert_gap(out)
@@ -137,13 +161,7 @@ def _nudge_apart(world: World, robots: list) -> tuple[list, list[str]]:
             replace(out[j], start=tuple((b + step * u).tolist())),
         ]
         free = all(
-            float(
-                configuration_space(world.size, world.obstacles, r.radius).point_clearance(
-                    np.array([r.start])
-                )[0]
-            )
-            > 1e-4
-            for r in moved
+            float(spaces(r.radius).point_clearance(np.array([r.start]))[0]) > 1e-4 for r in moved
         )
         if free:
             out[i], out[j] = moved
@@ -154,12 +172,15 @@ def _nudge_apart(world: World, robots: list) -> tuple[list, list[str]]:
     return out, notes
 
 
-def _usable_clearance(world: World, robots: list, nominal: float) -> float:
+def _usable_clearance(
+    world: World, robots: list, nominal: float, spaces: _Spaces | None = None
+) -> float:
     """Largest clearance ≤ nominal at which every stop point is a valid start.
 
     Raises:
         PlanningFailed: a stop point is in collision even with zero clearance.
     """
+    spaces = spaces or _Spaces(world)
     stops = np.array([r.start for r in robots])
     radii = np.array([r.radius for r in robots])
     c = nominal
@@ -169,12 +190,12 @@ def _usable_clearance(world: World, robots: list, nominal: float) -> float:
         c = min(c, max(0.0, float(np.min(gap - cert))))
     for r in robots:
         for trial in (c, c / 2, 0.0):
-            cs = configuration_space(world.size, world.obstacles, r.radius + trial)
+            cs = spaces(r.radius + trial)
             if float(cs.point_clearance(np.array([r.start]))[0]) > 1e-6:
                 c = trial
                 break
         else:
-            cs = configuration_space(world.size, world.obstacles, r.radius)
+            cs = spaces(r.radius)
             depth = -float(cs.point_clearance(np.array([r.start]))[0])
             raise PlanningFailed(
                 r.name,
@@ -289,8 +310,9 @@ def replan_from_state(
             stop = np.asarray(spec.goal, dtype=float)
         start_yaw = float(yaw[i]) if spec.turn_limits is not None else spec.start_yaw
         robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
-    robots = _nudge_free(world, robots)
-    robots, moved = _nudge_apart(world, robots)
+    spaces = _Spaces(world)
+    robots = _nudge_free(world, robots, spaces)
+    robots, moved = _nudge_apart(world, robots, spaces)
     notes += moved
     # a stalled robot cannot move, so no plan may rely on it moving (not even one that
     # plans it first): it stays at its stop point, and once the stall is over and it is
@@ -299,7 +321,7 @@ def replan_from_state(
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
-    c = _usable_clearance(world, robots, prob.settings.clearance)
+    c = _usable_clearance(world, robots, prob.settings.clearance, spaces)
     if c < prob.settings.clearance:
         notes.append(
             f"clearance reduced from {prob.settings.clearance:g} to {c:.3f} m at the stop points"

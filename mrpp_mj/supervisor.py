@@ -99,15 +99,18 @@ class Supervisor:
         self.recheck_contacts()  # a push changes a velocity
         for f in self.faults.update(t):
             if f.kind == "robot_failure":
-                self._pending_triggers[f"failure:{f.robots[0]}"] = f"robot_failure of {f.robots[0]}"
-                self._troubled.add(f.robots[0])
+                self._failed(f.robots[0], f"robot_failure of {f.robots[0]}")
             self._fault_times.append((t, self.faults.alive.copy()))
+
+    def _failed(self, name: str, why: str) -> None:
+        """A robot failed (a fault, or it tipped over): replan at once (see ``_replan_if_due``)."""
+        self._pending_triggers[f"failure:{name}"] = why
+        self._troubled.add(name)
 
     def _monitor(self, pos: np.ndarray, kk: int) -> None:
         t = float(self.data.time)
         for name in self.faults.tipped(t):
-            self._pending_triggers[f"failure:{name}"] = f"{name} tipped over"
-            self._troubled.add(name)
+            self._failed(name, f"{name} tipped over")
             self._fault_times.append((t, self.faults.alive.copy()))
         alive = self.faults.alive
         if self._bad_qacc.number:
@@ -164,8 +167,7 @@ class Supervisor:
             self._pending_triggers[f"settle:{self.team.names[i]}"] = why
             self.events.log(t, "trigger", reason=why, lambda2=self.monitor.lambda2)
         self._troubled |= set(names)
-        if mon.replan and t - self._last_replan >= mon.min_replan_interval:
-            self._replan(t, self.monitor.lambda2)
+        self._replan_if_due(t, self.monitor.lambda2)
 
     def _monitor_quiet(self, t: float, pos: np.ndarray, kk: int) -> bool:
         """The common monitor sample in one pass; False when the full path is needed.
@@ -368,12 +370,20 @@ class Supervisor:
             for k, v in self._pending_triggers.items()
             if k in self._active or k.startswith(("failure:", "settle:")) or k == "hold"
         }
-        if self._pending_triggers and mon.replan:
-            # a robot failure replans at once (the others' plans may run into it); its
-            # trigger is consumed by that replan, so this adds one replan per failure
-            failure = any(k.startswith("failure:") for k in self._pending_triggers)
-            if failure or t - self._last_replan >= mon.min_replan_interval:
-                self._replan(t, lam)
+        self._replan_if_due(t, lam)
+
+    def _replan_if_due(self, t: float, lam: float) -> None:
+        """Replan for the pending triggers once ``min_replan_interval`` has passed.
+
+        A robot failure replans at once (the others' plans may run into it); its
+        trigger is consumed by that replan, so this adds one replan per failure.
+        """
+        mon = self.world.scenario.monitor
+        if not (self._pending_triggers and mon.replan):
+            return
+        failure = any(k.startswith("failure:") for k in self._pending_triggers)
+        if failure or t - self._last_replan >= mon.min_replan_interval:
+            self._replan(t, lam)
 
     def _slow_triggers(
         self,

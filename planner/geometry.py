@@ -282,6 +282,22 @@ class ConfigurationSpace:
         return box(xmin, ymin, xmax, ymax).difference(self.union)
 
     @cached_property
+    def _free_parts(self) -> list[Polygon]:
+        parts = list(getattr(self.free, "geoms", [self.free]))
+        for part in parts:
+            shapely.prepare(part)
+        return parts
+
+    def free_part(self, point: np.ndarray) -> int:
+        """Index of the connected part of the free space that covers ``point``, else -1.
+
+        Two points are joined by a collision-free path exactly when they are in the
+        same part.
+        """
+        at = Point(float(point[0]), float(point[1]))
+        return next((k for k, g in enumerate(self._free_parts) if g.covers(at)), -1)
+
+    @cached_property
     def corners(self) -> np.ndarray:
         """Convex corners of the merged inflated obstacles inside the free rectangle (k, 2) [m].
 

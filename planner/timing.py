@@ -466,6 +466,32 @@ class TimedPath:
         t = np.linspace(0.0, end, n + 1)
         return t, self.arc(t)
 
+    @cached_property
+    def _braking(self) -> dict[float, np.ndarray]:
+        return {}
+
+    def braking_reach(self, headway: float) -> np.ndarray:
+        """How far the braking room reaches, row by row of :attr:`arc_table` [m of arc].
+
+        With time headway h, the robot at arc s moving at speed v may need up to
+        s + h·v to stop (it stops at the end of its segment in any case: the plan
+        does). Row i holds the running maximum of that reach up to its time, over
+        the interval since the row before (its speed then is at most the larger of
+        the two rows' speeds, and its arc at most row i's), capped at the end of
+        the segment; it is non-decreasing and at least the arc. Cached per ``h``.
+        """
+        got = self._braking.get(headway)
+        if got is None:
+            t, s = self.arc_table
+            v = np.linalg.norm(self.velocity(t), axis=1)
+            v = np.maximum(v, np.concatenate([v[:1], v[:-1]]))  # the larger of two rows
+            cum = self.cumulative
+            seg_end = cum[np.minimum(np.searchsorted(cum, s, side="right"), len(cum) - 1)]
+            seg_end = np.maximum(seg_end, np.concatenate([seg_end[:1], seg_end[:-1]]))
+            reach = np.minimum(s + headway * v + 1e-9, np.maximum(seg_end, s))
+            got = self._braking[headway] = np.maximum.accumulate(np.maximum(reach, s))
+        return got
+
 
 @dataclass(frozen=True)
 class Brake:

@@ -251,36 +251,20 @@ class Traffic:
         return {}
 
     def fronts(self, headway: float) -> np.ndarray:
-        """How far each robot's braking region reaches, row by row of :attr:`_tables` [m].
+        """How far each robot's braking room reaches, row by row of :attr:`_tables` [m].
 
-        With time headway h, a robot at arc s moving at speed v may need up
-        to s + h·v to stop (it stops at the end of its segment in any case:
-        the plan does). Row i holds the running maximum of that reach up to
-        its time, over the interval since the row before (its speed then is
-        at most the larger of the two rows' speeds, and its arc at most row
-        i's), capped at the end of the segment; it is non-decreasing and at
-        least the arc. The first time a robot's braking region reaches an
-        arc is then searched in it as the arc itself is (shifted the same
-        way). ``h`` ≤ 0: the arcs themselves. Cached per ``h``.
+        Each path's :meth:`planner.timing.TimedPath.braking_reach` (computed once
+        per path), shifted as its arcs are; non-decreasing and at least the arc, so
+        the first time a robot's braking room reaches an arc is searched in it as
+        the arc itself is. ``h`` ≤ 0: the arcs themselves. Cached per ``h``.
         """
-        t_all, s_all, off, first, end = self._tables
+        s_all, off = self._tables[1], self._tables[2]
         if headway <= 0:
             return s_all
         got = self._fronts.get(headway)
-        if got is not None:
-            return got
-        parts = []
-        for r, p in enumerate(self.paths):
-            t = t_all[first[r] : end[r]]
-            s = s_all[first[r] : end[r]] - off[r]
-            v = np.linalg.norm(p.velocity(t), axis=1)
-            v = np.maximum(v, np.concatenate([v[:1], v[:-1]]))  # the larger of two rows
-            cum = p.cumulative
-            seg_end = cum[np.minimum(np.searchsorted(cum, s, side="right"), len(cum) - 1)]
-            seg_end = np.maximum(seg_end, np.concatenate([seg_end[:1], seg_end[:-1]]))
-            reach = np.minimum(s + headway * v + 1e-9, np.maximum(seg_end, s))
-            parts.append(np.maximum.accumulate(np.maximum(reach, s)) + off[r])
-        got = self._fronts[headway] = np.concatenate(parts) if parts else s_all
+        if got is None:
+            parts = [p.braking_reach(headway) + off[r] for r, p in enumerate(self.paths)]
+            got = self._fronts[headway] = np.concatenate(parts) if parts else s_all
         return got
 
     def times_in_arc_range(

@@ -47,3 +47,16 @@ def test_merged_groups_and_corners():
     assert len(cs.corners) == 4
     assert cs.point_clearance(np.array([[4.25, 3.0]]))[0] < 0
     assert cs.point_clearance(np.array([[1.0, 1.0]]))[0] == pytest.approx(0.65)
+
+
+def test_free_part_tells_walled_off_points_apart():
+    """A wall across the workspace splits the free space in two parts."""
+    wall = np.array([[4.8, 0.0], [5.2, 0.0], [5.2, 6.0], [4.8, 6.0]])
+    cs = configuration_space((10.0, 6.0), [wall], 0.3)
+    left, right, other_left = (
+        cs.free_part([2.0, 3.0]),
+        cs.free_part([8.0, 3.0]),
+        cs.free_part([1.0, 1.0]),
+    )
+    assert left >= 0 and right >= 0 and left != right and other_left == left
+    assert cs.free_part([5.0, 3.0]) == -1  # inside the wall

@@ -817,19 +817,8 @@ def _random_robots(
         return c
 
     # a goal in another part of the free space than its start (walled off) is drawn again
-    import shapely
-    from shapely.geometry import Point
-
-    free = cs.free
-    parts = list(getattr(free, "geoms", [free]))
-    for part in parts:
-        shapely.prepare(part)
-
-    def component(p: np.ndarray) -> int:
-        return next((k for k, g in enumerate(parts) if g.covers(Point(p[0], p[1]))), -1)
-
     def reachable(start: np.ndarray, goal: np.ndarray) -> bool:
-        return component(start) == component(goal) >= 0
+        return cs.free_part(start) == cs.free_part(goal) >= 0
 
     try:
         starts, goals = random_robot_positions(
