@@ -36,7 +36,12 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from planner.connectivity import algebraic_connectivity, communication_weights
+from planner.connectivity import (
+    algebraic_connectivity,
+    communication_links,
+    communication_weights,
+    components,
+)
 from planner.errors import PlanningFailed
 from planner.geometry import near_path
 from planner.plan import Plan, RobotPlan
@@ -44,6 +49,7 @@ from planner.plan import Plan, RobotPlan
 if TYPE_CHECKING:
     from planner.problem import KinematicLimits, Problem, RobotSpec
     from planner.search import GraphPath
+    from planner.sight import Sight
     from planner.sipp import EdgeProfiles
     from planner.visibility import VisibilityGraph
 
@@ -84,7 +90,8 @@ class OrderSearch:
 
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
         def shortest_path(self, robot: RobotSpec) -> GraphPath: ...  # noqa: D102
-        def links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
+        def tether_links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
+        def _sight(self) -> tuple[Sight, Sight] | tuple[None, None]: ...
         def _checked(self, plan: Plan) -> Plan: ...
         def _plan_robot(
             self,
@@ -319,6 +326,61 @@ class OrderSearch:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
 
+    def _tether_check(self) -> None:
+        """Fail at once when no order can keep the tether invariant (connectivity on).
+
+        Every robot after the first must start in tether range of an earlier
+        robot's start and end in tether range of an earlier robot's goal
+        (:meth:`tether_links`). So the start and the goal configurations must
+        be connected under those links, and some order must join every robot
+        to earlier ones in both at once: the greedy order from some robot
+        (:meth:`_connected_order`) finds one if any exists, since a robot that
+        can join a set of robots can join any larger one.
+
+        Raises:
+            PlanningFailed: no tether-compatible order exists; the message names
+                the components and the scenario's links that are no tether.
+        """
+        prob = self.problem
+        names = list(prob.names)
+        if len(names) < 2:
+            return
+        for which in ("start", "goal"):
+            pts = np.array([getattr(r, which) for r in prob.robots])
+            linked = self.tether_links(pts)
+            comps = components(linked, names)
+            if len(comps) == 1:
+                continue
+            text = " and ".join("{" + ", ".join(c) + "}" for c in comps)
+            label = {n: k for k, c in enumerate(comps) for n in c}
+            exact = communication_links(pts, prob.communication, prob.world.obstacles)
+            lost = [
+                f"{names[i]}-{names[j]}"
+                for i, j in np.argwhere(np.triu(exact & ~linked, 1)).tolist()
+                if label[names[i]] != label[names[j]]
+            ]
+            why = ""
+            if lost:
+                margin = self._sight()[1].margin  # type: ignore[union-attr]
+                why = (
+                    f"; the line of sight of {', '.join(lost[:4])} passes within the "
+                    f"planner's {margin:.3f} m margin of an obstacle"
+                )
+            raise PlanningFailed(
+                None,
+                f"no order keeps the team connected: at the {which} the robots that may stay "
+                f"tethered form components {text}{why}",
+            )
+        solo = self.solo_arrivals()
+        if not any(self._connected_order(n, solo) for n in names):
+            sight = " and sight" if prob.communication.line_of_sight else ""
+            raise PlanningFailed(
+                None,
+                "no order keeps the team connected: in none does every robot start in "
+                f"range{sight} of an earlier robot's start and end in range{sight} of an "
+                "earlier robot's goal",
+            )
+
     def _failed_first(
         self, order: tuple[str, ...], err: PlanningFailed, connectivity: bool | None
     ) -> tuple[str, ...] | None:
@@ -472,8 +534,8 @@ class OrderSearch:
         """
         prob = self.problem
         idx = {n: i for i, n in enumerate(prob.names)}
-        at_start = self.links(np.array([r.start for r in prob.robots]))
-        at_goal = self.links(np.array([r.goal for r in prob.robots]))
+        at_start = self.tether_links(np.array([r.start for r in prob.robots]))
+        at_goal = self.tether_links(np.array([r.goal for r in prob.robots]))
         order = [root]
         left = set(prob.names) - {root}
         while left:
@@ -503,6 +565,8 @@ class OrderSearch:
         """
         t0 = time.perf_counter()
         prob = self.problem
+        if prob.settings.connectivity if connectivity is None else connectivity:
+            self._tether_check()
         mode = prob.settings.order if order is None else order
         if isinstance(mode, (tuple, list)):
             plan = self.plan_order(tuple(mode), connectivity)

@@ -34,7 +34,9 @@ then connected at every instant (a vertex joined to a connected graph keeps it
 connected). The invariant needs an order in which every robot's start is in
 range of an earlier robot's start and its goal of an earlier robot's goal, and
 robots later in the order can only keep up with those before them, so the
-order matters (:mod:`planner.orders` searches it). The invariant holds for
+order matters (:mod:`planner.orders` searches it; when no such order exists,
+counting only links clear of the searches' line-of-sight margin, it says so
+at once, :meth:`planner.orders.OrderSearch._tether_check`). The invariant holds for
 any subset of the earlier robots: a robot is first tethered to the
 :data:`TETHER_ROBOTS` most often in range of it (a much cheaper search), and
 to all of them only if that fails. A positive
@@ -51,14 +53,13 @@ from typing import Literal
 
 import numpy as np
 
-from planner.connectivity import communication_links
 from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp, Unreachable
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
-from planner.sight import Sight
+from planner.sight import Sight, links_blocked
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
@@ -221,9 +222,23 @@ class PrioritizedPlanner(OrderSearch):
             self._sight_model = sight_model(list(prob.world.obstacles), vmax)
         return self._sight_model
 
-    def links(self, points: np.ndarray) -> np.ndarray:
-        """(N, N) communication links at positions (range, and line of sight if on)."""
-        return communication_links(points, self.problem.communication, self.problem.world.obstacles)
+    def tether_links(self, points: np.ndarray) -> np.ndarray:
+        """(N, N) links a tether may count on between robots standing at ``points``.
+
+        Within the range and, with line of sight, clear of the obstacles grown by
+        the searches' margin (:func:`planner.sipp.sight_model`): a link that
+        grazes an obstacle is in the scenario's communication graph
+        (:func:`planner.connectivity.communication_links`) but no tether. The
+        searches also keep a margin of at most 2 vmax ``TABLE_DT`` off the range,
+        which depends on the motions, so it is not counted here.
+        """
+        prob = self.problem
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        linked = np.linalg.norm(p[:, None] - p[None], axis=-1) <= prob.communication.range
+        _, standing = self._sight()
+        if standing is not None:
+            linked &= ~links_blocked(p, standing.polygons())
+        return linked
 
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
         """The robot's shortest path alone (Dijkstra on its visibility graph; cached)."""

@@ -80,6 +80,7 @@ class Sight:
         centroid: (O, 2) vertex means (inside each obstacle).
         box: (O, 4) bounding boxes (xmin, ymin, xmax, ymax).
         radius: (O,) radius of the disc about ``centroid`` that holds each obstacle.
+        margin: how far the obstacles were grown [m].
     """
 
     vertices: np.ndarray
@@ -88,6 +89,7 @@ class Sight:
     centroid: np.ndarray
     box: np.ndarray
     radius: np.ndarray
+    margin: float = 0.0
 
     @staticmethod
     def build(obstacles: Sequence[np.ndarray], margin: float = 0.0) -> Sight:
@@ -126,7 +128,7 @@ class Sight:
             if polys
             else np.zeros((0, 4))
         )
-        return Sight(verts, count, normals, cen, box, rad)
+        return Sight(verts, count, normals, cen, box, rad, float(margin))
 
     def __len__(self) -> int:
         return len(self.count)

@@ -1,3 +1,5 @@
+import time
+
 import numpy as np
 import pytest
 
@@ -736,3 +738,62 @@ def test_auto_tries_the_robot_that_failed_first_next():
     assert tried[1]["result"].startswith("failed: robot r6:")
     from_r6 = pl._connected_order("r6", pl.solo_arrivals(), score=pl.blocking_scores())
     assert tuple(tried[2]["order"]) == from_r6 and tried[2]["result"] == "ok"
+
+
+def test_a_line_of_sight_within_the_margin_fails_at_once():
+    """Fuzz seed 289: r5 starts in sight of r1 only, and that line of sight grazes an
+    obstacle (it passes within the searches' 0.020 m margin). The scenario's team is
+    connected, but no tether can use that link: the planner says so at once instead
+    of trying every order (120 orders and 47 s before)."""
+    from mrpp_mj.scenario import parse_scenario
+    from planner.connectivity import communication_links, components
+
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "fuzz-289",
+        (12, 289),
+        (5, 292),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
+    )
+    sc = parse_scenario(doc, "fuzz-289")
+    prob = sc.problem
+    starts = np.array([r.start for r in prob.robots])
+    exact = communication_links(starts, prob.communication, prob.world.obstacles)
+    assert len(components(exact, list(prob.names))) == 1
+    pl = PrioritizedPlanner(prob, sc.name)
+    tether = pl.tether_links(starts)
+    assert not np.any(tether & ~exact)  # a subset of the scenario's links
+    i, j = prob.names.index("r1"), prob.names.index("r5")
+    assert exact[i, j] and not tether[i, j]
+    t0 = time.perf_counter()
+    with pytest.raises(PlanningFailed) as err:
+        pl.plan()
+    assert time.perf_counter() - t0 < 5.0
+    msg = str(err.value)
+    assert "at the start the robots that may stay tethered form components" in msg
+    assert "{r1, r2, r3, r4} and {r5}" in msg and "line of sight of r1-r5" in msg
+    # without connectivity it plans, and without line of sight the tether works
+    _check(pl.plan(connectivity=False))
+    from dataclasses import replace
+
+    plain = replace(prob, communication=replace(prob.communication, line_of_sight=False))
+    _check(PrioritizedPlanner(plain).plan())
+
+
+def test_no_tether_compatible_order_fails_at_once():
+    """Starts in a chain a-b-c-d and goals in a chain b-d-a-c (range 4 m, 3 m apart):
+    both configurations are connected, but in every order some robot has no earlier
+    robot in range at its start or at its goal, so no order keeps the tether."""
+    starts = {"a": (2.0, 2.0), "b": (5.0, 2.0), "c": (8.0, 2.0), "d": (11.0, 2.0)}
+    goals = {"b": (2.0, 10.0), "d": (5.0, 10.0), "a": (8.0, 10.0), "c": (11.0, 10.0)}
+    robots = [RobotSpec(n, starts[n], goals[n]) for n in "abcd"]
+    p = _problem(robots, size=(14.0, 12.0), comm=4.0, connectivity=True)
+    pl = PrioritizedPlanner(p)
+    for mode in ("auto", "given", "best"):
+        with pytest.raises(PlanningFailed, match="in none does every robot start in range"):
+            pl.plan(mode)
+    assert all(pl._connected_order(n, pl.solo_arrivals()) is None for n in "abcd")
+    _check(pl.plan("auto", connectivity=False))
