@@ -176,25 +176,20 @@ def verify_samples(
             )
     lam_min = 0.0
     if n >= 2:
-        # λ₂ on a coarser grid, certified for the instants between: every distance
-        # is raised by the most it can shrink meanwhile, and weights never grow
-        # with distance, so λ₂ (monotone in the weights) is a lower bound
+        # λ₂ on a coarser grid, certified for the instants between; where it is not
+        # above the threshold, again on every fine sample of the window, whose
+        # allowance is m times smaller (the planner keeps a margin of one arc-table
+        # step of the motion, 0.02 m at 1 m/s: the coarse allowance, 0.05 m, can
+        # exceed it for a tether link at the end of the range or at an obstacle)
+        comm = problem.communication
         m = max(round(LAMBDA2_DT / dt), 1) if continuous and dt > 0 else 1
         idx = np.unique(np.append(np.arange(0, len(t), m), len(t) - 1))
-        dt_c = float(np.max(np.diff(t[idx]))) if len(idx) > 1 else 0.0
-        p = pos[idx]
-        d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + allow * dt_c
-        comm = problem.communication
-        weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
-        if comm.line_of_sight:
-            # a link clear of obstacles grown by the motion allowance is clear in between
-            grow = float(allow.max()) * dt_c
-            obstacles = [np.asarray(o) for o in problem.world.obstacles]
-            if grow > 0:
-                obstacles = Sight.build(obstacles, grow).polygons()
-            weights[links_blocked(p, obstacles)] = 0.0
-        weights[:, np.arange(n), np.arange(n)] = 0.0
-        lam = lambda2_series(weights)
+        lam = _certified_lambda2(pos, t, idx, allow, problem)
+        if connectivity and m > 1:
+            for k in np.flatnonzero(lam <= comm.min_lambda2).tolist():
+                half = (m + 1) // 2
+                fine = np.arange(max(idx[k] - half, 0), min(idx[k] + half, len(t) - 1) + 1)
+                lam[k] = float(_certified_lambda2(pos, t, fine, allow, problem).min())
         lam_min = float(lam.min())
         if connectivity and lam_min <= comm.min_lambda2:
             k = int(idx[int(np.argmin(lam))])
@@ -245,6 +240,34 @@ def _braking_slack(
         if d[i, b] < best[0]:
             best = (float(d[i, b]), int(ks[i]), a, int(b))
     return best
+
+
+def _certified_lambda2(
+    pos: np.ndarray, t: np.ndarray, idx: np.ndarray, allow: np.ndarray, problem: Problem
+) -> np.ndarray:
+    """λ₂ at samples ``idx`` of ``pos``, each a lower bound over the instants around it.
+
+    Every distance is raised by the most it can shrink within half the largest
+    step between the samples (``allow`` times that step) and, with line of
+    sight, obstacles are grown by the most a link moves meanwhile; weights
+    never grow with distance, so λ₂ (monotone in the weights) is a lower bound
+    for every instant up to half a step from a sample.
+    """
+    n = pos.shape[1]
+    step = float(np.max(np.diff(t[idx]))) if len(idx) > 1 else 0.0
+    p = pos[idx]
+    d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + allow * step
+    comm = problem.communication
+    weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+    if comm.line_of_sight:
+        # a link clear of obstacles grown by the motion allowance is clear in between
+        grow = float(allow.max()) * step
+        obstacles = [np.asarray(o) for o in problem.world.obstacles]
+        if grow > 0:
+            obstacles = Sight.build(obstacles, grow).polygons()
+        weights[links_blocked(p, obstacles)] = 0.0
+    weights[:, np.arange(n), np.arange(n)] = 0.0
+    return lambda2_series(weights)
 
 
 def verify_plan(plan: Any, dt: float = VERIFY_DT) -> Verification:

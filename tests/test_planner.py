@@ -797,3 +797,28 @@ def test_no_tether_compatible_order_fails_at_once():
             pl.plan(mode)
     assert all(pl._connected_order(n, pl.solo_arrivals()) is None for n in "abcd")
     _check(pl.plan("auto", connectivity=False))
+
+
+def test_checker_certifies_a_tether_at_the_end_of_the_range():
+    """A tether link held 0.03 m inside the range, beyond the planner's 0.02 m margin:
+    on the 50 ms λ₂ grid the checker's allowance (0.05 m) breaks it; the windows
+    that fail are checked again on the 5 ms samples (0.005 m), which certify it.
+    (Fuzz-like seed 19 with line of sight: a link 0.02-0.05 m from an obstacle made
+    the best plan fail the final check, and the team had no plan.) 0.06 m beyond the
+    range still fails."""
+    from dataclasses import replace
+
+    from planner.verify import verify_plan
+
+    def team(gap):
+        a = RobotSpec("a", (2.0, 4.0), (2.0, 4.0))
+        b = RobotSpec("b", (4.0, 4.0), (7.0 - gap, 4.0))
+        return _problem([a, b], size=(12.0, 8.0), comm=5.0, connectivity=True)
+
+    plan = PrioritizedPlanner(team(0.03)).plan()
+    res = verify_plan(plan)
+    assert res.ok and res.min_lambda2 > 0
+    gone = team(-0.06)  # planned without the tether, then checked with it
+    off = PrioritizedPlanner(gone).plan(connectivity=False)
+    res = verify_plan(replace(off, connectivity=True))
+    assert not res.ok and "communication graph λ₂ = 0" in res.violations[0]
