@@ -21,7 +21,8 @@ tried), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
 up as soon as it provably cannot beat the best so far. While no order has
 worked, one that fails at some robot is followed by the order starting with
-that robot (:meth:`OrderSearch._failed_first`). ``best`` tries every order (up
+that robot and, with connectivity, by the order that plans another robot
+right before it (:meth:`OrderSearch._after_failure`). ``best`` tries every order (up
 to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
 returned only (the improvement rounds start from the best plan unchecked).
 """
@@ -381,23 +382,34 @@ class OrderSearch:
                 "earlier robot's goal",
             )
 
-    def _failed_first(
+    def _after_failure(
         self, order: tuple[str, ...], err: PlanningFailed, connectivity: bool | None
-    ) -> tuple[str, ...] | None:
-        """The order to try after ``order`` failed at robot ``err.robot``: that robot first.
+    ) -> list[tuple[str, ...]]:
+        """The orders to try after ``order`` failed at robot ``err.robot`` (X), best first.
 
-        With connectivity, the greedy tether-compatible order from it
+        X first: with connectivity, the greedy tether-compatible order from it
         (:meth:`_connected_order`, robots blocking others' paths late); without,
-        ``order`` with it moved to the front. ``None`` when the failure names no
-        robot, the robot is first already, or no compatible order starts there.
+        ``order`` with X moved to the front. Then, with connectivity, X later:
+        the robots before it as they were, then the greedy tether-compatible
+        order of the others with X not next (a robot planned between them may
+        be the one X can stay tethered to; a 5-robot line-of-sight team, seed
+        7: r2 > r1 > r3 ... fails at r3, r2 > r1 > r4 > r3 ... works). None
+        when the failure names no robot or X is first already.
         """
         name = err.robot
         if name is None or name not in order or order[0] == name:
-            return None
+            return []
         conn = self.problem.settings.connectivity if connectivity is None else connectivity
-        if conn:
-            return self._connected_order(name, self.solo_arrivals(), score=self.blocking_scores())
-        return (name, *(n for n in order if n != name))
+        if not conn:
+            return [(name, *(n for n in order if n != name))]
+        score = self.blocking_scores()
+        solo = self.solo_arrivals()
+        k = order.index(name)
+        got = [
+            self._connected_order(name, solo, score=score),
+            self._connected_order(order[0], solo, score=score, prefix=order[:k], not_next=name),
+        ]
+        return [o for o in got if o is not None]
 
     def candidate_orders(self, connectivity: bool | None = None) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates.
@@ -525,25 +537,30 @@ class OrderSearch:
         solo: dict[str, float],
         slow: bool = True,
         score: dict[str, int] | None = None,
+        prefix: tuple[str, ...] = (),
+        not_next: str | None = None,
     ) -> tuple[str, ...] | None:
         """Greedy tether-compatible order from ``root``, slowest (or fastest) next.
 
-        Each next robot is linked to an earlier one at start and at goal;
-        ``None`` if no robot qualifies at some step. With ``score``
-        (:meth:`blocking_scores`) the lowest score goes next, then the slowest.
+        Each next robot is linked to an earlier one at start and at goal
+        (:meth:`tether_links`); ``None`` if no robot qualifies at some step.
+        With ``score`` (:meth:`blocking_scores`) the lowest score goes next,
+        then the slowest. With ``prefix`` (starting with ``root``) the order
+        begins with it, and ``not_next`` is not the robot right after it.
         """
         prob = self.problem
         idx = {n: i for i, n in enumerate(prob.names)}
         at_start = self.tether_links(np.array([r.start for r in prob.robots]))
         at_goal = self.tether_links(np.array([r.goal for r in prob.robots]))
-        order = [root]
-        left = set(prob.names) - {root}
+        order = list(prefix) or [root]
+        left = set(prob.names) - set(order)
         while left:
             ok = [
                 n
                 for n in left
                 if any(at_start[idx[n], idx[m]] for m in order)
                 and any(at_goal[idx[n], idx[m]] for m in order)
+                and not (n == not_next and len(order) == len(prefix))
             ]
             if not ok:
                 return None
@@ -621,9 +638,12 @@ class OrderSearch:
                 if found and i >= AUTO_CANDIDATES - 1:
                     break
                 if not found and last_error is not None:
-                    nxt = self._failed_first(o, last_error, connectivity)
-                    if nxt is not None and nxt not in cands:
-                        cands.insert(i + 1, nxt)  # tried next
+                    nxt = [
+                        n
+                        for n in self._after_failure(o, last_error, connectivity)
+                        if n not in cands
+                    ]
+                    cands[i + 1 : i + 1] = list(dict.fromkeys(nxt))  # tried next
             i += 1
         if found and mode == "auto" and not exhaustive:
             self._improve(found, tried, attempt, room)

@@ -134,10 +134,16 @@ class PrioritizedPlanner(OrderSearch):
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
-    _prefix: dict[
-        tuple[bool, tuple[str, ...], tuple[frozenset[str] | None, ...]],
+    # one robot's plan (or failure) by what it depends on: connectivity, the robot,
+    # the later robots whose starts it protects, and the motions planned before it
+    _robot_plans: dict[
+        tuple[bool, str, frozenset[str] | None, frozenset[tuple[str, bytes, bytes]]],
         RobotPlan | PlanningFailed,
     ] = field(default_factory=dict, repr=False)
+    # the failures of a robot after given motions, by the later starts it protected
+    _failed_with: dict[tuple[bool, str, frozenset[tuple[str, bytes, bytes]]], _Failures] = field(
+        default_factory=dict, repr=False
+    )
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
@@ -298,10 +304,13 @@ class PrioritizedPlanner(OrderSearch):
         to 1.13× of the bound (median of 10 seeds): early robots no longer
         detour round the starts of robots that leave long before they pass.
 
-        A robot's plan depends only on the robots before it, so plans of order
-        prefixes are cached and shared between orders (the repair rounds move
-        one robot and keep most of the prefix); the key holds the starts each
-        of them protected.
+        A robot's plan depends only on the motions planned before it and on
+        the later starts it protects, so it is cached by those and shared
+        between orders (the repair rounds move one robot and keep most of the
+        prefix) and between the re-plans of the lazy rule: when the robots
+        re-planned before a failed robot move as they did, its failure is not
+        searched again (a 5-robot line-of-sight team, seed 37: an order that
+        fails searched its last robot three times, 8 s).
 
         Args:
             order: robot names, highest priority first.
@@ -333,14 +342,19 @@ class PrioritizedPlanner(OrderSearch):
             protected = self.held | frozenset(r.name for r in prob.robots if r.start == r.goal)
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
-        keys: list[frozenset[str] | None] = []  # the later starts each robot protected
         k = 0
         while k < len(order):
             name = order[k]
-            del keys[k:]
-            keys.append(None if protected is None else protected & frozenset(order[k + 1 :]))
-            key = (conn, tuple(order[: k + 1]), tuple(keys))
-            got = self._prefix.get(key)
+            # the later starts it protects (None: all)
+            mine = None if protected is None else protected & frozenset(order[k + 1 :])
+            before = frozenset(_fingerprint(p) for p in planned.values())
+            key = (conn, name, mine, before)
+            got = self._robot_plans.get(key)
+            if got is None:
+                # protecting more starts only adds obstacles: after the same motions, a
+                # robot that failed protecting fewer fails again
+                failures = self._failed_with.get((conn, name, before))
+                got = None if failures is None else failures.get(mine)
             if got is None:
                 try:
                     got, n_eval = self._plan_robot(
@@ -348,7 +362,7 @@ class PrioritizedPlanner(OrderSearch):
                         planned,
                         conn,
                         deadline=np.inf if deadline is None else deadline,
-                        protected=keys[k],
+                        protected=mine,
                     )
                     evaluations += n_eval
                 except OutOfTime as err:
@@ -359,7 +373,9 @@ class PrioritizedPlanner(OrderSearch):
                     ) from err
                 except PlanningFailed as err:
                     got = err
-                self._prefix[key] = got
+                    failed = self._failed_with.setdefault((conn, name, before), _Failures())
+                    failed.add(mine, err)
+                self._robot_plans[key] = got
             if isinstance(got, PlanningFailed):
                 if protected is None:
                     raise got
@@ -661,6 +677,29 @@ class PrioritizedPlanner(OrderSearch):
         if not self._solo:
             self._solo.update({r.name: self.solo_plan(r).arrival_time for r in self.problem.robots})
         return self._solo
+
+
+class _Failures:
+    """A robot's failures after the same motions, by the later starts it protected."""
+
+    def __init__(self) -> None:
+        self._by: list[tuple[frozenset[str] | None, PlanningFailed]] = []
+
+    def add(self, protected: frozenset[str] | None, err: PlanningFailed) -> None:
+        self._by.append((protected, err))
+
+    def get(self, protected: frozenset[str] | None) -> PlanningFailed | None:
+        """A failure protecting a subset of ``protected`` (None: every start), if any."""
+        for fewer, err in self._by:
+            if protected is None or (fewer is not None and fewer <= protected):
+                return err
+        return None
+
+
+def _fingerprint(plan: RobotPlan) -> tuple[str, bytes, bytes]:
+    """What of a robot's plan the robots planned after it depend on: its motion."""
+    m = plan.motion
+    return plan.name, m.waypoints.tobytes(), m.departures.tobytes()
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

@@ -437,7 +437,7 @@ def test_time_budget_ends_the_order_search():
     names = sc.problem.names
     with pytest.raises(PlanningFailed, match="given up at robot 1: out of the time budget"):
         pl.plan_order(names, False, check=False, deadline=time.perf_counter() - 1)
-    assert not pl._prefix
+    assert not pl._robot_plans and not pl._failed_with
     fresh = PrioritizedPlanner(sc.problem, sc.name).plan_order(names, False, check=False)
     again = pl.plan_order(names, False, check=False)
     assert [r.vertex_ids for r in again.robots] == [r.vertex_ids for r in fresh.robots]
@@ -709,12 +709,14 @@ def test_checker_finds_a_follower_without_braking_room():
     assert good.ok and good.min_braking_slack >= -1e-9
 
 
-def test_auto_tries_the_robot_that_failed_first_next():
-    """While no order has worked, an order failing at some robot is followed by the
-    tether-compatible order that starts with that robot. In this team (a fuzzing case:
-    connectivity with line of sight) the first two heuristic orders fail at r4 and r6,
-    and the order from r6 works; within a 3 s budget the plain heuristics never got
-    that far."""
+def test_auto_tries_the_robot_that_failed_first_and_later_next():
+    """While no order has worked, an order failing at robot X is followed by the
+    tether-compatible order that starts with X, and by the one that keeps the robots
+    before X and plans another robot right before it. In this team (a fuzzing case:
+    connectivity with line of sight) the first heuristic order fails at r4, and the
+    order with r6 planned before r4 works; the heuristic orders after it fail at r6
+    and r4, and the order from r6 works (within a 3 s budget the plain heuristics
+    never got that far)."""
     from mrpp_mj.scenario import parse_scenario
 
     from .conftest import fuzz_team
@@ -733,11 +735,22 @@ def test_auto_tries_the_robot_that_failed_first_next():
     _check(plan)
     tried = plan.info["orders_tried"]
     heuristic = pl.candidate_orders()
-    assert [tuple(t["order"]) for t in tried[:2]] == heuristic[:2]
+    solo, score = pl.solo_arrivals(), pl.blocking_scores()
+    first = heuristic[0]
+    assert tuple(tried[0]["order"]) == first
     assert tried[0]["result"].startswith("failed: robot r4:")
-    assert tried[1]["result"].startswith("failed: robot r6:")
-    from_r6 = pl._connected_order("r6", pl.solo_arrivals(), score=pl.blocking_scores())
-    assert tuple(tried[2]["order"]) == from_r6 and tried[2]["result"] == "ok"
+    k = first.index("r4")
+    later = pl._connected_order(first[0], solo, score=score, prefix=first[:k], not_next="r4")
+    assert later[:k] == first[:k] and later[k] != "r4"
+    assert tuple(tried[1]["order"]) == later and tried[1]["result"] == "ok"
+    # the next heuristic order fails at r6; the order from r6 is the one after it
+    failed = PlanningFailed("r6", "no path")
+    after = pl._after_failure(heuristic[1], failed, None)
+    from_r6 = pl._connected_order("r6", solo, score=score)
+    assert after[0] == from_r6
+    with pytest.raises(PlanningFailed, match="robot r6"):
+        pl.plan_order(heuristic[1])
+    _check(pl.plan_order(from_r6))
 
 
 def test_a_line_of_sight_within_the_margin_fails_at_once():
@@ -822,3 +835,43 @@ def test_checker_certifies_a_tether_at_the_end_of_the_range():
     off = PrioritizedPlanner(gone).plan(connectivity=False)
     res = verify_plan(replace(off, connectivity=True))
     assert not res.ok and "communication graph λ₂ = 0" in res.violations[0]
+
+
+def test_a_failure_after_the_same_motions_is_not_searched_again():
+    """A robot's plan is cached by the motions before it and the later starts it
+    protects, and a failure stands for any superset of those starts. In this
+    line-of-sight team (random, seed 37) r2 > r1 > r5 > ... fails at r5; no earlier
+    path passes r5's start, so the order is planned again protecting every start;
+    r2 and r1 move as before, and r5's failure protecting fewer starts stands. It
+    was searched again (3 s of the 8 s the order took)."""
+    from mrpp_mj.scenario import parse_scenario
+
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "los-37",
+        (12, 37),
+        (5, 40),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 10.0},
+    )
+    sc = parse_scenario(doc, "los-37")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    calls = []
+    search = pl._plan_robot
+
+    def counted(name, *args, **kwargs):
+        calls.append(name)
+        return search(name, *args, **kwargs)
+
+    pl._plan_robot = counted
+    order = ("r2", "r1", "r5", "r4", "r3")
+    with pytest.raises(PlanningFailed, match="robot r5: no collision-free and connected"):
+        pl.plan_order(order, check=False)
+    assert calls == ["r2", "r1", "r5", "r2", "r1"]
+    n = len(calls)
+    with pytest.raises(PlanningFailed, match="robot r5"):
+        pl.plan_order(order, check=False)
+    assert len(calls) == n  # all cached
+    _check(pl.plan_order(("r3", "r4", "r5", "r2", "r1")))  # others work
