@@ -6,7 +6,12 @@ success rate on random connected 5-robot scenarios (24 x 16 m, 8 obstacles,
 range 4 m) with connectivity on, and the makespan and sum ratios of those
 planned (``--teams`` with no value runs only that).
 
-    python bench/planner.py [--teams 3 10 25 50] [--trials 3] [--success 20]
+Also, with ``--sight N``, the share of N random 5-robot teams with line of
+sight (24 x 16 m, 12 obstacles, range 10 m, connectivity on, 10 s budget)
+that plan; seeds the scenario checks refuse (a team disconnected under line of
+sight) are left out.
+
+    python bench/planner.py [--teams 3 10 25 50] [--trials 3] [--success 20] [--sight 0]
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from mrpp_mj.scenario import parse_scenario  # noqa: E402
-from planner.errors import PlanningFailed  # noqa: E402
+from planner.errors import InputError, PlanningFailed  # noqa: E402
 from planner.kernels import warm_up  # noqa: E402
 from planner.prioritized import PrioritizedPlanner  # noqa: E402
 
@@ -84,6 +89,9 @@ def main():
     ap.add_argument(
         "--budget", type=float, default=10.0, help="planner.time_budget of auto [s] (default 10)"
     )
+    ap.add_argument(
+        "--sight", type=int, default=0, help="seeds of 5-robot line-of-sight teams (default 0)"
+    )
     args = ap.parse_args()
     # the planner's loops compile on first use (numba, cached on disk afterwards): not
     # part of any trial's time
@@ -133,6 +141,8 @@ def main():
                 print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11}", flush=True)
             else:
                 print(head, flush=True)
+    if args.sight:
+        sight_success(args.sight)
     if not args.success:
         return
     won = []
@@ -152,6 +162,43 @@ def main():
             f"sum arr/LB {np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f} (median/max)"
         )
     print(line)
+
+
+def sight_success(seeds: int) -> None:
+    """How many random 5-robot line-of-sight teams plan, and why the others do not."""
+    planned, at_once, searched, refused, times = 0, 0, 0, 0, []
+    for k in range(seeds):
+        doc = {
+            "name": f"sight-{k}",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": 12, "seed": k, "spacing": 1.0},
+            "random_robots": {"count": 5, "seed": k + 3, "connected": True},
+            "communication": {"range": 10.0, "line_of_sight": True},
+            "planner": {"connectivity": True, "time_budget": 10.0},
+        }
+        try:
+            sc = parse_scenario(doc, "bench")
+        except InputError:
+            refused += 1
+            continue
+        t0 = time.perf_counter()
+        try:
+            PrioritizedPlanner(sc.problem, sc.name).plan()
+            planned += 1
+        except PlanningFailed as err:
+            if "no order keeps the team connected" in str(err):
+                at_once += 1
+            else:
+                searched += 1
+        times.append(time.perf_counter() - t0)
+    valid = seeds - refused
+    print(
+        f"line of sight, 5 robots, 24 x 16 m, 12 obstacles, range 10 m, connectivity on: "
+        f"{planned}/{valid} plan ({refused} of {seeds} seeds refused as disconnected); of the "
+        f"others {at_once} have no tether-compatible order (found at once), {searched} no "
+        f"plan within the budget; time {np.median(times):.2f}/{max(times):.2f} s (median/max)",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":
