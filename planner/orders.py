@@ -180,8 +180,8 @@ class OrderSearch:
                 rest = order[:k] + order[k + 1 :]
                 for pos in dict.fromkeys((0, k // 2, k - 1)):
                     o = tuple(rest[:pos] + [victim] + rest[pos:])
-                    if o in seen:
-                        continue
+                    if o in seen or (best.connectivity and not self._tether_compatible(o)):
+                        continue  # planned already, or fails at once (no tether)
                     if not room() or evals >= REPAIR_EVALS:
                         return
                     evals += 1
@@ -531,6 +531,22 @@ class OrderSearch:
             score[r.name] = (round(drop, 9), solo[r.name])
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
 
+    def _end_links(self) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`tether_links` at the starts, at the goals), in scenario order."""
+        prob = self.problem
+        return (
+            self.tether_links(np.array([r.start for r in prob.robots])),
+            self.tether_links(np.array([r.goal for r in prob.robots])),
+        )
+
+    def _tether_compatible(self, order: tuple[str, ...]) -> bool:
+        """Whether every robot after the first starts and ends in tether range of earlier ones."""
+        at_start, at_goal = self._end_links()
+        idx = [self.problem.names.index(n) for n in order]
+        return all(
+            at_start[i, idx[:k]].any() and at_goal[i, idx[:k]].any() for k, i in enumerate(idx) if k
+        )
+
     def _connected_order(
         self,
         root: str,
@@ -550,8 +566,7 @@ class OrderSearch:
         """
         prob = self.problem
         idx = {n: i for i, n in enumerate(prob.names)}
-        at_start = self.tether_links(np.array([r.start for r in prob.robots]))
-        at_goal = self.tether_links(np.array([r.goal for r in prob.robots]))
+        at_start, at_goal = self._end_links()
         order = list(prefix) or [root]
         left = set(prob.names) - set(order)
         while left:

@@ -875,3 +875,39 @@ def test_a_failure_after_the_same_motions_is_not_searched_again():
         pl.plan_order(order, check=False)
     assert len(calls) == n  # all cached
     _check(pl.plan_order(("r3", "r4", "r5", "r2", "r1")))  # others work
+
+
+def test_repair_rounds_skip_orders_without_a_tether():
+    """With connectivity the repair rounds only plan tether-compatible orders: an order
+    in which some robot starts or ends out of range of every earlier robot fails at
+    once, and used up the rounds' order budget (6 of the 15 orders tried here)."""
+    from mrpp_mj.scenario import parse_scenario
+
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "rand-22",
+        (12, 22),
+        (6, 25),
+        model="holonomic",
+        communication={"range": 6.0},
+        planner={"connectivity": True, "time_budget": 3.0},
+    )
+    sc = parse_scenario(doc, "rand-22")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan()
+    _check(plan)
+    names = list(sc.problem.names)
+    at_start = pl.tether_links(np.array([r.start for r in sc.problem.robots]))
+    at_goal = pl.tether_links(np.array([r.goal for r in sc.problem.robots]))
+
+    def compatible(order):
+        idx = [names.index(n) for n in order]
+        return all(
+            at_start[i, idx[:k]].any() and at_goal[i, idx[:k]].any() for k, i in enumerate(idx) if k
+        )
+
+    heuristic = set(pl.candidate_orders())
+    repairs = [tuple(t["order"]) for t in plan.info["orders_tried"]]
+    repairs = [o for o in repairs if o not in heuristic]
+    assert repairs and all(compatible(o) for o in repairs)
