@@ -83,6 +83,7 @@ class OrderSearch:
         problem: Problem
         _least: dict[str, float]
         _blocking: dict[bool, dict[str, int]]
+        _links_at_ends: tuple[np.ndarray, np.ndarray] | None
 
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(
@@ -346,9 +347,8 @@ class OrderSearch:
         names = list(prob.names)
         if len(names) < 2:
             return
-        for which in ("start", "goal"):
+        for which, linked in zip(("start", "goal"), self._end_links(), strict=True):
             pts = np.array([getattr(r, which) for r in prob.robots])
-            linked = self.tether_links(pts)
             comps = components(linked, names)
             if len(comps) == 1:
                 continue
@@ -393,7 +393,7 @@ class OrderSearch:
         the robots before it as they were, then the greedy tether-compatible
         order of the others with X not next (a robot planned between them may
         be the one X can stay tethered to; a 5-robot line-of-sight team, seed
-        7: r2 > r1 > r3 ... fails at r3, r2 > r1 > r4 > r3 ... works). None
+        7: r2 > r1 > r3 ... fails at r3, r2 > r1 > r4 > r3 ... works). Empty
         when the failure names no robot or X is first already.
         """
         name = err.robot
@@ -532,12 +532,14 @@ class OrderSearch:
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
 
     def _end_links(self) -> tuple[np.ndarray, np.ndarray]:
-        """(:meth:`tether_links` at the starts, at the goals), in scenario order."""
-        prob = self.problem
-        return (
-            self.tether_links(np.array([r.start for r in prob.robots])),
-            self.tether_links(np.array([r.goal for r in prob.robots])),
-        )
+        """(:meth:`tether_links` at the starts, at the goals), in scenario order (cached)."""
+        if self._links_at_ends is None:
+            prob = self.problem
+            self._links_at_ends = (
+                self.tether_links(np.array([r.start for r in prob.robots])),
+                self.tether_links(np.array([r.goal for r in prob.robots])),
+            )
+        return self._links_at_ends
 
     def _tether_compatible(self, order: tuple[str, ...]) -> bool:
         """Whether every robot after the first starts and ends in tether range of earlier ones."""

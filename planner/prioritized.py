@@ -134,6 +134,7 @@ class PrioritizedPlanner(OrderSearch):
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
+    _links_at_ends: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     # one robot's plan (or failure) by what it depends on: connectivity, the robot,
     # the later robots whose starts it protects, and the motions planned before it
     _robot_plans: dict[

@@ -184,12 +184,21 @@ def verify_samples(
         comm = problem.communication
         m = max(round(LAMBDA2_DT / dt), 1) if continuous and dt > 0 else 1
         idx = np.unique(np.append(np.arange(0, len(t), m), len(t) - 1))
-        lam = _certified_lambda2(pos, t, idx, allow, problem)
-        if connectivity and m > 1:
-            for k in np.flatnonzero(lam <= comm.min_lambda2).tolist():
-                half = (m + 1) // 2
-                fine = np.arange(max(idx[k] - half, 0), min(idx[k] + half, len(t) - 1) + 1)
-                lam[k] = float(_certified_lambda2(pos, t, fine, allow, problem).min())
+        step = float(np.max(np.diff(t[idx]))) if len(idx) > 1 else 0.0
+        lam = _certified_lambda2(pos[idx], step, allow, problem)
+        bad = np.flatnonzero((lam <= comm.min_lambda2) & (connectivity and m > 1))
+        if len(bad):
+            # every fine sample within half a coarse step of a failing coarse one
+            half = (m + 1) // 2
+            lo = np.maximum(idx[bad] - half, 0)
+            hi = np.minimum(idx[bad] + half, len(t) - 1)
+            spans = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
+            fine = np.unique(np.concatenate(spans))
+            lam_fine = _certified_lambda2(pos[fine], dt, allow, problem)
+            first = np.searchsorted(fine, lo)
+            last = np.searchsorted(fine, hi, side="right")
+            for j, a, b in zip(bad.tolist(), first.tolist(), last.tolist(), strict=True):
+                lam[j] = float(lam_fine[a:b].min())
         lam_min = float(lam.min())
         if connectivity and lam_min <= comm.min_lambda2:
             k = int(idx[int(np.argmin(lam))])
@@ -243,19 +252,17 @@ def _braking_slack(
 
 
 def _certified_lambda2(
-    pos: np.ndarray, t: np.ndarray, idx: np.ndarray, allow: np.ndarray, problem: Problem
+    p: np.ndarray, step: float, allow: np.ndarray, problem: Problem
 ) -> np.ndarray:
-    """λ₂ at samples ``idx`` of ``pos``, each a lower bound over the instants around it.
+    """λ₂ at sampled positions ``p`` (T, N, 2), each a lower bound within half a ``step``.
 
-    Every distance is raised by the most it can shrink within half the largest
-    step between the samples (``allow`` times that step) and, with line of
-    sight, obstacles are grown by the most a link moves meanwhile; weights
-    never grow with distance, so λ₂ (monotone in the weights) is a lower bound
-    for every instant up to half a step from a sample.
+    Every distance is raised by the most it can shrink within half a step of
+    the sample (``allow`` times the step) and, with line of sight, obstacles
+    are grown by the most a link moves meanwhile; weights never grow with
+    distance, so λ₂ (monotone in the weights) is a lower bound for every
+    instant up to half a step from the sample.
     """
-    n = pos.shape[1]
-    step = float(np.max(np.diff(t[idx]))) if len(idx) > 1 else 0.0
-    p = pos[idx]
+    n = p.shape[1]
     d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1) + allow * step
     comm = problem.communication
     weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
