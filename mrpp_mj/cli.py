@@ -135,10 +135,20 @@ def cmd_orders(args: argparse.Namespace) -> int:
         )
     _warm_planner()
     planner = PrioritizedPlanner(sc.problem, sc.name)
+    # without a tether-compatible order every order fails for the same reason: say it
+    # for each without searching
+    untethered: PlanningFailed | None = None
+    if sc.problem.settings.connectivity:
+        try:
+            planner.check_tether()
+        except PlanningFailed as err:
+            untethered = err
     rows = []
     for order in itertools.permutations(names):
         t0 = time.perf_counter()
         try:
+            if untethered is not None:
+                raise untethered
             p = planner.plan_order(order)
             m = p.metrics()
             rows.append({"order": list(order), "success": True, **m})

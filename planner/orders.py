@@ -328,7 +328,7 @@ class OrderSearch:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
 
-    def _tether_check(self) -> None:
+    def check_tether(self) -> None:
         """Fail at once when no order can keep the tether invariant (connectivity on).
 
         Every robot after the first must start in tether range of an earlier
@@ -600,7 +600,7 @@ class OrderSearch:
         t0 = time.perf_counter()
         prob = self.problem
         if prob.settings.connectivity if connectivity is None else connectivity:
-            self._tether_check()
+            self.check_tether()
         mode = prob.settings.order if order is None else order
         if isinstance(mode, (tuple, list)):
             plan = self.plan_order(tuple(mode), connectivity)

@@ -36,7 +36,7 @@ range of an earlier robot's start and its goal of an earlier robot's goal, and
 robots later in the order can only keep up with those before them, so the
 order matters (:mod:`planner.orders` searches it; when no such order exists,
 counting only links clear of the searches' line-of-sight margin, it says so
-at once, :meth:`planner.orders.OrderSearch._tether_check`). The invariant holds for
+at once, :meth:`planner.orders.OrderSearch.check_tether`). The invariant holds for
 any subset of the earlier robots: a robot is first tethered to the
 :data:`TETHER_ROBOTS` most often in range of it (a much cheaper search), and
 to all of them only if that fails. A positive

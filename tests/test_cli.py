@@ -151,3 +151,35 @@ def test_goals_exactly_at_range_fail_fast_with_a_reason(tmp_path, capsys):
     assert time.perf_counter() - t0 < 5.0  # both orders tried once, not the whole budget
     err = capsys.readouterr().err
     assert "2 tried" in err and "out of communication range" in err and "margin" in err
+
+
+def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, capsys):
+    """fuzz-289's team has no tether-compatible order (a line of sight within the
+    planner's margin): `orders` lists every order as failed with that reason,
+    without searching (47 s before), and exits 1; `plan` says the same."""
+    import time
+
+    import yaml
+
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "fuzz-289",
+        (12, 289),
+        (5, 292),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
+    )
+    path = tmp_path / "fuzz-289.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    t0 = time.perf_counter()
+    assert main(["orders", str(path), "--json"]) == 1
+    assert time.perf_counter() - t0 < 10.0
+    rep = json.loads(capsys.readouterr().out)
+    assert len(rep["orders"]) == 120 and rep["best"] is None
+    reasons = {r["reason"] for r in rep["orders"]}
+    assert len(reasons) == 1
+    assert "no order keeps the team connected" in reasons.pop()
+    assert main(["plan", str(path), "--out", str(tmp_path / "p.json")]) == 1
+    assert "line of sight of r1-r5 passes within" in capsys.readouterr().err
