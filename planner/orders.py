@@ -21,8 +21,8 @@ tried), given up when the budget runs out while a plan is already in
 hand (checked after each robot: the first plan always completes), and given
 up as soon as it provably cannot beat the best so far. While no order has
 worked, one that fails at some robot is followed by the order starting with
-that robot and, with connectivity, by the order that plans another robot
-right before it (:meth:`OrderSearch._after_failure`). ``best`` tries every order (up
+that robot and, with connectivity, first by the order that plans another
+robot right before it (:meth:`OrderSearch._after_failure`). ``best`` tries every order (up
 to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
 returned only (the improvement rounds start from the best plan unchecked).
 """
@@ -387,14 +387,15 @@ class OrderSearch:
     ) -> list[tuple[str, ...]]:
         """The orders to try after ``order`` failed at robot ``err.robot`` (X), best first.
 
-        X first: with connectivity, the greedy tether-compatible order from it
-        (:meth:`_connected_order`, robots blocking others' paths late); without,
-        ``order`` with X moved to the front. Then, with connectivity, X later:
-        the robots before it as they were, then the greedy tether-compatible
-        order of the others with X not next (a robot planned between them may
-        be the one X can stay tethered to; a 5-robot line-of-sight team, seed
-        7: r2 > r1 > r3 ... fails at r3, r2 > r1 > r4 > r3 ... works). Empty
-        when the failure names no robot or X is first already.
+        With connectivity, X later first: the robots before it as they were,
+        then the greedy tether-compatible order of the others with X not next
+        (a robot planned between them may be the one X can stay tethered to; a
+        5-robot line-of-sight team, seed 7: r2 > r1 > r3 ... fails at r3, r2 >
+        r1 > r4 > r3 ... works; its prefix is cached, so it is the cheaper try);
+        then X first, the greedy tether-compatible order from it
+        (:meth:`_connected_order`, robots blocking others' paths late).
+        Without connectivity, ``order`` with X moved to the front. Empty when
+        the failure names no robot or X is first already.
         """
         name = err.robot
         if name is None or name not in order or order[0] == name:
@@ -406,8 +407,8 @@ class OrderSearch:
         solo = self.solo_arrivals()
         k = order.index(name)
         got = [
-            self._connected_order(name, solo, score=score),
             self._connected_order(order[0], solo, score=score, prefix=order[:k], not_next=name),
+            self._connected_order(name, solo, score=score),
         ]
         return [o for o in got if o is not None]
 

@@ -709,14 +709,14 @@ def test_checker_finds_a_follower_without_braking_room():
     assert good.ok and good.min_braking_slack >= -1e-9
 
 
-def test_auto_tries_the_robot_that_failed_first_and_later_next():
+def test_auto_tries_the_robot_that_failed_later_and_first_next():
     """While no order has worked, an order failing at robot X is followed by the
-    tether-compatible order that starts with X, and by the one that keeps the robots
-    before X and plans another robot right before it. In this team (a fuzzing case:
+    tether-compatible order that keeps the robots before X and plans another robot
+    right before it, and by the one that starts with X. In this team (a fuzzing case:
     connectivity with line of sight) the first heuristic order fails at r4, and the
-    order with r6 planned before r4 works; the heuristic orders after it fail at r6
-    and r4, and the order from r6 works (within a 3 s budget the plain heuristics
-    never got that far)."""
+    order with r6 planned before r4 works; the next heuristic order fails at r6, and
+    the order from r6 works (within a 3 s budget the plain heuristics never got that
+    far)."""
     from mrpp_mj.scenario import parse_scenario
 
     from .conftest import fuzz_team
@@ -743,11 +743,13 @@ def test_auto_tries_the_robot_that_failed_first_and_later_next():
     later = pl._connected_order(first[0], solo, score=score, prefix=first[:k], not_next="r4")
     assert later[:k] == first[:k] and later[k] != "r4"
     assert tuple(tried[1]["order"]) == later and tried[1]["result"] == "ok"
-    # the next heuristic order fails at r6; the order from r6 is the one after it
+    # the next heuristic order fails at r6: then r6 later, then the order from r6
     failed = PlanningFailed("r6", "no path")
     after = pl._after_failure(heuristic[1], failed, None)
+    k = heuristic[1].index("r6")
+    assert after[0][:k] == heuristic[1][:k] and after[0][k] != "r6"
     from_r6 = pl._connected_order("r6", solo, score=score)
-    assert after[0] == from_r6
+    assert after[1] == from_r6
     with pytest.raises(PlanningFailed, match="robot r6"):
         pl.plan_order(heuristic[1])
     _check(pl.plan_order(from_r6))
