@@ -39,3 +39,16 @@ def fuzz_team(name, obstacles, robots, *, model=None, **sections):
         doc["robot_defaults"] = {"model": model, "max_velocity": 1.0}
     doc.update(sections)
     return doc
+
+
+def untethered_team():
+    """Fuzz seed 289: 5 robots with line of sight whose only link to r5 at the start
+    (from r1) grazes an obstacle within the planner's margin: no order keeps a tether."""
+    return fuzz_team(
+        "fuzz-289",
+        (12, 289),
+        (5, 292),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
+    )

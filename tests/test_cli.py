@@ -161,16 +161,9 @@ def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, caps
 
     import yaml
 
-    from .conftest import fuzz_team
+    from .conftest import untethered_team
 
-    doc = fuzz_team(
-        "fuzz-289",
-        (12, 289),
-        (5, 292),
-        model="holonomic",
-        communication={"range": 10.0, "line_of_sight": True},
-        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
-    )
+    doc = untethered_team()
     path = tmp_path / "fuzz-289.yaml"
     path.write_text(yaml.safe_dump(doc))
     t0 = time.perf_counter()

@@ -763,16 +763,9 @@ def test_a_line_of_sight_within_the_margin_fails_at_once():
     from mrpp_mj.scenario import parse_scenario
     from planner.connectivity import communication_links, components
 
-    from .conftest import fuzz_team
+    from .conftest import untethered_team
 
-    doc = fuzz_team(
-        "fuzz-289",
-        (12, 289),
-        (5, 292),
-        model="holonomic",
-        communication={"range": 10.0, "line_of_sight": True},
-        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
-    )
+    doc = untethered_team()
     sc = parse_scenario(doc, "fuzz-289")
     prob = sc.problem
     starts = np.array([r.start for r in prob.robots])
