@@ -22,7 +22,9 @@ hand (checked after each robot: the first plan always completes), and given
 up as soon as it provably cannot beat the best so far. While no order has
 worked, one that fails at some robot is followed by the order starting with
 that robot and, with connectivity, first by the order that plans another
-robot right before it (:meth:`OrderSearch._after_failure`). ``best`` tries every order (up
+robot right before it (:meth:`OrderSearch._after_failure`); when none works,
+failed orders are planned again with the robots before the failed one held
+at their starts for a while (:meth:`OrderSearch._held_orders`). ``best`` tries every order (up
 to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
 returned only (the improvement rounds start from the best plan unchecked).
 """
@@ -72,6 +74,8 @@ LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
+#: Failed orders planned again with the robots before the failed one held back.
+HELD_ORDERS = 4
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
@@ -95,6 +99,7 @@ class OrderSearch:
         def tether_links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
         def _sight(self) -> tuple[Sight, Sight] | tuple[None, None]: ...
         def _checked(self, plan: Plan) -> Plan: ...
+        def solo_plan(self, robot: RobotSpec) -> RobotPlan: ...  # noqa: D102
         def _plan_robot(
             self,
             name: str,
@@ -111,6 +116,8 @@ class OrderSearch:
             check: bool = True,
             bound: float | None = None,
             deadline: float | None = None,
+            protect: Literal["lazy", "all"] = "lazy",
+            release: dict[str, float] | None = None,
         ) -> Plan: ...
 
     def _score_bound(self, planned: dict[str, RobotPlan]) -> float:
@@ -412,6 +419,39 @@ class OrderSearch:
         ]
         return [o for o in got if o is not None]
 
+    def _held_orders(
+        self,
+        failures: list[tuple[tuple[str, ...], PlanningFailed]],
+        attempt: Callable[..., None],
+        room: Callable[[], bool],
+        found: list[Plan],
+    ) -> None:
+        """Failed orders again, the robots before the failed robot held at their starts.
+
+        With a tether the robots planned first run ahead and the later ones
+        can only follow; when robot X cannot keep up, the robots before it wait
+        at their starts (in range of each other, as at t=0) until a release
+        time while X sets off, then go. Release times, latest first: twice X's
+        arrival alone, its arrival, its arrivals at the vertices of its
+        shortest path. Of the first :data:`HELD_ORDERS` failed orders, until one
+        plans or ``room`` has no time for another. Random 5-robot line-of-sight
+        teams with no working order among all 120 (seeds 27, 55, 56, 60, 61, 96,
+        99): 3 plan this way (60, 96, 99).
+        """
+        for order, err in failures[:HELD_ORDERS]:
+            name = err.robot
+            if name is None or name not in order or order[0] == name:
+                continue
+            k = order.index(name)
+            arrivals = self.solo_plan(self.problem.robot(name)).motion.arrivals
+            times = sorted({2.0 * float(arrivals[-1]), *arrivals.tolist()}, reverse=True)
+            for t_hold in times:
+                if not room():
+                    return
+                attempt(order, {n: t_hold for n in order[:k]})
+                if found:
+                    return
+
     def candidate_orders(self, connectivity: bool | None = None) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates.
 
@@ -622,20 +662,35 @@ class OrderSearch:
 
         spent: list[float] = []
 
-        def attempt(o: tuple[str, ...]) -> None:
+        failures: list[tuple[tuple[str, ...], PlanningFailed]] = []
+
+        def attempt(o: tuple[str, ...], release: dict[str, float] | None = None) -> None:
             nonlocal last_error
             t_a = time.perf_counter()
             bound = min((self.score(p) for p in found), default=None)
             # once there is a plan, the budget ends every further order
             deadline = t0 + budget if found else None
+            held = ""
+            if release:
+                held = f" (robots {', '.join(release)} held at their starts until "
+                held += f"{max(release.values()):.2f} s)"
             try:
                 found.append(
-                    self.plan_order(o, connectivity, check=False, bound=bound, deadline=deadline)
+                    self.plan_order(
+                        o,
+                        connectivity,
+                        check=False,
+                        bound=bound,
+                        deadline=deadline,
+                        release=release,
+                    )
                 )
-                tried.append((o, "ok"))
+                tried.append((o, "ok" + held))
             except PlanningFailed as err:
-                tried.append((o, f"failed: {err}"))
+                tried.append((o, f"failed{held}: {err}"))
                 last_error = err
+                if not release:
+                    failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
 
         def room(expect: float | None = None) -> bool:
@@ -665,6 +720,9 @@ class OrderSearch:
             i += 1
         if found and mode == "auto" and not exhaustive:
             self._improve(found, tried, attempt, room)
+        conn = prob.settings.connectivity if connectivity is None else connectivity
+        if not found and conn:
+            self._held_orders(failures, attempt, room, found)
         if not found and not exhaustive:
             rng = np.random.default_rng(0)
             seen = {o for o, _ in tried}

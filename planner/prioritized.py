@@ -135,16 +135,17 @@ class PrioritizedPlanner(OrderSearch):
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
     _links_at_ends: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
-    # one robot's plan (or failure) by what it depends on: connectivity, the robot,
-    # the later robots whose starts it protects, and the motions planned before it
+    # one robot's plan (or failure) by what it depends on: connectivity, the robot and
+    # its release time, the later robots whose starts it protects, and the motions
+    # planned before it
     _robot_plans: dict[
-        tuple[bool, str, frozenset[str] | None, frozenset[tuple[str, bytes, bytes]]],
+        tuple[bool, tuple[str, float], frozenset[str] | None, frozenset[tuple[str, bytes, bytes]]],
         RobotPlan | PlanningFailed,
     ] = field(default_factory=dict, repr=False)
     # the failures of a robot after given motions, by the later starts it protected
-    _failed_with: dict[tuple[bool, str, frozenset[tuple[str, bytes, bytes]]], _Failures] = field(
-        default_factory=dict, repr=False
-    )
+    _failed_with: dict[
+        tuple[bool, tuple[str, float], frozenset[tuple[str, bytes, bytes]]], _Failures
+    ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
@@ -289,6 +290,7 @@ class PrioritizedPlanner(OrderSearch):
         bound: float | None = None,
         deadline: float | None = None,
         protect: Literal["lazy", "all"] = "lazy",
+        release: dict[str, float] | None = None,
     ) -> Plan:
         """Plan robots in the given priority order.
 
@@ -325,6 +327,8 @@ class PrioritizedPlanner(OrderSearch):
             deadline: give up at this ``time.perf_counter()`` time (the order
                 search's time budget), also in the middle of a robot's search.
             protect: ``"lazy"`` or ``"all"`` (see above).
+            release: robots held at their starts until these times [s]
+                (:meth:`planner.orders.OrderSearch._held_orders`).
 
         Raises:
             PlanningFailed: some robot has no plan, the finished plan breaks
@@ -341,6 +345,7 @@ class PrioritizedPlanner(OrderSearch):
         protected: frozenset[str] | None = None
         if protect == "lazy":
             protected = self.held | frozenset(r.name for r in prob.robots if r.start == r.goal)
+        release = {n: t for n, t in (release or {}).items() if t > 0.0}
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
         k = 0
@@ -349,12 +354,13 @@ class PrioritizedPlanner(OrderSearch):
             # the later starts it protects (None: all)
             mine = None if protected is None else protected & frozenset(order[k + 1 :])
             before = frozenset(_fingerprint(p) for p in planned.values())
-            key = (conn, name, mine, before)
+            who = (name, release.get(name, 0.0))  # and when it may leave its start
+            key = (conn, who, mine, before)
             got = self._robot_plans.get(key)
             if got is None:
                 # protecting more starts only adds obstacles: after the same motions, a
                 # robot that failed protecting fewer fails again
-                failures = self._failed_with.get((conn, name, before))
+                failures = self._failed_with.get((conn, who, before))
                 got = None if failures is None else failures.get(mine)
             if got is None:
                 try:
@@ -364,6 +370,7 @@ class PrioritizedPlanner(OrderSearch):
                         conn,
                         deadline=np.inf if deadline is None else deadline,
                         protected=mine,
+                        release=release.get(name, 0.0),
                     )
                     evaluations += n_eval
                 except OutOfTime as err:
@@ -374,7 +381,7 @@ class PrioritizedPlanner(OrderSearch):
                     ) from err
                 except PlanningFailed as err:
                     got = err
-                    failed = self._failed_with.setdefault((conn, name, before), _Failures())
+                    failed = self._failed_with.setdefault((conn, who, before), _Failures())
                     failed.add(mine, err)
                 self._robot_plans[key] = got
             if isinstance(got, PlanningFailed):
@@ -410,6 +417,7 @@ class PrioritizedPlanner(OrderSearch):
                 "scenario": self.scenario,
                 "edge_evaluations": evaluations,
                 "protected_starts": "all" if protected is None else sorted(protected),
+                **({"released": release} if release else {}),
             },
         )
         if check:
@@ -453,12 +461,14 @@ class PrioritizedPlanner(OrderSearch):
         before: float = np.inf,
         deadline: float = np.inf,
         protected: frozenset[str] | None = None,
+        release: float = 0.0,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
 
         ``passes`` are the searches tried in turn (:data:`PASSES`); with
         ``before``, only a plan arriving before that time is wanted; the
-        searches give up at ``deadline`` (``time.perf_counter()``). Of the
+        searches give up at ``deadline`` (``time.perf_counter()``); the robot
+        leaves its start at ``release`` or later. Of the
         robots not planned yet, only those in ``protected`` (all of them when
         None) are avoided, and those only by the passes that do not ignore
         them.
@@ -564,6 +574,7 @@ class PrioritizedPlanner(OrderSearch):
                     before=bound,
                     deadline=deadline,
                     max_evaluations=effort,
+                    release=release,
                 )
             except PlanningFailed as err:
                 if found is not None:
@@ -577,7 +588,7 @@ class PrioritizedPlanner(OrderSearch):
                 evaluations += sipp.edge_evaluations
             first = found is None and detours is False
             found, found_ignore = timed(graph, verts, deps), ignore_later
-            solo = self.solo_arrivals()[name]
+            solo = self.solo_arrivals()[name] + release  # the earliest it could arrive
             if not (
                 first
                 and found.arrival_time - solo > LATE_RETRY * solo

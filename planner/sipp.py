@@ -496,6 +496,7 @@ class SafeIntervalPlanner:
         before: float = np.inf,
         deadline: float = np.inf,
         max_evaluations: float = np.inf,
+        release: float = 0.0,
     ) -> tuple[list[int], list[float]]:
         """A plan from ``start`` (at t=0) to ``goal`` (staying forever).
 
@@ -511,6 +512,8 @@ class SafeIntervalPlanner:
                 search stops as soon as its lower bound reaches it.
             deadline: give up at this ``time.perf_counter()`` time.
             max_evaluations: give up after this many edge evaluations.
+            release: the robot stays at its start until this time [s] (an
+                order held back for a later robot, :meth:`planner.orders.OrderSearch._held_orders`).
 
         Returns:
             (vertex sequence, departure time of each segment [s]).
@@ -523,6 +526,12 @@ class SafeIntervalPlanner:
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
             raise PlanningFailed(self.robot, self._why_start_unsafe(start))
+        if start_iv[0, 1] < release:
+            raise PlanningFailed(
+                self.robot,
+                f"it cannot wait at its start until its release at {release:.3f} s "
+                f"(only until {start_iv[0, 1]:.3f} s)",
+            )
         goal_iv = self.vertex_intervals(goal)
         if not (len(goal_iv) and np.isinf(goal_iv[-1, 1])):
             raise PlanningFailed(self.robot, self._why_goal_unsafe(goal))
@@ -531,7 +540,7 @@ class SafeIntervalPlanner:
         hv = self._h = self.time_to_go(goal)
         if not np.isfinite(hv[start]):
             raise PlanningFailed(self.robot, "the goal is not reachable in the free space")
-        if max(float(hv[start]), float(goal_iv[-1, 0])) >= before:
+        if max(release + float(hv[start]), float(goal_iv[-1, 0])) >= before:
             # no plan arrives before the goal is free for good, nor faster than alone
             raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
 
@@ -549,14 +558,16 @@ class SafeIntervalPlanner:
         wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
         no_wait = np.zeros(g.n_vertices, dtype=bool)  # the waits without the tie-break
         settle = float(goal_iv[-1, 0])
-        h0 = float(hv[start])
+        h0 = release + float(hv[start])  # delays are counted from the release
         tol = self.delay_tolerance
         # states: (vertex, interval index, arrival, parent state, departure from parent)
         states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
         best: dict[tuple[int, int], float] = {(start, 0): 0.0}
         # heap item: (key, 1 if it must wait longer than it can (tethered only), time to
         # go, kind, state id or parent id, neighbour position for lazy edges)
-        heap: list[tuple[float, int, float, int, int, int]] = [(max(h0, settle), 0, h0, 0, 0, -1)]
+        heap: list[tuple[float, int, float, int, int, int]] = [
+            (max(h0, settle), 0, float(hv[start]), 0, 0, -1)
+        ]
         closed: set[tuple[int, int]] = set()
         # per expanded state: its lazy edges in heap order (key, wait, time to go,
         # neighbour position), and the next one to push
@@ -597,9 +608,12 @@ class SafeIntervalPlanner:
                 if v == goal and ivi == last_goal:
                     return self._reconstruct(states, sid)
                 nbr, _ = g.neighbors(v)
-                arr_all = t_arr + self.durations_from(v)
+                ready = np.full(len(nbr), t_arr)
                 if turns:
-                    arr_all = arr_all + np.array([self._turn(states, sid, w) for w in nbr.tolist()])
+                    ready += np.array([self._turn(states, sid, w) for w in nbr.tolist()])
+                if not sid:
+                    ready = np.maximum(ready, release)  # the start state: held until then
+                arr_all = ready + self.durations_from(v)
                 h_all = hv[nbr]
                 f_all = np.maximum(arr_all + h_all, settle)
                 # before evaluating the edge: it must wait and the vertex is not free for good
@@ -638,6 +652,8 @@ class SafeIntervalPlanner:
             forb = self._forbidden_at(u, tgt, t_arr)
             tgt = nbr_of[u][tgt]
             t_ready = t_arr + self._turn(states, sid, tgt) if turns else t_arr
+            if not sid:
+                t_ready = max(t_ready, release)  # the start state: held until its release
             h = h_of[tgt]
             if tgt not in iv_of:
                 iv_of[tgt] = self.vertex_intervals(tgt).tolist()

@@ -906,3 +906,50 @@ def test_repair_rounds_skip_orders_without_a_tether():
     repairs = [tuple(t["order"]) for t in plan.info["orders_tried"]]
     repairs = [o for o in repairs if o not in heuristic]
     assert repairs and all(compatible(o) for o in repairs)
+
+
+def test_a_released_robot_waits_at_its_start():
+    """``release``: a robot leaves its start no earlier than its release time; alone
+    it then arrives exactly that much later than alone at once."""
+    a = RobotSpec("a", (1.0, 4.0), (11.0, 4.0))
+    b = RobotSpec("b", (1.0, 1.0), (11.0, 1.0))
+    p = _problem([a, b], size=(12.0, 8.0))
+    pl = PrioritizedPlanner(p)
+    plan = pl.plan_order(("a", "b"), release={"a": 3.0, "b": 0.0})
+    _check(plan)
+    solo = pl.solo_arrivals()
+    assert plan.robot("a").motion.departures[0] >= 3.0 - 1e-9
+    assert plan.robot("a").arrival_time == pytest.approx(3.0 + solo["a"], abs=1e-6)
+    assert plan.robot("b").arrival_time == pytest.approx(solo["b"], abs=1e-6)
+    assert plan.info["released"] == {"a": 3.0}
+
+
+def test_held_robots_let_a_later_robot_keep_up():
+    """A random 5-robot line-of-sight team (seed 96) that no priority order plans: in
+    r1 > r2 > r4 > r3 > r5, r5 cannot stay tethered to robots that run ahead. Held at
+    their starts until twice r5's time alone, they wait in range while r5 drives to
+    its goal, and the plan passes the checker. ``auto`` tries that after the orders
+    fail (``_held_orders``)."""
+    from mrpp_mj.scenario import parse_scenario
+
+    from .conftest import fuzz_team
+
+    doc = fuzz_team(
+        "los-96",
+        (12, 96),
+        (5, 99),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, "time_budget": 30.0},
+    )
+    sc = parse_scenario(doc, "los-96")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    order = ("r1", "r2", "r4", "r3", "r5")
+    with pytest.raises(PlanningFailed, match="robot r5"):
+        pl.plan_order(order, check=False)
+    hold = 2 * pl.solo_arrivals()["r5"]
+    plan = pl.plan_order(order, release={n: hold for n in order[:4]})
+    _check(plan)
+    assert plan.metrics()["min_lambda2"] > 0
+    for n in order[:4]:
+        assert plan.robot(n).motion.departures[0] >= hold - 1e-9
