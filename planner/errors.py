@@ -59,6 +59,14 @@ class Unreachable(PlanningFailed):
     """A goal cannot be reached in the free space at all, whatever the others do."""
 
 
+class EndpointFailed(PlanningFailed):
+    """A robot cannot stand at its start at t=0 or at its goal for good.
+
+    Given the robots planned before it: their positions then, not their
+    timing, decide it, so holding them back changes nothing.
+    """
+
+
 class SearchGaveUp(PlanningFailed):
     """A search stopped at its effort limit (not a proof that no plan exists)."""
 

@@ -45,7 +45,7 @@ from planner.connectivity import (
     communication_weights,
     components,
 )
-from planner.errors import PlanningFailed
+from planner.errors import EndpointFailed, PlanningFailed
 from planner.geometry import near_path
 from planner.plan import Plan, RobotPlan
 
@@ -438,6 +438,8 @@ class OrderSearch:
         teams with no working order among all 120 (seeds 27, 55, 56, 60, 61, 96,
         99): 3 plan this way (60, 96, 99).
         """
+        # a robot that cannot stand at its start or goal fails whatever the timing
+        failures = [(o, e) for o, e in failures if not isinstance(e, EndpointFailed)]
         for order, err in failures[:HELD_ORDERS]:
             name = err.robot
             if name is None or name not in order or order[0] == name:

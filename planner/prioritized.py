@@ -53,7 +53,13 @@ from typing import Literal
 
 import numpy as np
 
-from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp, Unreachable
+from planner.errors import (
+    EndpointFailed,
+    OutOfTime,
+    PlanningFailed,
+    SearchGaveUp,
+    Unreachable,
+)
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
 from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
@@ -601,7 +607,9 @@ class PrioritizedPlanner(OrderSearch):
             bound = min(before, solo + RETRY_GAIN * (found.arrival_time - solo))
         if found is None:
             assert failure is not None
-            raise PlanningFailed(name, failure.reason, [n for n in planned])
+            # the failure at its start or goal is kept as such (no hold changes it)
+            cls = EndpointFailed if isinstance(failure, EndpointFailed) else PlanningFailed
+            raise cls(name, failure.reason, [n for n in planned])
         return found, evaluations
 
     def _open_for_good(self, spec: RobotSpec, paths: list[TimedPath], dist: np.ndarray) -> bool:

@@ -43,7 +43,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
 from planner import kernels
-from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
+from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGaveUp
 from planner.intervals import (
     complement,
     earliest_free,
@@ -525,7 +525,7 @@ class SafeIntervalPlanner:
         g = self.graph
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
-            raise PlanningFailed(self.robot, self._why_start_unsafe(start))
+            raise EndpointFailed(self.robot, self._why_start_unsafe(start))
         if start_iv[0, 1] < release:
             raise PlanningFailed(
                 self.robot,
@@ -534,7 +534,7 @@ class SafeIntervalPlanner:
             )
         goal_iv = self.vertex_intervals(goal)
         if not (len(goal_iv) and np.isinf(goal_iv[-1, 1])):
-            raise PlanningFailed(self.robot, self._why_goal_unsafe(goal))
+            raise EndpointFailed(self.robot, self._why_goal_unsafe(goal))
         # time-to-go alone on the graph (rest-to-rest segments, no waits): admissible
         # and consistent, and much tighter than the straight-line time
         hv = self._h = self.time_to_go(goal)
