@@ -436,7 +436,8 @@ class OrderSearch:
         shortest path. Of the first :data:`HELD_ORDERS` failed orders, until one
         plans or ``room`` has no time for another. Random 5-robot line-of-sight
         teams with no working order among all 120 (seeds 27, 55, 56, 60, 61, 96,
-        99): 3 plan this way (60, 96, 99).
+        99): with the first 6 heuristic orders held this way, 60, 96 and 99
+        plan; ``auto`` with a 30 s budget plans 96 and 99 (in 9.8 s and 26 s).
         """
         # a robot that cannot stand at its start or goal fails whatever the timing
         failures = [(o, e) for o, e in failures if not isinstance(e, EndpointFailed)]
