@@ -101,12 +101,11 @@ class _Spaces:
         return cs
 
 
-def _nudge_free(world: World, robots: list, spaces: _Spaces | None = None) -> list:
+def _nudge_free(spaces: _Spaces, robots: list) -> list:
     """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE)."""
     from shapely.geometry import Point
     from shapely.ops import nearest_points
 
-    spaces = spaces or _Spaces(world)
     out = []
     for r in robots:
         cs = spaces(r.radius)
@@ -130,9 +129,7 @@ def _cert_gap(robots: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return iu, ju, (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
 
 
-def _nudge_apart(
-    world: World, robots: list, spaces: _Spaces | None = None
-) -> tuple[list, list[str]]:
+def _nudge_apart(spaces: _Spaces, robots: list) -> tuple[list, list[str]]:
     """Stop points too close for any plan to start (touching), moved apart (≤ NUDGE each).
 
     Each such pair moves along the line between them, half the shortfall each, when
@@ -144,7 +141,6 @@ def _nudge_apart(
     """
     if len(robots) < 2:
         return robots, []
-    spaces = spaces or _Spaces(world)
     out = list(robots)
     notes = []
     iu, ju, need = _cert_gap(out)
@@ -172,15 +168,12 @@ def _nudge_apart(
     return out, notes
 
 
-def _usable_clearance(
-    world: World, robots: list, nominal: float, spaces: _Spaces | None = None
-) -> float:
+def _usable_clearance(spaces: _Spaces, robots: list, nominal: float) -> float:
     """Largest clearance ≤ nominal at which every stop point is a valid start.
 
     Raises:
         PlanningFailed: a stop point is in collision even with zero clearance.
     """
-    spaces = spaces or _Spaces(world)
     stops = np.array([r.start for r in robots])
     radii = np.array([r.radius for r in robots])
     c = nominal
@@ -311,8 +304,8 @@ def replan_from_state(
         start_yaw = float(yaw[i]) if spec.turn_limits is not None else spec.start_yaw
         robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
     spaces = _Spaces(world)
-    robots = _nudge_free(world, robots, spaces)
-    robots, moved = _nudge_apart(world, robots, spaces)
+    robots = _nudge_free(spaces, robots)
+    robots, moved = _nudge_apart(spaces, robots)
     notes += moved
     # a stalled robot cannot move, so no plan may rely on it moving (not even one that
     # plans it first): it stays at its stop point, and once the stall is over and it is
@@ -321,7 +314,7 @@ def replan_from_state(
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
-    c = _usable_clearance(world, robots, prob.settings.clearance, spaces)
+    c = _usable_clearance(spaces, robots, prob.settings.clearance)
     if c < prob.settings.clearance:
         notes.append(
             f"clearance reduced from {prob.settings.clearance:g} to {c:.3f} m at the stop points"

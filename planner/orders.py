@@ -643,7 +643,8 @@ class OrderSearch:
         """
         t0 = time.perf_counter()
         prob = self.problem
-        if prob.settings.connectivity if connectivity is None else connectivity:
+        conn = prob.settings.connectivity if connectivity is None else connectivity
+        if conn:
             self.check_tether()
         mode = prob.settings.order if order is None else order
         if isinstance(mode, (tuple, list)):
@@ -723,7 +724,6 @@ class OrderSearch:
             i += 1
         if found and mode == "auto" and not exhaustive:
             self._improve(found, tried, attempt, room)
-        conn = prob.settings.connectivity if connectivity is None else connectivity
         if not found and conn:
             self._held_orders(failures, attempt, room, found)
         if not found and not exhaustive:

@@ -141,16 +141,16 @@ class PrioritizedPlanner(OrderSearch):
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
     _links_at_ends: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
-    # one robot's plan (or failure) by what it depends on: connectivity, the robot and
-    # its release time, the later robots whose starts it protects, and the motions
-    # planned before it
+    # one robot's plan by what it depends on: connectivity, the robot and its release
+    # time, the later robots whose starts it protects, and the motions planned before it
     _robot_plans: dict[
         tuple[bool, tuple[str, float], frozenset[str] | None, frozenset[tuple[str, bytes, bytes]]],
-        RobotPlan | PlanningFailed,
+        RobotPlan,
     ] = field(default_factory=dict, repr=False)
-    # the failures of a robot after given motions, by the later starts it protected
+    # its failures by the same but the protected starts: (those starts, the failure)
     _failed_with: dict[
-        tuple[bool, tuple[str, float], frozenset[tuple[str, bytes, bytes]]], _Failures
+        tuple[bool, tuple[str, float], frozenset[tuple[str, bytes, bytes]]],
+        list[tuple[frozenset[str] | None, PlanningFailed]],
     ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
@@ -362,12 +362,10 @@ class PrioritizedPlanner(OrderSearch):
             before = frozenset(_fingerprint(p) for p in planned.values())
             who = (name, release.get(name, 0.0))  # and when it may leave its start
             key = (conn, who, mine, before)
-            got = self._robot_plans.get(key)
+            got: RobotPlan | PlanningFailed | None = self._robot_plans.get(key)
             if got is None:
-                # protecting more starts only adds obstacles: after the same motions, a
-                # robot that failed protecting fewer fails again
-                failures = self._failed_with.get((conn, who, before))
-                got = None if failures is None else failures.get(mine)
+                # a failure stands for protecting more starts too (that only adds obstacles)
+                got = _failure_for(self._failed_with.get((conn, who, before), []), mine)
             if got is None:
                 try:
                     got, n_eval = self._plan_robot(
@@ -387,9 +385,9 @@ class PrioritizedPlanner(OrderSearch):
                     ) from err
                 except PlanningFailed as err:
                     got = err
-                    failed = self._failed_with.setdefault((conn, who, before), _Failures())
-                    failed.add(mine, err)
-                self._robot_plans[key] = got
+                    self._failed_with.setdefault((conn, who, before), []).append((mine, err))
+                else:
+                    self._robot_plans[key] = got
             if isinstance(got, PlanningFailed):
                 if protected is None:
                     raise got
@@ -699,21 +697,14 @@ class PrioritizedPlanner(OrderSearch):
         return self._solo
 
 
-class _Failures:
-    """A robot's failures after the same motions, by the later starts it protected."""
-
-    def __init__(self) -> None:
-        self._by: list[tuple[frozenset[str] | None, PlanningFailed]] = []
-
-    def add(self, protected: frozenset[str] | None, err: PlanningFailed) -> None:
-        self._by.append((protected, err))
-
-    def get(self, protected: frozenset[str] | None) -> PlanningFailed | None:
-        """A failure protecting a subset of ``protected`` (None: every start), if any."""
-        for fewer, err in self._by:
-            if protected is None or (fewer is not None and fewer <= protected):
-                return err
-        return None
+def _failure_for(
+    failed: list[tuple[frozenset[str] | None, PlanningFailed]], protected: frozenset[str] | None
+) -> PlanningFailed | None:
+    """A failure that protected a subset of ``protected`` (None: every start), if any."""
+    for fewer, err in failed:
+        if protected is None or (fewer is not None and fewer <= protected):
+            return err
+    return None
 
 
 def _fingerprint(plan: RobotPlan) -> tuple[str, bytes, bytes]:

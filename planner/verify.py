@@ -6,7 +6,8 @@ samples a robot moves at most ``v_max * dt``, so a sampled distance is turned
 into a continuous-time bound by subtracting the motion allowance
 ``(v_i + v_j) * dt / 2``; the checker reports the certified minimum slack.
 Connectivity is certified the same way on a coarser grid: distances are
-raised by the allowance, which can only lower the weights and so λ₂. With a
+raised by the allowance, which can only lower the weights and so λ₂; windows
+where that bound fails are certified again on the fine samples. With a
 time headway h (``planner.headway``) on a fine grid, every robot's braking
 room (the ``h * v`` ahead of it, up to the end of its segment, v its mean
 speed over the next step) must stay the separation and the same allowance

@@ -224,7 +224,7 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
     """Stop points closer than the nominal clearance: the replan's clearance leaves the
     planner its certification margin beyond it, so the starts are valid and it plans (a
     margin of 1 mm made every such replan fail: 'start within the separation at t=0')."""
-    from mrpp_mj.replan import _usable_clearance
+    from mrpp_mj.replan import _Spaces, _usable_clearance
     from planner.prioritized import PrioritizedPlanner
     from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
 
@@ -233,7 +233,7 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
         RobotSpec("a", (4.0, 3.0), (1.0, 3.0)),
         RobotSpec("b", (4.512, 3.0), (9.0, 3.0)),  # 12 mm between the discs
     ]
-    c = _usable_clearance(world, robots, 0.1)
+    c = _usable_clearance(_Spaces(world), robots, 0.1)
     assert 0.0 < c < 0.012
     prob = Problem(
         world,
@@ -365,7 +365,7 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     """Found by fuzzing: after a collision two robots touch (1 cm deep), no start is valid
     at any clearance, and every replan failed until the mission gave up. They are moved
     apart along their centre line, half the shortfall each (at most 5 cm), and it plans."""
-    from mrpp_mj.replan import _nudge_apart, _usable_clearance
+    from mrpp_mj.replan import _nudge_apart, _Spaces, _usable_clearance
     from planner.prioritized import PrioritizedPlanner
     from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
 
@@ -375,19 +375,19 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
         RobotSpec("b", (4.49, 3.0), (9.0, 3.0)),  # 1 cm deep
         RobotSpec("c", (8.0, 5.0), (8.0, 1.0)),  # far: not moved
     ]
-    moved, notes = _nudge_apart(world, robots)
+    moved, notes = _nudge_apart(_Spaces(world), robots)
     assert len(notes) == 1 and "a and b moved apart" in notes[0]
     assert moved[2] is robots[2]
     a, b = np.array(moved[0].start), np.array(moved[1].start)
     assert np.isclose(a[1], 3.0) and np.isclose(b[1], 3.0) and a[0] < 4.0 < 4.49 < b[0]
     assert (4.0 - a[0]) == pytest.approx(b[0] - 4.49) and 4.0 - a[0] <= 0.05
-    c = _usable_clearance(world, moved, 0.1)
+    c = _usable_clearance(_Spaces(world), moved, 0.1)
     settings = PlannerSettings(clearance=c, connectivity=False)
     plan = PrioritizedPlanner(Problem(world, tuple(moved), CommunicationSpec(), settings)).plan()
     assert len(plan.robots) == 3
     # 12 cm deep is more than two nudges: left as it is (the replan then fails and holds)
     deep = [robots[0], RobotSpec("b", (4.38, 3.0), (9.0, 3.0))]
-    assert _nudge_apart(world, deep) == (deep, [])
+    assert _nudge_apart(_Spaces(world), deep) == (deep, [])
 
 
 def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
