@@ -860,6 +860,204 @@ def tether_pieces(
     return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()
 
 
+@njit(cache=True)
+def _point_segment_distance(
+    cx: float, cy: float, ax: float, ay: float, bx: float, by: float
+) -> float:
+    """:func:`planner.geometry.point_segment_distance` for one point and segment."""
+    abx, aby = bx - ax, by - ay
+    t = ((cx - ax) * abx + (cy - ay) * aby) / max(abx * abx + aby * aby, 1e-300)
+    t = min(max(t, 0.0), 1.0)
+    rx, ry = cx - (ax + t * abx), cy - (ay + t * aby)
+    return math.hypot(rx, ry)
+
+
+@njit(cache=True)
+def _cross2(ax: float, ay: float, bx: float, by: float) -> float:
+    return ax * by - ay * bx
+
+
+@njit(cache=True)
+def _clip_one(lo: float, hi: float, g0: float, g1: float) -> tuple[float, float]:
+    """[lo, hi] ∩ {σ : g0 + g1 σ <= 0} (empty as (inf, -inf))."""
+    if abs(g1) < 1e-12:
+        if g0 > 0:
+            return INF, -INF
+        return lo, hi
+    root = -g0 / g1
+    if g1 > 0:
+        return lo, min(hi, root)
+    return max(lo, root), hi
+
+
+@njit(cache=True)
+def _shadow(
+    px: float,
+    py: float,
+    ox: float,
+    oy: float,
+    ux: float,
+    uy: float,
+    length: float,
+    vertices: np.ndarray,
+    count: int,
+    normals: np.ndarray,
+    cx: float,
+    cy: float,
+    front: np.ndarray,
+) -> tuple[float, float]:
+    """Arc interval of the segment origin + σ u, σ ∈ [0, length], hidden from p by one obstacle.
+
+    ``Sight``'s arrays for one convex obstacle; empty where lo > hi; all of the
+    segment when p is inside. The shadow is the intersection of the half-planes
+    behind the edges facing p and of the two half-planes bounded by the tangent
+    lines from p (``front`` is scratch).
+    """
+    lo, hi = -INF, INF
+    empty = False
+    any_front = False
+    for m in range(count):
+        nx, ny = normals[m, 0], normals[m, 1]
+        vx, vy = vertices[m, 0], vertices[m, 1]
+        front[m] = (px - vx) * nx + (py - vy) * ny > 1e-12
+        if front[m]:
+            any_front = True
+            g0 = (ox - vx) * nx + (oy - vy) * ny
+            g1 = ux * nx + uy * ny
+            if abs(g1) < 1e-12:
+                if g0 > 0:
+                    empty = True
+            elif g1 > 0:
+                hi = min(hi, -g0 / g1)
+            else:
+                lo = max(lo, -g0 / g1)
+    if empty:
+        lo, hi = INF, -INF
+    if not any_front:
+        return 0.0, length
+    empty = False
+    for m in range(count):
+        prev = m - 1 if m > 0 else count - 1
+        if front[m] == front[prev]:
+            continue
+        rx, ry = vertices[m, 0] - px, vertices[m, 1] - py
+        sgn = 1.0 if _cross2(rx, ry, cx - px, cy - py) >= 0 else -1.0
+        h0 = -sgn * _cross2(rx, ry, ox - px, oy - py)
+        h1 = -sgn * _cross2(rx, ry, ux, uy)
+        if abs(h1) < 1e-12:
+            if h0 > 0:
+                empty = True
+        elif h1 > 0:
+            hi = min(hi, -h0 / h1)
+        else:
+            lo = max(lo, -h0 / h1)
+    if empty:
+        lo, hi = INF, -INF
+    return max(lo, 0.0), min(hi, length)
+
+
+@njit(cache=True)
+def sight_pieces(
+    p: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    seg_len: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    vertices: np.ndarray,
+    count: np.ndarray,
+    normals: np.ndarray,
+    centroid: np.ndarray,
+    box: np.ndarray,
+    radius: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The parts of arc ranges [lo, hi] on segments a + σ u seen from points p.
+
+    One row per query: the obstacles that may meet the triangle of sightlines
+    (p, x(lo), x(hi)) (boxes, then each obstacle's enclosing disc), the arc
+    interval each hides (:func:`_shadow`), and what they leave of [lo, hi]: the
+    uncovered parts of positive length, or for a one-point range (hi - lo ≤ 1e-12,
+    a robot standing) the point unless a shadow covers it.
+
+    Returns:
+        (input row of each piece, piece lo, piece hi), rows ascending and each row's
+        pieces in arc order.
+    """
+    n = len(p)
+    n_obs = len(count)
+    cap = n * (n_obs + 1)
+    out_i = np.empty(cap, dtype=np.int64)
+    out_lo = np.empty(cap)
+    out_hi = np.empty(cap)
+    front = np.empty(vertices.shape[1], dtype=np.bool_)
+    s_lo = np.empty(n_obs)
+    s_hi = np.empty(n_obs)
+    m = 0
+    for r in range(n):
+        px, py = p[r, 0], p[r, 1]
+        ax, ay, ux, uy = a[r, 0], a[r, 1], u[r, 0], u[r, 1]
+        l0, l1 = lo[r], hi[r]
+        bx, by = ax + l0 * ux, ay + l0 * uy
+        dx, dy = ax + l1 * ux, ay + l1 * uy
+        xlo, ylo = min(min(bx, dx), px), min(min(by, dy), py)
+        xhi, yhi = max(max(bx, dx), px), max(max(by, dy), py)
+        k = 0
+        for o in range(n_obs):
+            if not (
+                xlo <= box[o, 2] and xhi >= box[o, 0] and ylo <= box[o, 3] and yhi >= box[o, 1]
+            ):
+                continue
+            cx, cy = centroid[o, 0], centroid[o, 1]
+            dist = min(
+                min(
+                    _point_segment_distance(cx, cy, px, py, bx, by),
+                    _point_segment_distance(cx, cy, bx, by, dx, dy),
+                ),
+                _point_segment_distance(cx, cy, dx, dy, px, py),
+            )
+            s1 = _cross2(bx - px, by - py, cx - px, cy - py)
+            s2 = _cross2(dx - bx, dy - by, cx - bx, cy - by)
+            s3 = _cross2(px - dx, py - dy, cx - dx, cy - dy)
+            inside = (s1 >= 0 and s2 >= 0 and s3 >= 0) or (s1 <= 0 and s2 <= 0 and s3 <= 0)
+            if not (inside or dist <= radius[o] + 1e-9):
+                continue
+            h0, h1 = _shadow(
+                px, py, ax, ay, ux, uy, seg_len[r], vertices[o], count[o], normals[o], cx, cy,
+                front,
+            )  # fmt: skip
+            if h1 >= h0:
+                s_lo[k] = h0
+                s_hi[k] = h1
+                k += 1
+        if l1 - l0 <= 1e-12:  # a point: seen unless a shadow covers it
+            seen = True
+            for j in range(k):
+                if s_lo[j] <= l0 and l0 <= s_hi[j]:
+                    seen = False
+            if seen:
+                out_i[m] = r
+                out_lo[m] = l0
+                out_hi[m] = l1
+                m += 1
+            continue
+        order = np.argsort(s_lo[:k], kind="mergesort")
+        run = l0
+        for j in order:
+            end = min(s_lo[j], l1)
+            if end > run:
+                out_i[m] = r
+                out_lo[m] = run
+                out_hi[m] = end
+                m += 1
+            run = max(run, s_hi[j])
+        if l1 > run:
+            out_i[m] = r
+            out_lo[m] = run
+            out_hi[m] = l1
+            m += 1
+    return out_i[:m], out_lo[:m], out_hi[:m]
+
+
 def warm_up() -> float:
     """Compile every loop the search uses, or load it from numba's on-disk cache.
 
@@ -881,4 +1079,6 @@ def warm_up() -> float:
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)
+    o3 = np.zeros((1, 3, 2))
+    sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
     return time.perf_counter() - t0

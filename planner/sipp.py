@@ -441,42 +441,16 @@ class SafeIntervalPlanner:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The parts of arc ranges [lo, hi] on segments of ``traffic`` seen from points ``p``.
 
+        See :func:`planner.kernels.sight_pieces`.
+
         Returns:
             (index of the input row of each piece, piece lo, piece hi).
         """
         tr = self.traffic if traffic is None else traffic
-        a, u = tr.seg_a[seg], tr._seg_dirs[seg]
-        qi, oi = sight.near_triangles(p, a + lo[:, None] * u, a + hi[:, None] * u)
-        n = len(p)
-        if len(qi) == 0:
-            return np.arange(n), lo, hi
-        b_lo, b_hi = sight.shadow(p[qi], a[qi], u[qi], tr.seg_len[seg[qi]], oi)
-        hidden = b_hi >= b_lo
-        qi, b_lo, b_hi = qi[hidden], b_lo[hidden], b_hi[hidden]
-        rows = np.arange(n)
-        # a range that is one point (a robot standing) is seen unless a shadow covers it
-        point = hi - lo <= 1e-12
-        covered = np.zeros(n, dtype=bool)
-        covered[qi[(b_lo <= lo[qi]) & (lo[qi] <= b_hi)]] = True
-        seen_points = np.flatnonzero(point & ~covered)
-        # longer ranges: what the shadows leave of them (a part of zero length is dropped)
-        ranges = ~point
-        groups = np.concatenate([qi[ranges[qi]], rows[ranges], rows[ranges]])
-        iv = np.concatenate(
-            [
-                np.stack([b_lo, b_hi], axis=1)[ranges[qi]],
-                np.stack([np.full(n, -np.inf), lo], axis=1)[ranges],
-                np.stack([hi, np.full(n, np.inf)], axis=1)[ranges],
-            ]
-        )
-        gi, gaps = grouped_gaps(groups, iv, n, lo=-np.inf, hi=np.inf)
-        keep = ranges[gi]  # rows without a range give one whole gap: not pieces
-        gi, gaps = gi[keep], gaps[keep]
-        return (
-            np.concatenate([gi, seen_points]),
-            np.concatenate([gaps[:, 0], lo[seen_points]]),
-            np.concatenate([gaps[:, 1], hi[seen_points]]),
-        )
+        return kernels.sight_pieces(
+            p, tr.seg_a[seg], tr._seg_dirs[seg], tr.seg_len[seg], lo, hi,
+            sight.vertices, sight.count, sight.normals, sight.centroid, sight.box, sight.radius,
+        )  # fmt: skip
 
     def _turn(self, states: list[tuple[int, int, float, int, float]], sid: int, w: int) -> float:
         """Time to turn at state ``sid``'s vertex towards vertex ``w``."""

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.geometry import disc_chords
+from planner.geometry import disc_chords, point_segment_distance
+from planner.intervals import grouped_gaps
+from planner.sight import Sight
 from planner.timing import ProfileTable
 from planner.traffic import Traffic
 
@@ -273,3 +275,137 @@ def _linear_range(
         xlo = np.where(flat, np.where(inside, -np.inf, np.inf), xlo)
         xhi = np.where(flat, np.where(inside, np.inf, -np.inf), xhi)
     return xlo, xhi
+
+
+# -- line of sight (planner.kernels.sight_pieces) ---------------------------------
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _clip(
+    lo: np.ndarray, hi: np.ndarray, g0: np.ndarray, g1: np.ndarray, active: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Intersect [lo, hi] with {σ : g0 + g1 σ <= 0} for every active constraint (T, M)."""
+    flat = np.abs(g1) < 1e-12
+    root = -g0 / np.where(flat, 1.0, g1)
+    up = active & ~flat & (g1 > 0)  # σ <= root
+    down = active & ~flat & (g1 < 0)  # σ >= root
+    never = active & flat & (g0 > 0)
+    hi = np.minimum(hi, np.where(up, root, np.inf).min(axis=1))
+    lo = np.maximum(lo, np.where(down, root, -np.inf).max(axis=1))
+    empty = never.any(axis=1)
+    return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+
+
+def near_triangles(
+    sight: Sight, p: np.ndarray, x0: np.ndarray, x1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(query, obstacle) pairs where an obstacle may meet the triangle (p, x0, x1):
+    boxes first, then each obstacle's enclosing disc against the triangle."""
+    lo = np.minimum(np.minimum(x0, x1), p)
+    hi = np.maximum(np.maximum(x0, x1), p)
+    ov = (
+        (lo[:, None, 0] <= sight.box[None, :, 2])
+        & (hi[:, None, 0] >= sight.box[None, :, 0])
+        & (lo[:, None, 1] <= sight.box[None, :, 3])
+        & (hi[:, None, 1] >= sight.box[None, :, 1])
+    )
+    qi, oi = np.nonzero(ov)
+    if len(qi) == 0:
+        return qi, oi
+    c, rho = sight.centroid[oi], sight.radius[oi]
+    a, b, d = p[qi], x0[qi], x1[qi]
+    dist = np.minimum(
+        np.minimum(point_segment_distance(c, a, b), point_segment_distance(c, b, d)),
+        point_segment_distance(c, d, a),
+    )
+    s1, s2, s3 = _cross(b - a, c - a), _cross(d - b, c - b), _cross(a - d, c - d)
+    inside = ((s1 >= 0) & (s2 >= 0) & (s3 >= 0)) | ((s1 <= 0) & (s2 <= 0) & (s3 <= 0))
+    keep = inside | (dist <= rho + 1e-9)
+    return qi[keep], oi[keep]
+
+
+def shadow(
+    sight: Sight,
+    p: np.ndarray,
+    origin: np.ndarray,
+    direction: np.ndarray,
+    length: np.ndarray,
+    obstacle: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Arc interval of each segment hidden from p by one obstacle, one query per row
+    (empty where lo > hi; everything if p is inside it). The shadow is the intersection
+    of the half-planes behind the edges facing p and of the two half-planes bounded by
+    the tangent lines from p."""
+    v = sight.vertices[obstacle]  # (T, M, 2)
+    nrm = sight.normals[obstacle]
+    m = v.shape[1]
+    valid = np.arange(m)[None] < sight.count[obstacle][:, None]
+    front = valid & (np.einsum("tmd,tmd->tm", p[:, None] - v, nrm) > 1e-12)
+    w = origin[:, None] - v
+    g0 = np.einsum("tmd,tmd->tm", w, nrm)  # behind each front edge: (x - v)·n <= 0
+    g1 = np.einsum("td,tmd->tm", direction, nrm)
+    lo = np.full(len(p), -np.inf)
+    hi = np.full(len(p), np.inf)
+    lo, hi = _clip(lo, hi, g0, g1, front)
+    # tangent vertices: where the front chain starts or ends
+    prev = np.where(np.arange(m)[None] > 0, np.arange(m)[None] - 1, 0)
+    prev = np.where(np.arange(m)[None] == 0, sight.count[obstacle][:, None] - 1, prev)
+    front_prev = np.take_along_axis(front, prev, axis=1)
+    tangent = valid & (front != front_prev)
+    r = v - p[:, None]
+    side_c = _cross(r, (sight.centroid[obstacle] - p)[:, None])  # the obstacle's side
+    sgn = np.where(side_c >= 0, 1.0, -1.0)
+    h0 = -sgn * _cross(r, (origin - p)[:, None])
+    h1 = -sgn * _cross(r, direction[:, None])
+    lo, hi = _clip(lo, hi, h0, h1, tangent)
+    inside = ~front.any(axis=1)
+    lo = np.where(inside, -np.inf, lo)
+    hi = np.where(inside, np.inf, hi)
+    return np.maximum(lo, 0.0), np.minimum(hi, length)
+
+
+def visible(
+    sight: Sight,
+    p: np.ndarray,
+    a: np.ndarray,
+    u: np.ndarray,
+    seg_len: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The parts of arc ranges [lo, hi] on segments a + σ u seen from points p:
+    (input row of each piece, piece lo, piece hi), in no particular order."""
+    qi, oi = near_triangles(sight, p, a + lo[:, None] * u, a + hi[:, None] * u)
+    n = len(p)
+    if len(qi) == 0:
+        return np.arange(n), lo, hi
+    b_lo, b_hi = shadow(sight, p[qi], a[qi], u[qi], seg_len[qi], oi)
+    hidden = b_hi >= b_lo
+    qi, b_lo, b_hi = qi[hidden], b_lo[hidden], b_hi[hidden]
+    rows = np.arange(n)
+    # a range that is one point (a robot standing) is seen unless a shadow covers it
+    point = hi - lo <= 1e-12
+    covered = np.zeros(n, dtype=bool)
+    covered[qi[(b_lo <= lo[qi]) & (lo[qi] <= b_hi)]] = True
+    seen_points = np.flatnonzero(point & ~covered)
+    # longer ranges: what the shadows leave of them (a part of zero length is dropped)
+    ranges = ~point
+    groups = np.concatenate([qi[ranges[qi]], rows[ranges], rows[ranges]])
+    iv = np.concatenate(
+        [
+            np.stack([b_lo, b_hi], axis=1)[ranges[qi]],
+            np.stack([np.full(n, -np.inf), lo], axis=1)[ranges],
+            np.stack([hi, np.full(n, np.inf)], axis=1)[ranges],
+        ]
+    )
+    gi, gaps = grouped_gaps(groups, iv, n, lo=-np.inf, hi=np.inf)
+    keep = ranges[gi]  # rows without a range give one whole gap: not pieces
+    gi, gaps = gi[keep], gaps[keep]
+    return (
+        np.concatenate([gi, seen_points]),
+        np.concatenate([gaps[:, 0], lo[seen_points]]),
+        np.concatenate([gaps[:, 1], hi[seen_points]]),
+    )

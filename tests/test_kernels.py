@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shapely.geometry import Polygon
 
 from planner import kernels
 from planner.intervals import grouped_gaps, grouped_merge, merge
@@ -239,6 +240,47 @@ def test_tether_kernel_equals_the_array_composition():
     assert rows > 100
 
 
+def test_sight_kernel_equals_the_array_composition():
+    """The compiled line-of-sight pass leaves the same pieces as the array expressions
+    (box and disc culling, shadows by clipping, gaps), number for number: viewpoints
+    inside and outside obstacles, ranges of one point and of positive length."""
+    from planner.sight import Sight
+
+    rng = np.random.default_rng(21)
+    rows = seen_points = 0
+    for trial in range(30):
+        polys = []
+        for c in rng.uniform(1, 9, (int(rng.integers(1, 7)), 2)):
+            ang = np.sort(rng.uniform(0, 2 * np.pi, int(rng.integers(3, 9))))
+            r = rng.uniform(0.3, 1.5)
+            poly = Polygon(c + r * np.stack([np.cos(ang), np.sin(ang)], 1)).convex_hull
+            if poly.area > 0.05:
+                polys.append(np.asarray(poly.exterior.coords)[:-1])
+        if not polys:
+            continue
+        sight = Sight.build(polys, margin=0.02 * (trial % 3))
+        n = 60
+        p = rng.uniform(0, 10, (n, 2))
+        a = rng.uniform(0, 10, (n, 2))
+        ang = rng.uniform(0, 2 * np.pi, n)
+        u = np.stack([np.cos(ang), np.sin(ang)], 1)
+        seg_len = rng.uniform(0.5, 8, n)
+        lo = rng.uniform(0, 1, n) * seg_len
+        hi = np.where(rng.random(n) < 0.3, lo, np.minimum(lo + rng.uniform(0, 6, n), seg_len))
+        got = kernels.sight_pieces(
+            p, a, u, seg_len, lo, hi,
+            sight.vertices, sight.count, sight.normals, sight.centroid, sight.box, sight.radius,
+        )  # fmt: skip
+        want = ref.visible(sight, p, a, u, seg_len, lo, hi)
+        assert np.all(np.diff(got[0]) >= 0)
+        order = np.lexsort((want[1], want[0]))
+        for x, y in zip(got, want, strict=True):
+            assert np.array_equal(x, y[order])
+        rows += len(got[0])
+        seen_points += int(((got[2] - got[1]) <= 1e-12).sum())
+    assert rows > 500 and seen_points > 50
+
+
 def test_warm_up_compiles_what_the_search_uses():
     """After warm_up a plan (with connectivity, line of sight and headway) needs no
     other compiled specialisation: warm_up passes the search's types."""
@@ -249,7 +291,7 @@ def test_warm_up_compiles_what_the_search_uses():
 
     assert kernels.warm_up() >= 0.0
     names = ("separation_forbidden", "tether_pieces", "arc_windows", "grouped_gaps")
-    names += ("grouped_merge",)
+    names += ("grouped_merge", "sight_pieces")
     before = {n: len(getattr(kernels, n).signatures) for n in names}
     assert all(v == 1 for v in before.values())
     for scenario, headway in (("line-of-sight", 0.0), ("paper-s1", 0.4)):

@@ -244,9 +244,12 @@ def test_line_of_sight_tether_keeps_links_unblocked():
             assert los_disconnected(plan, prob) > 50
 
 
-def test_shadow_of_a_convex_obstacle_matches_shapely():
+def test_sight_of_a_segment_past_a_convex_obstacle_matches_shapely():
+    """The compiled line-of-sight pass leaves exactly the part of a segment not hidden
+    by the obstacle, seen from a point outside it."""
     from shapely.geometry import LineString, Point, Polygon
 
+    from planner.kernels import sight_pieces
     from planner.sight import Sight, links_blocked
 
     rng = np.random.default_rng(5)
@@ -263,14 +266,19 @@ def test_shadow_of_a_convex_obstacle_matches_shapely():
         a, b = rng.uniform(0, 10, (2, 2))
         length = float(np.linalg.norm(b - a))
         u = (b - a) / length
-        lo, hi = sight.shadow(p[None], a[None], u[None], np.array([length]), np.array([0]))
+        _, lo, hi = sight_pieces(
+            p[None], a[None], u[None], np.array([length]), np.array([0.0]), np.array([length]),
+            sight.vertices, sight.count, sight.normals, sight.centroid, sight.box, sight.radius,
+        )  # fmt: skip
         for s in np.linspace(0, length, 200):
             x = a + s * u
             hidden = LineString([p, x]).intersection(poly).length > 1e-9
+            seen = bool(((lo - 1e-6 <= s) & (s <= hi + 1e-6)).any())
+            deep = bool(((lo + 1e-6 < s) & (s < hi - 1e-6)).any())
             if hidden:
-                assert lo[0] - 1e-6 <= s <= hi[0] + 1e-6
-            elif lo[0] + 1e-6 < s < hi[0] - 1e-6:
-                raise AssertionError(f"{s} reported hidden but visible")
+                assert not deep, f"{s} reported seen but hidden"
+            else:
+                assert seen, f"{s} reported hidden but seen"
             checked += 1
         ends = np.array([[p, x] for x in (a, b)])
         ref = [LineString(e).intersection(poly).length > 1e-9 for e in ends]
