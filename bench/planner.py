@@ -166,7 +166,7 @@ def main():
 
 def sight_success(seeds: int) -> None:
     """How many random 5-robot line-of-sight teams plan, and why the others do not."""
-    planned, at_once, searched, refused, times = 0, 0, 0, 0, []
+    planned, at_once, searched, refused, times = 0, [], [], 0, []
     for k in range(seeds):
         doc = {
             "name": f"sight-{k}",
@@ -187,18 +187,23 @@ def sight_success(seeds: int) -> None:
             planned += 1
         except PlanningFailed as err:
             if "no order keeps the team connected" in str(err):
-                at_once += 1
+                at_once.append(k)
             else:
-                searched += 1
+                searched.append(k)
         times.append(time.perf_counter() - t0)
     valid = seeds - refused
     print(
         f"line of sight, 5 robots, 24 x 16 m, 12 obstacles, range 10 m, connectivity on: "
         f"{planned}/{valid} plan ({refused} of {seeds} seeds refused as disconnected); of the "
-        f"others {at_once} have no tether-compatible order (found at once), {searched} no "
-        f"plan within the budget; time {np.median(times):.2f}/{max(times):.2f} s (median/max)",
+        f"others {len(at_once)} have no tether-compatible order (found at once: seeds "
+        f"{_seeds(at_once)}), {len(searched)} no plan within the budget (seeds "
+        f"{_seeds(searched)}); time {np.median(times):.2f}/{max(times):.2f} s (median/max)",
         flush=True,
     )
+
+
+def _seeds(ks: list[int]) -> str:
+    return ", ".join(map(str, ks)) or "none"
 
 
 if __name__ == "__main__":
