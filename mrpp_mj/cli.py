@@ -91,6 +91,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
                     "robots": [],
                 },
             )
+            print(f"plan (failed) written to {args.out}")
+        if args.figure:
+            from mrpp_mj.figures import failure_figure
+
+            failure_figure(planner, args.figure, err)
+            print(f"figure (why it fails) written to {args.figure}")
         raise
     baseline = None
     if sc.problem.settings.connectivity:

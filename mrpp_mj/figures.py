@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import InputError
+from planner.errors import InputError, PlanningFailed
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 
@@ -86,6 +86,87 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
         fontsize=9,
     )
     if len(plan.robots) <= 12:
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def failure_figure(planner: PrioritizedPlanner, path: str | Path, err: PlanningFailed) -> None:
+    """Draw a scenario that has no plan: why it may fail, on the map.
+
+    The obstacles (inflated for the first robot), the starts (red) and goals
+    (green) with the links between them (the links a tether may count on when
+    ``planner.connectivity`` is on — :meth:`PrioritizedPlanner.tether_links`,
+    within range and, with line of sight, clear of the obstacles — otherwise the
+    communication links), each robot's shortest path alone (thin), the robot
+    the failure names ringed in black with its path drawn bold, and the robots
+    it names as involved ringed in grey. The title gives the reason. For a
+    failed order search (``auto``, ``best``) the robots are those of its last
+    failure (the error's ``__cause__``).
+    """
+    from matplotlib.collections import LineCollection
+
+    from planner.connectivity import communication_links
+
+    plt = _pyplot()
+    prob = planner.problem
+    last = err.__cause__ if isinstance(err.__cause__, PlanningFailed) else err
+    robot, involved = last.robot, set(last.conflicts)
+    w, h = prob.world.size
+    fig, ax = plt.subplots(figsize=(min(16, 1.0 + w * 0.7), min(12, 1.0 + h * 0.7)), dpi=110)
+    cs = planner.graph(prob.robots[0]).cspace
+    for o in cs.inflated:
+        ax.fill(o[:, 0], o[:, 1], facecolor="#c9d6ea", edgecolor="#7f96c2", lw=0.8, ls="--")
+    for o in prob.world.obstacles:
+        ax.fill(o[:, 0], o[:, 1], facecolor="#3566b5", edgecolor="#1c3f7a", lw=1.0)
+    conn = prob.settings.connectivity
+    for which, col, ls in (("start", "#d62728", "-"), ("goal", "#2ca02c", "--")):
+        pts = np.array([getattr(r, which) for r in prob.robots])
+        if conn:
+            linked = planner.tether_links(pts)
+        else:
+            linked = communication_links(pts, prob.communication, prob.world.obstacles)
+        i, j = np.nonzero(np.triu(linked, 1))
+        ax.add_collection(
+            LineCollection(pts[np.stack([i, j], 1)], colors=col, linewidths=0.9, linestyles=ls,
+                           alpha=0.6, zorder=2)
+        )  # fmt: skip
+    cmap = plt.get_cmap("tab10" if len(prob.robots) <= 10 else "tab20")
+    for k, spec in enumerate(prob.robots):
+        col = cmap(k % cmap.N)
+        named = spec.name == robot
+        try:
+            wp = planner.solo_plan(spec).waypoints
+            ax.plot(wp[:, 0], wp[:, 1], "-", color=col, lw=2.4 if named else 1.0, zorder=3,
+                    label=spec.name)  # fmt: skip
+        except PlanningFailed:
+            pass  # no path even alone: the start and goal alone are drawn
+        ax.add_patch(plt.Circle(spec.start, spec.radius, color="#d62728", zorder=4))
+        ax.add_patch(plt.Circle(spec.goal, spec.radius, color="#2ca02c", zorder=4))
+        for c in (spec.start, spec.goal):
+            ax.annotate(
+                spec.name, c, fontsize=7, xytext=(5, -11), textcoords="offset points", zorder=6
+            )
+        if named or spec.name in involved:
+            ring = "k" if named else "#888888"
+            for c in (spec.start, spec.goal):
+                ring_patch = plt.Circle(c, 1.8 * spec.radius, fill=False, ec=ring, lw=1.5)
+                ax.add_patch(ring_patch)
+    _frame_workspace(ax, w, h)
+    links = "tether links" if conn else "communication links"
+    reason = str(err)
+    text = reason if len(reason) <= 150 else reason[:147] + "..."
+    ax.set_title(
+        f"{planner.scenario} — no plan: {text}\n{links} at the starts (red, solid) and at "
+        "the goals (green, dashed); each robot's path alone"
+        + (f"; {robot} ringed black" if robot else "")
+        + (f", involved {', '.join(sorted(involved))} grey" if involved else ""),
+        fontsize=8,
+    )
+    if len(prob.robots) <= 12 and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

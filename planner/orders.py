@@ -759,7 +759,7 @@ class OrderSearch:
                 + (f" within the {budget:g} s time budget" if not exhaustive else "")
                 + f"); last failure: {last_error}"
             )
-            raise PlanningFailed(None, reason)
+            raise PlanningFailed(None, reason) from last_error
         return _with_time(best, t0, tried)
 
 

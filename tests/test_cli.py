@@ -1,6 +1,8 @@
 import itertools
 import json
 
+import pytest
+
 from mrpp_mj.cli import main
 
 
@@ -114,6 +116,10 @@ def test_failed_mission_exit_1_and_record(tmp_path, capsys):
     assert "not reachable" in capsys.readouterr().err
     doc = json.loads(out.read_text())
     assert doc["success"] is False and "not reachable" in doc["reason"]
+    # with --figure the map is drawn too, though the robot has no path even alone
+    fig = tmp_path / "why.png"
+    assert main(["plan", str(sc), "--figure", str(fig)]) == 1
+    assert fig.stat().st_size > 10_000 and "why it fails" in capsys.readouterr().out
 
 
 def test_orders_and_roadmap(capsys):
@@ -151,6 +157,18 @@ def test_goals_exactly_at_range_fail_fast_with_a_reason(tmp_path, capsys):
     assert time.perf_counter() - t0 < 5.0  # both orders tried once, not the whole budget
     err = capsys.readouterr().err
     assert "2 tried" in err and "out of communication range" in err and "margin" in err
+    # the order search's error carries its last failure, which names the robot
+    # that --figure rings (the map, the links at starts and goals, the paths alone)
+    from mrpp_mj.scenario import load_scenario
+    from planner.errors import PlanningFailed
+    from planner.prioritized import PrioritizedPlanner
+
+    with pytest.raises(PlanningFailed) as caught:
+        PrioritizedPlanner(load_scenario(f).problem, "at-range").plan()
+    assert caught.value.robot is None and caught.value.__cause__.robot in ("a", "b")
+    fig = tmp_path / "why.png"
+    assert main(["plan", str(f), "--figure", str(fig)]) == 1
+    assert fig.stat().st_size > 10_000
 
 
 def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, capsys):
