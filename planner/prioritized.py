@@ -671,8 +671,11 @@ class PrioritizedPlanner(OrderSearch):
         return few
 
     def _checked(self, plan: Plan) -> Plan:
-        """The plan, after the independent checker passed it (with the λ₂ threshold)."""
-        check = verify_plan(plan)
+        """The plan, after the independent checker passed it (with the λ₂ threshold).
+
+        Without connectivity λ₂ is not certified: the plan's metrics report it.
+        """
+        check = verify_plan(plan, lambda2=False)
         if not check.ok:
             bad = [v for v in check.violations if "λ₂" not in v]
             if bad:  # a planner bug: never hand out a plan that fails the checker

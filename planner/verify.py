@@ -16,6 +16,7 @@ away from every other robot at every sample.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,7 +52,8 @@ class Verification:
         violations: one line per violation (first few of each kind).
         min_separation_slack: certified min over pairs and time of
             distance - (r_i + r_j + c) [m].
-        min_lambda2: minimum sampled λ₂ (range only).
+        min_lambda2: certified minimum of λ₂ over the plan (range and, with
+            ``communication.line_of_sight``, sight); NaN when it was not asked for.
         max_speed_ratio: max sampled speed / limit.
         min_braking_slack: with a time headway, min over ordered pairs and
             time of the distance from a robot to another's braking room less
@@ -74,6 +76,7 @@ def verify_samples(
     waypoints: Sequence[np.ndarray],
     connectivity: bool,
     continuous: bool = True,
+    lambda2: bool = True,
 ) -> Verification:
     """Check sampled motions against the problem.
 
@@ -86,6 +89,9 @@ def verify_samples(
         connectivity: also require λ₂ > min_lambda2 at every sample.
         continuous: subtract the motion allowance between samples from the
             separation (certifies continuous time; needs a fine grid).
+        lambda2: certify min λ₂ even when ``connectivity`` does not require it
+            (for the report; the eigenvalues are most of the check's time: 0.5 of
+            0.78 s for a 50-robot plan).
     """
     out: list[str] = []
     robots = [problem.robot(n) for n in names]
@@ -175,8 +181,8 @@ def verify_samples(
                 f"{names[a_]} (headway {headway:g} s) at t={t[k]:.3f}s "
                 f"(slack {braking:.4f} m)"
             )
-    lam_min = 0.0
-    if n >= 2:
+    lam_min = 0.0 if (lambda2 or connectivity) else math.nan
+    if n >= 2 and (lambda2 or connectivity):
         # λ₂ on a coarser grid, certified for the instants between; where it is not
         # above the threshold, again on every fine sample of the window, whose
         # allowance is m times smaller (the planner keeps a margin of one arc-table
@@ -278,13 +284,17 @@ def _certified_lambda2(
     return lambda2_series(weights)
 
 
-def verify_plan(plan: Any, dt: float = VERIFY_DT) -> Verification:
-    """Check a :class:`planner.plan.Plan` on a fine time grid."""
+def verify_plan(plan: Any, dt: float = VERIFY_DT, lambda2: bool = True) -> Verification:
+    """Check a :class:`planner.plan.Plan` on a fine time grid.
+
+    ``lambda2``: as in :func:`verify_samples`.
+    """
     t = plan.time_grid(dt)
     pos = plan.positions(t)
     names = [r.name for r in plan.robots]
+    waypoints = [r.waypoints for r in plan.robots]
     return verify_samples(
-        plan.problem, names, t, pos, [r.waypoints for r in plan.robots], plan.connectivity
+        plan.problem, names, t, pos, waypoints, plan.connectivity, lambda2=lambda2
     )
 
 

@@ -961,3 +961,21 @@ def test_held_robots_let_a_later_robot_keep_up():
     assert plan.metrics()["min_lambda2"] > 0
     for n in order[:4]:
         assert plan.robot(n).motion.departures[0] >= hold - 1e-9
+
+
+def test_the_checker_certifies_lambda2_only_when_asked_or_required():
+    """Without connectivity the planner's own check skips the λ₂ certification (most of
+    the check's time), which then reads NaN; asked for, it is the certified minimum,
+    a lower bound of the plan's sampled λ₂. With connectivity it is always certified."""
+    import math
+
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    off = pl.plan(order="given", connectivity=False)
+    quick, full = verify_plan(off, lambda2=False), verify_plan(off)
+    assert quick.ok and full.ok and quick.violations == full.violations
+    assert quick.min_separation_slack == full.min_separation_slack
+    assert math.isnan(quick.min_lambda2)
+    assert 0.0 <= full.min_lambda2 <= off.metrics()["min_lambda2"] + 1e-9
+    on = pl.plan(order="given", connectivity=True)
+    assert verify_plan(on, lambda2=False).min_lambda2 == verify_plan(on).min_lambda2 > 0.0
