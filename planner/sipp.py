@@ -655,12 +655,40 @@ class SafeIntervalPlanner:
             + " path to the goal exists on the visibility graph given the robots planned before it",
         )
 
+    def _margin_only(self, point: np.ndarray, t: float) -> str:
+        """Why a robot near ``point`` at time ``t`` blocks it, when it is not truly too close.
+
+        For the error message: when every robot closer than the certified
+        separation is still the required one away, the gap is only the planner's
+        certification margin, and the note says how far to move (empty otherwise).
+        """
+        far, margin = np.inf, 0.0
+        for j, path in enumerate(self.traffic.paths):
+            if self.separation[j] <= 0:
+                continue
+            d = float(np.linalg.norm(path.position(np.array([t]))[0] - point))
+            if d < self._sep_cert[j] - 1e-12:
+                if d < self.separation[j] - 1e-9:
+                    return ""  # truly within the separation
+                far = min(far, d - self.separation[j])
+                margin = max(margin, self._sep_cert[j] - self.separation[j])
+        if not np.isfinite(far):
+            return ""
+        return (
+            f": it is {max(far, 0.0):.4f} m beyond r_i + r_j + clearance there, within the "
+            f"planner's certification margin of {margin:.4f} m (the separation is certified "
+            "on samples 5 ms apart, allowing for the motion in between at full speed); place "
+            f"them at least {margin - far + 1e-4:.4f} m further apart"
+        )
+
     def _why_start_unsafe(self, start: int) -> str:
         """Why the robot cannot stand at its start at t=0 (for the error message)."""
         pt = self.graph.points[start][None]
         _, _, occ = self.traffic.occupancy(pt, self._sep_cert)
         if len(occ) and np.any((occ[:, 0] <= 0.0) & (occ[:, 1] > 0.0)):
-            return "its start is within the separation of another robot at t=0"
+            return "its start is within the separation of another robot at t=0" + (
+                self._margin_only(pt[0], 0.0)
+            )
         sight = " (with line of sight)" if self.sight is not None else ""
         return (
             f"at t=0 its start is out of communication range{sight} of every robot planned "
@@ -675,10 +703,11 @@ class SafeIntervalPlanner:
         _, _, occ = self.traffic.occupancy(pt, self._sep_cert)
         safe = complement(occ)
         if not (len(safe) and np.isinf(safe[-1, 1])):
+            last = max((p.arrival_time for p in self.traffic.paths), default=0.0)
             return (
                 "its goal is occupied for good by a robot planned before it (or waiting at "
                 "its start)"
-            )
+            ) + self._margin_only(pt[0], last)
         sight = " or line of sight" if self.sight is not None else ""
         return (
             f"its goal is out of communication range{sight} of every robot planned before it "

@@ -979,3 +979,32 @@ def test_the_checker_certifies_lambda2_only_when_asked_or_required():
     assert 0.0 <= full.min_lambda2 <= off.metrics()["min_lambda2"] + 1e-9
     on = pl.plan(order="given", connectivity=True)
     assert verify_plan(on, lambda2=False).min_lambda2 == verify_plan(on).min_lambda2 > 0.0
+
+
+@pytest.mark.parametrize("where", ["start", "goal"])
+def test_robots_within_the_certification_margin_are_told_how_far_to_move(where):
+    """Two robots exactly r_i + r_j + clearance apart at their starts (or goals) are a
+    valid scenario, but the planner keeps a certification margin (the checker samples
+    every 5 ms): the failure says so and how much further apart to place them, and
+    with that much more they plan."""
+    import re
+
+    from mrpp_mj.scenario import parse_scenario
+
+    def team(gap):
+        a = {"name": "a", "start": [2.0, 4.0], "goal": [10.0, 2.0]}
+        b = {"name": "b", "start": [2.6 + gap, 4.0], "goal": [10.0, 6.0]}
+        if where == "goal":
+            b = {"name": "b", "start": [2.0, 6.0], "goal": [10.6 + gap, 2.0]}
+        doc = {"name": "row", "workspace": {"size": [12.0, 8.0]}, "robots": [a, b]}
+        doc["planner"] = {"connectivity": False}
+        return parse_scenario(doc, "row").problem
+
+    with pytest.raises(PlanningFailed) as caught:
+        PrioritizedPlanner(team(0.0), "row").plan()
+    why = str(caught.value.__cause__)
+    assert "0.0000 m beyond r_i + r_j + clearance" in why and "certification margin" in why
+    more = float(re.search(r"at least ([0-9.]+) m further apart", why).group(1))
+    assert 0.0 < more < 0.01
+    plan = PrioritizedPlanner(team(more), "row").plan()
+    assert verify_plan(plan).ok
