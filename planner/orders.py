@@ -10,11 +10,12 @@ without, slowest first re-sorted that way, two ways, then the paper's
 that move the most delayed robots up the order while the score improves,
 then re-insertion rounds on the best plan (:meth:`OrderSearch._reinsert`:
 each delayed robot is re-planned against everyone else's final motion and
-keeps the new motion if it arrives earlier), then neighbourhood rounds
-(:meth:`OrderSearch._neighbourhoods`: a delayed robot and robots passing near
-it re-planned together, kept if the score improves; both connectivity off
-only; their searches try detour rings near the robot's path first,
-:data:`IMPROVE_PASSES`). Every order is only
+keeps the new motion if it arrives earlier, and with connectivity if the
+team's λ₂ stays above the threshold), then, connectivity off, neighbourhood
+rounds (:meth:`OrderSearch._neighbourhoods`: a delayed robot and robots
+passing near it re-planned together, kept if the score improves); their
+searches try detour rings near the robot's path first
+(:data:`IMPROVE_PASSES`). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate; without a plan in hand the first :data:`MIN_ORDERS` are always
 tried), given up when the budget runs out while a plan is already in
@@ -74,6 +75,8 @@ LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
+#: Time step of the λ₂ screening of candidate plans (the chosen plan is checked finely) [s].
+COARSE_DT = 0.05
 #: Failed orders planned again with the robots before the failed one held back.
 HELD_ORDERS = 4
 #: ``best`` tries every order up to this many robots.
@@ -211,15 +214,21 @@ class OrderSearch:
 
         A large-neighbourhood search with neighbourhoods of one robot (Li et
         al., "Anytime multi-agent path finding via large neighborhood search",
-        IJCAI 2021), connectivity off. In a prioritised plan a robot only
+        IJCAI 2021). In a prioritised plan a robot only
         avoided the robots before it; here it is re-planned, most delayed
         first, against the final motions of all the others (every pair then
         stays separated: the others already avoid each other), and keeps the
         new motion only if it arrives earlier. Makespan and sum of arrivals
-        never grow. (With connectivity, re-planning a robot can cut the tether
-        of a robot after it; screening λ₂ after each change gained 0.2 % of
-        the sum of arrivals for 0.5 s on the 10-robot bench, so ``auto`` does
-        not re-insert then.) Rounds repeat while some robot improves, up to
+        never grow. With connectivity the robot is tethered to all the others
+        (any of them may keep it in the team), and since the robots tethered
+        to its old motion may then lose the team, the new motion is kept only
+        if λ₂ of the whole team, screened every :data:`COARSE_DT`, stays above
+        the threshold (the plan returned is certified by the checker, and the
+        plan before falls back if it fails). On the 10-robot bench, seeds
+        100–105, connectivity on, it took the sum of arrivals from 1.0635× to
+        1.0519× of the solo bound (median; mean 1.0849× to 1.0645×) for 0.1–1 s
+        more; at 25 and 50 robots from 1.1527× to 1.1499× and 1.1656× to
+        1.1635× (mean), using the budget. Rounds repeat while some robot improves, up to
         :data:`REINSERT_ROUNDS`, while ``room`` allows one more re-plan (as
         long as the longest so far); a re-plan still running at ``deadline``
         (``time.perf_counter()``) is given up. The searches try detour rings
@@ -252,11 +261,17 @@ class OrderSearch:
                     new, _ = self._plan_robot(
                         name,
                         others,
-                        False,
+                        plan.connectivity,
                         IMPROVE_PASSES,
                         robots[name].arrival_time - 1e-6,
                         deadline,
                     )
+                    if plan.connectivity and new.arrival_time < robots[name].arrival_time - 1e-6:
+                        # the robots tethered to its old motion may lose the team: screen
+                        trial = _with_robots(plan, {**robots, name: new}, "reinserted", [name])
+                        lam = float(np.min(trial.lambda2(trial.time_grid(COARSE_DT))))
+                        if lam <= self.problem.communication.min_lambda2:
+                            continue
                 except PlanningFailed:
                     continue
                 finally:
@@ -738,9 +753,11 @@ class OrderSearch:
                     seen.add(o)
                     attempt(o)
         ranked = sorted(found, key=self.score)
-        if ranked and mode == "auto" and not exhaustive and not ranked[0].connectivity:
+        if ranked and mode == "auto" and not exhaustive:
             end = t0 + budget  # a re-plan running past it is given up
-            better = self._neighbourhoods(self._reinsert(ranked[0], room, end), room, end)
+            better = self._reinsert(ranked[0], room, end)
+            if not ranked[0].connectivity:
+                better = self._neighbourhoods(better, room, end)
             if better is not ranked[0]:
                 ranked.insert(0, better)  # it scores better
         # only the plan returned is checked (if it fails, the next best: λ₂ can dip

@@ -61,7 +61,7 @@ from planner.errors import (
     Unreachable,
 )
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
-from planner.orders import OrderSearch
+from planner.orders import COARSE_DT, OrderSearch
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.search import GraphPath, dijkstra
@@ -109,8 +109,6 @@ CLOSED_WAY_EVALUATIONS = 5_000
 #: after this many edge evaluations: the plan in hand is kept (on 50 robots, seed 504,
 #: one such search took 46 900 evaluations and 5 s, and found nothing better).
 RETRY_EVALUATIONS = 10_000
-#: Time step of the λ₂ screening of candidate orders (the chosen plan is checked finely) [s].
-COARSE_DT = 0.05
 
 
 @dataclass

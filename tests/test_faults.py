@@ -286,7 +286,14 @@ def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
             (8, 20),
             (4, 23),
             communication={"range": 6.0, "range_noise": 0.05, "dropout": 0.1},
-            planner={"connectivity": True, "time_budget": 3.0, "headway": 0.4},
+            # the order auto chose when this was found (its plan, before re-insertion
+            # with connectivity shortened it)
+            planner={
+                "connectivity": True,
+                "time_budget": 3.0,
+                "headway": 0.4,
+                "order": ["r2", "r1", "r4", "r3"],
+            },
             faults=[
                 {"kind": "stall", "robot": "r1", "at": 10.29, "duration": 7.95},
                 {"kind": "stall", "robot": "r2", "at": 21.8, "duration": 4.63},
@@ -477,7 +484,13 @@ def test_a_robot_failure_replans_at_once(tmp_path):
                 "range_noise": 0.05,
                 "dropout": 0.1,
             },
-            planner={"connectivity": True, "time_budget": 3.0},
+            # the order auto chose when this was found (its plan, before re-insertion
+            # with connectivity shortened it)
+            planner={
+                "connectivity": True,
+                "time_budget": 3.0,
+                "order": ["r6", "r3", "r5", "r1", "r2", "r4"],
+            },
             faults=[
                 {"kind": "stall", "robot": "r2", "at": 1.97, "duration": 5.96},
                 {"kind": "link_drop", "robots": ["r1", "r6"], "at": 2.37, "duration": 4.07},

@@ -362,7 +362,8 @@ def test_lambda2_series_reuses_repeated_graphs():
 def test_reinsertion_only_shortens_arrivals():
     """Re-planning delayed robots against everyone else's final motion keeps the plan
     valid and never delays anyone; here it shortens some arrivals. ``auto`` uses it
-    with connectivity off, within the time budget."""
+    within the time budget, with connectivity too (there it keeps the team connected:
+    the checker certifies λ₂, and every robot re-planned arrives earlier)."""
     sc = load_scenario("random-10")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     base = pl.plan_order(sc.problem.names, connectivity=False, check=False)
@@ -380,7 +381,19 @@ def test_reinsertion_only_shortens_arrivals():
     auto = pl.plan("auto", connectivity=False)
     _check(auto)
     assert auto.info["reinserted"]
-    assert "reinserted" not in pl.plan("auto", connectivity=True).info
+    base = pl.plan_order(sc.problem.names, connectivity=True, check=False)
+    better = pl._reinsert(base, lambda expect: True)
+    moved = better.info["reinserted"]
+    assert moved and better.connectivity
+    res = _check(better)
+    assert res.min_lambda2 > sc.problem.communication.min_lambda2
+    for a, b in zip(base.robots, better.robots, strict=True):
+        if a.name in moved:
+            assert b.arrival_time < a.arrival_time - 1e-6
+        else:
+            assert b is a
+    auto = pl.plan("auto", connectivity=True)
+    assert auto.info["reinserted"] and auto.connectivity
 
 
 def test_detour_rings_near_the_path_route_around_a_parked_robot():
