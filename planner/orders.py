@@ -75,6 +75,11 @@ LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
+#: The same with a tether (re-insertion with connectivity): the near rings only; the
+#: searches with every ring rarely succeed with a tether and cost the most (10 robots,
+#: seeds 100-105: the same plans, up to 0.7 s sooner; 25 robots: 1.1183x -> 1.1177x
+#: mean sum of arrivals in the same budget).
+TETHERED_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False),)
 #: Time step of the λ₂ screening of candidate plans (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
 #: Failed orders planned again with the robots before the failed one held back.
@@ -262,7 +267,7 @@ class OrderSearch:
                         name,
                         others,
                         plan.connectivity,
-                        IMPROVE_PASSES,
+                        TETHERED_PASSES if plan.connectivity else IMPROVE_PASSES,
                         robots[name].arrival_time - 1e-6,
                         deadline,
                     )
