@@ -229,11 +229,13 @@ class OrderSearch:
         to its old motion may then lose the team, the new motion is kept only
         if λ₂ of the whole team, screened every :data:`COARSE_DT`, stays above
         the threshold (the plan returned is certified by the checker, and the
-        plan before falls back if it fails). On the 10-robot bench, seeds
+        plan before falls back if it fails); its searches use the near detour
+        rings only (:data:`TETHERED_PASSES`). On the 10-robot bench, seeds
         100–105, connectivity on, it took the sum of arrivals from 1.0635× to
-        1.0519× of the solo bound (median; mean 1.0849× to 1.0645×) for 0.1–1 s
-        more; at 25 and 50 robots from 1.1527× to 1.1499× and 1.1656× to
-        1.1635× (mean), using the budget. Rounds repeat while some robot improves, up to
+        1.0519× of the solo bound (median; mean 1.0849× to 1.0645×) in about
+        the same time (−0.5 to +0.3 s per seed); at 25 robots (3 seeds) the
+        mean from 1.1202× to 1.1177×, using the rest of the budget (at 50, with
+        every ring, 1.1656× to 1.1635×). Rounds repeat while some robot improves, up to
         :data:`REINSERT_ROUNDS`, while ``room`` allows one more re-plan (as
         long as the longest so far); a re-plan still running at ``deadline``
         (``time.perf_counter()``) is given up. The searches try detour rings
