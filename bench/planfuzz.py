@@ -1,0 +1,129 @@
+"""Random heterogeneous teams through the planner alone: every outcome, and what must hold.
+
+Each seed draws a map (24 x 16 m, 3-11 obstacles) and a team of 2-6 robots
+placed by ``random_robots``, then gives every robot its own radius (0.15-0.45
+m), speed (0.4-1.15 m/s), acceleration, jerk and model, and the team a
+clearance (0.05-0.2 m), a headway (0 or 0.4 s), connectivity and line of
+sight at random (3 s planning budget). Such a draw is often invalid (robots
+that now overlap, a team disconnected under line of sight): the scenario
+checks refuse it with a one-line input error, which is counted. A valid team
+is planned; a plan is written as plan JSON, read back and checked by
+``verify_plan_json``. What must hold: no traceback, and every plan file passes
+the checker. Exit code 1 otherwise.
+
+    python bench/planfuzz.py [--runs 300] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import traceback
+from collections import Counter
+from pathlib import Path
+
+# this folder holds planner.py: keep it off the path so `planner` is the package
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
+
+import numpy as np  # noqa: E402
+
+from mrpp_mj.scenario import parse_scenario  # noqa: E402
+from planner.errors import InputError, PlanningFailed  # noqa: E402
+from planner.kernels import warm_up  # noqa: E402
+from planner.prioritized import PrioritizedPlanner  # noqa: E402
+from planner.verify import verify_plan_json  # noqa: E402
+
+
+def team(seed: int) -> dict:
+    """The scenario document of one seed (may be invalid)."""
+    rng = np.random.default_rng(seed)
+    placed = parse_scenario(
+        {
+            "name": f"placed-{seed}",
+            "workspace": {"size": [24.0, 16.0]},
+            "random_obstacles": {"count": int(rng.integers(3, 12)), "seed": seed, "spacing": 1.0},
+            "random_robots": {
+                "count": int(rng.integers(2, 7)),
+                "seed": seed + 7,
+                "connected": bool(rng.random() < 0.7),
+            },
+        },
+        "planfuzz",
+    )
+    robots = [
+        {
+            "name": r.name,
+            "start": list(r.start),
+            "goal": list(r.goal),
+            "radius": float(rng.uniform(0.15, 0.45)),
+            "max_velocity": float(rng.uniform(0.4, 1.15)),
+            "max_acceleration": float(rng.uniform(0.4, 2.5)),
+            "max_jerk": float(rng.uniform(1.5, 12.0)),
+            "model": str(rng.choice(["holonomic", "diff_drive"])),
+        }
+        for r in placed.problem.robots
+    ]
+    return {
+        "name": f"planfuzz-{seed}",
+        "workspace": {"size": [24.0, 16.0]},
+        "obstacles": [o.tolist() for o in placed.problem.world.obstacles],
+        "robots": robots,
+        "communication": {
+            "range": float(rng.uniform(5.0, 12.0)),
+            "line_of_sight": bool(rng.random() < 0.3),
+        },
+        "planner": {
+            "connectivity": bool(rng.random() < 0.5),
+            "time_budget": 3.0,
+            "headway": float(rng.choice([0.0, 0.0, 0.4])),
+            "clearance": float(rng.choice([0.05, 0.1, 0.2])),
+        },
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    args = ap.parse_args()
+    warm_up()
+    outcomes: Counter[str] = Counter()
+    broken = 0
+    t_all = time.perf_counter()
+    for seed in range(args.seed, args.seed + args.runs):
+        try:
+            sc = parse_scenario(team(seed), "planfuzz")
+        except InputError:
+            outcomes["input error"] += 1
+            continue
+        t0 = time.perf_counter()
+        try:
+            plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+            doc = json.loads(json.dumps(plan.to_json(0.05)))
+            check = verify_plan_json(doc, sc.problem)
+            if check.ok:
+                outcomes["plan, file checks"] += 1
+                continue
+            outcomes["PLAN FILE FAILS THE CHECK"] += 1
+            broken += 1
+            print(f"{seed:5d} plan file fails the check: {'; '.join(check.violations[:3])}")
+        except PlanningFailed as err:
+            outcomes["no plan"] += 1
+            why = str(err.__cause__ or err)
+            print(f"{seed:5d} no plan ({time.perf_counter() - t0:.1f} s): {why[:160]}")
+        except Exception:  # the point is to catch anything
+            outcomes["TRACEBACK"] += 1
+            broken += 1
+            print(f"{seed:5d} traceback:")
+            traceback.print_exc()
+    print(
+        f"outcomes of {args.runs} seeds in {time.perf_counter() - t_all:.0f} s: "
+        + ", ".join(f"{n} {k}" for k, n in sorted(outcomes.items()))
+    )
+    return 1 if broken else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
