@@ -33,6 +33,17 @@ def _frame_workspace(ax: Any, w: float, h: float) -> None:
     ax.set_ylabel("y [m]")
 
 
+def _save(fig: Any, path: str | Path) -> Path:
+    """Lay out, write (making its folder) and close a figure."""
+    plt = _pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title: str = "") -> None:
     """Draw the map, inflated obstacles, visibility graph (with vertex ids) and paths.
 
@@ -87,11 +98,7 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
     )
     if len(plan.robots) <= 12:
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def failure_figure(planner: PrioritizedPlanner, path: str | Path, err: PlanningFailed) -> None:
@@ -168,11 +175,7 @@ def failure_figure(planner: PrioritizedPlanner, path: str | Path, err: PlanningF
     )
     if len(prob.robots) <= 12 and ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def lambda2_figure(plan: Plan, path: str | Path) -> None:
@@ -186,10 +189,7 @@ def lambda2_figure(plan: Plan, path: str | Path) -> None:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("λ2")
     ax.set_ylim(bottom=min(0.0, float(np.min(lam))) - 0.05)
-    fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def run_figure(run_dir: str | Path, path: str | Path) -> Path:
@@ -293,9 +293,4 @@ def run_figure(run_dir: str | Path, path: str | Path) -> Path:
         fontsize=9,
     )
     bx.legend(loc="upper right", fontsize=7)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _save(fig, path)

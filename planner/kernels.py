@@ -879,7 +879,7 @@ def _cross2(ax: float, ay: float, bx: float, by: float) -> float:
 
 @njit(cache=True)
 def _clip_one(lo: float, hi: float, g0: float, g1: float) -> tuple[float, float]:
-    """[lo, hi] ∩ {σ : g0 + g1 σ <= 0} (empty as (inf, -inf))."""
+    """[lo, hi] ∩ {σ : g0 + g1 σ <= 0} (empty as (inf, -inf), which stays empty)."""
     if abs(g1) < 1e-12:
         if g0 > 0:
             return INF, -INF
@@ -914,45 +914,26 @@ def _shadow(
     lines from p (``front`` is scratch).
     """
     lo, hi = -INF, INF
-    empty = False
     any_front = False
     for m in range(count):
         nx, ny = normals[m, 0], normals[m, 1]
         vx, vy = vertices[m, 0], vertices[m, 1]
         front[m] = (px - vx) * nx + (py - vy) * ny > 1e-12
-        if front[m]:
+        if front[m]:  # behind the edge: (x - v)·n <= 0
             any_front = True
-            g0 = (ox - vx) * nx + (oy - vy) * ny
-            g1 = ux * nx + uy * ny
-            if abs(g1) < 1e-12:
-                if g0 > 0:
-                    empty = True
-            elif g1 > 0:
-                hi = min(hi, -g0 / g1)
-            else:
-                lo = max(lo, -g0 / g1)
-    if empty:
-        lo, hi = INF, -INF
+            lo, hi = _clip_one(lo, hi, (ox - vx) * nx + (oy - vy) * ny, ux * nx + uy * ny)
     if not any_front:
         return 0.0, length
-    empty = False
     for m in range(count):
         prev = m - 1 if m > 0 else count - 1
         if front[m] == front[prev]:
             continue
         rx, ry = vertices[m, 0] - px, vertices[m, 1] - py
         sgn = 1.0 if _cross2(rx, ry, cx - px, cy - py) >= 0 else -1.0
-        h0 = -sgn * _cross2(rx, ry, ox - px, oy - py)
-        h1 = -sgn * _cross2(rx, ry, ux, uy)
-        if abs(h1) < 1e-12:
-            if h0 > 0:
-                empty = True
-        elif h1 > 0:
-            hi = min(hi, -h0 / h1)
-        else:
-            lo = max(lo, -h0 / h1)
-    if empty:
-        lo, hi = INF, -INF
+        # on the obstacle's side of the tangent line p→v
+        lo, hi = _clip_one(
+            lo, hi, -sgn * _cross2(rx, ry, ox - px, oy - py), -sgn * _cross2(rx, ry, ux, uy)
+        )
     return max(lo, 0.0), min(hi, length)
 
 
