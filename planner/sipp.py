@@ -677,7 +677,8 @@ class SafeIntervalPlanner:
         return (
             f": it is {max(far, 0.0):.4f} m beyond r_i + r_j + clearance there, within the "
             f"planner's certification margin of {margin:.4f} m (the separation is certified "
-            "on samples 5 ms apart, allowing for the motion in between at full speed); place "
+            f"on samples {VERIFY_DT * 1000:g} ms apart, allowing for the motion in between at "
+            "full speed); place "
             f"them at least {margin - far + 1e-4:.4f} m further apart"
         )
 
