@@ -75,10 +75,12 @@ LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
-#: The same with a tether (re-insertion with connectivity): the near rings only; the
-#: searches with every ring rarely succeed with a tether and cost the most (10 robots,
-#: seeds 100-105: the same plans, up to 0.7 s sooner; 25 robots: 1.1183x -> 1.1177x
-#: mean sum of arrivals in the same budget).
+#: The same with a tether (re-insertion with connectivity): the near rings only, and
+#: tethered to the few robots most often in range only (``all_tethers=False``); the
+#: searches with every ring rarely succeed with a tether and cost the most, and a
+#: failure with the few was most often repeated, evaluation for evaluation, with all
+#: of them (10 robots, seeds 100-105: the same plans, up to 0.7 s sooner; 25 robots,
+#: seeds 250-252: mean sum of arrivals 1.1183x -> 1.1177x -> 1.1163x in the same budget).
 TETHERED_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False),)
 #: Time step of the λ₂ screening of candidate plans (the chosen plan is checked finely) [s].
 COARSE_DT = 0.05
@@ -116,6 +118,8 @@ class OrderSearch:
             passes: tuple[tuple[bool | Literal["near"], bool], ...] = ...,
             before: float = ...,
             deadline: float = ...,
+            *,
+            all_tethers: bool = ...,
         ) -> tuple[RobotPlan, int]: ...
         def plan_order(  # noqa: D102
             self,
@@ -272,6 +276,7 @@ class OrderSearch:
                         TETHERED_PASSES if plan.connectivity else IMPROVE_PASSES,
                         robots[name].arrival_time - 1e-6,
                         deadline,
+                        all_tethers=False,
                     )
                     if plan.connectivity and new.arrival_time < robots[name].arrival_time - 1e-6:
                         # the robots tethered to its old motion may lose the team: screen

@@ -464,13 +464,16 @@ class PrioritizedPlanner(OrderSearch):
         deadline: float = np.inf,
         protected: frozenset[str] | None = None,
         release: float = 0.0,
+        all_tethers: bool = True,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
 
         ``passes`` are the searches tried in turn (:data:`PASSES`); with
         ``before``, only a plan arriving before that time is wanted; the
         searches give up at ``deadline`` (``time.perf_counter()``); the robot
-        leaves its start at ``release`` or later. Of the
+        leaves its start at ``release`` or later; with ``all_tethers`` False and
+        a tether, only the few robots most often in range are tried as its
+        tether, not all of them after. Of the
         robots not planned yet, only those in ``protected`` (all of them when
         None) are avoided, and those only by the passes that do not ignore
         them.
@@ -506,7 +509,7 @@ class PrioritizedPlanner(OrderSearch):
         # the invariant holds with any subset of the earlier robots: the few most often
         # in range make a much cheaper search, and all of them are tried if it fails
         few = self._tether_subset(spec, paths, tether)
-        tethers = [tether] if few is None else [few, tether]
+        tethers = [tether] if few is None else [few, tether] if all_tethers else [few]
 
         def timed(graph: VisibilityGraph, verts: list[int], deps: list[float]) -> RobotPlan:
             motion = TimedPath.build(
