@@ -44,22 +44,31 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
+def _map(planner: PrioritizedPlanner) -> tuple[Any, Any, Any]:
+    """A figure sized to the workspace with the obstacles, plain and inflated.
+
+    The inflation is the first robot's. Returns (pyplot, figure, axes).
+    """
+    plt = _pyplot()
+    prob = planner.problem
+    w, h = prob.world.size
+    fig, ax = plt.subplots(figsize=(min(16, 1.0 + w * 0.7), min(12, 1.0 + h * 0.7)), dpi=110)
+    for o in planner.graph(prob.robots[0]).cspace.inflated:
+        ax.fill(o[:, 0], o[:, 1], facecolor="#c9d6ea", edgecolor="#7f96c2", lw=0.8, ls="--")
+    for o in prob.world.obstacles:
+        ax.fill(o[:, 0], o[:, 1], facecolor="#3566b5", edgecolor="#1c3f7a", lw=1.0)
+    return plt, fig, ax
+
+
 def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title: str = "") -> None:
     """Draw the map, inflated obstacles, visibility graph (with vertex ids) and paths.
 
     Like the paper's Figures 5-6: starts red, goals green, one colour per robot.
     """
-    plt = _pyplot()
+    plt, fig, ax = _map(planner)
     prob = plan.problem
     w, h = prob.world.size
-    fig, ax = plt.subplots(figsize=(min(16, 1.0 + w * 0.7), min(12, 1.0 + h * 0.7)), dpi=110)
-    first = prob.robots[0]
-    g = planner.graph(first)
-    cs = g.cspace
-    for o in cs.inflated:
-        ax.fill(o[:, 0], o[:, 1], facecolor="#c9d6ea", edgecolor="#7f96c2", lw=0.8, ls="--")
-    for o in prob.world.obstacles:
-        ax.fill(o[:, 0], o[:, 1], facecolor="#3566b5", edgecolor="#1c3f7a", lw=1.0)
+    g = planner.graph(prob.robots[0])
     e = g.edges
     segs = g.points[e]
     from matplotlib.collections import LineCollection
@@ -118,23 +127,19 @@ def failure_figure(planner: PrioritizedPlanner, path: str | Path, err: PlanningF
 
     from planner.connectivity import communication_links
 
-    plt = _pyplot()
+    plt, fig, ax = _map(planner)
     prob = planner.problem
     last = err.__cause__ if isinstance(err.__cause__, PlanningFailed) else err
     robot, involved = last.robot, set(last.conflicts)
     w, h = prob.world.size
-    fig, ax = plt.subplots(figsize=(min(16, 1.0 + w * 0.7), min(12, 1.0 + h * 0.7)), dpi=110)
-    cs = planner.graph(prob.robots[0]).cspace
-    for o in cs.inflated:
-        ax.fill(o[:, 0], o[:, 1], facecolor="#c9d6ea", edgecolor="#7f96c2", lw=0.8, ls="--")
-    for o in prob.world.obstacles:
-        ax.fill(o[:, 0], o[:, 1], facecolor="#3566b5", edgecolor="#1c3f7a", lw=1.0)
     conn = prob.settings.connectivity
-    for which, col, ls in (("start", "#d62728", "-"), ("goal", "#2ca02c", "--")):
+    ends = planner.end_links() if conn else (None, None)
+    for which, col, ls, tethered in zip(
+        ("start", "goal"), ("#d62728", "#2ca02c"), ("-", "--"), ends, strict=True
+    ):
         pts = np.array([getattr(r, which) for r in prob.robots])
-        if conn:
-            linked = planner.tether_links(pts)
-        else:
+        linked = tethered
+        if linked is None:
             linked = communication_links(pts, prob.communication, prob.world.obstacles)
         i, j = np.nonzero(np.triu(linked, 1))
         ax.add_collection(

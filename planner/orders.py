@@ -381,7 +381,7 @@ class OrderSearch:
         names = list(prob.names)
         if len(names) < 2:
             return
-        for which, linked in zip(("start", "goal"), self._end_links(), strict=True):
+        for which, linked in zip(("start", "goal"), self.end_links(), strict=True):
             pts = np.array([getattr(r, which) for r in prob.robots])
             comps = components(linked, names)
             if len(comps) == 1:
@@ -602,7 +602,7 @@ class OrderSearch:
             score[r.name] = (round(drop, 9), solo[r.name])
         return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
 
-    def _end_links(self) -> tuple[np.ndarray, np.ndarray]:
+    def end_links(self) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`tether_links` at the starts, at the goals), in scenario order (cached)."""
         if self._links_at_ends is None:
             prob = self.problem
@@ -614,7 +614,7 @@ class OrderSearch:
 
     def _tether_compatible(self, order: tuple[str, ...]) -> bool:
         """Whether every robot after the first starts and ends in tether range of earlier ones."""
-        at_start, at_goal = self._end_links()
+        at_start, at_goal = self.end_links()
         idx = [self.problem.names.index(n) for n in order]
         return all(
             at_start[i, idx[:k]].any() and at_goal[i, idx[:k]].any() for k, i in enumerate(idx) if k
@@ -639,7 +639,7 @@ class OrderSearch:
         """
         prob = self.problem
         idx = {n: i for i, n in enumerate(prob.names)}
-        at_start, at_goal = self._end_links()
+        at_start, at_goal = self.end_links()
         order = list(prefix) or [root]
         left = set(prob.names) - set(order)
         while left:

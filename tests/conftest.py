@@ -41,14 +41,21 @@ def fuzz_team(name, obstacles, robots, *, model=None, **sections):
     return doc
 
 
+def sight_team(seed, name=None, **planner):
+    """A random 5-robot line-of-sight team like seed ``seed`` of ``bench/planner.py
+    --sight``: 12 obstacles (seed ``seed``), robots seeded ``seed + 3``, range 10 m,
+    holonomic, connectivity on; ``planner`` adds to or overrides its section."""
+    return fuzz_team(
+        name or f"los-{seed}",
+        (12, seed),
+        (5, seed + 3),
+        model="holonomic",
+        communication={"range": 10.0, "line_of_sight": True},
+        planner={"connectivity": True, **planner},
+    )
+
+
 def untethered_team():
     """Fuzz seed 289: 5 robots with line of sight whose only link to r5 at the start
     (from r1) grazes an obstacle within the planner's margin: no order keeps a tether."""
-    return fuzz_team(
-        "fuzz-289",
-        (12, 289),
-        (5, 292),
-        model="holonomic",
-        communication={"range": 10.0, "line_of_sight": True},
-        planner={"connectivity": True, "time_budget": 30.0, "headway": 0.4},
-    )
+    return sight_team(289, "fuzz-289", time_budget=30.0, headway=0.4)

@@ -862,17 +862,9 @@ def test_a_failure_after_the_same_motions_is_not_searched_again():
     was searched again (3 s of the 8 s the order took)."""
     from mrpp_mj.scenario import parse_scenario
 
-    from .conftest import fuzz_team
+    from .conftest import sight_team
 
-    doc = fuzz_team(
-        "los-37",
-        (12, 37),
-        (5, 40),
-        model="holonomic",
-        communication={"range": 10.0, "line_of_sight": True},
-        planner={"connectivity": True, "time_budget": 10.0},
-    )
-    sc = parse_scenario(doc, "los-37")
+    sc = parse_scenario(sight_team(37, time_budget=10.0), "los-37")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     calls = []
     search = pl._plan_robot
@@ -953,17 +945,9 @@ def test_held_robots_let_a_later_robot_keep_up():
     fail (``_held_orders``)."""
     from mrpp_mj.scenario import parse_scenario
 
-    from .conftest import fuzz_team
+    from .conftest import sight_team
 
-    doc = fuzz_team(
-        "los-96",
-        (12, 96),
-        (5, 99),
-        model="holonomic",
-        communication={"range": 10.0, "line_of_sight": True},
-        planner={"connectivity": True, "time_budget": 30.0},
-    )
-    sc = parse_scenario(doc, "los-96")
+    sc = parse_scenario(sight_team(96, time_budget=30.0), "los-96")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     order = ("r1", "r2", "r4", "r3", "r5")
     with pytest.raises(PlanningFailed, match="robot r5"):
