@@ -26,8 +26,11 @@ that robot and, with connectivity, first by the order that plans another
 robot right before it (:meth:`OrderSearch._after_failure`); when none works,
 failed orders are planned again with the robots before the failed one held
 at their starts for a while (:meth:`OrderSearch._held_orders`). ``best`` tries every order (up
-to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the plan
-returned only (the improvement rounds start from the best plan unchecked).
+to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the
+first plan ``auto`` finds (:data:`CHECK_RESERVE` times its duration is then
+kept free at the end of the budget, so that the final check fits in it) and
+on the plan returned (the improvement rounds start from the best plan
+unchecked).
 """
 
 from __future__ import annotations
@@ -86,6 +89,9 @@ TETHERED_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", Fal
 COARSE_DT = 0.05
 #: Failed orders planned again with the robots before the failed one held back.
 HELD_ORDERS = 4
+#: ``auto`` keeps this many times the check of its first plan free at the end of the
+#: budget for the final check.
+CHECK_RESERVE = 1.5
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
@@ -165,6 +171,20 @@ class OrderSearch:
         """:meth:`score` of a team's arrival times."""
         lb_make, lb_sum = self._lower_bounds()
         return max(arrivals) / lb_make + sum(arrivals) / lb_sum
+
+    def _arrival_bound(self, others: list[float], target: float) -> float:
+        """The arrival below which one more robot keeps :meth:`score` under ``target``.
+
+        ``others`` are the arrivals of the rest of the team (or lower bounds
+        of them); the score grows with the arrival, so any later one cannot
+        reach the target.
+        """
+        lb_make, lb_sum = self._lower_bounds()
+        m0, s0 = max(others, default=0.0), sum(others)
+        a = (target - m0 / lb_make - s0 / lb_sum) * lb_sum  # while it is not the last
+        if a <= m0:
+            return a
+        return (target - s0 / lb_sum) / (1 / lb_make + 1 / lb_sum)
 
     def _lower_bounds(self) -> tuple[float, float]:
         solo = list(self.solo_arrivals().values())
@@ -306,7 +326,11 @@ class OrderSearch:
         separation of it while it moves, removes them, and plans them again
         one by one in a random order against everyone else (MAPF-LNS, Li et
         al. 2021, with agent-based neighbourhoods). The new motions are kept
-        if the :meth:`score` improves. Stops after :data:`LNS_PATIENCE` rounds
+        if the :meth:`score` improves; each robot's search is bounded by the
+        latest arrival that can still improve it (:meth:`_arrival_bound`, the
+        robots not re-planned yet at their solo arrivals), and a group drawn
+        again before anything changed is not re-planned (it counts as a round
+        without improvement). Stops after :data:`LNS_PATIENCE` rounds
         in a row without improvement, or when ``room`` has no time for
         another round (as long as the longest so far); a round still running
         at ``deadline`` is given up. Deterministic (seeded) while no round
@@ -323,6 +347,7 @@ class OrderSearch:
         clear = self.problem.settings.clearance
         rng = np.random.default_rng(0)
         groups: list[list[str]] = []
+        tried: set[tuple[str, ...]] = set()  # groups re-planned since the last change
         fails, longest = 0, 0.0
 
         def score(rs: dict[str, RobotPlan]) -> float:
@@ -345,11 +370,24 @@ class OrderSearch:
             ]
             pick = rng.permutation(near)[: LNS_SIZE - 1].tolist() if near else []
             group = [str(n) for n in rng.permutation([d, *pick])]
+            if tuple(group) in tried:
+                fails += 1  # the same re-plans against the same motions: the same result
+                continue
+            tried.add(tuple(group))
             t0 = time.perf_counter()
             trial = {n: r for n, r in robots.items() if n not in group}
+            target = score(robots) - 1e-9
             try:
-                for n in group:
-                    new, _ = self._plan_robot(n, trial, False, IMPROVE_PASSES, deadline=deadline)
+                for k, n in enumerate(group):
+                    # the latest arrival that can still beat the score, the robots not
+                    # re-planned yet counted at their solo arrivals: a search that
+                    # cannot reach it stops early (most rounds fail)
+                    rest = [r.arrival_time for r in trial.values()]
+                    rest += [solo[m] for m in group[k + 1 :]]
+                    before = self._arrival_bound(rest, target)
+                    new, _ = self._plan_robot(
+                        n, trial, False, IMPROVE_PASSES, before, deadline=deadline
+                    )
                     trial[n] = new
             except PlanningFailed:
                 trial = {}
@@ -358,6 +396,7 @@ class OrderSearch:
                 robots = trial
                 groups.append(group)
                 fails = 0
+                tried.clear()
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
@@ -690,17 +729,34 @@ class OrderSearch:
         tried: list[tuple[tuple[str, ...], str]] = []
         found: list[Plan] = []
         last_error: PlanningFailed | None = None
+        # the final check is part of the budget: its time on the first plan (times
+        # CHECK_RESERVE) is kept free at the end (50 robots: 0.3 s without, 0.8 s with
+        # connectivity, which used to run past the budget)
+        checked: list[Plan] = []
+        reserve = 0.0
 
         spent: list[float] = []
 
         failures: list[tuple[tuple[str, ...], PlanningFailed]] = []
+
+        def certify(p: Plan) -> None:
+            """Check the first plan found: its time sets the reserve."""
+            nonlocal last_error, reserve
+            t_c = time.perf_counter()
+            try:
+                checked.append(self._checked(p))
+            except PlanningFailed as err:  # a planner bug, or λ₂ dipping between samples
+                found.remove(p)
+                tried.append((p.order, f"failed the check: {err}"))
+                last_error = err
+            reserve = CHECK_RESERVE * (time.perf_counter() - t_c)
 
         def attempt(o: tuple[str, ...], release: dict[str, float] | None = None) -> None:
             nonlocal last_error
             t_a = time.perf_counter()
             bound = min((self.score(p) for p in found), default=None)
             # once there is a plan, the budget ends every further order
-            deadline = t0 + budget if found else None
+            deadline = t0 + budget - reserve if found else None
             held = ""
             if release:
                 held = f" (robots {', '.join(release)} held at their starts until "
@@ -723,12 +779,14 @@ class OrderSearch:
                 if not release:
                     failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
+            if found and not checked and mode == "auto" and not exhaustive:
+                certify(found[-1])
 
         def room(expect: float | None = None) -> bool:
             """Whether one more step (by default an order as long as the longest so far) fits."""
             if expect is None:
                 expect = max(spent, default=0.0)
-            return time.perf_counter() - t0 + expect <= budget
+            return time.perf_counter() - t0 + expect <= budget - reserve
 
         i = 0
         while i < len(cands):
@@ -766,7 +824,7 @@ class OrderSearch:
                     attempt(o)
         ranked = sorted(found, key=self.score)
         if ranked and mode == "auto" and not exhaustive:
-            end = t0 + budget  # a re-plan running past it is given up
+            end = t0 + budget - reserve  # a re-plan running past it is given up
             better = self._reinsert(ranked[0], room, end)
             if not ranked[0].connectivity:
                 better = self._neighbourhoods(better, room, end)
@@ -776,6 +834,9 @@ class OrderSearch:
         # between the screening samples; the improved plan falls back to its base)
         best: Plan | None = None
         for p in ranked:
+            if any(p is c for c in checked):
+                best = p
+                break
             try:
                 best = self._checked(p)
                 break

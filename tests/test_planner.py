@@ -470,6 +470,56 @@ def test_time_budget_ends_the_order_search():
     assert len(plan.info["orders_tried"]) == 1 and "reinserted" not in plan.info
 
 
+def test_auto_checks_its_first_plan_once_and_goes_on_when_it_fails(monkeypatch):
+    """The first plan is checked when it is found (its time is kept free at the end of
+    the budget) and not again when it is returned; one failing the check is dropped
+    and the search goes on to another order."""
+    import dataclasses
+
+    sc = load_scenario("random-10")
+    settings = dataclasses.replace(sc.problem.settings, time_budget=0.0)
+    prob = dataclasses.replace(sc.problem, settings=settings)
+    calls = []
+    real = PrioritizedPlanner._checked
+
+    def counted(self, plan):
+        calls.append(plan.order)
+        return real(self, plan)
+
+    monkeypatch.setattr(PrioritizedPlanner, "_checked", counted)
+    plan = PrioritizedPlanner(prob, sc.name).plan("auto", connectivity=False)
+    assert calls == [plan.order]
+
+    def first_fails(self, plan):
+        calls.append(plan.order)
+        if len(calls) == 1:
+            raise PlanningFailed(None, "made up")
+        return real(self, plan)
+
+    calls.clear()
+    monkeypatch.setattr(PrioritizedPlanner, "_checked", first_fails)
+    plan = PrioritizedPlanner(prob, sc.name).plan("auto", connectivity=False)
+    _check(plan)
+    results = [o["result"] for o in plan.info["orders_tried"]]
+    assert results[1] == "failed the check: made up" and len(calls) == 2
+    assert plan.order == calls[1] != calls[0]
+
+
+def test_arrival_bound_is_where_the_score_reaches_the_target():
+    """Below the bound one more robot's arrival keeps the score under the target, above
+    it not (the robot the last to arrive or not)."""
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        others = rng.uniform(1.0, 30.0, 9).tolist()
+        target = pl._score_arrivals([*others, rng.uniform(1.0, 40.0)])
+        a = pl._arrival_bound(others, target)
+        assert pl._score_arrivals([*others, a]) == pytest.approx(target, rel=1e-12)
+        assert pl._score_arrivals([*others, a - 1e-6]) < target
+        assert pl._score_arrivals([*others, a + 1e-6]) > target
+
+
 def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
     """Groups of a delayed robot and robots near it are re-planned together; what is
     kept scores better, the others are untouched, and the rounds are deterministic."""
