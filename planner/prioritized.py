@@ -571,6 +571,7 @@ class PrioritizedPlanner(OrderSearch):
                 sight=sight,
                 sight_standing=sight_standing,
                 others_vmax=np.array([o.limits.max_velocity for o in others]),
+                others_amax=np.array([o.limits.max_acceleration for o in others]),
             )
             try:
                 verts, deps = sipp.plan(

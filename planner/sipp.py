@@ -157,8 +157,13 @@ class SafeIntervalPlanner:
         sight_standing: the same for a robot standing at a vertex (inflated
             for the other robots' motion only); ``sight`` if not given.
         others_vmax: (R,) speed limits of the traffic robots [m/s], for the
-            certification margin (the independent checker subtracts
-            (v_i + v_j) * VERIFY_DT / 2); their fastest planned speeds if not given.
+            certification margin with a headway (the checker's braking room
+            allows for (v_i + v_j) * VERIFY_DT / 2 of motion between samples);
+            their fastest planned speeds if not given.
+        others_amax: (R,) acceleration limits of the traffic robots [m/s^2], for
+            the certification margin (the independent checker subtracts the bow
+            (a_i + a_j) * VERIFY_DT^2 / 8 between samples); without them, or with
+            a headway, the margin is the speed allowance above.
         delay_tolerance: a plan is accepted once its delay is within this fraction
             of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
             arrival).
@@ -183,6 +188,7 @@ class SafeIntervalPlanner:
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
     others_vmax: np.ndarray | None = None
+    others_amax: np.ndarray | None = None
     delay_tolerance: float = DELAY_TOLERANCE
     #: ties of the search go first to states that can wait until it is time to go on;
     #: None: with a tether only (see :meth:`plan`)
@@ -215,7 +221,11 @@ class SafeIntervalPlanner:
                     for p in self.traffic.paths
                 ]
             )
-        cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
+        if self.others_amax is not None and self.headway <= 0:
+            bow = (self.limits.max_acceleration + np.asarray(self.others_amax)) * VERIFY_DT**2
+            cert = bow / 8 + CERT_MARGIN
+        else:
+            cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # where each traffic robot stays for good, and from when
         self._parked = (
@@ -677,8 +687,8 @@ class SafeIntervalPlanner:
         return (
             f": it is {max(far, 0.0):.4f} m beyond r_i + r_j + clearance there, within the "
             f"planner's certification margin of {margin:.4f} m (the separation is certified "
-            f"on samples {VERIFY_DT * 1000:g} ms apart, allowing for the motion in between at "
-            "full speed); place "
+            f"on samples {VERIFY_DT * 1000:g} ms apart, allowing for the motion in between); "
+            "place "
             f"them at least {margin - far + 1e-4:.4f} m further apart"
         )
 

@@ -2,10 +2,16 @@
 
 It shares no code with the search: it rebuilds the inflated obstacles with
 shapely, samples the motion and checks every constraint directly. Between two
-samples a robot moves at most ``v_max * dt``, so a sampled distance is turned
-into a continuous-time bound by subtracting the motion allowance
-``(v_i + v_j) * dt / 2``; the checker reports the certified minimum slack.
-Connectivity is certified the same way on a coarser grid: distances are
+samples the relative position of two robots leaves the segment joining its
+sampled values by at most ``(a_i + a_j) * dt**2 / 8`` (the interpolation error
+of a motion whose acceleration norm is at most a; the sampled accelerations
+are checked against the limits), so the distance from the origin to that
+segment, less this bow, bounds the distance over the whole step: the checker
+reports the certified minimum slack (at dt = 5 ms and 1 m/s^2, the bow is 6 µm,
+where the speed bound ``(v_i + v_j) * dt / 2`` used until stop 21 cost 5 mm,
+and robots in contact at rest, moving apart, are certified).
+Connectivity is certified on a coarser grid with that speed bound, the
+motion allowance: distances are
 raised by the allowance, which can only lower the weights and so λ₂; windows
 where that bound fails are certified again on the fine samples. With a
 time headway h (``planner.headway``) on a fine grid, every robot's braking
@@ -35,7 +41,7 @@ TOL = 1e-6
 #: reported minimum slack is exact below it, a lower bound above).
 SLACK_EXACT = 1.0
 #: Time step of :func:`verify_plan` [s]; the certified separation subtracts the
-#: motion allowance (v_i + v_j) * dt / 2 from the sampled distances.
+#: bow (a_i + a_j) * dt^2 / 8 from the distance of each step's segment.
 VERIFY_DT = 0.005
 #: Samples per time window of the pair pruning.
 PAIR_WINDOW = 200
@@ -138,17 +144,49 @@ def verify_samples(
         speed_ratio = float((v / vmax).max())
         if speed_ratio > 1.0 + 1e-3:
             out.append(f"speed limit exceeded: {speed_ratio:.4f} x max_velocity")
+    amax = np.array([r.limits.max_acceleration for r in robots])
+    jmax = np.array([r.limits.max_jerk for r in robots])
+    # per step, a bound on each robot's acceleration norm during it (T-1, N)
+    acc_bound = np.broadcast_to(amax, (max(len(t) - 1, 0), len(robots)))
+    if continuous and len(t) > 2:
+        steps = np.diff(t)[:, None]
+        vel = np.diff(pos, axis=0) / steps[..., None]
+        # divided differences are weighted means of the derivative over their samples:
+        # the acceleration over two steps and the jerk over three (the limits bound them)
+        acc_vec = np.diff(vel, axis=0) * (2 / (steps[:-1] + steps[1:]))[..., None]
+        acc = np.linalg.norm(acc_vec, axis=-1)
+        acc_ratio = float((acc / amax).max())
+        if acc_ratio > 1.0 + 1e-3:
+            out.append(f"acceleration limit exceeded: {acc_ratio:.4f} x max_acceleration")
+        if len(t) > 3:
+            span = steps[:-2] + steps[1:-1] + steps[2:]
+            jerk = np.linalg.norm(np.diff(acc_vec, axis=0), axis=-1) * 3 / span
+            jerk_ratio = float((jerk / jmax).max())
+            if jerk_ratio > 1.0 + 1e-3:
+                out.append(f"jerk limit exceeded: {jerk_ratio:.4f} x max_jerk")
+        # the mean over the two steps around a sample is within jerk x 2 dt of the
+        # acceleration at any instant of either step: near rest the bound is small
+        at_sample = np.full((len(t), len(robots)), np.inf)
+        at_sample[1:-1] = acc
+        est = np.minimum(at_sample[:-1], at_sample[1:]) + 2 * jmax * float(steps.max())
+        acc_bound = np.minimum(amax, est)
     slack = np.inf
     n = len(robots)
     allow = (vmax[:, None] + vmax[None]) / 2 if continuous else np.zeros((n, n))
     if n >= 2:
         rad = np.array([r.radius for r in robots])
-        need = rad[:, None] + rad[None] + c + allow * dt
+        sep = rad[:, None] + rad[None] + c
+        # between two samples the relative position leaves the segment joining its
+        # sampled values by at most (a_i + a_j) dt^2 / 8 (the interpolation error of a
+        # motion whose acceleration norm is bounded)
+        bow = (amax[:, None] + amax[None]) * dt**2 / 8 if continuous else np.zeros((n, n))
+        need = sep + bow
         iu = np.triu_indices(n, 1)
         worst: tuple[float, int, int, int] | None = None  # (slack, sample, robot a, robot b)
-        # per time window, pairs whose bounding boxes stay SLACK_EXACT apart need no samples
-        for w0 in range(0, len(t), PAIR_WINDOW):
-            win = pos[w0 : w0 + PAIR_WINDOW]
+        # per time window, pairs whose bounding boxes stay SLACK_EXACT apart need no samples;
+        # windows share their last sample, so that every step lies in one
+        for w0 in range(0, max(len(t) - 1, 1), PAIR_WINDOW):
+            win = pos[w0 : w0 + PAIR_WINDOW + 1]
             lo, hi = win.min(axis=0), win.max(axis=0)
             gap = np.maximum(np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]), 0.0)
             bound = np.hypot(gap[..., 0], gap[..., 1])[iu] - need[iu]
@@ -157,7 +195,14 @@ def verify_samples(
                 slack = min(slack, float(bound[~near].min()))
             if near.any():
                 a, b = iu[0][near], iu[1][near]
-                sw = np.hypot(*np.moveaxis(win[:, a] - win[:, b], -1, 0)) - need[a, b]
+                rel = win[:, a] - win[:, b]  # (W, P, 2)
+                if continuous and len(win) > 1:
+                    k_ = slice(w0, w0 + len(win) - 1)
+                    h2 = np.diff(t[w0 : w0 + len(win)])[:, None] ** 2
+                    bows = (acc_bound[k_, a] + acc_bound[k_, b]) * h2 / 8
+                    sw = _segment_norm(rel[:-1], rel[1:]) - sep[a, b] - bows
+                else:
+                    sw = np.hypot(rel[..., 0], rel[..., 1]) - need[a, b]
                 k, q = np.unravel_index(int(np.argmin(sw)), sw.shape)
                 if worst is None or sw[k, q] < worst[0]:
                     worst = (float(sw[k, q]), w0 + int(k), int(a[q]), int(b[q]))
@@ -173,7 +218,7 @@ def verify_samples(
     headway = problem.settings.headway
     if n >= 2 and headway > 0 and continuous and len(t) > 1:
         rad = np.array([r.radius for r in robots])
-        need = rad[:, None] + rad[None] + c + allow * dt
+        need = rad[:, None] + rad[None] + c + allow * dt  # the room moves between samples
         braking, k, a_, b_ = _braking_slack(t, pos, waypoints, headway, need)
         if braking < -TOL:
             out.append(
@@ -214,6 +259,15 @@ def verify_samples(
                 f"{comm.min_lambda2}"
             )
     return Verification(not out, tuple(out), slack, lam_min, speed_ratio, braking)
+
+
+def _segment_norm(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Distance from the origin to each segment from ``p`` to ``q`` (..., 2)."""
+    d = q - p
+    dd = np.einsum("...i,...i->...", d, d)
+    u = np.clip(-np.einsum("...i,...i->...", p, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    x = p + u[..., None] * d
+    return np.hypot(x[..., 0], x[..., 1])
 
 
 def _braking_slack(

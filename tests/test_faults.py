@@ -428,13 +428,72 @@ def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
     assert after and after[0]["reason"] == "b tipped over" and after[0]["robots"] == ["a"]
 
 
-def test_brakes_that_would_meet_use_the_emergency_limits(tmp_path):
-    """Found by fuzzing (seed 219, diff-drive): braking at the normal limits for a
-    stalled robot's replan, r1 and r5 ran into each other (5 contacts). When the
-    normal stops of two robots come within their radii plus half the clearance, the
-    emergency limits are used: no contact, and the mission completes."""
-    from mrpp_mj.replan import _brakes_meet
+def test_brakes_that_would_meet_use_the_emergency_limits():
+    """Two robots heading for each other: at the normal limits their stops come within
+    their radii plus half the clearance, so both brake at the emergency limits, which
+    keep them apart; robots whose normal stops stay apart keep the normal limits."""
+    from types import SimpleNamespace
 
+    from mrpp_mj.replan import _brake_alive, _brake_limits, _brakes_meet
+    from planner.problem import KinematicLimits
+    from planner.timing import brake
+
+    lim = KinematicLimits(1.0, 1.0, 2.0)
+    doc = {
+        "name": "head-on",
+        "workspace": {"size": [12.0, 6.0]},
+        "robots": [
+            {"name": "a", "start": [2.0, 3.0], "goal": [10.0, 3.0], **_limits(lim)},
+            {"name": "b", "start": [10.0, 3.0], "goal": [2.0, 3.0], **_limits(lim)},
+        ],
+        "planner": {"connectivity": False},
+    }
+    sc = parse_scenario(doc, "head-on")
+    robots = sc.problem.robots
+
+    def fake(gap):
+        x = 5.0 + gap / 2 + robots[0].radius  # b's centre; a's mirrored about 5.0
+        pos = np.array([10.0 - x, 3.0, x, 3.0])
+        vel = np.array([1.0, 0.0, -1.0, 0.0])
+        return SimpleNamespace(
+            data=SimpleNamespace(qpos=pos, qvel=vel, qacc=np.zeros(4)),
+            team=SimpleNamespace(qxy=np.arange(4).reshape(2, 2), vxy=np.arange(4).reshape(2, 2)),
+            faults=SimpleNamespace(alive=np.array([True, True])),
+            world=SimpleNamespace(scenario=sc),
+            control_dt=0.01,
+        )
+
+    def stops(ex, urgent):
+        p = ex.data.qpos.reshape(2, 2)
+        v = ex.data.qvel.reshape(2, 2)
+        return {i: brake(p[i], v[i], np.zeros(2), _brake_limits(robots[i], urgent)) for i in (0, 1)}
+
+    near = fake(1.4)  # normal stops ~0.75 m each: they meet; emergency ones do not
+    pos = near.data.qpos.reshape(2, 2)
+    assert _brakes_meet(stops(near, False), pos, near)
+    assert not _brakes_meet(stops(near, True), pos, near)
+    got = _brake_alive(near, urgent=False)
+    want = stops(near, True)
+    assert [b.duration for b in got.values()] == [b.duration for b in want.values()]
+    far = fake(4.0)
+    got = _brake_alive(far, urgent=False)
+    assert [b.duration for b in got.values()] == [b.duration for b in stops(far, False).values()]
+    assert got[0].duration > want[0].duration
+
+
+def _limits(lim):
+    return {
+        "max_velocity": lim.max_velocity,
+        "max_acceleration": lim.max_acceleration,
+        "max_jerk": lim.max_jerk,
+    }
+
+
+def test_fuzz_219_stalls_and_a_failure_without_contact(tmp_path):
+    """Found by fuzzing (seed 219, diff-drive): braking at the normal limits for a
+    stalled robot's replan, r1 and r5 ran into each other (5 contacts). With the
+    emergency limits for brakes that would meet (above) the mission completes without
+    contact (the plans since stop 21 no longer bring those stops together)."""
     sc = parse_scenario(
         fuzz_team(
             "fuzz-219",
@@ -450,22 +509,9 @@ def test_brakes_that_would_meet_use_the_emergency_limits(tmp_path):
             ],
         )
     )
-    import mrpp_mj.replan as rp
-
-    met = []
-
-    def spy(brakes, pos, ex):
-        met.append(_brakes_meet(brakes, pos, ex))
-        return met[-1]
-
-    orig, rp._brakes_meet = rp._brakes_meet, spy
-    try:
-        mission = run_mission(sc, tmp_path)
-    finally:
-        rp._brakes_meet = orig
+    mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
     assert mission.summary["collisions"] == 0
-    assert any(met)  # the normal stops would have met at least once
 
 
 def test_a_robot_failure_replans_at_once(tmp_path):

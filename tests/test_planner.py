@@ -346,6 +346,73 @@ def test_checker_finds_a_collision_between_far_apart_stretches():
     assert abs(t_meet - (60.0 + swap / 2)) < 0.5
 
 
+def _motions(problem, paths, departures, limits=None):
+    from planner.plan import Plan, RobotPlan
+    from planner.timing import TimedPath
+
+    plans = []
+    for r, wp, dep in zip(problem.robots, paths, departures, strict=True):
+        wp = np.asarray(wp, dtype=float)
+        motion = TimedPath.build(wp, dep, limits or r.limits)
+        plans.append(RobotPlan(r.name, r.radius, tuple(range(len(wp))), motion))
+    return Plan(problem, problem.names, tuple(plans), connectivity=False)
+
+
+def test_checker_certifies_robots_in_contact_at_rest_and_moving_apart():
+    """Exactly r_i + r_j + clearance apart at their starts (allowed): standing, then
+    one and then both moving apart, the certified slack is 0 within rounding (the
+    speed bound used until stop 21 took 5 mm off it and failed the plan)."""
+    sep = 0.25 + 0.25 + 0.1
+    a0, b0 = (4.0, 4.0), (4.0 + sep, 4.0)
+    p = _problem([RobotSpec("a", a0, (1.0, 4.0)), RobotSpec("b", b0, (9.0, 5.0))])
+    for dep_b in (3.0, 0.0):  # b leaves later, or at the same time
+        plan = _motions(p, [[a0, (1.0, 4.0)], [b0, (9.0, 5.0)]], [[1.0], [dep_b]])
+        res = verify_plan(plan)
+        assert res.ok, res.violations
+        assert -1e-6 < res.min_separation_slack < 1e-6
+
+
+def test_checker_bounds_the_distance_between_samples_soundly_and_tightly():
+    """Random crossing and passing motions: the certified slack never exceeds the true
+    least slack (found on a 0.1 ms grid) and is at most the two robots' bow below it."""
+    from planner.verify import verify_samples
+
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        lim = [KinematicLimits(rng.uniform(0.5, 2.0), rng.uniform(0.5, 3.0), 5.0) for _ in "ab"]
+        # two straight motions through points near the middle: they cross or pass
+        mid = np.array([6.0, 4.0]) + rng.uniform(-0.6, 0.6, (2, 2))
+        heading = rng.uniform(0, 2 * np.pi, 2)
+        u = np.stack([np.cos(heading), np.sin(heading)], axis=1) * 3.0
+        ends = np.stack([mid - u, mid + u], axis=1)
+        robots = [
+            RobotSpec(n, tuple(e[0]), tuple(e[1]), limits=li)
+            for n, e, li in zip("ab", ends, lim, strict=True)
+        ]
+        p = _problem(robots)
+        plan = _motions(p, [e for e in ends], [[0.0], [rng.uniform(0.0, 3.0)]])
+        t = plan.time_grid(0.005)
+        got = verify_samples(p, p.names, t, plan.positions(t), [e for e in ends], False)
+        fine = plan.time_grid(0.0001)
+        x = plan.positions(fine)
+        true = float(np.min(np.linalg.norm(x[:, 0] - x[:, 1], axis=-1))) - 0.6
+        bow = (lim[0].max_acceleration + lim[1].max_acceleration) * 0.005**2 / 8
+        assert got.min_separation_slack <= true + 1e-9
+        if true < 0.9:  # farther, pairs are pruned by boxes and the slack is a bound
+            assert true - 2 * bow - 1e-6 <= got.min_separation_slack
+
+
+def test_checker_finds_motion_beyond_the_acceleration_limit():
+    """The bound between samples rests on the acceleration limit: a motion timed with
+    a higher one fails the check (sampled second differences)."""
+    p = _problem([RobotSpec("a", (1.0, 4.0), (11.0, 4.0))])
+    fast = KinematicLimits(1.0, 1.5, 5.0)
+    res = verify_plan(_motions(p, [[(1.0, 4.0), (11.0, 4.0)]], [[0.0]], fast))
+    assert not res.ok
+    assert any("acceleration limit exceeded: 1.5" in v for v in res.violations)
+    assert verify_plan(_motions(p, [[(1.0, 4.0), (11.0, 4.0)]], [[0.0]])).ok
+
+
 def test_lambda2_series_reuses_repeated_graphs():
     from planner.connectivity import algebraic_connectivity, lambda2_series
 
@@ -1032,8 +1099,9 @@ def test_the_checker_certifies_lambda2_only_when_asked_or_required():
 def test_robots_within_the_certification_margin_are_told_how_far_to_move(where):
     """Two robots exactly r_i + r_j + clearance apart at their starts (or goals) are a
     valid scenario, but the planner keeps a certification margin (the checker samples
-    every 5 ms): the failure says so and how much further apart to place them, and
-    with that much more they plan."""
+    every 5 ms and allows for the bow of the motion between samples, 0.1 mm with the
+    float margin, not 5 mm since stop 21): the failure says so and how much further
+    apart to place them, and with that much more they plan."""
     import re
 
     from mrpp_mj.scenario import parse_scenario
@@ -1052,6 +1120,6 @@ def test_robots_within_the_certification_margin_are_told_how_far_to_move(where):
     why = str(caught.value.__cause__)
     assert "0.0000 m beyond r_i + r_j + clearance" in why and "certification margin" in why
     more = float(re.search(r"at least ([0-9.]+) m further apart", why).group(1))
-    assert 0.0 < more < 0.01
+    assert 0.0 < more < 0.0005
     plan = PrioritizedPlanner(team(more), "row").plan()
     assert verify_plan(plan).ok
