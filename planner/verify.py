@@ -10,8 +10,8 @@ segment, less this bow, bounds the distance over the whole step: the checker
 reports the certified minimum slack (at dt = 5 ms and 1 m/s^2, the bow is 6 µm,
 where the speed bound ``(v_i + v_j) * dt / 2`` used until stop 21 cost 5 mm,
 and robots in contact at rest, moving apart, are certified).
-Connectivity is certified on a coarser grid with that speed bound, the
-motion allowance: distances are
+Connectivity is certified on a coarser grid with the speed bound, the motion
+allowance ``(v_i + v_j) * dt / 2``: distances are
 raised by the allowance, which can only lower the weights and so λ₂; windows
 where that bound fails are certified again on the fine samples. With a
 time headway h (``planner.headway``) on a fine grid, every robot's braking
