@@ -31,9 +31,8 @@ from planner.geometry import ConfigurationSpace, configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 from planner.problem import KinematicLimits, Problem, World
-from planner.sipp import CERT_MARGIN
+from planner.sipp import certification_margin
 from planner.timing import Brake, brake
-from planner.verify import VERIFY_DT
 
 if TYPE_CHECKING:
     from mrpp_mj.executor import Executor
@@ -119,17 +118,20 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
     return out
 
 
-def _cert_gap(robots: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs (i < j) and the gap between their discs the planner needs at the starts [m].
 
-    Beyond the clearance the planner keeps its certification margin at the starts too.
+    Beyond the clearance the planner keeps its certification margin at the starts too
+    (:func:`planner.sipp.certification_margin`), and this adds 1 mm.
     """
     iu, ju = np.triu_indices(len(robots), 1)
     vmax = np.array([r.limits.max_velocity for r in robots])
-    return iu, ju, (vmax[iu] + vmax[ju]) * VERIFY_DT / 2 + CERT_MARGIN + 1e-3
+    amax = np.array([r.limits.max_acceleration for r in robots])
+    cert = certification_margin(vmax[iu], vmax[ju], amax[iu], amax[ju], headway)
+    return iu, ju, cert + 1e-3
 
 
-def _nudge_apart(spaces: _Spaces, robots: list) -> tuple[list, list[str]]:
+def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, list[str]]:
     """Stop points too close for any plan to start (touching), moved apart (≤ NUDGE each).
 
     Each such pair moves along the line between them, half the shortfall each, when
@@ -143,7 +145,7 @@ def _nudge_apart(spaces: _Spaces, robots: list) -> tuple[list, list[str]]:
         return robots, []
     out = list(robots)
     notes = []
-    iu, ju, need = _cert_gap(out)
+    iu, ju, need = _cert_gap(out, headway)
     for i, j, gap_need in zip(iu.tolist(), ju.tolist(), need.tolist(), strict=True):
         a, b = np.asarray(out[i].start), np.asarray(out[j].start)
         d = float(np.linalg.norm(b - a))
@@ -168,7 +170,7 @@ def _nudge_apart(spaces: _Spaces, robots: list) -> tuple[list, list[str]]:
     return out, notes
 
 
-def _usable_clearance(spaces: _Spaces, robots: list, nominal: float) -> float:
+def _usable_clearance(spaces: _Spaces, robots: list, nominal: float, headway: float) -> float:
     """Largest clearance ≤ nominal at which every stop point is a valid start.
 
     Raises:
@@ -178,7 +180,7 @@ def _usable_clearance(spaces: _Spaces, robots: list, nominal: float) -> float:
     radii = np.array([r.radius for r in robots])
     c = nominal
     if len(robots) >= 2:
-        iu, ju, cert = _cert_gap(robots)
+        iu, ju, cert = _cert_gap(robots, headway)
         gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju]
         c = min(c, max(0.0, float(np.min(gap - cert))))
     for r in robots:
@@ -305,7 +307,7 @@ def replan_from_state(
         robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
     spaces = _Spaces(world)
     robots = _nudge_free(spaces, robots)
-    robots, moved = _nudge_apart(spaces, robots)
+    robots, moved = _nudge_apart(spaces, robots, prob.settings.headway)
     notes += moved
     # a stalled robot cannot move, so no plan may rely on it moving (not even one that
     # plans it first): it stays at its stop point, and once the stall is over and it is
@@ -314,7 +316,7 @@ def replan_from_state(
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
-    c = _usable_clearance(spaces, robots, prob.settings.clearance)
+    c = _usable_clearance(spaces, robots, prob.settings.clearance, prob.settings.headway)
     if c < prob.settings.clearance:
         notes.append(
             f"clearance reduced from {prob.settings.clearance:g} to {c:.3f} m at the stop points"

@@ -392,7 +392,7 @@ class OrderSearch:
             except PlanningFailed:
                 trial = {}
             longest = max(longest, time.perf_counter() - t0)
-            if trial and score(trial) < score(robots) - 1e-9:
+            if trial and score(trial) < target:
                 robots = trial
                 groups.append(group)
                 fails = 0
@@ -732,7 +732,7 @@ class OrderSearch:
         # the final check is part of the budget: its time on the first plan (times
         # CHECK_RESERVE) is kept free at the end (50 robots: 0.3 s without, 0.8 s with
         # connectivity, which used to run past the budget)
-        checked: list[Plan] = []
+        checked: Plan | None = None
         reserve = 0.0
 
         spent: list[float] = []
@@ -741,10 +741,10 @@ class OrderSearch:
 
         def certify(p: Plan) -> None:
             """Check the first plan found: its time sets the reserve."""
-            nonlocal last_error, reserve
+            nonlocal checked, last_error, reserve
             t_c = time.perf_counter()
             try:
-                checked.append(self._checked(p))
+                checked = self._checked(p)
             except PlanningFailed as err:  # a planner bug, or λ₂ dipping between samples
                 found.remove(p)
                 tried.append((p.order, f"failed the check: {err}"))
@@ -779,7 +779,7 @@ class OrderSearch:
                 if not release:
                     failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
-            if found and not checked and mode == "auto" and not exhaustive:
+            if found and checked is None and mode == "auto" and not exhaustive:
                 certify(found[-1])
 
         def room(expect: float | None = None) -> bool:
@@ -834,7 +834,7 @@ class OrderSearch:
         # between the screening samples; the improved plan falls back to its base)
         best: Plan | None = None
         for p in ranked:
-            if any(p is c for c in checked):
+            if p is checked:
                 best = p
                 break
             try:

@@ -127,6 +127,26 @@ class EdgeProfiles:
         return self._durations
 
 
+def certification_margin(
+    v_i: float | np.ndarray,
+    v_j: np.ndarray | None,
+    a_i: float | np.ndarray,
+    a_j: np.ndarray | None,
+    headway: float,
+) -> np.ndarray:
+    """Separation kept beyond r_i + r_j + clearance so that the checker can certify it [m].
+
+    The independent checker (:mod:`planner.verify`) subtracts the bow
+    (a_i + a_j) * VERIFY_DT^2 / 8 between its samples; with a headway, or
+    without the accelerations ``a_j``, its braking room allows for
+    (v_i + v_j) * VERIFY_DT / 2 of motion instead. Plus :data:`CERT_MARGIN`.
+    """
+    if a_j is not None and headway <= 0:
+        return (a_i + np.asarray(a_j)) * VERIFY_DT**2 / 8 + CERT_MARGIN
+    assert v_j is not None
+    return (v_i + np.asarray(v_j)) * VERIFY_DT / 2 + CERT_MARGIN
+
+
 @dataclass
 class SafeIntervalPlanner:
     """Plans one robot against fixed traffic.
@@ -212,20 +232,22 @@ class SafeIntervalPlanner:
         # arc-table widening of other robots' in-range intervals (tether), as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
         # separation kept beyond the required one so that the independent checker, which
-        # samples every VERIFY_DT and subtracts the motion in between, can certify it
-        others = self.others_vmax
-        if others is None:
-            others = np.array(
+        # samples every VERIFY_DT and allows for the motion in between, can certify it
+        others_v = self.others_vmax
+        if others_v is None and (self.others_amax is None or self.headway > 0):
+            others_v = np.array(
                 [
                     max((float(np.max(q.v0)) for q in p.profiles), default=0.0)
                     for p in self.traffic.paths
                 ]
             )
-        if self.others_amax is not None and self.headway <= 0:
-            bow = (self.limits.max_acceleration + np.asarray(self.others_amax)) * VERIFY_DT**2
-            cert = bow / 8 + CERT_MARGIN
-        else:
-            cert = (self.limits.max_velocity + np.asarray(others)) * VERIFY_DT / 2 + CERT_MARGIN
+        cert = certification_margin(
+            self.limits.max_velocity,
+            others_v,
+            self.limits.max_acceleration,
+            self.others_amax,
+            self.headway,
+        )
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # where each traffic robot stays for good, and from when
         self._parked = (

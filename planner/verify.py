@@ -139,9 +139,10 @@ def verify_samples(
                 k = int(np.flatnonzero(hit)[0])
                 out.append(f"{r.name}: inside an inflated obstacle at t={t[k]:.3f}s")
     speed_ratio = 0.0
+    steps = np.diff(t)[:, None]
+    vel = np.diff(pos, axis=0) / steps[..., None]  # (T-1, N, 2) mean velocity per step
     if len(t) > 1:
-        v = np.linalg.norm(np.diff(pos, axis=0), axis=-1) / np.diff(t)[:, None]
-        speed_ratio = float((v / vmax).max())
+        speed_ratio = float((np.linalg.norm(vel, axis=-1) / vmax).max())
         if speed_ratio > 1.0 + 1e-3:
             out.append(f"speed limit exceeded: {speed_ratio:.4f} x max_velocity")
     amax = np.array([r.limits.max_acceleration for r in robots])
@@ -149,8 +150,6 @@ def verify_samples(
     # per step, a bound on each robot's acceleration norm during it (T-1, N)
     acc_bound = np.broadcast_to(amax, (max(len(t) - 1, 0), len(robots)))
     if continuous and len(t) > 2:
-        steps = np.diff(t)[:, None]
-        vel = np.diff(pos, axis=0) / steps[..., None]
         # divided differences are weighted means of the derivative over their samples:
         # the acceleration over two steps and the jerk over three (the limits bound them)
         acc_vec = np.diff(vel, axis=0) * (2 / (steps[:-1] + steps[1:]))[..., None]
@@ -217,8 +216,7 @@ def verify_samples(
     braking = np.inf
     headway = problem.settings.headway
     if n >= 2 and headway > 0 and continuous and len(t) > 1:
-        rad = np.array([r.radius for r in robots])
-        need = rad[:, None] + rad[None] + c + allow * dt  # the room moves between samples
+        need = sep + allow * dt  # the room moves between samples
         braking, k, a_, b_ = _braking_slack(t, pos, waypoints, headway, need)
         if braking < -TOL:
             out.append(

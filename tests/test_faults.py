@@ -233,7 +233,7 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
         RobotSpec("a", (4.0, 3.0), (1.0, 3.0)),
         RobotSpec("b", (4.512, 3.0), (9.0, 3.0)),  # 12 mm between the discs
     ]
-    c = _usable_clearance(_Spaces(world), robots, 0.1)
+    c = _usable_clearance(_Spaces(world), robots, 0.1, 0.0)
     assert 0.0 < c < 0.012
     prob = Problem(
         world,
@@ -382,19 +382,19 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
         RobotSpec("b", (4.49, 3.0), (9.0, 3.0)),  # 1 cm deep
         RobotSpec("c", (8.0, 5.0), (8.0, 1.0)),  # far: not moved
     ]
-    moved, notes = _nudge_apart(_Spaces(world), robots)
+    moved, notes = _nudge_apart(_Spaces(world), robots, 0.0)
     assert len(notes) == 1 and "a and b moved apart" in notes[0]
     assert moved[2] is robots[2]
     a, b = np.array(moved[0].start), np.array(moved[1].start)
     assert np.isclose(a[1], 3.0) and np.isclose(b[1], 3.0) and a[0] < 4.0 < 4.49 < b[0]
     assert (4.0 - a[0]) == pytest.approx(b[0] - 4.49) and 4.0 - a[0] <= 0.05
-    c = _usable_clearance(_Spaces(world), moved, 0.1)
+    c = _usable_clearance(_Spaces(world), moved, 0.1, 0.0)
     settings = PlannerSettings(clearance=c, connectivity=False)
     plan = PrioritizedPlanner(Problem(world, tuple(moved), CommunicationSpec(), settings)).plan()
     assert len(plan.robots) == 3
     # 12 cm deep is more than two nudges: left as it is (the replan then fails and holds)
     deep = [robots[0], RobotSpec("b", (4.38, 3.0), (9.0, 3.0))]
-    assert _nudge_apart(_Spaces(world), deep) == (deep, [])
+    assert _nudge_apart(_Spaces(world), deep, 0.0) == (deep, [])
 
 
 def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
@@ -432,6 +432,7 @@ def test_brakes_that_would_meet_use_the_emergency_limits():
     """Two robots heading for each other: at the normal limits their stops come within
     their radii plus half the clearance, so both brake at the emergency limits, which
     keep them apart; robots whose normal stops stay apart keep the normal limits."""
+    import dataclasses
     from types import SimpleNamespace
 
     from mrpp_mj.replan import _brake_alive, _brake_limits, _brakes_meet
@@ -443,8 +444,8 @@ def test_brakes_that_would_meet_use_the_emergency_limits():
         "name": "head-on",
         "workspace": {"size": [12.0, 6.0]},
         "robots": [
-            {"name": "a", "start": [2.0, 3.0], "goal": [10.0, 3.0], **_limits(lim)},
-            {"name": "b", "start": [10.0, 3.0], "goal": [2.0, 3.0], **_limits(lim)},
+            {"name": "a", "start": [2.0, 3.0], "goal": [10.0, 3.0], **dataclasses.asdict(lim)},
+            {"name": "b", "start": [10.0, 3.0], "goal": [2.0, 3.0], **dataclasses.asdict(lim)},
         ],
         "planner": {"connectivity": False},
     }
@@ -479,14 +480,6 @@ def test_brakes_that_would_meet_use_the_emergency_limits():
     got = _brake_alive(far, urgent=False)
     assert [b.duration for b in got.values()] == [b.duration for b in stops(far, False).values()]
     assert got[0].duration > want[0].duration
-
-
-def _limits(lim):
-    return {
-        "max_velocity": lim.max_velocity,
-        "max_acceleration": lim.max_acceleration,
-        "max_jerk": lim.max_jerk,
-    }
 
 
 def test_fuzz_219_stalls_and_a_failure_without_contact(tmp_path):

@@ -320,32 +320,6 @@ def test_prefix_cache_and_bound_do_not_change_plans():
     )
 
 
-def test_checker_finds_a_collision_between_far_apart_stretches():
-    """Two robots that are far apart for most of a long plan and meet head-on once:
-    the checker (windowed pair pruning) reports the meeting and its time."""
-    from planner.plan import Plan, RobotPlan
-    from planner.timing import TimedPath
-
-    p = _problem(
-        [RobotSpec("a", (1.0, 1.0), (23.0, 1.0)), RobotSpec("b", (23.0, 1.0), (1.0, 1.0))],
-        size=(24.0, 14.0),
-    )
-    plans = []
-    for r in p.robots:
-        # a long excursion north first (apart for tens of seconds), then the straight swap
-        wp = np.array([r.start, (r.start[0], 13.0), r.start, r.goal])
-        motion = TimedPath.build(wp, [0.0, 30.0, 60.0], r.limits)
-        plans.append(RobotPlan(r.name, r.radius, tuple(range(len(wp))), motion))
-    plan = Plan(p, ("a", "b"), tuple(plans))
-    res = verify_plan(plan)
-    assert not res.ok and res.min_separation_slack < -0.5
-    (msg,) = [v for v in res.violations if "closer than" in v]
-    t_meet = float(msg.split("t=")[1].split("s")[0])
-    # they meet half-way through the swap that starts at t = 60 s
-    swap = plans[0].motion.arrival_time - 60.0
-    assert abs(t_meet - (60.0 + swap / 2)) < 0.5
-
-
 def _motions(problem, paths, departures, limits=None):
     from planner.plan import Plan, RobotPlan
     from planner.timing import TimedPath
@@ -356,6 +330,26 @@ def _motions(problem, paths, departures, limits=None):
         motion = TimedPath.build(wp, dep, limits or r.limits)
         plans.append(RobotPlan(r.name, r.radius, tuple(range(len(wp))), motion))
     return Plan(problem, problem.names, tuple(plans), connectivity=False)
+
+
+def test_checker_finds_a_collision_between_far_apart_stretches():
+    """Two robots that are far apart for most of a long plan and meet head-on once:
+    the checker (windowed pair pruning) reports the meeting and its time."""
+    p = _problem(
+        [RobotSpec("a", (1.0, 1.0), (23.0, 1.0)), RobotSpec("b", (23.0, 1.0), (1.0, 1.0))],
+        size=(24.0, 14.0),
+    )
+    # a long excursion north first (apart for tens of seconds), then the straight swap
+    paths = [[r.start, (r.start[0], 13.0), r.start, r.goal] for r in p.robots]
+    plan = _motions(p, paths, [[0.0, 30.0, 60.0]] * 2)
+    plans = plan.robots
+    res = verify_plan(plan)
+    assert not res.ok and res.min_separation_slack < -0.5
+    (msg,) = [v for v in res.violations if "closer than" in v]
+    t_meet = float(msg.split("t=")[1].split("s")[0])
+    # they meet half-way through the swap that starts at t = 60 s
+    swap = plans[0].motion.arrival_time - 60.0
+    assert abs(t_meet - (60.0 + swap / 2)) < 0.5
 
 
 def test_checker_certifies_robots_in_contact_at_rest_and_moving_apart():
