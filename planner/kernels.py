@@ -760,6 +760,119 @@ def separation_forbidden(
 
 
 @njit(cache=True)
+def edge_batch(
+    valid_from: np.ndarray,
+    t_from: float,
+    pos: int,
+    durations: np.ndarray,
+    time_to_go: np.ndarray,
+    nbr: np.ndarray,
+    batch: int,
+) -> np.ndarray:
+    """The edges out of a vertex that one evaluation from ``t_from`` takes, marked as done.
+
+    The edges whose forbidden departures are not exact from ``t_from`` on
+    (``valid_from`` > ``t_from``); more than ``batch`` of them: edge ``pos`` and
+    those with the least time via them to the goal (a stable sort, ties in
+    neighbour order). Their ``valid_from`` becomes ``t_from``, in place.
+
+    Returns:
+        (E,) positions of the edges in the vertex's neighbour order, ascending
+        unless cut to the batch (then in the order of the sort).
+    """
+    idx = np.flatnonzero(valid_from > t_from)
+    if len(idx) > batch:
+        key = np.empty(len(idx))
+        for i in range(len(idx)):
+            key[i] = -INF if idx[i] == pos else durations[idx[i]] + time_to_go[nbr[idx[i]]]
+        idx = idx[np.argsort(key, kind="mergesort")[:batch]]
+    for i in idx:
+        valid_from[i] = t_from
+    return idx
+
+
+@njit(cache=True)
+def separation_batch(
+    points: np.ndarray,
+    u: int,
+    nbr: np.ndarray,
+    lens: np.ndarray,
+    idx: np.ndarray,
+    row: Profiles,
+    block_time: float,
+    sep: np.ndarray,
+    parked_at: np.ndarray,
+    parked_from: np.ndarray,
+    t_from: float,
+    headway: float,
+    segs: Segments,
+    tables: Tables,
+    fronts: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`separation_forbidden` of the edges ``idx`` out of vertex ``u``, merged per edge.
+
+    The edges from vertex ``u`` of ``points`` to ``nbr[idx]`` (lengths
+    ``lens[idx]``, profiles the rows ``idx`` of ``row``), built as the search
+    built them; an edge closed for good is forbidden at every departure. The
+    same numbers as :func:`separation_forbidden` followed by :func:`grouped_merge`.
+
+    Returns:
+        (E + 1,) where each edge's intervals start (edge k: rows ``cut[k]`` to
+        ``cut[k + 1]``), and the merged forbidden departure intervals (n, 2).
+    """
+    n_e = len(idx)
+    origins = np.empty((n_e, 2))
+    dirs = np.empty((n_e, 2))
+    lengths = np.empty(n_e)
+    for k in range(n_e):
+        w = nbr[idx[k]]
+        ln = lens[idx[k]]
+        origins[k, 0] = points[u, 0]
+        origins[k, 1] = points[u, 1]
+        lengths[k] = ln
+        dirs[k, 0] = (points[w, 0] - points[u, 0]) / max(ln, 1e-300)
+        dirs[k, 1] = (points[w, 1] - points[u, 1]) / max(ln, 1e-300)
+    prof = (
+        row[0][idx], row[1][idx], row[2][idx], row[3][idx], row[4][idx], row[5][idx], row[6][idx]
+    )  # fmt: skip
+    closed, g, forb = separation_forbidden(
+        origins, dirs, lengths, prof, block_time, sep, parked_at, parked_from, t_from,
+        headway, segs, tables, fronts,
+    )  # fmt: skip
+    n_closed = 0
+    for k in range(n_e):
+        if closed[k]:
+            n_closed += 1
+    if n_closed:
+        g_all = np.empty(len(g) + n_closed, dtype=np.int64)
+        iv_all = np.empty((len(g) + n_closed, 2))
+        g_all[: len(g)] = g
+        iv_all[: len(g)] = forb
+        m = len(g)
+        for k in range(n_e):
+            if closed[k]:
+                g_all[m] = k
+                iv_all[m, 0] = -INF
+                iv_all[m, 1] = INF
+                m += 1
+        g, forb = g_all, iv_all
+    g, forb = grouped_merge(g, forb)
+    return group_cuts(g, n_e), forb
+
+
+@njit(cache=True)
+def group_cuts(group: np.ndarray, n_groups: int) -> np.ndarray:
+    """(n_groups + 1,) where each group starts in rows sorted by ``group`` (and the end)."""
+    cut = np.empty(n_groups + 1, dtype=np.int64)
+    i = 0
+    for k in range(n_groups + 1):
+        while i < len(group) and group[i] < k:
+            i += 1
+        cut[k] = i
+    return cut
+
+
+@njit(cache=True)
 def tether_pieces(
     origins: np.ndarray,
     dirs: np.ndarray,
@@ -1056,6 +1169,11 @@ def warm_up() -> float:
     segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
     separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
+    # neighbours come as a sparse matrix's int32 indices
+    nbr = np.zeros(1, dtype=np.int32)
+    idx = edge_batch(np.ones(1), 0.0, 0, f1, f1, nbr, 12)
+    separation_batch(f2, 0, nbr, f1, idx, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
+    group_cuts(i1, 1)
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)

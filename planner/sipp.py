@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import heapq
 import time
+from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -46,7 +47,6 @@ from planner import kernels
 from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGaveUp
 from planner.intervals import (
     complement,
-    earliest_free,
     grouped_gaps,
     grouped_merge,
     split_groups,
@@ -73,6 +73,8 @@ CERT_MARGIN = 1e-4
 SIGHT_MARGIN = TETHER_MARGIN + 1e-6
 #: Edges evaluated together in one batch (one compiled pass of each kind).
 BATCH = 12
+#: Vertices whose edge profiles are built together (:meth:`EdgeProfiles.row`).
+PROFILE_BLOCK = 32
 #: Edges are cut into pieces of this much motion time [s] for the separation: a
 #: piece's whole time window is forbidden when someone comes close to any point of
 #: it, which may delay a departure by up to this, never brings robots closer.
@@ -82,6 +84,11 @@ BLOCK_TIME = 0.1
 #: earliest-arrival search, which proves optimality by exploring every state that
 #: might arrive earlier.
 DELAY_TOLERANCE = 0.1
+
+
+#: An edge's merged forbidden departures as the search reads them: interval starts and
+#: ends of its batch (lists shared by the batch's edges), and its first and end rows.
+_Forbidden = tuple[list[float], list[float], int, int]
 
 
 @dataclass(frozen=True)
@@ -102,21 +109,37 @@ class EdgeProfiles:
     limits: KinematicLimits
     _rows: dict[int, ProfileTable] = field(default_factory=dict, repr=False)
     _durations: sp.csr_matrix | None = field(default=None, repr=False)
+    _to_go: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
 
     def row(self, u: int) -> ProfileTable:
-        """Profiles of the edges out of ``u``, in neighbour order."""
+        """Profiles of the edges out of ``u``, in neighbour order.
+
+        Built for :data:`PROFILE_BLOCK` vertices at a time (one vectorised pass,
+        the same numbers as row by row: the arithmetic is elementwise).
+        """
         got = self._rows.get(u)
         if got is None:
-            got = self._rows[u] = ProfileTable.build(self.graph.neighbors(u)[1], self.limits)
+            adj = self.graph.adjacency
+            lo = u - u % PROFILE_BLOCK
+            hi = min(lo + PROFILE_BLOCK, self.graph.n_vertices)
+            ptr = adj.indptr
+            block = ProfileTable.build(adj.data[ptr[lo] : ptr[hi]], self.limits)
+            for v in range(lo, hi):
+                self._rows[v] = block.rows(int(ptr[v] - ptr[lo]), int(ptr[v + 1] - ptr[lo]))
+            got = self._rows[u]
         return got
 
     def time_to_go(self, goal: int) -> np.ndarray:
-        """(n,) least motion time from each vertex to ``goal``, alone [s].
+        """(n,) least motion time from each vertex to ``goal``, alone [s] (cached: read only).
 
         Dijkstra over the rest-to-rest edge times (stops at vertices).
         """
-        adj = self.durations_graph()
-        return np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
+        got = self._to_go.get(goal)
+        if got is None:
+            adj = self.durations_graph()
+            got = np.asarray(csgraph.dijkstra(adj, directed=False, indices=goal))
+            self._to_go[goal] = got
+        return got
 
     def durations_graph(self) -> sp.csr_matrix:
         """The graph weighted by motion time, shrunk by 1e-9 (a safe heuristic) [s]."""
@@ -216,7 +239,7 @@ class SafeIntervalPlanner:
     _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     # u → (per edge out of u in neighbour order: the departure time from which its
     # forbidden departures are exact (inf: not evaluated), and those departures)
-    _ecache: dict[int, tuple[np.ndarray, list[np.ndarray]]] = field(
+    _ecache: dict[int, tuple[np.ndarray, list[_Forbidden | None]]] = field(
         default_factory=dict, repr=False
     )
     edge_evaluations: int = 0
@@ -304,17 +327,23 @@ class SafeIntervalPlanner:
         it may miss intervals, or hold spurious ones); a later query from an
         earlier time evaluates again.
         """
-        return self._forbidden_at(
+        starts, ends, a, b = self._forbidden_at(
             u, int(np.flatnonzero(self.graph.neighbors(u)[0] == v)[0]), t_from
         )
+        return np.array([starts[a:b], ends[a:b]], dtype=float).reshape(2, -1).T
 
-    def _forbidden_at(self, u: int, pos: int, t_from: float) -> np.ndarray:
-        """:meth:`edge_forbidden` of the edge to ``u``'s neighbour number ``pos``."""
+    def _forbidden_at(self, u: int, pos: int, t_from: float) -> _Forbidden:
+        """:meth:`edge_forbidden` of the edge to ``u``'s neighbour number ``pos``.
+
+        As the search reads it: (starts, ends, first row, end row) of the merged intervals.
+        """
         got = self._ecache.get(u)
         if got is None or got[0][pos] > t_from:
             self._evaluate_from(u, pos, t_from)
             got = self._ecache[u]
-        return got[1][pos]
+        entry = got[1][pos]
+        assert entry is not None
+        return entry
 
     def durations_from(self, u: int) -> np.ndarray:
         """Motion time of every edge out of ``u`` (in neighbour order) [s]."""
@@ -329,18 +358,61 @@ class SafeIntervalPlanner:
         return self._profiles.time_to_go(goal)
 
     def _evaluate_from(self, u: int, pos: int, t_from: float) -> None:
-        nbr, lens = self.graph.neighbors(u)
+        """Evaluate edges out of ``u`` (``pos`` among them) from ``t_from`` on, into the cache."""
+        nbr = self.graph.neighbors(u)[0]
         cache = self._ecache.get(u)
         if cache is None:
-            empty = np.zeros((0, 2))
-            cache = self._ecache[u] = (np.full(len(nbr), np.inf), [empty] * len(nbr))
-        idx = np.flatnonzero(cache[0] > t_from)
-        if len(idx) > BATCH:
-            key = self.durations_from(u)[idx] + self._h[nbr[idx]]
-            key[idx == pos] = -np.inf
-            idx = idx[np.argsort(key, kind="stable")[:BATCH]]
+            cache = self._ecache[u] = (np.full(len(nbr), np.inf), [None] * len(nbr))
+        row = self.profiles_from(u)
+        # the edges still to evaluate from t_from (marked evaluated from then on)
+        idx = kernels.edge_batch(cache[0], t_from, pos, row.duration, self._h, nbr, BATCH)
+        self.edge_evaluations += len(idx)
+        # segments left for good before t_from cannot matter for departures after it
+        traffic = self.traffic.after(t_from)
+        if not self._tethered and len(self.traffic.seg_len):
+            cut, forb = self._separation_batch(u, idx, traffic, t_from)
+        else:
+            cut, forb = self._batch_forbidden(u, idx, traffic, t_from)
+        starts, ends, bounds = forb[:, 0].tolist(), forb[:, 1].tolist(), cut.tolist()
+        for k, i in enumerate(idx.tolist()):
+            cache[1][i] = (starts, ends, bounds[k], bounds[k + 1])
+
+    def _separation_batch(
+        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_batch_forbidden` without a tether, in one compiled pass.
+
+        The edges built, their separation forbidden and merged as there, the same
+        numbers (:func:`planner.kernels.separation_batch`).
+        """
+        nbr, lens = self.graph.neighbors(u)
+        return kernels.separation_batch(
+            self.graph.points,
+            u,
+            nbr,
+            lens,
+            idx,
+            self.profiles_from(u).columns,
+            BLOCK_TIME,
+            self._sep_cert,
+            *self._parked,
+            t_from,
+            self.headway,
+            traffic.columns,
+            traffic._tables,
+            traffic.fronts(self.headway),
+        )
+
+    def _batch_forbidden(
+        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Forbidden departures of the edges ``idx`` out of ``u``, separation and tether.
+
+        Returns:
+            (E + 1,) where each edge's rows start, merged intervals (n, 2).
+        """
+        nbr, lens = self.graph.neighbors(u)
         ws, lengths = nbr[idx], lens[idx]
-        self.edge_evaluations += len(ws)
         pts = self.graph.points
         origins = np.repeat(pts[u][None], len(ws), axis=0)
         edges = _Edges(
@@ -351,8 +423,6 @@ class SafeIntervalPlanner:
         )
         groups, parts = [], []
         blocked = np.zeros(len(ws), dtype=bool)  # closed for good by parked robots
-        # segments left for good before t_from cannot matter for departures after it
-        traffic = self.traffic.after(t_from)
         if len(self.traffic.seg_len):
             blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
             groups.append(g)
@@ -368,10 +438,8 @@ class SafeIntervalPlanner:
         if parts:
             g, forb = grouped_merge(np.concatenate(groups), np.concatenate(parts))
         else:
-            g, forb = np.zeros(0, int), np.zeros((0, 2))
-        cache[0][idx] = t_from
-        for i, f in zip(idx.tolist(), split_groups(g, forb, len(ws)), strict=True):
-            cache[1][i] = f
+            g, forb = np.zeros(0, np.int64), np.zeros((0, 2))
+        return kernels.group_cuts(g, len(ws)), forb
 
     def _separation_forbidden(
         self, e: _Edges, traffic: Traffic, t_from: float
@@ -655,7 +723,7 @@ class SafeIntervalPlanner:
                 iv_of[u] = self.vertex_intervals(u).tolist()
             e_u = iv_of[u][ivi][1]
             dur = dur_of[u][tgt]
-            forb = self._forbidden_at(u, tgt, t_arr)
+            f_lo, f_hi, f_a, f_b = self._forbidden_at(u, tgt, t_arr)
             tgt = nbr_of[u][tgt]
             t_ready = t_arr + self._turn(states, sid, tgt) if turns else t_arr
             if not sid:
@@ -666,9 +734,16 @@ class SafeIntervalPlanner:
             for j, (s_v, e_v) in enumerate(iv_of[tgt]):
                 if (tgt, j) in closed:
                     continue
-                t_dep = earliest_free(forb, max(t_ready, s_v - dur), min(e_u, e_v - dur))
-                if t_dep is None:
+                # the earliest departure in [lo, hi] outside the forbidden interiors
+                t_dep = max(t_ready, s_v - dur)
+                hi = min(e_u, e_v - dur)
+                if t_dep > hi:
                     continue
+                i = bisect_right(f_lo, t_dep, f_a, f_b) - 1
+                if i >= f_a and f_lo[i] < t_dep < f_hi[i]:
+                    t_dep = f_hi[i]
+                    if t_dep > hi:
+                        continue
                 arr = t_dep + dur
                 if arr < best.get((tgt, j), np.inf) - 1e-12:
                     best[(tgt, j)] = arr

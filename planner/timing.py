@@ -194,6 +194,18 @@ class ProfileTable:
         """(t0, p0, v0, a0, jerk, duration, length): the table as the compiled loops take it."""
         return self.t0, self.p0, self.v0, self.a0, self.jerk, self.duration, self.length
 
+    def rows(self, lo: int, hi: int) -> ProfileTable:
+        """The profiles of segments ``lo`` to ``hi`` (views, not copies)."""
+        return ProfileTable(
+            self.length[lo:hi],
+            self.duration[lo:hi],
+            self.t0[lo:hi],
+            self.p0[lo:hi],
+            self.v0[lo:hi],
+            self.a0[lo:hi],
+            self.jerk[lo:hi],
+        )
+
     def subset(self, idx: np.ndarray) -> ProfileTable:
         """The profiles of segments ``idx``."""
         return ProfileTable(

@@ -5,7 +5,7 @@ import pytest
 
 from planner.intervals import grouped_merge, merge, split_groups
 from planner.problem import KinematicLimits
-from planner.sipp import SafeIntervalPlanner
+from planner.sipp import EdgeProfiles, SafeIntervalPlanner
 from planner.timing import ProfileTable, TimedPath, rest_to_rest_durations, segment_profile
 from planner.traffic import Traffic
 from tests import reference as ref
@@ -190,6 +190,46 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
                 )
     # the test exercised the pruning and both skips
     assert dropped > 0 and sum(closed) > 0 and sum(parked) > 0
+
+
+def test_the_compiled_separation_batch_equals_its_composition():
+    """Without a tether the search evaluates a batch in one compiled pass: the same
+    numbers as building the edges, forbidding (parked robots included) and merging
+    step by step, with and without a headway, from any time, for any batch."""
+    rng = np.random.default_rng(21)
+    closed = 0
+    for trial in range(8):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        sep = rng.uniform(0.3, 0.9, len(traffic))
+        for headway in (0.0, 0.6):
+            sipp = SafeIntervalPlanner(
+                g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0, headway=headway
+            )
+            for u in range(4):
+                nbr = g.neighbors(u)[0]
+                for t_from in (0.0, 4.0, 11.0, 30.0):
+                    tr = traffic.after(t_from)
+                    idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
+                    if trial % 2:
+                        idx = np.sort(idx)
+                    cut_a, forb_a = sipp._separation_batch(u, idx, tr, t_from)
+                    cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
+                    assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
+                    closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
+    assert closed > 0  # edges closed for good by parked robots were among them
+
+
+def test_edge_profiles_built_in_blocks_equal_row_by_row():
+    rng = np.random.default_rng(22)
+    g = _random_graph(rng)
+    lim = KinematicLimits(1.3, 0.8, 4.0)
+    prof = EdgeProfiles(g, lim)
+    for u in rng.permutation(g.n_vertices).tolist():
+        row, ref_row = prof.row(u), ProfileTable.build(g.neighbors(u)[1], lim)
+        for name in ("length", "duration", "t0", "p0", "v0", "a0", "jerk"):
+            assert np.array_equal(getattr(row, name), getattr(ref_row, name))
+    assert prof.time_to_go(3) is prof.time_to_go(3)  # computed once per goal
 
 
 def test_encounters_that_only_matter_before_t_from_are_skipped():
