@@ -861,6 +861,122 @@ def separation_batch(
 
 
 @njit(cache=True)
+def tethered_batch(
+    points: np.ndarray,
+    u: int,
+    nbr: np.ndarray,
+    lens: np.ndarray,
+    idx: np.ndarray,
+    row: Profiles,
+    block_time: float,
+    sep: np.ndarray,
+    parked_at: np.ndarray,
+    parked_from: np.ndarray,
+    t_from: float,
+    headway: float,
+    segs: Segments,
+    tables: Tables,
+    fronts: np.ndarray,
+    separate: bool,
+    speed: float,
+    piece: float,
+    reach: np.ndarray,
+    tether_segs: Segments,
+    sight: bool,
+    sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`separation_batch` with the tether: the rest of the search's batch, compiled.
+
+    The separation (when ``separate``) as there; the tether as
+    :meth:`planner.sipp.SafeIntervalPlanner._tether_forbidden` computed it: edges
+    not closed for good cut into pieces of at most ``piece`` of motion at ``speed``
+    (the robot's fastest), the in-range arc ranges of ``tether_segs``
+    (:func:`tether_pieces`), with ``sight`` what the obstacles
+    (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays) leave of them
+    seen from each piece's middle (:func:`sight_pieces`), their times (the arc
+    tables), and the departures whose piece windows leave them; everything merged.
+
+    Returns:
+        (E + 1,) where each edge's intervals start, merged forbidden departures (n, 2).
+    """
+    n_e = len(idx)
+    origins = np.empty((n_e, 2))
+    dirs = np.empty((n_e, 2))
+    lengths = np.empty(n_e)
+    for k in range(n_e):
+        w = nbr[idx[k]]
+        ln = lens[idx[k]]
+        origins[k, 0] = points[u, 0]
+        origins[k, 1] = points[u, 1]
+        lengths[k] = ln
+        dirs[k, 0] = (points[w, 0] - points[u, 0]) / max(ln, 1e-300)
+        dirs[k, 1] = (points[w, 1] - points[u, 1]) / max(ln, 1e-300)
+    prof = (
+        row[0][idx], row[1][idx], row[2][idx], row[3][idx], row[4][idx], row[5][idx], row[6][idx]
+    )  # fmt: skip
+    closed = np.zeros(n_e, dtype=np.bool_)
+    g_sep = np.empty(0, dtype=np.int64)
+    f_sep = np.empty((0, 2))
+    if separate:
+        closed, g_sep, f_sep = separation_forbidden(
+            origins, dirs, lengths, prof, block_time, sep, parked_at, parked_from, t_from,
+            headway, segs, tables, fronts,
+        )  # fmt: skip
+    steps = np.empty(n_e)
+    for k in range(n_e):
+        steps[k] = 1.0 if closed[k] else math.ceil(prof[5][k] * speed / piece)
+    pe, p_t0, p_t1, a0, a1, kk, sg, a_lo, a_hi = tether_pieces(
+        origins, dirs, lengths, prof, steps, reach, closed, t_from, tether_segs, tables
+    )
+    seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _ = tether_segs
+    if sight and len(kk):
+        at = np.empty((len(kk), 2))
+        for i in range(len(kk)):
+            e = pe[kk[i]]
+            mid = (a0[kk[i]] + a1[kk[i]]) / 2
+            at[i, 0] = origins[e, 0] + mid * dirs[e, 0]
+            at[i, 1] = origins[e, 1] + mid * dirs[e, 1]
+        vis, a_lo, a_hi = sight_pieces(
+            at, seg_a[sg], seg_dirs[sg], seg_len[sg], a_lo, a_hi, *sight_obstacles
+        )
+        kk, sg = kk[vis], sg[vis]
+    t, s, off, first, end = tables
+    if len(sg):
+        s0 = seg_s0[sg]
+        inr = arc_windows(t, s, off, first, end, seg_robot[sg], s0 + a_lo, s0 + a_hi, s)
+    else:
+        inr = np.zeros((0, 2))
+    gi, gaps = grouped_gaps(kk, inr, len(pe), 0.0, INF)
+    n_out = len(g_sep)
+    for i in range(len(gi)):
+        if not closed[pe[gi[i]]]:
+            n_out += 1
+    for k in range(n_e):
+        if closed[k]:
+            n_out += 1
+    g_all = np.empty(n_out, dtype=np.int64)
+    iv_all = np.empty((n_out, 2))
+    m = len(g_sep)
+    g_all[:m] = g_sep
+    iv_all[:m] = f_sep
+    for i in range(len(gi)):
+        q = gi[i]
+        if not closed[pe[q]]:
+            g_all[m] = pe[q]
+            iv_all[m, 0] = gaps[i, 0] - p_t1[q]
+            iv_all[m, 1] = gaps[i, 1] - p_t0[q]
+            m += 1
+    for k in range(n_e):
+        if closed[k]:
+            g_all[m] = k
+            iv_all[m, 0] = -INF
+            iv_all[m, 1] = INF
+            m += 1
+    g, forb = grouped_merge(g_all, iv_all)
+    return group_cuts(g, n_e), forb
+
+
+@njit(cache=True)
 def group_cuts(group: np.ndarray, n_groups: int) -> np.ndarray:
     """(n_groups + 1,) where each group starts in rows sorted by ``group`` (and the end)."""
     cut = np.empty(n_groups + 1, dtype=np.int64)
@@ -1174,6 +1290,13 @@ def warm_up() -> float:
     idx = edge_batch(np.ones(1), 0.0, 0, f1, f1, nbr, 12)
     separation_batch(f2, 0, nbr, f1, idx, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
     group_cuts(i1, 1)
+    o3 = np.zeros((1, 3, 2))
+    sight_obs = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
+    for sight in (False, True):
+        tethered_batch(
+            f2, 0, nbr, f1, idx, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1, True, 1.0,
+            0.3, f1, segs, sight, sight_obs,
+        )  # fmt: skip
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)

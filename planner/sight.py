@@ -132,6 +132,13 @@ class Sight:
     def __len__(self) -> int:
         return len(self.count)
 
+    @property
+    def arrays(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(vertices, count, normals, centroid, box, radius): as the compiled loops take them."""
+        return self.vertices, self.count, self.normals, self.centroid, self.box, self.radius
+
     def polygons(self) -> list[np.ndarray]:
         """The (inflated) obstacles as (n_i, 2) CCW arrays."""
         return [v[:c] for v, c in zip(self.vertices, self.count.tolist(), strict=True)]

@@ -86,6 +86,8 @@ BLOCK_TIME = 0.1
 DELAY_TOLERANCE = 0.1
 
 
+#: No obstacles block communication: :attr:`planner.sight.Sight.arrays` of none.
+_NO_SIGHT = Sight.build([]).arrays
 #: An edge's merged forbidden departures as the search reads them: interval starts and
 #: ends of its batch (lists shared by the batch's edges), and its first and end rows.
 _Forbidden = tuple[list[float], list[float], int, int]
@@ -369,10 +371,12 @@ class SafeIntervalPlanner:
         self.edge_evaluations += len(idx)
         # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
-        if not self._tethered and len(self.traffic.seg_len):
+        if self._tethered:
+            cut, forb = self._tethered_batch(u, idx, traffic, t_from)
+        elif len(self.traffic.seg_len):
             cut, forb = self._separation_batch(u, idx, traffic, t_from)
-        else:
-            cut, forb = self._batch_forbidden(u, idx, traffic, t_from)
+        else:  # nobody to avoid
+            cut, forb = np.zeros(len(idx) + 1, dtype=np.int64), np.zeros((0, 2))
         starts, ends, bounds = forb[:, 0].tolist(), forb[:, 1].tolist(), cut.tolist()
         for k, i in enumerate(idx.tolist()):
             cache[1][i] = (starts, ends, bounds[k], bounds[k + 1])
@@ -401,6 +405,40 @@ class SafeIntervalPlanner:
             traffic.columns,
             traffic._tables,
             traffic.fronts(self.headway),
+        )
+
+    def _tethered_batch(
+        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_batch_forbidden` with a tether, in one compiled pass.
+
+        The same numbers (:func:`planner.kernels.tethered_batch`).
+        """
+        nbr, lens = self.graph.neighbors(u)
+        tethers = self._tether_traffic.after(t_from)
+        sight = self.sight
+        return kernels.tethered_batch(
+            self.graph.points,
+            u,
+            nbr,
+            lens,
+            idx,
+            self.profiles_from(u).columns,
+            BLOCK_TIME,
+            self._sep_cert,
+            *self._parked,
+            t_from,
+            self.headway,
+            traffic.columns,
+            traffic._tables,
+            traffic.fronts(self.headway),
+            bool(len(self.traffic.seg_len)),
+            self.limits.max_velocity,
+            2 * TETHER_MARGIN,
+            np.where(self.tether, self.comm_range - self._table_margin, 0.0),
+            tethers.columns,
+            sight is not None,
+            _NO_SIGHT if sight is None else sight.arrays,
         )
 
     def _batch_forbidden(

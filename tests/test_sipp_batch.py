@@ -138,29 +138,16 @@ def test_edge_forbidden_is_sound_and_tight():
                         assert d < 0.6 + 0.05, (u, v, t_dep, d)
 
 
-def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
+def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
     """Skipping traffic segments left before ``t_from``, encounters that only matter
     before it, and edges closed for good by then by robots parked on them (separation
     and tether) changes nothing at or after it."""
     from planner.intervals import complement
 
-    closed = []
-    evaluate = SafeIntervalPlanner._tether_forbidden
-
-    def counted(self, e, blocked, traffic, t_from):
-        closed.append(int(blocked.sum()))
-        return evaluate(self, e, blocked, traffic, t_from)
-
-    monkeypatch.setattr(SafeIntervalPlanner, "_tether_forbidden", counted)
-    parked = []
-    separation = SafeIntervalPlanner._separation_forbidden
-
-    def counted_parked(self, e, traffic, t_from):
-        got = separation(self, e, traffic, t_from)
-        parked.append(int(got[0].sum()))  # edges closed for good by parked robots
-        return got
-
-    monkeypatch.setattr(SafeIntervalPlanner, "_separation_forbidden", counted_parked)
+    # edges closed for good (forbidden at every time: only robots parked on them close
+    # an edge from -inf), with a tether and without
+    closed: list[int] = []
+    parked: list[int] = []
     rng = np.random.default_rng(8)
     dropped = 0
     for _ in range(4):
@@ -179,6 +166,8 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it(monkeypatch):
                     for v in g.neighbors(u)[0][:5].tolist():
                         a = full.edge_forbidden(u, v)
                         b = late.edge_forbidden(u, v, t_from)
+                        shut = int(len(b) == 1 and np.isinf(b[0, 0]) and np.isinf(b[0, 1]))
+                        (closed if tether else parked).append(shut)
                         # the allowed departures at or after t_from are the same
                         fa = complement(a, lo=t_from, hi=np.inf)
                         fb = complement(b, lo=t_from, hi=np.inf)
@@ -218,6 +207,45 @@ def test_the_compiled_separation_batch_equals_its_composition():
                     assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
                     closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
     assert closed > 0  # edges closed for good by parked robots were among them
+
+
+@pytest.mark.parametrize("sight", [False, True])
+def test_the_compiled_tethered_batch_equals_its_composition(sight):
+    """With a tether (and line of sight), the same: one compiled pass against the
+    separation, tether pieces, shadows, arc tables and gaps step by step."""
+    from planner.sipp import sight_model
+
+    rng = np.random.default_rng(23 + sight)
+    n_rows = closed = 0
+    for trial in range(8):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        sep = rng.uniform(0.3, 0.9, len(traffic))
+        tether = rng.random(len(traffic)) < 0.6
+        tether[0] = True
+        moving = standing = None
+        if sight:
+            boxes = [rng.uniform(1, 8, 2) for _ in range(3)]
+            obstacles = [c + np.array([[0, 0], [0.8, 0], [0.8, 0.5], [0, 0.5]]) for c in boxes]
+            moving, standing = sight_model(obstacles, 1.0)
+        for headway in (0.0, 0.6):
+            sipp = SafeIntervalPlanner(
+                g, lim, traffic, sep, tether, 3.5, headway=headway, sight=moving,
+                sight_standing=standing,
+            )  # fmt: skip
+            for u in range(4):
+                nbr = g.neighbors(u)[0]
+                for t_from in (0.0, 4.0, 11.0, 30.0):
+                    tr = traffic.after(t_from)
+                    idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
+                    if trial % 2:
+                        idx = np.sort(idx)
+                    cut_a, forb_a = sipp._tethered_batch(u, idx, tr, t_from)
+                    cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
+                    assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
+                    n_rows += len(forb_a)
+                    closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
+    assert n_rows > 100 and closed > 0
 
 
 def test_edge_profiles_built_in_blocks_equal_row_by_row():
