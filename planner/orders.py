@@ -72,8 +72,11 @@ REPAIR_EVALS = 12
 #: Re-insertion rounds of ``auto`` on the plan it returns.
 REINSERT_ROUNDS = 3
 #: Neighbourhood rounds of ``auto`` (connectivity off): robots re-planned together, and
-#: tries in a row without improvement before they stop.
-LNS_SIZE = 3
+#: tries in a row without improvement before they stop. Groups of up to 8 (3 before
+#: stop 22): mean score (makespan plus sum of arrivals over their bounds) 2.0717 ->
+#: 2.0621 on 12 seeds of 25 robots (250-261), 2.0320 -> 2.0299 on 10 of 10 robots
+#: (100-109), which also stop sooner (median 1.10 -> 0.96 s); 5 and 12 did less.
+LNS_SIZE = 8
 LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
@@ -90,8 +93,9 @@ COARSE_DT = 0.05
 #: Failed orders planned again with the robots before the failed one held back.
 HELD_ORDERS = 4
 #: ``auto`` keeps this many times the check of its first plan free at the end of the
-#: budget for the final check.
-CHECK_RESERVE = 1.5
+#: budget for the final check (1.5 let one 50-robot run of stop 22's bench end at
+#: 10.16 s of a 10 s budget on a VM whose speed varied by 1.5x between runs).
+CHECK_RESERVE = 2.0
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 
