@@ -133,6 +133,8 @@ class PrioritizedPlanner(OrderSearch):
     _profiles: dict[tuple[int, KinematicLimits], EdgeProfiles] = field(
         default_factory=dict, repr=False
     )
+    # per inflation: the centre (index into _detour_centres) of each ring vertex
+    _ring_centres: dict[float, np.ndarray] = field(default_factory=dict, repr=False)
     _solo: dict[str, float] = field(default_factory=dict, repr=False)
     _solo_plans: dict[str, RobotPlan] = field(default_factory=dict, repr=False)
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
@@ -178,7 +180,9 @@ class PrioritizedPlanner(OrderSearch):
         scenario order), then obstacle corners, then detour vertices: with
         ``detours=True`` a ring of :data:`DETOUR_POINTS` around every start and
         goal, with ``"near"`` only around those within :data:`NEAR_DETOURS` of
-        the robot's own shortest path (a graph of this robot only).
+        the robot's own shortest path (a graph of this robot only: the subgraph
+        of the one with every ring on those vertices, which is the graph built
+        on them, edge for edge, since visibility depends on the two ends only).
         """
         inflation = round(self.inflation(robot), 12)
         key = (inflation, robot.name if detours == "near" else detours)
@@ -186,6 +190,24 @@ class PrioritizedPlanner(OrderSearch):
         if g is not None:
             return g
         cs = self.cspace(robot)
+        if detours == "near":
+            full = self.graph(robot, True)
+            nb = self.graph(robot).n_vertices
+            centre = self._ring_centres[inflation]  # of each detour vertex of ``full``
+            path = full.points[list(self.shortest_path(robot).vertices)]
+            near = near_path(self._detour_centres(), path, NEAR_DETOURS)
+            keep = np.concatenate([np.arange(nb), nb + np.flatnonzero(near[centre])])
+            adj = full.adjacency[keep][:, keep].tocsr()
+            adj.sort_indices()
+            g = VisibilityGraph(
+                cs,
+                full.points[keep],
+                tuple(full.kinds[i] for i in keep.tolist()),
+                tuple(full.labels[i] for i in keep.tolist()),
+                adj,
+            )
+            self._graphs[key] = g
+            return g
         same = [r for r in self.problem.robots if round(self.inflation(r), 12) == inflation]
         pts, kinds, labels = [], [], []
         for r in same:
@@ -194,28 +216,30 @@ class PrioritizedPlanner(OrderSearch):
             labels += [r.name, r.name]
         extra, base = None, None
         if detours:
-            extra = self._detour_points(robot, cs, near=detours == "near")
+            extra, self._ring_centres[inflation] = self._detour_points(robot, cs)
             base = self.graph(robot)  # its edges are this graph's among the same vertices
         g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra, base)  # type: ignore[arg-type]
         self._graphs[key] = g
         return g
 
+    def _detour_centres(self) -> np.ndarray:
+        """(2N, 2) the starts and goals detour rings go round, robot by robot."""
+        return np.array([p for r in self.problem.robots for p in (r.start, r.goal)])
+
     def _detour_points(
-        self, robot: RobotSpec, cs: ConfigurationSpace, near: bool = False
-    ) -> np.ndarray:
+        self, robot: RobotSpec, cs: ConfigurationSpace
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The free points of the rings round every start and goal, and each one's centre."""
         r_max = max(r.radius for r in self.problem.robots)
         rho = (robot.radius + r_max + self.problem.settings.clearance + 0.02) / np.cos(
             np.pi / DETOUR_POINTS
         )
         ang = np.arange(DETOUR_POINTS) * 2 * np.pi / DETOUR_POINTS + np.pi / DETOUR_POINTS
         ring = rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        centres = np.array([p for r in self.problem.robots for p in (r.start, r.goal)])
-        if near:
-            g = self.graph(robot)
-            path = g.points[list(self.shortest_path(robot).vertices)]
-            centres = centres[near_path(centres, path, NEAR_DETOURS)]
+        centres = self._detour_centres()
         pts = (centres[:, None] + ring[None]).reshape(-1, 2)
-        return pts[cs.point_clearance(pts) > 1e-6]
+        free = cs.point_clearance(pts) > 1e-6
+        return pts[free], np.repeat(np.arange(len(centres)), DETOUR_POINTS)[free]
 
     def _edge_profiles(self, graph: VisibilityGraph, limits: KinematicLimits) -> EdgeProfiles:
         key = (id(graph), limits)

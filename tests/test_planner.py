@@ -489,6 +489,44 @@ def test_detour_rings_near_the_path_route_around_a_parked_robot():
     assert np.all(np.abs(extra[:, 0] - 6.0) <= prioritized.NEAR_DETOURS + 1.0)
 
 
+def test_near_ring_graphs_equal_graphs_built_on_their_vertices():
+    """A robot's graph with the near rings is cut out of the graph with every ring:
+    the same vertices, kinds, labels and edge lengths, bit for bit, as building the
+    graph on those vertices (visibility depends on the two ends only)."""
+    from mrpp_mj.scenario import parse_scenario
+    from planner import prioritized
+    from planner.geometry import near_path
+    from planner.visibility import visibility_graph
+
+    doc = {
+        "name": "rings",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 12, "seed": 3, "spacing": 1.0},
+        "random_robots": {"count": 6, "seed": 4},
+        "robots": [{"name": "big", "start": [1.0, 1.0], "goal": [23.0, 15.0], "radius": 0.4}],
+        "planner": {"connectivity": False},
+    }
+    sc = parse_scenario(doc, "rings")
+    pl = PrioritizedPlanner(sc.problem)
+    for robot in sc.problem.robots:
+        near = pl.graph(robot, "near")
+        plain = pl.graph(robot)
+        cs = pl.cspace(robot)
+        extra, centre = pl._detour_points(robot, cs)
+        path = plain.points[list(pl.shortest_path(robot).vertices)]
+        extra = extra[near_path(pl._detour_centres(), path, prioritized.NEAR_DETOURS)[centre]]
+        nb = sum(1 for k in plain.kinds if k in ("start", "goal"))
+        ref = visibility_graph(
+            cs, plain.points[:nb], plain.kinds[:nb], plain.labels[:nb], extra, plain
+        )
+        assert np.array_equal(near.points, ref.points)
+        assert near.kinds == ref.kinds and near.labels == ref.labels
+        assert np.array_equal(near.adjacency.indptr, ref.adjacency.indptr)
+        assert np.array_equal(near.adjacency.indices, ref.adjacency.indices)
+        assert np.array_equal(near.adjacency.data, ref.adjacency.data)
+        assert plain.n_vertices < near.n_vertices < pl.graph(robot, True).n_vertices
+
+
 def test_near_path_matches_shapely_distances():
     from shapely.geometry import LineString, Point
 
