@@ -202,12 +202,27 @@ def cmd_verify(args: argparse.Namespace) -> int:
     except json.JSONDecodeError as err:
         raise InputError(f"{args.plan}: not valid JSON: {err}") from None
     res = verify_plan_json(doc, sc.problem, args.plan)
+    t = doc["robots"][0]["samples"]["t"]
+    step = max((b - a for a, b in itertools.pairwise(t)), default=0.0)
+    # what a plan file allows: its samples only (the planner certified the motion
+    # between 5 ms samples, and the braking room, before writing it)
+    scope = (
+        f"checked at the file's {len(t)} samples (every {step:g} s at most): obstacles, "
+        "separation, speed"
+        + (", λ2" if not math.isnan(res.min_lambda2) else "")
+        + "; not between them"
+        + (", nor the braking room (planner.headway)" if sc.problem.settings.headway > 0 else "")
+        + ": `mrpp-mj plan` certifies those on 5 ms samples before it writes a plan"
+    )
     out = {
         "ok": res.ok,
         "violations": list(res.violations),
         "min_separation_slack": res.min_separation_slack,
         "min_lambda2": res.min_lambda2,
         "max_speed_ratio": res.max_speed_ratio,
+        "samples": len(t),
+        "max_sample_step": step,
+        "checked": scope,
     }
     if args.json:
         print(json.dumps(out, indent=1))
@@ -219,6 +234,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
             f"min separation slack {res.min_separation_slack:.4f} m, min λ2 "
             f"{res.min_lambda2:.3f}, max speed / limit {res.max_speed_ratio:.4f}"
         )
+        print(scope)
     return EXIT_OK if res.ok else EXIT_FAILED
 
 

@@ -27,6 +27,22 @@ def test_plan_writes_contract_and_figure(tmp_path, capsys):
     assert main(["verify", "paper-s1", str(out)]) == 0
 
 
+def test_verify_says_what_a_plan_file_lets_it_check(tmp_path, capsys):
+    """A plan file holds coarse samples: verify says it checked those and not the motion
+    between them (the planner certified that before writing the file)."""
+    out = tmp_path / "plan.json"
+    assert main(["plan", "paper-s1", "--out", str(out), "--sample-dt", "0.1"]) == 0
+    capsys.readouterr()
+    n = len(json.loads(out.read_text())["robots"][0]["samples"]["t"])
+    assert main(["verify", "paper-s1", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"checked at the file's {n} samples (every 0.1 s at most)" in text
+    assert "not between them" in text and "braking room" not in text  # no headway here
+    assert main(["verify", "paper-s1", str(out), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["ok"] and got["samples"] == n and got["max_sample_step"] == pytest.approx(0.1)
+
+
 def _edit(doc, edit):
     doc = json.loads(json.dumps(doc))
     edit(doc)
