@@ -792,33 +792,18 @@ def edge_batch(
 
 
 @njit(cache=True)
-def separation_batch(
+def _batch_edges(
     points: np.ndarray,
     u: int,
     nbr: np.ndarray,
     lens: np.ndarray,
     idx: np.ndarray,
     row: Profiles,
-    block_time: float,
-    sep: np.ndarray,
-    parked_at: np.ndarray,
-    parked_from: np.ndarray,
-    t_from: float,
-    headway: float,
-    segs: Segments,
-    tables: Tables,
-    fronts: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`separation_forbidden` of the edges ``idx`` out of vertex ``u``, merged per edge.
-
-    The edges from vertex ``u`` of ``points`` to ``nbr[idx]`` (lengths
-    ``lens[idx]``, profiles the rows ``idx`` of ``row``), built as the search
-    built them; an edge closed for good is forbidden at every departure. The
-    same numbers as :func:`separation_forbidden` followed by :func:`grouped_merge`.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, Profiles]:
+    """The edges from vertex ``u`` to ``nbr[idx]``, as the search's array expressions built them.
 
     Returns:
-        (E + 1,) where each edge's intervals start (edge k: rows ``cut[k]`` to
-        ``cut[k + 1]``), and the merged forbidden departure intervals (n, 2).
+        (origins, unit directions, lengths, profiles: rows ``idx`` of ``row``).
     """
     n_e = len(idx)
     origins = np.empty((n_e, 2))
@@ -835,49 +820,46 @@ def separation_batch(
     prof = (
         row[0][idx], row[1][idx], row[2][idx], row[3][idx], row[4][idx], row[5][idx], row[6][idx]
     )  # fmt: skip
-    closed, g, forb = separation_forbidden(
-        origins, dirs, lengths, prof, block_time, sep, parked_at, parked_from, t_from,
-        headway, segs, tables, fronts,
-    )  # fmt: skip
+    return origins, dirs, lengths, prof
+
+
+@njit(cache=True)
+def _merged_per_edge(
+    g: np.ndarray, forb: np.ndarray, closed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Intervals ``forb`` of edges ``g``, and every time for the ``closed`` edges, merged.
+
+    Returns:
+        (E + 1,) where each edge's rows start, merged intervals (n, 2).
+    """
+    n_e = len(closed)
     n_closed = 0
     for k in range(n_e):
         if closed[k]:
             n_closed += 1
-    if n_closed:
-        g_all = np.empty(len(g) + n_closed, dtype=np.int64)
-        iv_all = np.empty((len(g) + n_closed, 2))
-        g_all[: len(g)] = g
-        iv_all[: len(g)] = forb
-        m = len(g)
-        for k in range(n_e):
-            if closed[k]:
-                g_all[m] = k
-                iv_all[m, 0] = -INF
-                iv_all[m, 1] = INF
-                m += 1
-        g, forb = g_all, iv_all
-    g, forb = grouped_merge(g, forb)
-    return group_cuts(g, n_e), forb
+    g_all = np.empty(len(g) + n_closed, dtype=np.int64)
+    iv_all = np.empty((len(g) + n_closed, 2))
+    g_all[: len(g)] = g
+    iv_all[: len(g)] = forb
+    m = len(g)
+    for k in range(n_e):
+        if closed[k]:
+            g_all[m] = k
+            iv_all[m, 0] = -INF
+            iv_all[m, 1] = INF
+            m += 1
+    out_g, out = grouped_merge(g_all, iv_all)
+    return group_cuts(out_g, n_e), out
 
 
 @njit(cache=True)
-def tethered_batch(
-    points: np.ndarray,
-    u: int,
-    nbr: np.ndarray,
-    lens: np.ndarray,
-    idx: np.ndarray,
-    row: Profiles,
-    block_time: float,
-    sep: np.ndarray,
-    parked_at: np.ndarray,
-    parked_from: np.ndarray,
-    t_from: float,
-    headway: float,
-    segs: Segments,
-    tables: Tables,
-    fronts: np.ndarray,
+def batch_forbidden(
+    edges: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, Profiles],
+    separation: tuple[
+        float, np.ndarray, np.ndarray, np.ndarray, float, float, Segments, Tables, np.ndarray
+    ],
     separate: bool,
+    tethered: bool,
     speed: float,
     piece: float,
     reach: np.ndarray,
@@ -885,43 +867,38 @@ def tethered_batch(
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`separation_batch` with the tether: the rest of the search's batch, compiled.
+    """:meth:`planner.sipp.SafeIntervalPlanner._batch_forbidden` of the edges ``idx`` out of ``u``.
 
-    The separation (when ``separate``) as there; the tether as
-    :meth:`planner.sipp.SafeIntervalPlanner._tether_forbidden` computed it: edges
-    not closed for good cut into pieces of at most ``piece`` of motion at ``speed``
-    (the robot's fastest), the in-range arc ranges of ``tether_segs``
-    (:func:`tether_pieces`), with ``sight`` what the obstacles
-    (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays) leave of them
-    seen from each piece's middle (:func:`sight_pieces`), their times (the arc
-    tables), and the departures whose piece windows leave them; everything merged.
+    The ``edges`` (points, u, nbr, lens, idx, row): from vertex ``u`` of
+    ``points`` to ``nbr[idx]`` (lengths ``lens[idx]``, profiles the rows
+    ``idx`` of ``row``), built as the search built them (:func:`_batch_edges`);
+    the separation (when ``separate``) as :func:`separation_forbidden` computes
+    it with the arguments ``separation`` (its arguments after the edges'
+    profiles), an edge closed for good
+    forbidden at every departure; with ``tethered``, the tether as
+    :meth:`planner.sipp.SafeIntervalPlanner._tether_forbidden` computed it:
+    edges not closed for good cut into pieces of at most ``piece`` of motion
+    at ``speed`` (the robot's fastest), the in-range arc ranges of
+    ``tether_segs`` (:func:`tether_pieces`), with ``sight`` what the
+    obstacles (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays)
+    leave of them seen from each piece's middle (:func:`sight_pieces`), their
+    times (the arc tables), and the departures whose piece windows leave
+    them; everything merged per edge. The same numbers as those steps one by one.
 
     Returns:
-        (E + 1,) where each edge's intervals start, merged forbidden departures (n, 2).
+        (E + 1,) where each edge's intervals start (edge k: rows ``cut[k]`` to
+        ``cut[k + 1]``), and the merged forbidden departure intervals (n, 2).
     """
-    n_e = len(idx)
-    origins = np.empty((n_e, 2))
-    dirs = np.empty((n_e, 2))
-    lengths = np.empty(n_e)
-    for k in range(n_e):
-        w = nbr[idx[k]]
-        ln = lens[idx[k]]
-        origins[k, 0] = points[u, 0]
-        origins[k, 1] = points[u, 1]
-        lengths[k] = ln
-        dirs[k, 0] = (points[w, 0] - points[u, 0]) / max(ln, 1e-300)
-        dirs[k, 1] = (points[w, 1] - points[u, 1]) / max(ln, 1e-300)
-    prof = (
-        row[0][idx], row[1][idx], row[2][idx], row[3][idx], row[4][idx], row[5][idx], row[6][idx]
-    )  # fmt: skip
+    n_e = len(edges[4])
+    origins, dirs, lengths, prof = _batch_edges(*edges)
     closed = np.zeros(n_e, dtype=np.bool_)
     g_sep = np.empty(0, dtype=np.int64)
     f_sep = np.empty((0, 2))
+    t_from, tables = separation[4], separation[7]
     if separate:
-        closed, g_sep, f_sep = separation_forbidden(
-            origins, dirs, lengths, prof, block_time, sep, parked_at, parked_from, t_from,
-            headway, segs, tables, fronts,
-        )  # fmt: skip
+        closed, g_sep, f_sep = separation_forbidden(origins, dirs, lengths, prof, *separation)
+    if not tethered:
+        return _merged_per_edge(g_sep, f_sep, closed)
     steps = np.empty(n_e)
     for k in range(n_e):
         steps[k] = 1.0 if closed[k] else math.ceil(prof[5][k] * speed / piece)
@@ -947,12 +924,10 @@ def tethered_batch(
     else:
         inr = np.zeros((0, 2))
     gi, gaps = grouped_gaps(kk, inr, len(pe), 0.0, INF)
+    # the separation's intervals, then the tether's of the edges not closed for good
     n_out = len(g_sep)
     for i in range(len(gi)):
         if not closed[pe[gi[i]]]:
-            n_out += 1
-    for k in range(n_e):
-        if closed[k]:
             n_out += 1
     g_all = np.empty(n_out, dtype=np.int64)
     iv_all = np.empty((n_out, 2))
@@ -966,14 +941,7 @@ def tethered_batch(
             iv_all[m, 0] = gaps[i, 0] - p_t1[q]
             iv_all[m, 1] = gaps[i, 1] - p_t0[q]
             m += 1
-    for k in range(n_e):
-        if closed[k]:
-            g_all[m] = k
-            iv_all[m, 0] = -INF
-            iv_all[m, 1] = INF
-            m += 1
-    g, forb = grouped_merge(g_all, iv_all)
-    return group_cuts(g, n_e), forb
+    return _merged_per_edge(g_all, iv_all, closed)
 
 
 @njit(cache=True)
@@ -1288,15 +1256,13 @@ def warm_up() -> float:
     # neighbours come as a sparse matrix's int32 indices
     nbr = np.zeros(1, dtype=np.int32)
     idx = edge_batch(np.ones(1), 0.0, 0, f1, f1, nbr, 12)
-    separation_batch(f2, 0, nbr, f1, idx, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
     group_cuts(i1, 1)
     o3 = np.zeros((1, 3, 2))
     sight_obs = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
-    for sight in (False, True):
-        tethered_batch(
-            f2, 0, nbr, f1, idx, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1, True, 1.0,
-            0.3, f1, segs, sight, sight_obs,
-        )  # fmt: skip
+    for tethered, sight in ((False, False), (True, False), (True, True)):
+        separation = (0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
+        edges = (f2, 0, nbr, f1, idx, prof)
+        batch_forbidden(edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs)
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)

@@ -371,74 +371,48 @@ class SafeIntervalPlanner:
         self.edge_evaluations += len(idx)
         # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
-        if self._tethered:
-            cut, forb = self._tethered_batch(u, idx, traffic, t_from)
-        elif len(self.traffic.seg_len):
-            cut, forb = self._separation_batch(u, idx, traffic, t_from)
+        if self._tethered or len(self.traffic.seg_len):
+            cut, forb = self._compiled_batch(u, idx, traffic, t_from)
         else:  # nobody to avoid
             cut, forb = np.zeros(len(idx) + 1, dtype=np.int64), np.zeros((0, 2))
         starts, ends, bounds = forb[:, 0].tolist(), forb[:, 1].tolist(), cut.tolist()
         for k, i in enumerate(idx.tolist()):
             cache[1][i] = (starts, ends, bounds[k], bounds[k + 1])
 
-    def _separation_batch(
+    def _compiled_batch(
         self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_batch_forbidden` without a tether, in one compiled pass.
+        """:meth:`_batch_forbidden` in one compiled pass, the same numbers.
 
-        The edges built, their separation forbidden and merged as there, the same
-        numbers (:func:`planner.kernels.separation_batch`).
+        See :func:`planner.kernels.batch_forbidden`.
         """
         nbr, lens = self.graph.neighbors(u)
-        return kernels.separation_batch(
-            self.graph.points,
-            u,
-            nbr,
-            lens,
-            idx,
-            self.profiles_from(u).columns,
-            BLOCK_TIME,
-            self._sep_cert,
-            *self._parked,
-            t_from,
-            self.headway,
-            traffic.columns,
-            traffic._tables,
-            traffic.fronts(self.headway),
-        )
-
-    def _tethered_batch(
-        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_batch_forbidden` with a tether, in one compiled pass.
-
-        The same numbers (:func:`planner.kernels.tethered_batch`).
-        """
-        nbr, lens = self.graph.neighbors(u)
-        tethers = self._tether_traffic.after(t_from)
         sight = self.sight
-        return kernels.tethered_batch(
-            self.graph.points,
-            u,
-            nbr,
-            lens,
-            idx,
-            self.profiles_from(u).columns,
-            BLOCK_TIME,
-            self._sep_cert,
-            *self._parked,
-            t_from,
-            self.headway,
-            traffic.columns,
-            traffic._tables,
-            traffic.fronts(self.headway),
+        tethers = self._tether_traffic.after(t_from) if self._tethered else traffic
+        edges = (self.graph.points, u, nbr, lens, idx, self.profiles_from(u).columns)
+        tether = (
             bool(len(self.traffic.seg_len)),
+            self._tethered,
             self.limits.max_velocity,
             2 * TETHER_MARGIN,
             np.where(self.tether, self.comm_range - self._table_margin, 0.0),
             tethers.columns,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
+        )
+        return kernels.batch_forbidden(edges, self._separation_args(traffic, t_from), *tether)
+
+    def _separation_args(self, traffic: Traffic, t_from: float) -> tuple:
+        """The separation's arguments of the compiled passes, from ``t_from`` on."""
+        return (
+            BLOCK_TIME,
+            self._sep_cert,
+            *self._parked,
+            t_from,
+            self.headway,
+            traffic.columns,
+            traffic._tables,
+            traffic.fronts(self.headway),
         )
 
     def _batch_forbidden(
@@ -513,18 +487,7 @@ class SafeIntervalPlanner:
             each interval, forbidden departure intervals).
         """
         return kernels.separation_forbidden(
-            e.origins,
-            e.dirs,
-            e.lengths,
-            e.table.columns,
-            BLOCK_TIME,
-            self._sep_cert,
-            *self._parked,
-            t_from,
-            self.headway,
-            traffic.columns,
-            traffic._tables,
-            traffic.fronts(self.headway),
+            e.origins, e.dirs, e.lengths, e.table.columns, *self._separation_args(traffic, t_from)
         )
 
     def _tether_forbidden(

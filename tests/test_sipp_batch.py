@@ -181,6 +181,25 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
     assert dropped > 0 and sum(closed) > 0 and sum(parked) > 0
 
 
+def _compare_batches(rng, g, sipp, compiled, trial):
+    """Random batches out of the first vertices from several times: the compiled pass
+    ``compiled`` against the step-by-step composition; (rows, edges closed for good)."""
+    rows = closed = 0
+    for u in range(4):
+        nbr = g.neighbors(u)[0]
+        for t_from in (0.0, 4.0, 11.0, 30.0):
+            tr = sipp.traffic.after(t_from)
+            idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
+            if trial % 2:
+                idx = np.sort(idx)
+            cut_a, forb_a = compiled(sipp, u, idx, tr, t_from)
+            cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
+            assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
+            rows += len(forb_a)
+            closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
+    return rows, closed
+
+
 def test_the_compiled_separation_batch_equals_its_composition():
     """Without a tether the search evaluates a batch in one compiled pass: the same
     numbers as building the edges, forbidding (parked robots included) and merging
@@ -195,17 +214,7 @@ def test_the_compiled_separation_batch_equals_its_composition():
             sipp = SafeIntervalPlanner(
                 g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0, headway=headway
             )
-            for u in range(4):
-                nbr = g.neighbors(u)[0]
-                for t_from in (0.0, 4.0, 11.0, 30.0):
-                    tr = traffic.after(t_from)
-                    idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
-                    if trial % 2:
-                        idx = np.sort(idx)
-                    cut_a, forb_a = sipp._separation_batch(u, idx, tr, t_from)
-                    cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
-                    assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
-                    closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
+            closed += _compare_batches(rng, g, sipp, SafeIntervalPlanner._compiled_batch, trial)[1]
     assert closed > 0  # edges closed for good by parked robots were among them
 
 
@@ -233,18 +242,9 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
                 g, lim, traffic, sep, tether, 3.5, headway=headway, sight=moving,
                 sight_standing=standing,
             )  # fmt: skip
-            for u in range(4):
-                nbr = g.neighbors(u)[0]
-                for t_from in (0.0, 4.0, 11.0, 30.0):
-                    tr = traffic.after(t_from)
-                    idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
-                    if trial % 2:
-                        idx = np.sort(idx)
-                    cut_a, forb_a = sipp._tethered_batch(u, idx, tr, t_from)
-                    cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
-                    assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
-                    n_rows += len(forb_a)
-                    closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
+            rows, shut = _compare_batches(rng, g, sipp, SafeIntervalPlanner._compiled_batch, trial)
+            n_rows += rows
+            closed += shut
     assert n_rows > 100 and closed > 0
 
 
