@@ -420,6 +420,10 @@ class SafeIntervalPlanner:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Forbidden departures of the edges ``idx`` out of ``u``, separation and tether.
 
+        Step by step (the edges, :meth:`_separation_forbidden`, :meth:`_tether_forbidden`
+        and the merge): the search runs :meth:`_compiled_batch`, which tests compare
+        with this, number for number.
+
         Returns:
             (E + 1,) where each edge's rows start, merged intervals (n, 2).
         """
