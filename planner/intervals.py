@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import numpy as np
 
 from planner import kernels
@@ -62,13 +64,24 @@ def earliest_free(forbidden: np.ndarray, lo: float, hi: float) -> float | None:
     Returns:
         The time, or ``None`` when [lo, hi] is covered.
     """
+    f = np.asarray(forbidden, dtype=float).reshape(-1, 2)
+    return earliest_free_in(f[:, 0].tolist(), f[:, 1].tolist(), 0, len(f), lo, hi)
+
+
+def earliest_free_in(
+    starts: list[float], ends: list[float], a: int, b: int, lo: float, hi: float
+) -> float | None:
+    """:func:`earliest_free` of the merged intervals ``starts[a:b]``, ``ends[a:b]``.
+
+    The form the search reads (Python lists shared by a batch of edges, one
+    binary search, no array).
+    """
     if lo > hi:
         return None
     t = lo
-    if len(forbidden):
-        i = int(np.searchsorted(forbidden[:, 0], t, side="right")) - 1
-        if i >= 0 and forbidden[i, 0] < t < forbidden[i, 1]:
-            t = float(forbidden[i, 1])
+    i = bisect_right(starts, t, a, b) - 1
+    if i >= a and starts[i] < t < ends[i]:
+        t = ends[i]
     return t if t <= hi else None
 
 

@@ -947,13 +947,7 @@ def batch_forbidden(
 @njit(cache=True)
 def group_cuts(group: np.ndarray, n_groups: int) -> np.ndarray:
     """(n_groups + 1,) where each group starts in rows sorted by ``group`` (and the end)."""
-    cut = np.empty(n_groups + 1, dtype=np.int64)
-    i = 0
-    for k in range(n_groups + 1):
-        while i < len(group) and group[i] < k:
-            i += 1
-        cut[k] = i
-    return cut
+    return np.searchsorted(group, np.arange(n_groups + 1))
 
 
 @njit(cache=True)
@@ -1259,14 +1253,13 @@ def warm_up() -> float:
     group_cuts(i1, 1)
     o3 = np.zeros((1, 3, 2))
     sight_obs = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
+    separation = (0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
+    edges = (f2, 0, nbr, f1, idx, prof)
     for tethered, sight in ((False, False), (True, False), (True, True)):
-        separation = (0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
-        edges = (f2, 0, nbr, f1, idx, prof)
         batch_forbidden(edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs)
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)
-    o3 = np.zeros((1, 3, 2))
     sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
     return time.perf_counter() - t0

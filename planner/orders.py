@@ -760,7 +760,7 @@ class OrderSearch:
             t_a = time.perf_counter()
             bound = min((self.score(p) for p in found), default=None)
             # once there is a plan, the budget ends every further order
-            deadline = t0 + budget - reserve if found else None
+            deadline = end() if found else None
             held = ""
             if release:
                 held = f" (robots {', '.join(release)} held at their starts until "
@@ -786,11 +786,15 @@ class OrderSearch:
             if found and checked is None and mode == "auto" and not exhaustive:
                 certify(found[-1])
 
+        def end() -> float:
+            """When the search ends (``time.perf_counter()``), the final check's time kept."""
+            return t0 + budget - reserve
+
         def room(expect: float | None = None) -> bool:
             """Whether one more step (by default an order as long as the longest so far) fits."""
             if expect is None:
                 expect = max(spent, default=0.0)
-            return time.perf_counter() - t0 + expect <= budget - reserve
+            return time.perf_counter() + expect <= end()
 
         i = 0
         while i < len(cands):
@@ -828,10 +832,10 @@ class OrderSearch:
                     attempt(o)
         ranked = sorted(found, key=self.score)
         if ranked and mode == "auto" and not exhaustive:
-            end = t0 + budget - reserve  # a re-plan running past it is given up
-            better = self._reinsert(ranked[0], room, end)
+            # a re-plan running past the end is given up
+            better = self._reinsert(ranked[0], room, end())
             if not ranked[0].connectivity:
-                better = self._neighbourhoods(better, room, end)
+                better = self._neighbourhoods(better, room, end())
             if better is not ranked[0]:
                 ranked.insert(0, better)  # it scores better
         # only the plan returned is checked (if it fails, the next best: λ₂ can dip

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import heapq
 import time
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -47,6 +46,7 @@ from planner import kernels
 from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGaveUp
 from planner.intervals import (
     complement,
+    earliest_free_in,
     grouped_gaps,
     grouped_merge,
     split_groups,
@@ -256,6 +256,8 @@ class SafeIntervalPlanner:
         )
         # arc-table widening of other robots' in-range intervals (tether), as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
+        # the range a tether robot must be within, less that margin (0: not a tether)
+        self._reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
         # separation kept beyond the required one so that the independent checker, which
         # samples every VERIFY_DT and allows for the motion in between, can certify it
         others_v = self.others_vmax
@@ -295,9 +297,8 @@ class SafeIntervalPlanner:
         pi, _, occ = self.traffic.occupancy(pts, self._sep_cert)
         groups, bad = [pi], [occ]
         if self._tethered:
-            reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
             tt = self._tether_traffic
-            ni, seg, a_lo, a_hi = tt.point_arc_ranges(pts, reach)
+            ni, seg, a_lo, a_hi = tt.point_arc_ranges(pts, self._reach)
             standing = self.sight_standing or self.sight
             if standing is not None:
                 vis, a_lo, a_hi = self._visible(pts[ni], seg, a_lo, a_hi, standing, tt)
@@ -395,7 +396,7 @@ class SafeIntervalPlanner:
             self._tethered,
             self.limits.max_velocity,
             2 * TETHER_MARGIN,
-            np.where(self.tether, self.comm_range - self._table_margin, 0.0),
+            self._reach,
             tethers.columns,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
@@ -508,14 +509,13 @@ class SafeIntervalPlanner:
         # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
         vmax = self.limits.max_velocity
         steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
-        reach = np.where(self.tether, self.comm_range - self._table_margin, 0.0)
         pe, t0, t1, a0, a1, k, seg, a_lo, a_hi = kernels.tether_pieces(
             e.origins,
             e.dirs,
             e.lengths,
             e.table.columns,
             steps,
-            reach,
+            self._reach,
             blocked,
             t_from,
             traffic.columns,
@@ -739,16 +739,11 @@ class SafeIntervalPlanner:
             for j, (s_v, e_v) in enumerate(iv_of[tgt]):
                 if (tgt, j) in closed:
                     continue
-                # the earliest departure in [lo, hi] outside the forbidden interiors
-                t_dep = max(t_ready, s_v - dur)
-                hi = min(e_u, e_v - dur)
-                if t_dep > hi:
+                t_dep = earliest_free_in(
+                    f_lo, f_hi, f_a, f_b, max(t_ready, s_v - dur), min(e_u, e_v - dur)
+                )
+                if t_dep is None:
                     continue
-                i = bisect_right(f_lo, t_dep, f_a, f_b) - 1
-                if i >= f_a and f_lo[i] < t_dep < f_hi[i]:
-                    t_dep = f_hi[i]
-                    if t_dep > hi:
-                        continue
                 arr = t_dep + dur
                 if arr < best.get((tgt, j), np.inf) - 1e-12:
                     best[(tgt, j)] = arr

@@ -140,7 +140,8 @@ def verify_samples(
                 out.append(f"{r.name}: inside an inflated obstacle at t={t[k]:.3f}s")
     speed_ratio = 0.0
     steps = np.diff(t)[:, None]
-    vel = np.diff(pos, axis=0) / steps[..., None]  # (T-1, N, 2) mean velocity per step
+    moves = np.diff(pos, axis=0)  # (T-1, N, 2) per step
+    vel = moves / steps[..., None]  # mean velocity per step
     if len(t) > 1:
         speed_ratio = float((np.linalg.norm(vel, axis=-1) / vmax).max())
         if speed_ratio > 1.0 + 1e-3:
@@ -217,7 +218,7 @@ def verify_samples(
     headway = problem.settings.headway
     if n >= 2 and headway > 0 and continuous and len(t) > 1:
         need = sep + allow * dt  # the room moves between samples
-        braking, k, a_, b_ = _braking_slack(t, pos, waypoints, headway, need)
+        braking, k, a_, b_ = _braking_slack(t, pos, moves, waypoints, headway, need)
         if braking < -TOL:
             out.append(
                 f"{names[b_]} within r_i + r_j + clearance of the braking room of "
@@ -271,24 +272,25 @@ def _segment_norm(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 def _braking_slack(
     t: np.ndarray,
     pos: np.ndarray,
+    moves: np.ndarray,
     waypoints: Sequence[np.ndarray],
     headway: float,
     need: np.ndarray,
 ) -> tuple[float, int, int, int]:
     """Least distance from a robot to another's braking room, less ``need`` [a, b].
 
-    A robot's speed and direction over each sample step come from the
-    positions, its arc from the summed steps, and its segment from the arc
-    and its path's vertices; its braking room at a sample is the segment from
-    its position ``min(h * v, left of its segment)`` along its direction.
+    A robot's speed and direction over each sample step come from its
+    ``moves`` (the position differences, (T-1, N, 2)), its arc from their sum,
+    and its segment from the arc and its path's vertices; its braking room at
+    a sample is the segment from its position ``min(h * v, left of its
+    segment)`` along its direction.
 
     Returns:
         (slack, sample, robot braking, robot in its way), or ``inf`` and zeros.
     """
-    step = np.diff(pos, axis=0)  # (T-1, N, 2)
-    length = np.linalg.norm(step, axis=-1)
+    length = np.linalg.norm(moves, axis=-1)
     speed = length / np.diff(t)[:, None]
-    unit = np.where(length[..., None] > 1e-12, step / np.maximum(length, 1e-300)[..., None], 0.0)
+    unit = np.where(length[..., None] > 1e-12, moves / np.maximum(length, 1e-300)[..., None], 0.0)
     arc = np.concatenate([np.zeros((1, pos.shape[1])), np.cumsum(length, axis=0)])[:-1]
     best = (np.inf, 0, 0, 0)
     for a in range(pos.shape[1]):
