@@ -121,6 +121,71 @@ def disc_chord(
 
 
 @njit(cache=True)
+def point_ranges(
+    points: np.ndarray,
+    seg_a: np.ndarray,
+    seg_dirs: np.ndarray,
+    seg_len: np.ndarray,
+    seg_box: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where segments come within a distance of points: every (point, segment) pair.
+
+    :func:`planner.geometry.disc_chords` of every point with every segment
+    (``dist`` per segment), the non-empty ones in row-major order (by point,
+    then segment), as ``np.nonzero`` of the dense table gives them. A pair whose
+    point lies outside the segment's bounding box grown by ``dist`` + 1e-9 is
+    farther than ``dist`` and is skipped without computing its chord.
+
+    Returns:
+        (point index (n,), segment index (n,), arc range lo (n,), hi (n,) [m]).
+    """
+    cap = 64
+    out_p = np.empty(cap, dtype=np.int64)
+    out_s = np.empty(cap, dtype=np.int64)
+    out_lo = np.empty(cap)
+    out_hi = np.empty(cap)
+    m = 0
+    for p in range(len(points)):
+        x, y = points[p, 0], points[p, 1]
+        for sg in range(len(seg_len)):
+            d = dist[sg]
+            grow = d + 1e-9
+            if (
+                x < seg_box[sg, 0] - grow
+                or x > seg_box[sg, 2] + grow
+                or y < seg_box[sg, 1] - grow
+                or y > seg_box[sg, 3] + grow
+            ):
+                continue
+            lo, hi = disc_chord(
+                seg_a[sg, 0], seg_a[sg, 1], seg_dirs[sg, 0], seg_dirs[sg, 1], seg_len[sg], x, y, d
+            )
+            if not lo <= hi:
+                continue
+            if m == cap:
+                cap *= 2
+                out_p = _grown(out_p, cap)
+                out_s = _grown(out_s, cap)
+                out_lo = _grown(out_lo, cap)
+                out_hi = _grown(out_hi, cap)
+            out_p[m] = p
+            out_s[m] = sg
+            out_lo[m] = lo
+            out_hi[m] = hi
+            m += 1
+    return out_p[:m], out_s[:m], out_lo[:m], out_hi[:m]
+
+
+@njit(cache=True)
+def _grown(a: np.ndarray, cap: int) -> np.ndarray:
+    """``a`` copied into a longer array of ``cap`` rows."""
+    out = np.empty(cap, dtype=a.dtype)
+    out[: len(a)] = a
+    return out
+
+
+@njit(cache=True)
 def _passes(s: np.ndarray, i: int, v: float, right: bool) -> bool:
     return s[i] > v if right else s[i] >= v
 
@@ -1261,5 +1326,6 @@ def warm_up() -> float:
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)
+    point_ranges(f2, f2, f2, f1, np.zeros((1, 4)), f1)
     sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
     return time.perf_counter() - t0

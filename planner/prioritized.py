@@ -140,6 +140,8 @@ class PrioritizedPlanner(OrderSearch):
     _shortest: dict[str, GraphPath] = field(default_factory=dict, repr=False)
     _blocking: dict[bool, dict[str, int]] = field(default_factory=dict, repr=False)
     _least: dict[str, float] = field(default_factory=dict, repr=False)
+    # each robot waiting at its start, one motion per robot: its arc table is built once
+    _waiting: dict[str, TimedPath] = field(default_factory=dict, repr=False)
     _links_at_ends: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     # one robot's plan by what it depends on: connectivity, the robot and its release
     # time, the later robots whose starts it protects, and the motions planned before it
@@ -478,6 +480,14 @@ class PrioritizedPlanner(OrderSearch):
             return None, 0
         return protected | {name}, near[0]
 
+    def _waiting_at_start(self, robot: RobotSpec) -> TimedPath:
+        """The motion of a robot not planned yet: waiting at its start (one per robot)."""
+        got = self._waiting.get(robot.name)
+        if got is None:
+            got = TimedPath.stationary(np.array(robot.start), robot.start_yaw)
+            self._waiting[robot.name] = got
+        return got
+
     def _plan_robot(
         self,
         name: str,
@@ -514,9 +524,7 @@ class PrioritizedPlanner(OrderSearch):
         spec = prob.robot(name)
         others = [r for r in prob.robots if r.name != name]
         paths = [
-            planned[o.name].motion
-            if o.name in planned
-            else TimedPath.stationary(np.array(o.start), o.start_yaw)
+            planned[o.name].motion if o.name in planned else self._waiting_at_start(o)
             for o in others
         ]
         traffic = Traffic.from_paths(paths)

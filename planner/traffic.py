@@ -16,7 +16,6 @@ from functools import cached_property
 import numpy as np
 
 from planner import kernels
-from planner.geometry import disc_chords
 from planner.timing import TimedPath
 
 
@@ -177,15 +176,14 @@ class Traffic:
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         if len(self.seg_len) == 0 or len(pts) == 0:
             return z, z, np.zeros(0), np.zeros(0)
-        lo, hi = disc_chords(
-            self.seg_a[None],
-            self._seg_dirs[None],
-            self.seg_len[None],
-            pts[:, None],
-            dist[self.seg_robot][None],
+        return kernels.point_ranges(
+            pts,
+            self.seg_a,
+            self._seg_dirs,
+            self.seg_len,
+            self._seg_box,
+            np.asarray(dist, dtype=float)[self.seg_robot],
         )
-        pi, si = np.nonzero(lo <= hi)
-        return pi, si, lo[pi, si], hi[pi, si]
 
     def arc_times(
         self, seg: np.ndarray, lo: np.ndarray, hi: np.ndarray, headway: float = 0.0

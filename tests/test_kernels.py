@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
 from planner import kernels
+from planner.geometry import disc_chords
 from planner.intervals import grouped_gaps, grouped_merge, merge
 from tests import reference as ref
 
@@ -46,6 +47,27 @@ def test_capsule_chords_equal_the_array_expression_and_brute_force():
     inside = (sig >= lo[:, None]) & (sig <= hi[:, None])
     assert not np.any((d < dist[:, None] - 1e-7) & ~inside)
     assert not np.any((d > dist[:, None] + 1e-7) & inside)
+
+
+def test_point_ranges_equal_the_dense_array_expression():
+    """The compiled (point, segment) chords: the dense table's, pair for pair, bit for bit."""
+    rng = np.random.default_rng(5)
+    for n_pts, n_segs in ((0, 5), (7, 0), (40, 30), (300, 120)):
+        a = rng.uniform(0, 20, (n_segs, 2))
+        b = a + rng.uniform(-4, 4, (n_segs, 2))
+        b[::6] = a[::6]  # a robot standing: a point
+        ln = np.linalg.norm(b - a, axis=1)
+        u = np.where(ln[:, None] > 0, (b - a) / np.maximum(ln, 1e-300)[:, None], 0.0)
+        box = np.concatenate([np.minimum(a, b), np.maximum(a, b)], axis=1)
+        dist = rng.uniform(-0.2, 2.0, n_segs)
+        pts = rng.uniform(0, 20, (n_pts, 2))
+        k = min(n_pts, n_segs)  # points at the distance from a segment's end exactly
+        pts[:k] = a[:k] + np.stack([np.zeros(k), dist[:k]], axis=1)
+        got = kernels.point_ranges(pts, a, u, ln, box, dist)
+        lo, hi = disc_chords(a[None], u[None], ln[None], pts[:, None], dist[None])
+        pi, si = np.nonzero(lo <= hi)
+        assert np.array_equal(got[0], pi) and np.array_equal(got[1], si)
+        assert np.array_equal(got[2], lo[pi, si]) and np.array_equal(got[3], hi[pi, si])
 
 
 @settings(max_examples=150, deadline=None)
