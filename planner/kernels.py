@@ -1299,7 +1299,8 @@ def warm_up() -> float:
     """Compile every loop the search uses, or load it from numba's on-disk cache.
 
     Runs each on a one-row input of the types the search passes. The first call
-    after an installation compiles (about 12 s on the development machine); then
+    after an installation compiles (about 45 s on the development VM, the search
+    loop of :mod:`planner.search_loop` included); then
     it loads the cache (well under a second).
 
     Returns:
@@ -1328,4 +1329,7 @@ def warm_up() -> float:
     grouped_merge(i1, f2)
     point_ranges(f2, f2, f2, f1, np.zeros((1, 4)), f1)
     sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
+    from planner import search_loop
+
+    search_loop.warm_up()
     return time.perf_counter() - t0

@@ -14,6 +14,8 @@ floored at the opening of the goal's last safe interval, ties go towards the
 goal, and a plan whose delay is within :data:`DELAY_TOLERANCE` of the least
 delay still possible is accepted (bounded-suboptimal: an earliest-arrival
 search would explore every state that might arrive a little earlier).
+The loop itself runs compiled (:mod:`planner.search_loop`), returning here for
+what only Python computes (batch evaluations, turns, the clock).
 
 Continuous-time guarantee: for the separation, each edge is cut into pieces
 of :data:`BLOCK_TIME` of motion, and a departure is forbidden when, during a
@@ -33,7 +35,6 @@ which must not be optimistic, lose one arc-table step as a distance margin.
 
 from __future__ import annotations
 
-import heapq
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -42,14 +43,12 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
-from planner import kernels
+from planner import kernels, search_loop
 from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGaveUp
 from planner.intervals import (
     complement,
-    earliest_free_in,
     grouped_gaps,
     grouped_merge,
-    split_groups,
 )
 from planner.problem import KinematicLimits
 from planner.sight import Sight
@@ -86,11 +85,16 @@ BLOCK_TIME = 0.1
 DELAY_TOLERANCE = 0.1
 
 
+#: States the compiled search's arrays first have room for (doubled when full).
+SEARCH_ROOM = 256
+#: Pops between two looks at the clock when a search has a deadline.
+TICK_POPS = 256
+
 #: No obstacles block communication: :attr:`planner.sight.Sight.arrays` of none.
 _NO_SIGHT = Sight.build([]).arrays
-#: An edge's merged forbidden departures as the search reads them: interval starts and
-#: ends of its batch (lists shared by the batch's edges), and its first and end rows.
-_Forbidden = tuple[list[float], list[float], int, int]
+#: An edge's merged forbidden departures as the search reads them: the edge cache's
+#: pool of interval starts and ends, and the edge's first and end rows in it.
+_Forbidden = tuple[np.ndarray, np.ndarray, int, int]
 
 
 @dataclass(frozen=True)
@@ -112,6 +116,7 @@ class EdgeProfiles:
     _rows: dict[int, ProfileTable] = field(default_factory=dict, repr=False)
     _durations: sp.csr_matrix | None = field(default=None, repr=False)
     _to_go: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
+    _all: np.ndarray | None = field(default=None, repr=False)
 
     def row(self, u: int) -> ProfileTable:
         """Profiles of the edges out of ``u``, in neighbour order.
@@ -130,6 +135,16 @@ class EdgeProfiles:
                 self._rows[v] = block.rows(int(ptr[v] - ptr[lo]), int(ptr[v + 1] - ptr[lo]))
             got = self._rows[u]
         return got
+
+    def durations(self) -> np.ndarray:
+        """The motion time of every edge, in CSR order [s]: every row built (cached)."""
+        if self._all is None:
+            n = self.graph.n_vertices
+            for lo in range(0, n, PROFILE_BLOCK):
+                self.row(lo)
+            parts = [self._rows[v].duration for v in range(n)]
+            self._all = np.concatenate(parts) if parts else np.zeros(0)
+        return self._all
 
     def time_to_go(self, goal: int) -> np.ndarray:
         """(n,) least motion time from each vertex to ``goal``, alone [s] (cached: read only).
@@ -170,6 +185,83 @@ def certification_margin(
         return (a_i + np.asarray(a_j)) * VERIFY_DT**2 / 8 + CERT_MARGIN
     assert v_j is not None
     return (v_i + np.asarray(v_j)) * VERIFY_DT / 2 + CERT_MARGIN
+
+
+class _SearchArrays:
+    """The compiled search's arrays (:func:`planner.search_loop.run`), grown on demand."""
+
+    def __init__(self, n_intervals: int, room: int = 256) -> None:
+        self.s_int = np.zeros((room, 2), dtype=np.int64)  # vertex, interval index
+        self.s_flt = np.zeros((room, 2))  # arrival, departure from the parent
+        self.s_par = np.zeros(room, dtype=np.int64)
+        self.s_lazy = np.zeros((room, 3), dtype=np.int64)  # lazy rows: first, next, end
+        self.s_turn = np.full(room, -1, dtype=np.int64)  # first turn row (-1: not yet)
+        self.hk = np.zeros(2 * room)
+        self.hw = np.zeros(2 * room, dtype=np.int64)
+        self.hh = np.zeros(2 * room)
+        self.hi = np.zeros((2 * room, 3), dtype=np.int64)
+        self.lz_flt = np.zeros((8 * room, 2))
+        self.lz_int = np.zeros((8 * room, 2), dtype=np.int64)
+        self.turns = np.zeros(8 * room)
+        self.best = np.full(n_intervals, np.inf)
+        self.closed = np.zeros(n_intervals, dtype=np.bool_)
+
+    @property
+    def states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.s_int, self.s_flt, self.s_par, self.s_lazy, self.s_turn
+
+    @property
+    def heap(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.hk, self.hw, self.hh, self.hi
+
+    @property
+    def lazy(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lz_flt, self.lz_int
+
+    def grow(self, regs: np.ndarray) -> None:
+        """Double every array the loop fills (states, heap, lazy rows)."""
+        for name in (
+            "s_int",
+            "s_flt",
+            "s_par",
+            "s_lazy",
+            "hk",
+            "hw",
+            "hh",
+            "hi",
+            "lz_flt",
+            "lz_int",
+        ):
+            setattr(self, name, _doubled(getattr(self, name)))
+        self.s_turn = _doubled(self.s_turn, fill=-1)
+
+    def add_turns(self, sid: int, times: np.ndarray, regs: np.ndarray) -> None:
+        """Record state ``sid``'s turn times (one per neighbour of its vertex)."""
+        at = int(regs[search_loop.R_TURNS])
+        while at + len(times) > len(self.turns):
+            self.turns = _doubled(self.turns)
+        self.turns[at : at + len(times)] = times
+        self.s_turn[sid] = at
+        regs[search_loop.R_TURNS] = at + len(times)
+
+    def reconstruct(self, sid: int) -> tuple[list[int], list[float]]:
+        """(vertex sequence, departure time of each segment) of the plan ending at ``sid``."""
+        verts: list[int] = []
+        deps: list[float] = []
+        while sid >= 0:
+            verts.append(int(self.s_int[sid, 0]))
+            parent = int(self.s_par[sid])
+            if parent >= 0:
+                deps.append(float(self.s_flt[sid, 1]))
+            sid = parent
+        return verts[::-1], deps[::-1]
+
+
+def _doubled(a: np.ndarray, fill: float = 0) -> np.ndarray:
+    """``a`` with twice its rows, the new ones ``fill``."""
+    out = np.full((2 * len(a), *a.shape[1:]), fill, dtype=a.dtype)
+    out[: len(a)] = a
+    return out
 
 
 @dataclass
@@ -238,12 +330,6 @@ class SafeIntervalPlanner:
     #: ties of the search go first to states that can wait until it is time to go on;
     #: None: with a tether only (see :meth:`plan`)
     wait_ties: bool | None = None
-    _vcache: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    # u → (per edge out of u in neighbour order: the departure time from which its
-    # forbidden departures are exact (inf: not evaluated), and those departures)
-    _ecache: dict[int, tuple[np.ndarray, list[_Forbidden | None]]] = field(
-        default_factory=dict, repr=False
-    )
     edge_evaluations: int = 0
 
     def __post_init__(self) -> None:
@@ -251,9 +337,7 @@ class SafeIntervalPlanner:
         self._tethered = bool(np.any(self.tether)) and len(self.traffic) > 0
         # the tether robots' segments only: the others never count for the tether
         self._tether_traffic = self.traffic.only(self.tether) if self._tethered else self.traffic
-        vmax_others = max(
-            (float(np.max(q.v0)) for p in self.traffic.paths for q in p.profiles), default=0.0
-        )
+        vmax_others = max((p.peak_speed for p in self.traffic.paths), default=0.0)
         # arc-table widening of other robots' in-range intervals (tether), as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
         # the range a tether robot must be within, less that margin (0: not a tether)
@@ -262,12 +346,7 @@ class SafeIntervalPlanner:
         # samples every VERIFY_DT and allows for the motion in between, can certify it
         others_v = self.others_vmax
         if others_v is None and (self.others_amax is None or self.headway > 0):
-            others_v = np.array(
-                [
-                    max((float(np.max(q.v0)) for q in p.profiles), default=0.0)
-                    for p in self.traffic.paths
-                ]
-            )
+            others_v = np.array([p.peak_speed for p in self.traffic.paths])
         cert = certification_margin(
             self.limits.max_velocity,
             others_v,
@@ -282,16 +361,31 @@ class SafeIntervalPlanner:
             np.array([p.arrival_time for p in self.traffic.paths]),
         )
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
+        # the edge cache, per edge in CSR order: the departure time from which its
+        # forbidden departures are exact (inf: not evaluated), and the rows of those
+        # merged departures in the pool (starts, ends; the first _pool_n rows used)
+        adj = self.graph.adjacency
+        self._indptr = adj.indptr.astype(np.int64)
+        self._valid = np.full(adj.nnz, np.inf)
+        self._first = np.zeros(adj.nnz, dtype=np.int64)
+        self._end = np.zeros(adj.nnz, dtype=np.int64)
+        self._pool = np.empty((2, 256))
+        self._pool_n = 0
 
     # -- safe intervals -------------------------------------------------
     def vertex_intervals(self, v: int) -> np.ndarray:
         """Safe (and, with a tether, connected) intervals of standing at vertex ``v``."""
-        if not self._vcache:
-            self._all_vertex_intervals()
-        return self._vcache[v]
+        ptr, rows = self._interval_table
+        return rows[ptr[v] : ptr[v + 1]]
 
-    def _all_vertex_intervals(self) -> None:
-        """Safe intervals of every vertex, in one vectorised pass."""
+    @cached_property
+    def _interval_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every vertex's safe intervals in one vectorised pass, as one table.
+
+        Returns:
+            (each vertex's first row, and the end (n + 1,); the intervals (m, 2),
+            by vertex, then start).
+        """
         pts = self.graph.points
         n = len(pts)
         pi, _, occ = self.traffic.occupancy(pts, self._sep_cert)
@@ -309,14 +403,17 @@ class SafeIntervalPlanner:
             bad.append(gaps)
         gi, safe = grouped_gaps(np.concatenate(groups), np.concatenate(bad), n, lo=0.0)
         order = np.lexsort((safe[:, 0], gi))
-        parts = split_groups(gi[order], safe[order], n)
-        self._vcache.update(enumerate(parts))
+        gi = gi[order]
+        ptr = np.searchsorted(gi, np.arange(n + 1)).astype(np.int64)
+        return ptr, np.ascontiguousarray(safe[order], dtype=float).reshape(-1, 2)
 
     @cached_property
     def _free_from(self) -> np.ndarray:
         """(n,) per vertex: the time from which standing there is safe (and connected) for good."""
-        parts = [self.vertex_intervals(v) for v in range(self.graph.n_vertices)]
-        return np.array([p[-1, 0] if len(p) and np.isinf(p[-1, 1]) else np.inf for p in parts])
+        ptr, rows = self._interval_table
+        last = np.maximum(ptr[1:] - 1, 0)
+        ok = (ptr[1:] > ptr[:-1]) & np.isinf(rows[last, 1] if len(rows) else np.zeros(len(last)))
+        return np.where(ok, rows[last, 0] if len(rows) else 0.0, np.inf)
 
     def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
         """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
@@ -338,15 +435,13 @@ class SafeIntervalPlanner:
     def _forbidden_at(self, u: int, pos: int, t_from: float) -> _Forbidden:
         """:meth:`edge_forbidden` of the edge to ``u``'s neighbour number ``pos``.
 
-        As the search reads it: (starts, ends, first row, end row) of the merged intervals.
+        As the search reads it: (starts, ends, first row, end row) of the merged
+        intervals in the cache's pool.
         """
-        got = self._ecache.get(u)
-        if got is None or got[0][pos] > t_from:
+        e = int(self._indptr[u]) + pos
+        if self._valid[e] > t_from:
             self._evaluate_from(u, pos, t_from)
-            got = self._ecache[u]
-        entry = got[1][pos]
-        assert entry is not None
-        return entry
+        return self._pool[0], self._pool[1], int(self._first[e]), int(self._end[e])
 
     def durations_from(self, u: int) -> np.ndarray:
         """Motion time of every edge out of ``u`` (in neighbour order) [s]."""
@@ -363,12 +458,12 @@ class SafeIntervalPlanner:
     def _evaluate_from(self, u: int, pos: int, t_from: float) -> None:
         """Evaluate edges out of ``u`` (``pos`` among them) from ``t_from`` on, into the cache."""
         nbr = self.graph.neighbors(u)[0]
-        cache = self._ecache.get(u)
-        if cache is None:
-            cache = self._ecache[u] = (np.full(len(nbr), np.inf), [None] * len(nbr))
+        lo = int(self._indptr[u])
         row = self.profiles_from(u)
-        # the edges still to evaluate from t_from (marked evaluated from then on)
-        idx = kernels.edge_batch(cache[0], t_from, pos, row.duration, self._h, nbr, BATCH)
+        # the edges still to evaluate from t_from (marked evaluated from then on, in
+        # place: a view of the cache)
+        valid = self._valid[lo : lo + len(nbr)]
+        idx = kernels.edge_batch(valid, t_from, pos, row.duration, self._h, nbr, BATCH)
         self.edge_evaluations += len(idx)
         # segments left for good before t_from cannot matter for departures after it
         traffic = self.traffic.after(t_from)
@@ -376,9 +471,13 @@ class SafeIntervalPlanner:
             cut, forb = self._compiled_batch(u, idx, traffic, t_from)
         else:  # nobody to avoid
             cut, forb = np.zeros(len(idx) + 1, dtype=np.int64), np.zeros((0, 2))
-        starts, ends, bounds = forb[:, 0].tolist(), forb[:, 1].tolist(), cut.tolist()
-        for k, i in enumerate(idx.tolist()):
-            cache[1][i] = (starts, ends, bounds[k], bounds[k + 1])
+        m, n = self._pool_n, len(forb)
+        if m + n > self._pool.shape[1]:
+            grown = np.empty((2, max(2 * self._pool.shape[1], m + n)))
+            grown[:, :m] = self._pool[:, :m]
+            self._pool = grown
+        search_loop.store(self._pool, self._first, self._end, m, lo, idx, cut, forb)
+        self._pool_n = m + n
 
     def _compiled_batch(
         self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
@@ -557,14 +656,15 @@ class SafeIntervalPlanner:
             sight.vertices, sight.count, sight.normals, sight.centroid, sight.box, sight.radius,
         )  # fmt: skip
 
-    def _turn(self, states: list[tuple[int, int, float, int, float]], sid: int, w: int) -> float:
-        """Time to turn at state ``sid``'s vertex towards vertex ``w``."""
+    def _turns(self, u: int, came_from: int, to: np.ndarray) -> np.ndarray:
+        """Turn times at ``u`` reached from ``came_from`` (-1: the start) towards ``to`` [s]."""
         if self.turn_limits is None:
-            return 0.0
-        u, _, _, parent, _ = states[sid]
+            return np.zeros(len(to))
         pts = self.graph.points
-        yaw_in = self.start_yaw if parent < 0 else heading(pts[states[parent][0]], pts[u])
-        return turn_duration(yaw_in, heading(pts[u], pts[w]), self.turn_limits)
+        yaw_in = self.start_yaw if came_from < 0 else heading(pts[came_from], pts[u])
+        return np.array(
+            [turn_duration(yaw_in, heading(pts[u], pts[w]), self.turn_limits) for w in to.tolist()]
+        )
 
     # -- search ------------------------------------------------------------
     def plan(
@@ -602,6 +702,100 @@ class SafeIntervalPlanner:
                 graph (arriving before ``before``).
         """
         g = self.graph
+        goal_iv, hv = self._search_setup(start, goal, before, release)
+        # The robot cannot settle at its goal before the goal's last safe interval opens,
+        # so every key is floored there (admissible and still consistent), and ties are
+        # broken towards the goal: when the goal is occupied until late, the search
+        # dives to it instead of exploring everything that could arrive earlier. A
+        # tethered robot can only wait where it stays in range, so its ties go first to
+        # states that need no waiting or can wait there until it is time to go on (the
+        # time to go from the settling time): the dive to the goal alone then meets
+        # vertices it cannot wait at, and on 50 robots (seed 502) one robot that must
+        # leave its start by 8 s and cannot settle before 47.7 s explored 21 300 edges
+        # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
+        # seeds 500-504: the waiting spots drew plans off their way.)
+        wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
+        settle = float(goal_iv[-1, 0])
+        h0 = release + float(hv[start])  # delays are counted from the release
+        iv_ptr, iv = self._interval_table
+        timed = deadline < np.inf
+        turns = self.turn_limits is not None
+        graph = (self._indptr, self._neighbours, self._durations, hv, iv_ptr, iv)
+        iparams = np.array(
+            [start, goal, max_states, turns, wait_aware, timed, TICK_POPS], dtype=np.int64
+        )
+        fparams = np.array(
+            [settle, h0, self.delay_tolerance, before, max_evaluations, release], dtype=float
+        )
+        free_from = self._free_from if wait_aware else np.zeros(g.n_vertices)
+        room = _SearchArrays(len(iv), SEARCH_ROOM)
+        # the start state: (vertex, interval, arrival 0, no parent); the heap item (key,
+        # 1 if it must wait longer than it can (tethered only), time to go, kind 0 (a
+        # state; 1: a lazy edge), state, neighbour position of a lazy edge)
+        room.s_int[0] = start, 0
+        room.s_par[0] = -1
+        room.best[iv_ptr[start]] = 0.0
+        room.hk[0], room.hh[0] = max(h0, settle), float(hv[start])
+        room.hi[0] = 0, 0, -1
+        regs = np.zeros(search_loop.N_REGS, dtype=np.int64)
+        regs[search_loop.R_STATES] = regs[search_loop.R_HEAP] = 1
+        regs[search_loop.R_FOUND] = -1
+        out = np.zeros(3, dtype=np.int64)
+        while True:
+            regs[search_loop.R_EVALS] = self.edge_evaluations
+            pool = self._pool
+            status, t_from = search_loop.run(
+                graph,
+                (self._valid, self._first, self._end, pool[0], pool[1]),
+                iparams,
+                fparams,
+                free_from,
+                room.states,
+                room.heap,
+                room.lazy,
+                room.turns,
+                (room.best, room.closed),
+                regs,
+                out,
+            )
+            if status in (search_loop.FOUND, search_loop.EXHAUSTED):
+                break
+            if status == search_loop.TOO_LATE:
+                raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
+            if status == search_loop.GAVE_UP:
+                raise SearchGaveUp(
+                    self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
+                )
+            if timed and time.perf_counter() > deadline:
+                raise OutOfTime(self.robot, "its search ran out of the time budget")
+            if status == search_loop.EVALUATE:
+                self._evaluate_from(int(out[0]), int(out[2]), t_from)
+            elif status == search_loop.TURNS:
+                sid = int(out[0])
+                u, parent = int(room.s_int[sid, 0]), int(room.s_par[sid])
+                to = g.neighbors(u)[0]
+                came = int(room.s_int[parent, 0]) if parent >= 0 else -1
+                room.add_turns(sid, self._turns(u, came, to), regs)
+            elif status == search_loop.GROW:
+                room.grow(regs)
+        sid = int(out[0])
+        if sid >= 0:
+            return room.reconstruct(sid)
+        raise PlanningFailed(
+            self.robot,
+            "no collision-free"
+            + (" and connected" if self._tethered else "")
+            + " path to the goal exists on the visibility graph given the robots planned before it",
+        )
+
+    def _search_setup(
+        self, start: int, goal: int, before: float, release: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The checks before a search; sets the time to go.
+
+        Returns:
+            (the goal's safe intervals, the time to go from each vertex).
+        """
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
             raise EndpointFailed(self.robot, self._why_start_unsafe(start))
@@ -623,144 +817,17 @@ class SafeIntervalPlanner:
             # no plan arrives before the goal is free for good, nor faster than alone
             raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
 
-        # The robot cannot settle at its goal before the goal's last safe interval opens,
-        # so every key is floored there (admissible and still consistent), and ties are
-        # broken towards the goal: when the goal is occupied until late, the search
-        # dives to it instead of exploring everything that could arrive earlier. A
-        # tethered robot can only wait where it stays in range, so its ties go first to
-        # states that need no waiting or can wait there until it is time to go on (the
-        # time to go from the settling time): the dive to the goal alone then meets
-        # vertices it cannot wait at, and on 50 robots (seed 502) one robot that must
-        # leave its start by 8 s and cannot settle before 47.7 s explored 21 300 edges
-        # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
-        # seeds 500-504: the waiting spots drew plans off their way.)
-        wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
-        no_wait = np.zeros(g.n_vertices, dtype=bool)  # the waits without the tie-break
-        settle = float(goal_iv[-1, 0])
-        h0 = release + float(hv[start])  # delays are counted from the release
-        tol = self.delay_tolerance
-        # states: (vertex, interval index, arrival, parent state, departure from parent)
-        states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
-        best: dict[tuple[int, int], float] = {(start, 0): 0.0}
-        # heap item: (key, 1 if it must wait longer than it can (tethered only), time to
-        # go, kind, state id or parent id, neighbour position for lazy edges)
-        heap: list[tuple[float, int, float, int, int, int]] = [
-            (max(h0, settle), 0, float(hv[start]), 0, 0, -1)
-        ]
-        closed: set[tuple[int, int]] = set()
-        # per expanded state: its lazy edges in heap order (key, wait, time to go,
-        # neighbour position), and the next one to push
-        lazy: dict[int, tuple[list[float], list[int], list[float], list[int]]] = {}
-        nxt: dict[int, int] = {}
-        last_goal = len(goal_iv) - 1
-        found = -1  # the earliest goal state generated so far (settling for good)
-        # per vertex, as Python lists (the loop reads them one number at a time):
-        # safe intervals, motion times and neighbours of its edges
-        iv_of: dict[int, list[list[float]]] = {}
-        dur_of: dict[int, list[float]] = {}
-        nbr_of: dict[int, list[int]] = {}
-        h_of = hv.tolist()
-        timed = deadline < np.inf
-        turns = self.turn_limits is not None
-        pop, push = heapq.heappop, heapq.heappush
-        while heap:
-            if len(states) > max_states:
-                break
-            key, _, _, kind, sid, tgt = pop(heap)
-            # every plan still to find arrives at ``key`` or later: an arrival found
-            # within the tolerance of the least possible delay is good enough
-            if found >= 0 and states[found][2] <= key + tol * max(key - h0, 0.0):
-                return self._reconstruct(states, found)
-            if key >= before:
-                raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
-            if timed and time.perf_counter() > deadline:
-                raise OutOfTime(self.robot, "its search ran out of the time budget")
-            if self.edge_evaluations > max_evaluations:
-                raise SearchGaveUp(
-                    self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
-                )
-            if kind == 0:
-                v, ivi, t_arr, _, _ = states[sid]
-                if (v, ivi) in closed:
-                    continue
-                closed.add((v, ivi))
-                if v == goal and ivi == last_goal:
-                    return self._reconstruct(states, sid)
-                nbr, _ = g.neighbors(v)
-                ready = np.full(len(nbr), t_arr)
-                if turns:
-                    ready += np.array([self._turn(states, sid, w) for w in nbr.tolist()])
-                if not sid:
-                    ready = np.maximum(ready, release)  # the start state: held until then
-                arr_all = ready + self.durations_from(v)
-                h_all = hv[nbr]
-                f_all = np.maximum(arr_all + h_all, settle)
-                # before evaluating the edge: it must wait and the vertex is not free for good
-                if wait_aware:
-                    waits = (arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)
-                else:
-                    waits = no_wait[: len(nbr)]
-                # the lazy edges in the heap's order; only the next one is in the heap at a
-                # time (pushed when the one before it pops: the same pops as pushing all)
-                pos = np.lexsort((h_all, waits, f_all))
-                pos = pos[f_all[pos] < np.inf]  # a vertex that cannot reach the goal: never
-                if len(pos):
-                    row = (
-                        f_all[pos].tolist(),
-                        waits[pos].astype(int).tolist(),
-                        h_all[pos].tolist(),
-                        pos.tolist(),
-                    )
-                    lazy[sid] = row
-                    push(heap, (row[0][0], row[1][0], row[2][0], 1, sid, row[3][0]))
-                    nxt[sid] = 1
-                continue
-            # lazy edge: push the state's next one, evaluate this one's real arrivals now
-            row, i = lazy[sid], nxt[sid]
-            if i < len(row[0]):
-                push(heap, (row[0][i], row[1][i], row[2][i], 1, sid, row[3][i]))
-                nxt[sid] = i + 1
-            u, ivi, t_arr, _, _ = states[sid]
-            if u not in dur_of:
-                dur_of[u] = self.durations_from(u).tolist()
-                nbr_of[u] = g.neighbors(u)[0].tolist()
-            if u not in iv_of:
-                iv_of[u] = self.vertex_intervals(u).tolist()
-            e_u = iv_of[u][ivi][1]
-            dur = dur_of[u][tgt]
-            f_lo, f_hi, f_a, f_b = self._forbidden_at(u, tgt, t_arr)
-            tgt = nbr_of[u][tgt]
-            t_ready = t_arr + self._turn(states, sid, tgt) if turns else t_arr
-            if not sid:
-                t_ready = max(t_ready, release)  # the start state: held until its release
-            h = h_of[tgt]
-            if tgt not in iv_of:
-                iv_of[tgt] = self.vertex_intervals(tgt).tolist()
-            for j, (s_v, e_v) in enumerate(iv_of[tgt]):
-                if (tgt, j) in closed:
-                    continue
-                t_dep = earliest_free_in(
-                    f_lo, f_hi, f_a, f_b, max(t_ready, s_v - dur), min(e_u, e_v - dur)
-                )
-                if t_dep is None:
-                    continue
-                arr = t_dep + dur
-                if arr < best.get((tgt, j), np.inf) - 1e-12:
-                    best[(tgt, j)] = arr
-                    states.append((tgt, j, arr, sid, t_dep))
-                    wait = wait_aware and arr + h < settle and e_v < settle - h
-                    push(heap, (max(arr + h, settle), int(wait), h, 0, len(states) - 1, -1))
-                    if tgt == goal and j == last_goal and arr < before:
-                        if found < 0 or arr < states[found][2]:
-                            found = len(states) - 1
-        if found >= 0:
-            return self._reconstruct(states, found)
-        raise PlanningFailed(
-            self.robot,
-            "no collision-free"
-            + (" and connected" if self._tethered else "")
-            + " path to the goal exists on the visibility graph given the robots planned before it",
-        )
+        return goal_iv, hv
+
+    @cached_property
+    def _neighbours(self) -> np.ndarray:
+        """The graph's CSR neighbour indices as int64."""
+        return self.graph.adjacency.indices.astype(np.int64)
+
+    @cached_property
+    def _durations(self) -> np.ndarray:
+        """The motion time of every edge, in CSR order [s]."""
+        return self._profiles.durations()
 
     def _margin_only(self, point: np.ndarray, t: float) -> str:
         """Why a robot near ``point`` at time ``t`` blocks it, when it is not truly too close.
@@ -822,20 +889,6 @@ class SafeIntervalPlanner:
             f"once they are at their goals, counting the planner's {self._table_margin:.3f} m "
             f"safety margin on the range {self.comm_range:g} m; place the goals closer together"
         )
-
-    @staticmethod
-    def _reconstruct(
-        states: list[tuple[int, int, float, int, float]], sid: int
-    ) -> tuple[list[int], list[float]]:
-        verts: list[int] = []
-        deps: list[float] = []
-        while sid >= 0:
-            v, _, _, parent, dep = states[sid]
-            verts.append(v)
-            if parent >= 0:
-                deps.append(dep)
-            sid = parent
-        return verts[::-1], deps[::-1]
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:

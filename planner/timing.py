@@ -471,6 +471,11 @@ class TimedPath:
         return self._eval(t, 0)[1]
 
     @cached_property
+    def peak_speed(self) -> float:
+        """The fastest speed at any phase start of its segments (0 standing) [m/s]."""
+        return max((float(np.max(q.v0)) for q in self.profiles), default=0.0)
+
+    @cached_property
     def arc_table(self) -> tuple[np.ndarray, np.ndarray]:
         """Dense (times, cumulative arc) table on [0, arrival] at step :data:`TABLE_DT`."""
         end = self.arrival_time

@@ -8,10 +8,15 @@ with them number for number.
 
 from __future__ import annotations
 
+import heapq
+import time
+from typing import Any
+
 import numpy as np
 
+from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
 from planner.geometry import disc_chords, point_segment_distance
-from planner.intervals import grouped_gaps
+from planner.intervals import earliest_free_in, grouped_gaps
 from planner.sight import Sight
 from planner.timing import ProfileTable
 from planner.traffic import Traffic
@@ -409,3 +414,178 @@ def visible(
         np.concatenate([gaps[:, 0], lo[seen_points]]),
         np.concatenate([gaps[:, 1], hi[seen_points]]),
     )
+
+
+def sipp_search(
+    self: Any,
+    start: int,
+    goal: int,
+    max_states: int = 200_000,
+    before: float = np.inf,
+    deadline: float = np.inf,
+    max_evaluations: float = np.inf,
+    release: float = 0.0,
+) -> tuple[list[int], list[float]]:
+    """The search loop of :meth:`planner.sipp.SafeIntervalPlanner.plan` as Python (stop 22).
+
+    ``self`` is the planner; its checks before the loop are run first
+    (:meth:`planner.sipp.SafeIntervalPlanner._search_setup`). The compiled loop
+    (:mod:`planner.search_loop`) must give the same plans, number for number.
+    """
+    g = self.graph
+    goal_iv, hv = self._search_setup(start, goal, before, release)
+    # The robot cannot settle at its goal before the goal's last safe interval opens,
+    # so every key is floored there (admissible and still consistent), and ties are
+    # broken towards the goal: when the goal is occupied until late, the search
+    # dives to it instead of exploring everything that could arrive earlier. A
+    # tethered robot can only wait where it stays in range, so its ties go first to
+    # states that need no waiting or can wait there until it is time to go on (the
+    # time to go from the settling time): the dive to the goal alone then meets
+    # vertices it cannot wait at, and on 50 robots (seed 502) one robot that must
+    # leave its start by 8 s and cannot settle before 47.7 s explored 21 300 edges
+    # that way, 1 140 this way. (Without a tether it cost 9 % more evaluations over
+    # seeds 500-504: the waiting spots drew plans off their way.)
+    wait_aware = self._tethered if self.wait_ties is None else self.wait_ties
+    no_wait = np.zeros(g.n_vertices, dtype=bool)  # the waits without the tie-break
+    settle = float(goal_iv[-1, 0])
+    h0 = release + float(hv[start])  # delays are counted from the release
+    tol = self.delay_tolerance
+    # states: (vertex, interval index, arrival, parent state, departure from parent)
+    states: list[tuple[int, int, float, int, float]] = [(start, 0, 0.0, -1, 0.0)]
+    best: dict[tuple[int, int], float] = {(start, 0): 0.0}
+    # heap item: (key, 1 if it must wait longer than it can (tethered only), time to
+    # go, kind, state id or parent id, neighbour position for lazy edges)
+    heap: list[tuple[float, int, float, int, int, int]] = [
+        (max(h0, settle), 0, float(hv[start]), 0, 0, -1)
+    ]
+    closed: set[tuple[int, int]] = set()
+    # per expanded state: its lazy edges in heap order (key, wait, time to go,
+    # neighbour position), and the next one to push
+    lazy: dict[int, tuple[list[float], list[int], list[float], list[int]]] = {}
+    nxt: dict[int, int] = {}
+    last_goal = len(goal_iv) - 1
+    found = -1  # the earliest goal state generated so far (settling for good)
+    # per vertex, as Python lists (the loop reads them one number at a time):
+    # safe intervals, motion times and neighbours of its edges
+    iv_of: dict[int, list[list[float]]] = {}
+    dur_of: dict[int, list[float]] = {}
+    nbr_of: dict[int, list[int]] = {}
+    h_of = hv.tolist()
+    timed = deadline < np.inf
+    turns = self.turn_limits is not None
+    pop, push = heapq.heappop, heapq.heappush
+    while heap:
+        if len(states) > max_states:
+            break
+        key, _, _, kind, sid, tgt = pop(heap)
+        # every plan still to find arrives at ``key`` or later: an arrival found
+        # within the tolerance of the least possible delay is good enough
+        if found >= 0 and states[found][2] <= key + tol * max(key - h0, 0.0):
+            return _reconstruct(states, found)
+        if key >= before:
+            raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
+        if timed and time.perf_counter() > deadline:
+            raise OutOfTime(self.robot, "its search ran out of the time budget")
+        if self.edge_evaluations > max_evaluations:
+            raise SearchGaveUp(
+                self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
+            )
+        if kind == 0:
+            v, ivi, t_arr, _, _ = states[sid]
+            if (v, ivi) in closed:
+                continue
+            closed.add((v, ivi))
+            if v == goal and ivi == last_goal:
+                return _reconstruct(states, sid)
+            nbr, _ = g.neighbors(v)
+            ready = np.full(len(nbr), t_arr)
+            if turns:
+                par = states[sid][3]
+                ready += self._turns(v, states[par][0] if par >= 0 else -1, nbr)
+            if not sid:
+                ready = np.maximum(ready, release)  # the start state: held until then
+            arr_all = ready + self.durations_from(v)
+            h_all = hv[nbr]
+            f_all = np.maximum(arr_all + h_all, settle)
+            # before evaluating the edge: it must wait and the vertex is not free for good
+            if wait_aware:
+                waits = (arr_all + h_all < settle) & (self._free_from[nbr] > arr_all)
+            else:
+                waits = no_wait[: len(nbr)]
+            # the lazy edges in the heap's order; only the next one is in the heap at a
+            # time (pushed when the one before it pops: the same pops as pushing all)
+            pos = np.lexsort((h_all, waits, f_all))
+            pos = pos[f_all[pos] < np.inf]  # a vertex that cannot reach the goal: never
+            if len(pos):
+                row = (
+                    f_all[pos].tolist(),
+                    waits[pos].astype(int).tolist(),
+                    h_all[pos].tolist(),
+                    pos.tolist(),
+                )
+                lazy[sid] = row
+                push(heap, (row[0][0], row[1][0], row[2][0], 1, sid, row[3][0]))
+                nxt[sid] = 1
+            continue
+        # lazy edge: push the state's next one, evaluate this one's real arrivals now
+        row, i = lazy[sid], nxt[sid]
+        if i < len(row[0]):
+            push(heap, (row[0][i], row[1][i], row[2][i], 1, sid, row[3][i]))
+            nxt[sid] = i + 1
+        u, ivi, t_arr, _, _ = states[sid]
+        if u not in dur_of:
+            dur_of[u] = self.durations_from(u).tolist()
+            nbr_of[u] = g.neighbors(u)[0].tolist()
+        if u not in iv_of:
+            iv_of[u] = self.vertex_intervals(u).tolist()
+        e_u = iv_of[u][ivi][1]
+        dur = dur_of[u][tgt]
+        f_lo, f_hi, f_a, f_b = self._forbidden_at(u, tgt, t_arr)
+        tgt = nbr_of[u][tgt]
+        par = states[sid][3]
+        came = states[par][0] if par >= 0 else -1
+        t_ready = t_arr + float(self._turns(u, came, np.array([tgt]))[0]) if turns else t_arr
+        if not sid:
+            t_ready = max(t_ready, release)  # the start state: held until its release
+        h = h_of[tgt]
+        if tgt not in iv_of:
+            iv_of[tgt] = self.vertex_intervals(tgt).tolist()
+        for j, (s_v, e_v) in enumerate(iv_of[tgt]):
+            if (tgt, j) in closed:
+                continue
+            t_dep = earliest_free_in(
+                f_lo, f_hi, f_a, f_b, max(t_ready, s_v - dur), min(e_u, e_v - dur)
+            )
+            if t_dep is None:
+                continue
+            arr = t_dep + dur
+            if arr < best.get((tgt, j), np.inf) - 1e-12:
+                best[(tgt, j)] = arr
+                states.append((tgt, j, arr, sid, t_dep))
+                wait = wait_aware and arr + h < settle and e_v < settle - h
+                push(heap, (max(arr + h, settle), int(wait), h, 0, len(states) - 1, -1))
+                if tgt == goal and j == last_goal and arr < before:
+                    if found < 0 or arr < states[found][2]:
+                        found = len(states) - 1
+    if found >= 0:
+        return _reconstruct(states, found)
+    raise PlanningFailed(
+        self.robot,
+        "no collision-free"
+        + (" and connected" if self._tethered else "")
+        + " path to the goal exists on the visibility graph given the robots planned before it",
+    )
+
+
+def _reconstruct(
+    states: list[tuple[int, int, float, int, float]], sid: int
+) -> tuple[list[int], list[float]]:
+    verts: list[int] = []
+    deps: list[float] = []
+    while sid >= 0:
+        v, _, _, parent, dep = states[sid]
+        verts.append(v)
+        if parent >= 0:
+            deps.append(dep)
+        sid = parent
+    return verts[::-1], deps[::-1]

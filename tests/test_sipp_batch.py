@@ -1,5 +1,7 @@
 """The vectorised pieces of the search against references: Ruckig, brute force, dense sampling."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -506,3 +508,84 @@ def test_braking_fronts_bound_the_braking_room_between_table_rows():
                 lo = target - traffic.seg_s0[k]
                 got = traffic.arc_times(np.array([k]), np.array([lo]), np.array([lo]), h)
                 assert got[0, 0] <= fine[hit[0]] + 1e-9
+
+
+def _outcome(search, *args, **kwargs):
+    """``search(*args, **kwargs)``: its plan, or its failure's type and message."""
+    from planner.errors import PlanningFailed
+
+    try:
+        return search(*args, **kwargs)
+    except PlanningFailed as err:
+        return type(err).__name__, str(err)
+
+
+@pytest.mark.parametrize("case", ["free", "tether", "turns", "headway"])
+def test_the_compiled_search_equals_the_python_loop(case, monkeypatch):
+    """planner.search_loop against the Python loop it replaced (tests/reference.py):
+    the same plans, departures to the last bit, the same failures, the same edge
+    evaluations, over random traffic, ties, tolerances, releases, bounds and caps."""
+    from planner import sipp
+
+    rng = np.random.default_rng({"free": 1, "tether": 2, "turns": 3, "headway": 4}[case])
+    # the loop's returns for more room and for the clock, as often as possible
+    monkeypatch.setattr(sipp, "SEARCH_ROOM", 2)
+    monkeypatch.setattr(sipp, "TICK_POPS", 1)
+    planned = failed = 0
+    for trial in range(14):
+        traffic, lim = _random_traffic(rng, int(rng.integers(3, 7)))
+        g = _random_graph(rng)
+        n = len(traffic)
+        kw = {
+            "delay_tolerance": float(rng.choice([0.0, 0.1, 0.3])),
+            "wait_ties": [None, True, False][trial % 3],
+        }
+        tether = np.ones(n, bool) if case == "tether" else np.zeros(n, bool)
+        if case == "turns":
+            kw["turn_limits"] = KinematicLimits(2.0, 4.0, 20.0)
+            kw["start_yaw"] = float(rng.uniform(-np.pi, np.pi))
+        if case == "headway":
+            kw["headway"] = 0.4
+        args = (g, lim, traffic, np.full(n, 0.6), tether, 4.5)
+        search = {
+            "release": float(rng.choice([0.0, 0.0, 1.5])),
+            "before": float(rng.choice([np.inf, np.inf, 14.0])),
+            "max_evaluations": float(rng.choice([np.inf, np.inf, 30])),
+            "max_states": int(rng.choice([200_000, 200_000, 4])),
+            # a deadline that never comes: the compiled loop returns for the clock
+            "deadline": float(rng.choice([np.inf, time.perf_counter() + 3600.0])),
+        }
+        for start, goal in ((0, 1), (2, 3), (4, 5)):
+            compiled = SafeIntervalPlanner(*args, **kw)
+            python = SafeIntervalPlanner(*args, **kw)
+            got = _outcome(compiled.plan, start, goal, **search)
+            want = _outcome(ref.sipp_search, python, start, goal, **search)
+            assert got == want, (case, trial, start, search)
+            assert compiled.edge_evaluations == python.edge_evaluations
+            if isinstance(got[0], list):
+                planned += 1
+                # and just below its arrival: no plan, found out in the loop
+                verts, deps = got
+                end = TimedPath.build(g.points[verts], deps, lim).arrival_time if deps else 0.0
+                tight = {**search, "before": end - 1e-6}
+                got = _outcome(SafeIntervalPlanner(*args, **kw).plan, start, goal, **tight)
+                python = SafeIntervalPlanner(*args, **kw)
+                assert got == _outcome(ref.sipp_search, python, start, goal, **tight)
+            else:
+                failed += 1
+    assert planned >= 10 and failed >= 1
+
+
+def test_a_search_without_a_way_fails_in_both_loops():
+    """The heap runs empty (a robot parked for good half-way on the only edge)."""
+    from planner.geometry import configuration_space
+    from planner.visibility import visibility_graph
+
+    cs = configuration_space((10.0, 10.0), [], 0.3)
+    g = visibility_graph(cs, np.array([[2.0, 5.0], [8.0, 5.0]]), ("start", "goal"), ("0", "0"))
+    traffic = Traffic.from_paths([TimedPath.stationary(np.array([5.0, 5.0]))])
+    lim = KinematicLimits(1.0, 1.0, 5.0)
+    args = (g, lim, traffic, np.full(1, 0.6), np.zeros(1, bool), 5.0)
+    got = _outcome(SafeIntervalPlanner(*args).plan, 0, 1)
+    assert got == _outcome(ref.sipp_search, SafeIntervalPlanner(*args), 0, 1)
+    assert got[0] == "PlanningFailed" and "no collision-free path" in got[1]
