@@ -218,7 +218,7 @@ class _SearchArrays:
     def lazy(self) -> tuple[np.ndarray, np.ndarray]:
         return self.lz_flt, self.lz_int
 
-    def grow(self, regs: np.ndarray) -> None:
+    def grow(self) -> None:
         """Double every array the loop fills (states, heap, lazy rows)."""
         for name in (
             "s_int",
@@ -411,9 +411,12 @@ class SafeIntervalPlanner:
     def _free_from(self) -> np.ndarray:
         """(n,) per vertex: the time from which standing there is safe (and connected) for good."""
         ptr, rows = self._interval_table
-        last = np.maximum(ptr[1:] - 1, 0)
-        ok = (ptr[1:] > ptr[:-1]) & np.isinf(rows[last, 1] if len(rows) else np.zeros(len(last)))
-        return np.where(ok, rows[last, 0] if len(rows) else 0.0, np.inf)
+        out = np.full(len(ptr) - 1, np.inf)
+        some = np.flatnonzero(ptr[1:] > ptr[:-1])
+        last = ptr[some + 1] - 1
+        good = np.isinf(rows[last, 1])
+        out[some[good]] = rows[last[good], 0]
+        return out
 
     def edge_forbidden(self, u: int, v: int, t_from: float = 0.0) -> np.ndarray:
         """Merged departure times ≥ ``t_from`` from ``u`` at which moving to ``v`` is not allowed.
@@ -777,7 +780,7 @@ class SafeIntervalPlanner:
                 came = int(room.s_int[parent, 0]) if parent >= 0 else -1
                 room.add_turns(sid, self._turns(u, came, to), regs)
             elif status == search_loop.GROW:
-                room.grow(regs)
+                room.grow()
         sid = int(out[0])
         if sid >= 0:
             return room.reconstruct(sid)
