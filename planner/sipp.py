@@ -784,7 +784,11 @@ class SafeIntervalPlanner:
         sid = int(out[0])
         if sid >= 0:
             return room.reconstruct(sid)
-        raise PlanningFailed(
+        raise self._no_path()
+
+    def _no_path(self) -> PlanningFailed:
+        """The failure of a search that ran out of states to explore."""
+        return PlanningFailed(
             self.robot,
             "no collision-free"
             + (" and connected" if self._tethered else "")

@@ -416,22 +416,19 @@ def visible(
     )
 
 
-def sipp_search(
-    self: Any,
-    start: int,
-    goal: int,
-    max_states: int = 200_000,
-    before: float = np.inf,
-    deadline: float = np.inf,
-    max_evaluations: float = np.inf,
-    release: float = 0.0,
-) -> tuple[list[int], list[float]]:
+def sipp_search(self: Any, start: int, goal: int, **limits: Any) -> tuple[list[int], list[float]]:
     """The search loop of :meth:`planner.sipp.SafeIntervalPlanner.plan` as Python (stop 22).
 
-    ``self`` is the planner; its checks before the loop are run first
+    ``self`` is the planner, ``limits`` its ``plan``'s keyword arguments; its
+    checks before the loop are run first
     (:meth:`planner.sipp.SafeIntervalPlanner._search_setup`). The compiled loop
     (:mod:`planner.search_loop`) must give the same plans, number for number.
     """
+    max_states = limits.get("max_states", 200_000)
+    before = limits.get("before", np.inf)
+    deadline = limits.get("deadline", np.inf)
+    max_evaluations = limits.get("max_evaluations", np.inf)
+    release = limits.get("release", 0.0)
     g = self.graph
     goal_iv, hv = self._search_setup(start, goal, before, release)
     # The robot cannot settle at its goal before the goal's last safe interval opens,
@@ -569,12 +566,7 @@ def sipp_search(
                         found = len(states) - 1
     if found >= 0:
         return _reconstruct(states, found)
-    raise PlanningFailed(
-        self.robot,
-        "no collision-free"
-        + (" and connected" if self._tethered else "")
-        + " path to the goal exists on the visibility graph given the robots planned before it",
-    )
+    raise self._no_path()
 
 
 def _reconstruct(
