@@ -23,6 +23,8 @@ import time
 import numpy as np
 from numba import njit
 
+from planner import search_loop
+
 INF = math.inf
 
 #: A profile table's columns (t0, p0, v0, a0, jerk, duration, length):
@@ -1329,7 +1331,5 @@ def warm_up() -> float:
     grouped_merge(i1, f2)
     point_ranges(f2, f2, f2, f1, np.zeros((1, 4)), f1)
     sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
-    from planner import search_loop
-
     search_loop.warm_up()
     return time.perf_counter() - t0
