@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from bisect import bisect_right
+import math
 
 import numpy as np
 
-from planner import kernels
+from planner import kernels, search_loop
 
 
 def merge(iv: np.ndarray) -> np.ndarray:
@@ -65,24 +65,21 @@ def earliest_free(forbidden: np.ndarray, lo: float, hi: float) -> float | None:
         The time, or ``None`` when [lo, hi] is covered.
     """
     f = np.asarray(forbidden, dtype=float).reshape(-1, 2)
-    return earliest_free_in(f[:, 0].tolist(), f[:, 1].tolist(), 0, len(f), lo, hi)
+    return earliest_free_in(
+        np.ascontiguousarray(f[:, 0]), np.ascontiguousarray(f[:, 1]), 0, len(f), lo, hi
+    )
 
 
 def earliest_free_in(
-    starts: list[float], ends: list[float], a: int, b: int, lo: float, hi: float
+    starts: np.ndarray, ends: np.ndarray, a: int, b: int, lo: float, hi: float
 ) -> float | None:
     """:func:`earliest_free` of the merged intervals ``starts[a:b]``, ``ends[a:b]``.
 
-    The form the search reads (Python lists shared by a batch of edges, one
-    binary search, no array).
+    One binary search (the compiled search's own step,
+    :func:`planner.search_loop.earliest_free`).
     """
-    if lo > hi:
-        return None
-    t = lo
-    i = bisect_right(starts, t, a, b) - 1
-    if i >= a and starts[i] < t < ends[i]:
-        t = ends[i]
-    return t if t <= hi else None
+    t = search_loop.earliest_free(starts, ends, a, b, float(lo), float(hi))
+    return None if math.isnan(t) else t
 
 
 def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -143,10 +143,14 @@ def _pop(heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], n: int) ->
 
 
 @njit(cache=True)
-def _earliest_free(
+def earliest_free(
     starts: np.ndarray, ends: np.ndarray, a: int, b: int, lo: float, hi: float
 ) -> float:
-    """:func:`planner.intervals.earliest_free_in` over arrays (NaN for none)."""
+    """Earliest t in [lo, hi] outside the open interiors of ``starts[a:b]``, ``ends[a:b]``.
+
+    The intervals are merged and sorted; NaN when [lo, hi] is covered
+    (:func:`planner.intervals.earliest_free_in` is this, with ``None``).
+    """
     if lo > hi:
         return np.nan
     t = lo
@@ -348,7 +352,7 @@ def run(
             if closed[row]:
                 continue
             s_v, e_v = iv[row, 0], iv[row, 1]
-            t_dep = _earliest_free(
+            t_dep = earliest_free(
                 pool_s, pool_e, f_a[e], f_b[e], max(t_ready, s_v - d), min(e_u, e_v - d)
             )
             if np.isnan(t_dep):
@@ -435,3 +439,4 @@ def warm_up() -> None:
     regs, out = np.zeros(N_REGS, dtype=np.int64), np.zeros(3, dtype=np.int64)
     run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out)
     store(np.zeros((2, 1)), i1, i1, 0, 0, i1, i1, np.zeros((0, 2)))
+    earliest_free(f1, f1, 0, 1, 0.0, 1.0)
