@@ -309,16 +309,23 @@ def test_warm_up_compiles_what_the_search_uses():
     import dataclasses
 
     from mrpp_mj.scenario import load_scenario
+    from planner import search_loop
     from planner.prioritized import PrioritizedPlanner
 
     assert kernels.warm_up() >= 0.0
     names = ("separation_forbidden", "tether_pieces", "arc_windows", "grouped_gaps")
-    names += ("grouped_merge", "sight_pieces")
-    before = {n: len(getattr(kernels, n).signatures) for n in names}
+    names += ("grouped_merge", "sight_pieces", "point_ranges", "batch_forbidden", "edge_batch")
+    loops = ("run", "store", "earliest_free")  # the compiled search's
+
+    def signatures() -> dict[str, int]:
+        got = {n: len(getattr(kernels, n).signatures) for n in names}
+        return got | {n: len(getattr(search_loop, n).signatures) for n in loops}
+
+    before = signatures()
     assert all(v == 1 for v in before.values())
     for scenario, headway in (("line-of-sight", 0.0), ("paper-s1", 0.4)):
         sc = load_scenario(scenario)
         p = sc.problem
         p = dataclasses.replace(p, settings=dataclasses.replace(p.settings, headway=headway))
         PrioritizedPlanner(p, sc.name).plan()
-    assert {n: len(getattr(kernels, n).signatures) for n in names} == before
+    assert signatures() == before
