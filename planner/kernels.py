@@ -680,10 +680,18 @@ def separation_forbidden(
     tables: Tables,
     fronts: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:meth:`planner.sipp.SafeIntervalPlanner._separation_forbidden` of a batch of edges.
+    """Departures of a batch of edges that bring the robot too close to someone.
 
-    One pass over what the search did as array expressions, in the same order
-    of operations: pieces of ``block_time`` of motion per edge, the edges closed
+    Each edge is cut into pieces of ``block_time`` of motion; while on a piece
+    the robot is somewhere on it, so a traffic robot closer than the separation
+    to the robot is closer to the piece: its occupancy of the piece's capsule,
+    shifted by the piece's time window, bounds the forbidden departures exactly
+    (no sampling margin). An edge passing a robot's final position (where it
+    stays from its arrival A on) is closed for good from A less the time to
+    reach that piece: when that is at or before ``t_from``, it is not evaluated
+    further. ``tests/reference.py`` (``separation_forbidden``) has the array
+    steps this does in one pass, in the same order of operations: pieces of
+    ``block_time`` of motion per edge, the edges closed
     for good by parked robots, the (edge, segment) pairs whose capsules meet,
     the pieces within each pair's chord (less those only earlier departures
     could meet), the segment's chord of each piece's capsule, its occupancy
@@ -934,7 +942,9 @@ def batch_forbidden(
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`planner.sipp.SafeIntervalPlanner._batch_forbidden` of the edges ``idx`` out of ``u``.
+    """Forbidden departures of the edges ``idx`` out of ``u``: separation and tether.
+
+    ``tests/reference.py`` (``batch_forbidden``) has the same step by step.
 
     The ``edges`` (points, u, nbr, lens, idx, row): from vertex ``u`` of
     ``points`` to ``nbr[idx]`` (lengths ``lens[idx]``, profiles the rows
@@ -943,7 +953,7 @@ def batch_forbidden(
     it with the arguments ``separation`` (its arguments after the edges'
     profiles), an edge closed for good
     forbidden at every departure; with ``tethered``, the tether as
-    :meth:`planner.sipp.SafeIntervalPlanner._tether_forbidden` computed it:
+    ``tests/reference.py`` (``tether_forbidden``) computes it:
     edges not closed for good cut into pieces of at most ``piece`` of motion
     at ``speed`` (the robot's fastest), the in-range arc ranges of
     ``tether_segs`` (:func:`tether_pieces`), with ``sight`` what the

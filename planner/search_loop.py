@@ -193,7 +193,8 @@ def run(
             forbidden departures are exact (inf: not evaluated), its first and
             end row in the pool; and the pool's merged interval starts and ends.
         iparams: (start, goal, max states, turns (0/1), wait-aware ties (0/1),
-            timed (0/1), pops between two returns for the clock when timed).
+            timed (0/1), pops between two returns for the clock when timed, the
+            most neighbours and the most safe intervals of any vertex).
         fparams: (settle: the goal's last safe interval opens, h0: release plus
             the time to go from the start, delay tolerance, before, max edge
             evaluations, release).
@@ -217,7 +218,7 @@ def run(
     valid, f_a, f_b, pool_s, pool_e = edges
     goal, max_states = iparams[1], iparams[2]
     with_turns, wait_aware, timed = iparams[3] != 0, iparams[4] != 0, iparams[5] != 0
-    tick = iparams[6]
+    tick, max_deg, max_iv = iparams[6], iparams[7], iparams[8]
     settle, h0, tol, before, max_evals, release = (
         fparams[0], fparams[1], fparams[2], fparams[3], fparams[4], fparams[5]
     )  # fmt: skip
@@ -228,12 +229,6 @@ def run(
     goal_row = iv_ptr[goal + 1] - 1  # the goal's last safe interval
     n_states, n_heap, n_lazy = regs[R_STATES], regs[R_HEAP], regs[R_LAZY]
     found = regs[R_FOUND]
-    max_deg = 0
-    for v in range(len(indptr) - 1):
-        max_deg = max(max_deg, indptr[v + 1] - indptr[v])
-    max_iv = 0
-    for v in range(len(iv_ptr) - 1):
-        max_iv = max(max_iv, iv_ptr[v + 1] - iv_ptr[v])
     pops = 0
     status = EXHAUSTED
     t_out = 0.0
@@ -424,7 +419,7 @@ def warm_up() -> None:
     ptr = np.array([0, 1], dtype=np.int64)
     graph = (np.array([0, 0], dtype=np.int64), i1, f1, f1, ptr, np.zeros((1, 2)))
     edges = (np.full(1, np.inf), i1, i1, f1, f1)
-    ip = np.zeros(7, dtype=np.int64)
+    ip = np.zeros(9, dtype=np.int64)
     fp = np.zeros(6)
     states = (
         np.zeros((4, 2), dtype=np.int64),

@@ -48,7 +48,6 @@ from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGave
 from planner.intervals import (
     complement,
     grouped_gaps,
-    grouped_merge,
 )
 from planner.problem import KinematicLimits
 from planner.sight import Sight
@@ -97,16 +96,6 @@ _NO_SIGHT = Sight.build([]).arrays
 _Forbidden = tuple[np.ndarray, np.ndarray, int, int]
 
 
-@dataclass(frozen=True)
-class _Edges:
-    """A batch of straight edges out of one vertex."""
-
-    origins: np.ndarray  # (E, 2) [m]
-    dirs: np.ndarray  # (E, 2) unit directions
-    lengths: np.ndarray  # (E,) [m]
-    table: ProfileTable  # their rest-to-rest profiles
-
-
 @dataclass
 class EdgeProfiles:
     """Closed-form motion profiles of a graph's edges under one set of limits, lazily."""
@@ -137,13 +126,13 @@ class EdgeProfiles:
         return got
 
     def durations(self) -> np.ndarray:
-        """The motion time of every edge, in CSR order [s]: every row built (cached)."""
+        """The motion time of every edge, in CSR order [s] (cached: read only).
+
+        The closed form without the phase tables: the same numbers as the rows'
+        durations (a test checks), without building the rows.
+        """
         if self._all is None:
-            n = self.graph.n_vertices
-            for lo in range(0, n, PROFILE_BLOCK):
-                self.row(lo)
-            parts = [self._rows[v].duration for v in range(n)]
-            self._all = np.concatenate(parts) if parts else np.zeros(0)
+            self._all = rest_to_rest_durations(self.graph.adjacency.data, self.limits)
         return self._all
 
     def time_to_go(self, goal: int) -> np.ndarray:
@@ -162,7 +151,7 @@ class EdgeProfiles:
         """The graph weighted by motion time, shrunk by 1e-9 (a safe heuristic) [s]."""
         if self._durations is None:
             adj = self.graph.adjacency.copy()
-            adj.data = rest_to_rest_durations(adj.data, self.limits) * (1.0 - 1e-9)
+            adj.data = self.durations() * (1.0 - 1e-9)
             self._durations = adj
         return self._durations
 
@@ -190,7 +179,7 @@ def certification_margin(
 class _SearchArrays:
     """The compiled search's arrays (:func:`planner.search_loop.run`), grown on demand."""
 
-    def __init__(self, n_intervals: int, room: int = 256) -> None:
+    def __init__(self, n_intervals: int, room: int) -> None:
         self.s_int = np.zeros((room, 2), dtype=np.int64)  # vertex, interval index
         self.s_flt = np.zeros((room, 2))  # arrival, departure from the parent
         self.s_par = np.zeros(room, dtype=np.int64)
@@ -485,9 +474,10 @@ class SafeIntervalPlanner:
     def _compiled_batch(
         self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_batch_forbidden` in one compiled pass, the same numbers.
+        """Forbidden departures of the edges ``idx`` out of ``u`` in one compiled pass.
 
-        See :func:`planner.kernels.batch_forbidden`.
+        See :func:`planner.kernels.batch_forbidden` (``tests/reference.py`` has the
+        same step by step).
         """
         nbr, lens = self.graph.neighbors(u)
         sight = self.sight
@@ -517,125 +507,6 @@ class SafeIntervalPlanner:
             traffic._tables,
             traffic.fronts(self.headway),
         )
-
-    def _batch_forbidden(
-        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Forbidden departures of the edges ``idx`` out of ``u``, separation and tether.
-
-        Step by step (the edges, :meth:`_separation_forbidden`, :meth:`_tether_forbidden`
-        and the merge): the search runs :meth:`_compiled_batch`, which tests compare
-        with this, number for number.
-
-        Returns:
-            (E + 1,) where each edge's rows start, merged intervals (n, 2).
-        """
-        nbr, lens = self.graph.neighbors(u)
-        ws, lengths = nbr[idx], lens[idx]
-        pts = self.graph.points
-        origins = np.repeat(pts[u][None], len(ws), axis=0)
-        edges = _Edges(
-            origins,
-            (pts[ws] - origins) / np.maximum(lengths, 1e-300)[:, None],
-            lengths,
-            self.profiles_from(u).subset(idx),
-        )
-        groups, parts = [], []
-        blocked = np.zeros(len(ws), dtype=bool)  # closed for good by parked robots
-        if len(self.traffic.seg_len):
-            blocked, g, forb = self._separation_forbidden(edges, traffic, t_from)
-            groups.append(g)
-            parts.append(forb)
-        if self._tethered:
-            tethers = self._tether_traffic.after(t_from)
-            g, forb = self._tether_forbidden(edges, blocked, tethers, t_from)
-            groups.append(g)
-            parts.append(forb)
-        if blocked.any():
-            groups.append(np.flatnonzero(blocked))
-            parts.append(np.tile([-np.inf, np.inf], (int(blocked.sum()), 1)))
-        if parts:
-            g, forb = grouped_merge(np.concatenate(groups), np.concatenate(parts))
-        else:
-            g, forb = np.zeros(0, np.int64), np.zeros((0, 2))
-        return kernels.group_cuts(g, len(ws)), forb
-
-    def _separation_forbidden(
-        self, e: _Edges, traffic: Traffic, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Departures that bring the robot too close to someone, per edge.
-
-        Each edge is cut into pieces of :data:`BLOCK_TIME` of motion; while on a
-        piece the robot is somewhere on it, so a traffic robot closer than the
-        separation to the robot is closer to the piece: its occupancy of the
-        piece's capsule, shifted by the piece's time window, bounds the
-        forbidden departures exactly (no sampling margin).
-
-        An edge passing a robot's final position (where it stays from its arrival
-        on; a robot that never moves from time 0) is closed for good from then
-        less the time to pass it: when that is at or before ``t_from``, the edge
-        is not evaluated further. Robot r stays at its final position g from its
-        arrival A on; a piece k of an edge within the separation of g is then
-        occupied from A on, so departures from A - t1[k] on are forbidden (the
-        full evaluation forbids them too, from no later): the edge is closed from
-        the latest such piece at that.
-
-        Traffic segments are paired with the edges whose capsules they meet
-        (bounding boxes first), and with the pieces of each edge overlapping
-        that chord, less the pieces only departures before ``t_from`` could meet
-        there (the segment's robot has left the edge's neighbourhood by then):
-        the cost grows with the encounters, not with pieces × segments. The
-        pieces of one edge passing one segment come in a row: their chains of
-        overlapping intervals are merged. All in one compiled pass
-        (:func:`planner.kernels.separation_forbidden`).
-
-        Returns:
-            (edges closed for every departure from ``t_from`` on (E,), edge of
-            each interval, forbidden departure intervals).
-        """
-        return kernels.separation_forbidden(
-            e.origins, e.dirs, e.lengths, e.table.columns, *self._separation_args(traffic, t_from)
-        )
-
-    def _tether_forbidden(
-        self, e: _Edges, blocked: np.ndarray, traffic: Traffic, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Departures after which the robot is out of reach of every tether robot, per edge.
-
-        ``blocked`` (E,) marks edges forbidden anyway for every departure ≥ ``t_from``:
-        they are not evaluated (and get no intervals here).
-
-        Returns:
-            (edge of each interval, forbidden departure intervals).
-        """
-        # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
-        vmax = self.limits.max_velocity
-        steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
-        pe, t0, t1, a0, a1, k, seg, a_lo, a_hi = kernels.tether_pieces(
-            e.origins,
-            e.dirs,
-            e.lengths,
-            e.table.columns,
-            steps,
-            self._reach,
-            blocked,
-            t_from,
-            traffic.columns,
-            traffic._tables,
-        )
-        if self.sight is not None and len(k):
-            # the robot is within half a piece (≤ TETHER_MARGIN) of its middle
-            mid = (a0[k] + a1[k]) / 2
-            at = e.origins[pe[k]] + mid[:, None] * e.dirs[pe[k]]
-            vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
-            k, seg = k[vis], seg[vis]
-        inr = traffic.arc_times(seg, a_lo, a_hi)
-        # a piece's window [t + t0, t + t1] must lie within the in-range times
-        # (a piece left without in-range times is out of range for good: all forbidden)
-        gi, gaps = grouped_gaps(k, inr, len(pe), lo=0.0)
-        keep = ~blocked[pe[gi]]
-        gi, gaps = gi[keep], gaps[keep]
-        return pe[gi], gaps - np.stack([t1[gi], t0[gi]], axis=1)
 
     def _visible(
         self,
@@ -724,8 +595,13 @@ class SafeIntervalPlanner:
         timed = deadline < np.inf
         turns = self.turn_limits is not None
         graph = (self._indptr, self._neighbours, self._durations, hv, iv_ptr, iv)
+        room_needed = (
+            int(np.diff(self._indptr).max(initial=0)),
+            int(np.diff(iv_ptr).max(initial=0)),
+        )
         iparams = np.array(
-            [start, goal, max_states, turns, wait_aware, timed, TICK_POPS], dtype=np.int64
+            [start, goal, max_states, turns, wait_aware, timed, TICK_POPS, *room_needed],
+            dtype=np.int64,
         )
         fparams = np.array(
             [settle, h0, self.delay_tolerance, before, max_evaluations, release], dtype=float

@@ -1,4 +1,4 @@
-"""Array (numpy) forms of the planner's compiled conflict queries: the tests' reference.
+"""Array (numpy) and Python forms of the planner's compiled loops: the tests' reference.
 
 The search runs the compiled passes of :mod:`planner.kernels`; these are the array
 expressions they replaced (the planner's own code before them): ``test_sipp_batch``
@@ -10,14 +10,17 @@ from __future__ import annotations
 
 import heapq
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from planner import kernels
 from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
 from planner.geometry import disc_chords, point_segment_distance
-from planner.intervals import earliest_free_in, grouped_gaps
+from planner.intervals import earliest_free_in, grouped_gaps, grouped_merge
 from planner.sight import Sight
+from planner.sipp import TETHER_MARGIN
 from planner.timing import ProfileTable
 from planner.traffic import Traffic
 
@@ -581,3 +584,136 @@ def _reconstruct(
             deps.append(dep)
         sid = parent
     return verts[::-1], deps[::-1]
+
+
+@dataclass(frozen=True)
+class Edges:
+    """A batch of straight edges out of one vertex."""
+
+    origins: np.ndarray  # (E, 2) [m]
+    dirs: np.ndarray  # (E, 2) unit directions
+    lengths: np.ndarray  # (E,) [m]
+    table: ProfileTable  # their rest-to-rest profiles
+
+
+def batch_forbidden(
+    self: Any, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forbidden departures of the edges ``idx`` out of ``u``, separation and tether.
+
+    ``self`` is the planner. Step by step (the edges, :func:`separation_forbidden`,
+    :func:`tether_forbidden` and the merge: the search's code until stop 22); the
+    search runs :meth:`planner.sipp.SafeIntervalPlanner._compiled_batch`, which the
+    tests compare with this, number for number.
+
+    Returns:
+        (E + 1,) where each edge's rows start, merged intervals (n, 2).
+    """
+    nbr, lens = self.graph.neighbors(u)
+    ws, lengths = nbr[idx], lens[idx]
+    pts = self.graph.points
+    origins = np.repeat(pts[u][None], len(ws), axis=0)
+    edges = Edges(
+        origins,
+        (pts[ws] - origins) / np.maximum(lengths, 1e-300)[:, None],
+        lengths,
+        self.profiles_from(u).subset(idx),
+    )
+    groups, parts = [], []
+    blocked = np.zeros(len(ws), dtype=bool)  # closed for good by parked robots
+    if len(self.traffic.seg_len):
+        blocked, g, forb = separation_forbidden(self, edges, traffic, t_from)
+        groups.append(g)
+        parts.append(forb)
+    if self._tethered:
+        tethers = self._tether_traffic.after(t_from)
+        g, forb = tether_forbidden(self, edges, blocked, tethers, t_from)
+        groups.append(g)
+        parts.append(forb)
+    if blocked.any():
+        groups.append(np.flatnonzero(blocked))
+        parts.append(np.tile([-np.inf, np.inf], (int(blocked.sum()), 1)))
+    if parts:
+        g, forb = grouped_merge(np.concatenate(groups), np.concatenate(parts))
+    else:
+        g, forb = np.zeros(0, np.int64), np.zeros((0, 2))
+    return kernels.group_cuts(g, len(ws)), forb
+
+
+def separation_forbidden(
+    self: Any, e: Edges, traffic: Traffic, t_from: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Departures that bring the robot too close to someone, per edge.
+
+    Each edge is cut into pieces of :data:`planner.sipp.BLOCK_TIME` of motion; while on a
+    piece the robot is somewhere on it, so a traffic robot closer than the
+    separation to the robot is closer to the piece: its occupancy of the
+    piece's capsule, shifted by the piece's time window, bounds the
+    forbidden departures exactly (no sampling margin).
+
+    An edge passing a robot's final position (where it stays from its arrival
+    on; a robot that never moves from time 0) is closed for good from then
+    less the time to pass it: when that is at or before ``t_from``, the edge
+    is not evaluated further. Robot r stays at its final position g from its
+    arrival A on; a piece k of an edge within the separation of g is then
+    occupied from A on, so departures from A - t1[k] on are forbidden (the
+    full evaluation forbids them too, from no later): the edge is closed from
+    the latest such piece at that.
+
+    Traffic segments are paired with the edges whose capsules they meet
+    (bounding boxes first), and with the pieces of each edge overlapping
+    that chord, less the pieces only departures before ``t_from`` could meet
+    there (the segment's robot has left the edge's neighbourhood by then):
+    the cost grows with the encounters, not with pieces × segments. The
+    pieces of one edge passing one segment come in a row: their chains of
+    overlapping intervals are merged. All in one compiled pass
+    (:func:`planner.kernels.separation_forbidden`).
+
+    Returns:
+        (edges closed for every departure from ``t_from`` on (E,), edge of
+        each interval, forbidden departure intervals).
+    """
+    return kernels.separation_forbidden(
+        e.origins, e.dirs, e.lengths, e.table.columns, *self._separation_args(traffic, t_from)
+    )
+
+
+def tether_forbidden(
+    self: Any, e: Edges, blocked: np.ndarray, traffic: Traffic, t_from: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Departures after which the robot is out of reach of every tether robot, per edge.
+
+    ``blocked`` (E,) marks edges forbidden anyway for every departure ≥ ``t_from``:
+    they are not evaluated (and get no intervals here).
+
+    Returns:
+        (edge of each interval, forbidden departure intervals).
+    """
+    # range is metres, not centimetres: pieces of 2 TETHER_MARGIN of motion
+    vmax = self.limits.max_velocity
+    steps = np.where(blocked, 1, np.ceil(e.table.duration * vmax / (2 * TETHER_MARGIN)))
+    pe, t0, t1, a0, a1, k, seg, a_lo, a_hi = kernels.tether_pieces(
+        e.origins,
+        e.dirs,
+        e.lengths,
+        e.table.columns,
+        steps,
+        self._reach,
+        blocked,
+        t_from,
+        traffic.columns,
+        traffic._tables,
+    )
+    if self.sight is not None and len(k):
+        # the robot is within half a piece (≤ TETHER_MARGIN) of its middle
+        mid = (a0[k] + a1[k]) / 2
+        at = e.origins[pe[k]] + mid[:, None] * e.dirs[pe[k]]
+        vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
+        k, seg = k[vis], seg[vis]
+    inr = traffic.arc_times(seg, a_lo, a_hi)
+    # a piece's window [t + t0, t + t1] must lie within the in-range times
+    # (a piece left without in-range times is out of range for good: all forbidden)
+    gi, gaps = grouped_gaps(k, inr, len(pe), lo=0.0)
+    keep = ~blocked[pe[gi]]
+    gi, gaps = gi[keep], gaps[keep]
+    return pe[gi], gaps - np.stack([t1[gi], t0[gi]], axis=1)

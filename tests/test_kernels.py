@@ -160,7 +160,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
     """The compiled separation pass forbids exactly what the array steps forbid
     (pieces, edge_piece_ranges, arc tables, windows), and closes an edge only where
     a parked robot forbids every departure from t_from on."""
-    from planner.sipp import BLOCK_TIME, SafeIntervalPlanner, _Edges
+    from planner.sipp import BLOCK_TIME, SafeIntervalPlanner
     from tests.test_sipp_batch import _random_graph, _random_traffic
 
     rng = np.random.default_rng(11)
@@ -176,10 +176,10 @@ def test_separation_kernel_equals_the_array_composition(headway):
         for u in range(4):
             nbr, lengths = g.neighbors(u)
             o = np.repeat(g.points[u][None], len(nbr), axis=0)
-            e = _Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
+            e = ref.Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
             for t_from in (0.0, 6.0, 20.0):
                 view = traffic.after(t_from)
-                closed, edge, forb = sipp._separation_forbidden(e, view, t_from)
+                closed, edge, forb = ref.separation_forbidden(sipp, e, view, t_from)
                 pe, t0, t1, a0, a1 = ref.pieces(e.table, np.ceil(e.table.duration / BLOCK_TIME))
                 dist = np.broadcast_to(sipp._sep_cert[None], (len(lengths), len(sep)))
                 extra = None
@@ -221,7 +221,7 @@ def test_separation_kernel_equals_the_array_composition(headway):
 def test_tether_kernel_equals_the_array_composition():
     """The compiled tether pass cuts the same pieces and returns the same lens ranges
     as ``_pieces`` and ``edge_piece_ranges(lens=True)``, skipped edges left out."""
-    from planner.sipp import SafeIntervalPlanner, _Edges
+    from planner.sipp import SafeIntervalPlanner
     from tests.test_sipp_batch import _random_graph, _random_traffic
 
     rng = np.random.default_rng(13)
@@ -235,7 +235,7 @@ def test_tether_kernel_equals_the_array_composition():
         for u in range(3):
             nbr, lengths = g.neighbors(u)
             o = np.repeat(g.points[u][None], len(nbr), axis=0)
-            e = _Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
+            e = ref.Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
             skip = rng.random(len(nbr)) < 0.2
             steps = np.where(skip, 1, np.ceil(e.table.duration * 1.0 / 0.3))
             tab = e.table

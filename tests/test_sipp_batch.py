@@ -195,7 +195,7 @@ def _compare_batches(rng, g, sipp, compiled, trial):
             if trial % 2:
                 idx = np.sort(idx)
             cut_a, forb_a = compiled(sipp, u, idx, tr, t_from)
-            cut_b, forb_b = sipp._batch_forbidden(u, idx, tr, t_from)
+            cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
             assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
             rows += len(forb_a)
             closed += int(np.sum(np.isinf(forb_a[:, 0]) & np.isinf(forb_a[:, 1])))
