@@ -618,6 +618,7 @@ def _pair_pieces(
     seg_s0: np.ndarray,
     start: np.ndarray,
     p_t0: np.ndarray,
+    p_t1: np.ndarray,
     p_a0: np.ndarray,
     p_a1: np.ndarray,
     span_l: float,
@@ -629,6 +630,8 @@ def _pair_pieces(
     first: int,
     end: int,
     ahead: float,
+    fronts: np.ndarray,
+    horizon: float,
 ) -> tuple[int, int]:
     """The pieces k0 .. k1 - 1 of edge e that segment sg can come within ``reach`` of.
 
@@ -637,7 +640,11 @@ def _pair_pieces(
     starting (since departure) after the last time the segment's robot is
     near the edge less ``t_from`` (they only matter for earlier departures);
     an empty range when the capsule misses the edge (the array form's
-    searches over offset keys repeated, rounding included).
+    searches over offset keys repeated, rounding included). With a finite
+    ``horizon``, less the pieces ending so early that every departure they
+    forbid is at or after it: the robot reaches (its braking room with a
+    headway: ``fronts``) the edge's neighbourhood at W at the earliest, so a
+    piece ending at t1 forbids departures from W - t1 on at the earliest.
     """
     ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
     lo, hi = capsule_chord(
@@ -649,18 +656,26 @@ def _pair_pieces(
     base = float(e) * span_l
     k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo - ahead, False)
     k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
-    if t_from > -INF:
+    if t_from > -INF or horizon < INF:
         n_lo, n_hi = capsule_chord(
             seg_a[sg, 0], seg_a[sg, 1], seg_units[sg, 0], seg_units[sg, 1], seg_len[sg],
             ox, oy, ux, uy, ln, reach,
         )  # fmt: skip
         last = INF
+        near = -INF
         if n_lo <= n_hi:
             s0 = seg_s0[sg]
-            last = _arc_window(t, s, s, off, first, end, s0 + n_lo, s0 + n_hi, -1, -1)[1]
-        cut = min(max(last - t_from, -0.5), t_span - 0.5)
-        base = float(e) * t_span
-        k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
+            # the lower end a micrometre early: the pieces' chords lie within this one
+            # up to round-off
+            near, last, _, _ = _arc_window(
+                t, fronts, s, off, first, end, s0 + n_lo - 1e-6, s0 + n_hi, -1, -1
+            )
+        if t_from > -INF:
+            cut = min(max(last - t_from, -0.5), t_span - 0.5)
+            base = float(e) * t_span
+            k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
+        if horizon < INF and near > -INF:
+            k0 = _first_reaching(p_t1, k0, max(k0, k1), 0.0, near - horizon - 1e-9, True)
     return k0, k1
 
 
@@ -679,6 +694,7 @@ def separation_forbidden(
     segs: Segments,
     tables: Tables,
     fronts: np.ndarray,
+    horizon: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Departures of a batch of edges that bring the robot too close to someone.
 
@@ -765,7 +781,7 @@ def separation_forbidden(
     out = np.empty((cap, 2))
     m = 0
     for e in range(n_edges):
-        if closed[e]:
+        if closed[e] or horizon[e] <= t_from:
             continue
         grow = 0.0
         for r in range(len(sep)):
@@ -780,8 +796,8 @@ def separation_forbidden(
             reach = sep[r] if sep[r] > 0 else 0.0
             k0, k1 = _pair_pieces(
                 e, sg, reach, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
-                seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r], most[e],
+                seg_s0, start, p_t0, p_t1, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
+                first[r], end[r], most[e], fronts, horizon[e],
             )  # fmt: skip
             # each piece's capsule against the segment; chains of overlapping rows merged
             d0 = sep[r]
@@ -928,6 +944,31 @@ def _merged_per_edge(
 
 
 @njit(cache=True)
+def _with_horizon(
+    g: np.ndarray, forb: np.ndarray, closed: np.ndarray, horizon: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Intervals ``forb`` of edges ``g`` and, per edge not closed, [``horizon``, inf]."""
+    n = 0
+    for k in range(len(closed)):
+        if not closed[k] and horizon[k] < INF:
+            n += 1
+    if n == 0:
+        return g, forb
+    g_all = np.empty(len(g) + n, dtype=np.int64)
+    iv_all = np.empty((len(g) + n, 2))
+    g_all[: len(g)] = g
+    iv_all[: len(g)] = forb
+    m = len(g)
+    for k in range(len(closed)):
+        if not closed[k] and horizon[k] < INF:
+            g_all[m] = k
+            iv_all[m, 0] = horizon[k]
+            iv_all[m, 1] = INF
+            m += 1
+    return g_all, iv_all
+
+
+@njit(cache=True)
 def batch_forbidden(
     edges: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, Profiles],
     separation: tuple[
@@ -941,6 +982,8 @@ def batch_forbidden(
     tether_segs: Segments,
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    before: float,
+    time_to_go: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Forbidden departures of the edges ``idx`` out of ``u``: separation and tether.
 
@@ -960,7 +1003,19 @@ def batch_forbidden(
     obstacles (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays)
     leave of them seen from each piece's middle (:func:`sight_pieces`), their
     times (the arc tables), and the departures whose piece windows leave
-    them; everything merged per edge. The same numbers as those steps one by one.
+    them; everything merged per edge. The same numbers as those steps one by one
+    when ``before`` is inf.
+
+    With a finite ``before`` (the search's bound), a departure at τ along edge
+    k (motion time d, to a vertex with ``time_to_go`` h) cannot lead to a plan:
+    every state it reaches has a key of τ + d + h or more, and the search stops
+    at the first key at or after ``before``. Those departures, from the
+    horizon ``before`` - d - h on (a nanosecond later against round-off), are
+    forbidden instead of evaluated: the search expands the same states, and
+    traffic passing the edge only later is never looked at
+    (:func:`_pair_pieces`); the tether of an edge whose horizon is at or before
+    ``t_from`` is not evaluated either. From ``t_from`` on the result is the
+    steps' with [horizon, inf] added to each edge.
 
     Returns:
         (E + 1,) where each edge's intervals start (edge k: rows ``cut[k]`` to
@@ -972,15 +1027,25 @@ def batch_forbidden(
     g_sep = np.empty(0, dtype=np.int64)
     f_sep = np.empty((0, 2))
     t_from, tables = separation[4], separation[7]
+    horizon = np.full(n_e, INF)
+    if before < INF:
+        nbr, idx = edges[2], edges[4]
+        for k in range(n_e):
+            horizon[k] = before - (prof[5][k] + time_to_go[nbr[idx[k]]]) + 1e-9
     if separate:
-        closed, g_sep, f_sep = separation_forbidden(origins, dirs, lengths, prof, *separation)
+        closed, g_sep, f_sep = separation_forbidden(
+            origins, dirs, lengths, prof, *separation, horizon
+        )
+    g_sep, f_sep = _with_horizon(g_sep, f_sep, closed, horizon)
     if not tethered:
         return _merged_per_edge(g_sep, f_sep, closed)
     steps = np.empty(n_e)
+    skip = np.empty(n_e, dtype=np.bool_)  # forbidden anyway from t_from on
     for k in range(n_e):
-        steps[k] = 1.0 if closed[k] else math.ceil(prof[5][k] * speed / piece)
+        skip[k] = closed[k] or horizon[k] <= t_from
+        steps[k] = 1.0 if skip[k] else math.ceil(prof[5][k] * speed / piece)
     pe, p_t0, p_t1, a0, a1, kk, sg, a_lo, a_hi = tether_pieces(
-        origins, dirs, lengths, prof, steps, reach, closed, t_from, tether_segs, tables
+        origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables
     )
     seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _ = tether_segs
     if sight and len(kk):
@@ -1094,8 +1159,8 @@ def tether_pieces(
             d = reach[r]
             k0, k1 = _pair_pieces(
                 e, sg, d, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
-                seg_s0, start, p_t0, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r], 0.0,
+                seg_s0, start, p_t0, p_t1, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
+                first[r], end[r], 0.0, s, INF,
             )  # fmt: skip
             ax, ay, sx, sy, sl = (
                 seg_a[sg, 0],
@@ -1324,7 +1389,7 @@ def warm_up() -> float:
     prof = (f7, f7, f7, f7, f7, f1, f1)
     segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
-    separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
+    separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1, f1)
     # neighbours come as a sparse matrix's int32 indices
     nbr = np.zeros(1, dtype=np.int32)
     idx = edge_batch(np.ones(1), 0.0, 0, f1, f1, nbr, 12)
@@ -1334,7 +1399,10 @@ def warm_up() -> float:
     separation = (0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
     edges = (f2, 0, nbr, f1, idx, prof)
     for tethered, sight in ((False, False), (True, False), (True, True)):
-        batch_forbidden(edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs)
+        for before in (INF, 1.0):
+            batch_forbidden(
+                edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs, before, f1
+            )
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)

@@ -15,7 +15,12 @@ computes, and is then resumed where it stopped:
 
 It does what the Python loop before it did, in the same order with the same
 floating-point operations, so the plans are the same numbers; the Python loop
-is kept in ``tests/reference.py`` and the tests compare the two.
+is kept in ``tests/reference.py`` and the tests compare the two. With a bound
+``before``, an arrival that cannot lead to a plan before it (arrival plus time
+to go at or after it) does not become a state (in both loops): the batch
+evaluation then need not look past each edge's horizon (see
+:func:`planner.kernels.batch_forbidden`), and a bounded search whose heap runs
+empty fails as arriving too late.
 
 Heap items are (key, waits, time to go, kind, state, neighbour position), in
 that lexicographic order; no two are equal (a state is pushed once, a lazy edge
@@ -353,6 +358,8 @@ def run(
             if np.isnan(t_dep):
                 continue
             arr = t_dep + d
+            if arr + h >= before:
+                continue  # it cannot lead to a plan before the bound: not a state
             if arr < best[row] - 1e-12:
                 best[row] = arr
                 q = n_states

@@ -350,6 +350,7 @@ class SafeIntervalPlanner:
             np.array([p.arrival_time for p in self.traffic.paths]),
         )
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
+        self._before = np.inf  # the bound of the search running (plan()), else inf
         # the edge cache, per edge in CSR order: the departure time from which its
         # forbidden departures are exact (inf: not evaluated), and the rows of those
         # merged departures in the pool (starts, ends; the first _pool_n rows used)
@@ -493,7 +494,9 @@ class SafeIntervalPlanner:
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
         )
-        return kernels.batch_forbidden(edges, self._separation_args(traffic, t_from), *tether)
+        return kernels.batch_forbidden(
+            edges, self._separation_args(traffic, t_from), *tether, self._before, self._h
+        )
 
     def _separation_args(self, traffic: Traffic, t_from: float) -> tuple:
         """The separation's arguments of the compiled passes, from ``t_from`` on."""
@@ -620,47 +623,61 @@ class SafeIntervalPlanner:
         regs[search_loop.R_STATES] = regs[search_loop.R_HEAP] = 1
         regs[search_loop.R_FOUND] = -1
         out = np.zeros(3, dtype=np.int64)
-        while True:
-            regs[search_loop.R_EVALS] = self.edge_evaluations
-            pool = self._pool
-            status, t_from = search_loop.run(
-                graph,
-                (self._valid, self._first, self._end, pool[0], pool[1]),
-                iparams,
-                fparams,
-                free_from,
-                room.states,
-                room.heap,
-                room.lazy,
-                room.turns,
-                (room.best, room.closed),
-                regs,
-                out,
-            )
-            if status in (search_loop.FOUND, search_loop.EXHAUSTED):
-                break
-            if status == search_loop.TOO_LATE:
-                raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
-            if status == search_loop.GAVE_UP:
-                raise SearchGaveUp(
-                    self.robot, f"its search gave up after {max_evaluations:.0f} edge evaluations"
+        # while it runs, departures that cannot lead to a plan before the bound are
+        # forbidden instead of evaluated (kernels.batch_forbidden): the cache then holds
+        # them, and is emptied after it
+        self._before = before
+        try:
+            while True:
+                regs[search_loop.R_EVALS] = self.edge_evaluations
+                pool = self._pool
+                status, t_from = search_loop.run(
+                    graph,
+                    (self._valid, self._first, self._end, pool[0], pool[1]),
+                    iparams,
+                    fparams,
+                    free_from,
+                    room.states,
+                    room.heap,
+                    room.lazy,
+                    room.turns,
+                    (room.best, room.closed),
+                    regs,
+                    out,
                 )
-            if timed and time.perf_counter() > deadline:
-                raise OutOfTime(self.robot, "its search ran out of the time budget")
-            if status == search_loop.EVALUATE:
-                self._evaluate_from(int(out[0]), int(out[2]), t_from)
-            elif status == search_loop.TURNS:
-                sid = int(out[0])
-                u, parent = int(room.s_int[sid, 0]), int(room.s_par[sid])
-                to = g.neighbors(u)[0]
-                came = int(room.s_int[parent, 0]) if parent >= 0 else -1
-                room.add_turns(sid, self._turns(u, came, to), regs)
-            elif status == search_loop.GROW:
-                room.grow()
-        sid = int(out[0])
-        if sid >= 0:
-            return room.reconstruct(sid)
-        raise self._no_path()
+                if status in (search_loop.FOUND, search_loop.EXHAUSTED):
+                    break
+                if status == search_loop.TOO_LATE:
+                    raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
+                if status == search_loop.GAVE_UP:
+                    raise SearchGaveUp(
+                        self.robot,
+                        f"its search gave up after {max_evaluations:.0f} edge evaluations",
+                    )
+                if timed and time.perf_counter() > deadline:
+                    raise OutOfTime(self.robot, "its search ran out of the time budget")
+                if status == search_loop.EVALUATE:
+                    self._evaluate_from(int(out[0]), int(out[2]), t_from)
+                elif status == search_loop.TURNS:
+                    sid = int(out[0])
+                    u, parent = int(room.s_int[sid, 0]), int(room.s_par[sid])
+                    to = g.neighbors(u)[0]
+                    came = int(room.s_int[parent, 0]) if parent >= 0 else -1
+                    room.add_turns(sid, self._turns(u, came, to), regs)
+                elif status == search_loop.GROW:
+                    room.grow()
+            sid = int(out[0])
+            if sid >= 0:
+                return room.reconstruct(sid)
+            if before < np.inf and regs[search_loop.R_HEAP] == 0:
+                # departures past the horizon never became states: running out of them
+                # shows that no plan arrives before the bound (maybe none at all)
+                raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
+            raise self._no_path()
+        finally:
+            if before < np.inf:
+                self._before = np.inf
+                self._valid[:] = np.inf
 
     def _no_path(self) -> PlanningFailed:
         """The failure of a search that ran out of states to explore."""

@@ -426,6 +426,11 @@ def sipp_search(self: Any, start: int, goal: int, **limits: Any) -> tuple[list[i
     checks before the loop are run first
     (:meth:`planner.sipp.SafeIntervalPlanner._search_setup`). The compiled loop
     (:mod:`planner.search_loop`) must give the same plans, number for number.
+    Since stop 24 an arrival that cannot lead to a plan before ``before`` is not
+    a state here either, and a bounded search that runs out of states fails as
+    too late; its evaluations have no horizon (``self._before`` stays inf), so
+    comparing the loops also checks that the compiled search's horizon changes
+    nothing.
     """
     max_states = limits.get("max_states", 200_000)
     before = limits.get("before", np.inf)
@@ -559,6 +564,8 @@ def sipp_search(self: Any, start: int, goal: int, **limits: Any) -> tuple[list[i
             if t_dep is None:
                 continue
             arr = t_dep + dur
+            if arr + h >= before:
+                continue  # it cannot lead to a plan before the bound: not a state
             if arr < best.get((tgt, j), np.inf) - 1e-12:
                 best[(tgt, j)] = arr
                 states.append((tgt, j, arr, sid, t_dep))
@@ -569,6 +576,9 @@ def sipp_search(self: Any, start: int, goal: int, **limits: Any) -> tuple[list[i
                         found = len(states) - 1
     if found >= 0:
         return _reconstruct(states, found)
+    if before < np.inf and not heap:
+        # as the compiled loop says it (its horizon may end a bounded search this way)
+        raise PlanningFailed(self.robot, f"it cannot arrive before {before:.3f} s")
     raise self._no_path()
 
 
@@ -673,8 +683,14 @@ def separation_forbidden(
         (edges closed for every departure from ``t_from`` on (E,), edge of
         each interval, forbidden departure intervals).
     """
+    no_horizon = np.full(len(e.lengths), np.inf)
     return kernels.separation_forbidden(
-        e.origins, e.dirs, e.lengths, e.table.columns, *self._separation_args(traffic, t_from)
+        e.origins,
+        e.dirs,
+        e.lengths,
+        e.table.columns,
+        *self._separation_args(traffic, t_from),
+        no_horizon,
     )
 
 

@@ -250,6 +250,48 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
     assert n_rows > 100 and closed > 0
 
 
+@pytest.mark.parametrize("tethered", [False, True])
+def test_a_bounded_search_forbids_departures_past_its_horizon(tethered):
+    """While a search bounded by B runs, a batch forbids every departure of an edge from
+    its horizon B - d - h(w) (+1 ns) on (d its motion time, h the time to go from its
+    end) instead of evaluating it: from t_from on, it allows exactly the departures the
+    full evaluation (the step-by-step composition) allows before the horizon."""
+    from planner.intervals import complement
+
+    rng = np.random.default_rng(31 + tethered)
+    before_t_from = within = 0
+    for _ in range(6):
+        traffic, lim = _random_traffic(rng, 6)
+        g = _random_graph(rng)
+        sep = rng.uniform(0.3, 0.9, len(traffic))
+        tether = (rng.random(len(traffic)) < 0.6) & tethered
+        tether[0] = tethered
+        for headway in (0.0, 0.6):
+            sipp = SafeIntervalPlanner(g, lim, traffic, sep, tether, 3.5, headway=headway)
+            sipp._h = sipp.time_to_go(int(rng.integers(g.n_vertices)))
+            for u in range(4):
+                nbr = g.neighbors(u)[0]
+                for t_from in (0.0, 4.0, 11.0):
+                    tr = sipp.traffic.after(t_from)
+                    for before in (8.0, 15.0, 30.0):
+                        idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
+                        sipp._before = before
+                        cut_a, forb_a = sipp._compiled_batch(u, idx, tr, t_from)
+                        sipp._before = np.inf
+                        cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
+                        d = sipp.profiles_from(u).duration[idx]
+                        horizon = before - (d + sipp._h[nbr[idx]]) + 1e-9
+                        for k, hz in enumerate(horizon.tolist()):
+                            a = forb_a[cut_a[k] : cut_a[k + 1]]
+                            b = np.vstack([forb_b[cut_b[k] : cut_b[k + 1]], [[hz, np.inf]]])
+                            assert np.array_equal(
+                                complement(a, lo=t_from), complement(b, lo=t_from)
+                            ), (u, t_from, before, k)
+                            before_t_from += hz <= t_from
+                            within += t_from < hz < np.inf
+    assert before_t_from > 20 and within > 100
+
+
 def test_edge_profiles_built_in_blocks_equal_row_by_row():
     rng = np.random.default_rng(22)
     g = _random_graph(rng)
