@@ -23,8 +23,6 @@ import time
 import numpy as np
 from numba import njit
 
-from planner import search_loop
-
 INF = math.inf
 
 #: A profile table's columns (t0, p0, v0, a0, jerk, duration, length):
@@ -1390,8 +1388,8 @@ def warm_up() -> float:
     segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
     separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1, f1)
-    # neighbours come as a sparse matrix's int32 indices
-    nbr = np.zeros(1, dtype=np.int32)
+    # the search's neighbours are int64 (the graph's CSR indices converted)
+    nbr = i1
     idx = edge_batch(np.ones(1), 0.0, 0, f1, f1, nbr, 12)
     group_cuts(i1, 1)
     o3 = np.zeros((1, 3, 2))
@@ -1409,5 +1407,7 @@ def warm_up() -> float:
     grouped_merge(i1, f2)
     point_ranges(f2, f2, f2, f1, np.zeros((1, 4)), f1)
     sight_pieces(f2, f2, f2, f1, f1, f1, o3, i1, o3, f2, np.zeros((1, 4)), f1)
+    from planner import search_loop  # it imports this module
+
     search_loop.warm_up()
     return time.perf_counter() - t0

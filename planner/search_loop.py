@@ -1,17 +1,19 @@
 """The safe-interval search's loop, compiled (numba).
 
 :meth:`planner.sipp.SafeIntervalPlanner.plan` keeps its search here: the heap,
-the states, the lazy edges and the relaxation of an edge's arrivals, over
-arrays. The loop returns to Python whenever it needs something only Python
-computes, and is then resumed where it stopped:
+the states, the lazy edges, the relaxation of an edge's arrivals and, since
+stop 24, the batch evaluation of an edge's forbidden departures
+(:func:`evaluate`: :func:`planner.kernels.batch_forbidden` into the edge
+cache's arrays), over arrays. The loop returns to Python whenever it needs
+something only Python computes, and is then resumed where it stopped:
 
-- an edge's forbidden departures from some time (:data:`EVALUATE`): the batch
-  evaluation (:meth:`planner.sipp.SafeIntervalPlanner._evaluate_from`) writes
-  them into the edge cache's arrays;
 - the in-place turns of a robot that must face its direction of travel
   (:data:`TURNS`: Ruckig profiles, cached);
-- more room in its arrays (:data:`GROW`), and every so many pops when the
-  search has a deadline (:data:`TICK`: the clock).
+- the closed-form profiles of a block of vertices' edges (:data:`PROFILES`,
+  built once per graph and limits);
+- more room in its arrays (:data:`GROW`) or in the edge cache's pool
+  (:data:`POOL`), and every so many pops when the search has a deadline
+  (:data:`TICK`: the clock).
 
 It does what the Python loop before it did, in the same order with the same
 floating-point operations, so the plans are the same numbers; the Python loop
@@ -29,14 +31,26 @@ once), so the pops follow the same sequence as Python's ``heapq``.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
+
+from planner.kernels import Segments, batch_forbidden, edge_batch
+
+#: What a batch evaluation needs (:meth:`planner.sipp.SafeIntervalPlanner._evaluation`):
+#: (points, edge lengths (CSR order), edge profiles (CSR order, the 7 columns of
+#: :attr:`planner.timing.ProfileTable.columns`), profiles built per vertex, the
+#: search's bound, the batch size, the separation's arguments (block time,
+#: separation, parked-at, parked-from, headway, traffic segments, the time each
+#: leaves them for good, arc tables, braking fronts) and the tether's (with a
+#: separation, tethered, speed, piece, reach, tether segments and their leave
+#: times, line of sight, the sight obstacles)).
+Evaluation = tuple[Any, ...]
 
 # -- what a run of the loop ended with ------------------------------------------------
 #: a plan: its last state in ``out[0]``
 FOUND = 0
-#: evaluate the edge ``out[1]`` (neighbour position ``out[2]`` of vertex ``out[0]``) from ``t``
-EVALUATE = 1
 #: compute the turns of state ``out[0]`` towards each neighbour of its vertex
 TURNS = 2
 #: grow the arrays (see :func:`run`)
@@ -50,6 +64,10 @@ GAVE_UP = 6
 #: more states than allowed, or the heap ran empty: the best plan found (``out[0]``,
 #: -1 if none)
 EXHAUSTED = 7
+#: build the edge profiles of vertex ``out[0]`` (:meth:`planner.sipp.EdgeProfiles.ensure`)
+PROFILES = 8
+#: the edge cache's pool needs room for ``out[0]`` rows
+POOL = 9
 
 # -- the integer registers (one int64 array, kept between runs) -----------------------
 R_STATES = 0  # states used
@@ -58,8 +76,9 @@ R_LAZY = 2  # lazy-edge rows used
 R_TURNS = 3  # turn rows used (kept by the caller, which writes them)
 R_FOUND = 4  # the earliest goal state generated so far (-1: none)
 R_SKIP = 5  # 1: resume the popped item at the top without the checks (already done)
-R_EVALS = 6  # edge evaluations so far (set by the caller)
-N_REGS = 7
+R_EVALS = 6  # edge evaluations so far
+R_POOL = 7  # rows of the edge cache's pool used
+N_REGS = 8
 
 
 @njit(cache=True)
@@ -176,7 +195,7 @@ def earliest_free(
 @njit(cache=True)
 def run(
     graph: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    edges: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    edges: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     iparams: np.ndarray,
     fparams: np.ndarray,
     free_from: np.ndarray,
@@ -187,7 +206,8 @@ def run(
     seen: tuple[np.ndarray, np.ndarray],
     regs: np.ndarray,
     out: np.ndarray,
-) -> tuple[int, float]:
+    ev: Evaluation,
+) -> int:
     """Run the search until it ends or needs the caller; resumable.
 
     Args:
@@ -196,7 +216,8 @@ def run(
             (n + 1,), the safe intervals (m, 2)).
         edges: the edge cache, per edge (CSR order): the time from which its
             forbidden departures are exact (inf: not evaluated), its first and
-            end row in the pool; and the pool's merged interval starts and ends.
+            end row in the pool; and the pool (2, capacity): merged interval
+            starts and ends (``regs[R_POOL]`` rows used).
         iparams: (start, goal, max states, turns (0/1), wait-aware ties (0/1),
             timed (0/1), pops between two returns for the clock when timed, the
             most neighbours and the most safe intervals of any vertex).
@@ -213,14 +234,17 @@ def run(
         seen: per safe interval (global row) the best arrival, and closed.
         regs: the integer registers (``R_*``), kept between runs.
         out: (3,) results: the state (:data:`FOUND`, :data:`EXHAUSTED`, -1 for
-            none; :data:`TURNS`), or the vertex, edge and position
-            (:data:`EVALUATE`).
+            none; :data:`TURNS`), the vertex (:data:`PROFILES`) or the pool rows
+            needed (:data:`POOL`).
+        ev: what the batch evaluation (:func:`evaluate`) needs.
 
     Returns:
-        (status, time: the evaluation's ``t_from`` for :data:`EVALUATE`).
+        the status.
     """
     indptr, nbrs, dur, hv, iv_ptr, iv = graph
-    valid, f_a, f_b, pool_s, pool_e = edges
+    valid, f_a, f_b, pool = edges
+    pool_s, pool_e = pool[0], pool[1]
+    built = ev[3]
     goal, max_states = iparams[1], iparams[2]
     with_turns, wait_aware, timed = iparams[3] != 0, iparams[4] != 0, iparams[5] != 0
     tick, max_deg, max_iv = iparams[6], iparams[7], iparams[8]
@@ -236,7 +260,6 @@ def run(
     found = regs[R_FOUND]
     pops = 0
     status = EXHAUSTED
-    t_out = 0.0
     while n_heap > 0:
         if n_states > max_states:
             break
@@ -275,11 +298,20 @@ def run(
                 regs[R_SKIP] = 1
                 break
         elif valid[lo_e + tgt] > t_arr:
-            status = EVALUATE
-            out[0], out[1], out[2] = u, lo_e + tgt, tgt
-            t_out = t_arr
-            regs[R_SKIP] = 1
-            break
+            # the edge's forbidden departures from the arrival on: a batch evaluation
+            if not built[u]:
+                status = PROFILES
+                out[0] = u
+                regs[R_SKIP] = 1
+                break
+            n_ev, rows = evaluate(u, tgt, t_arr, indptr, nbrs, hv, edges, regs[R_POOL], ev)
+            if n_ev < 0:
+                status = POOL
+                out[0] = rows
+                regs[R_SKIP] = 1
+                break
+            regs[R_POOL] = rows
+            regs[R_EVALS] += n_ev
         regs[R_SKIP] = 0
         pops += 1
         n_heap = _pop(heap, n_heap)
@@ -377,7 +409,88 @@ def run(
     if status == EXHAUSTED:
         out[0] = found
     regs[R_STATES], regs[R_HEAP], regs[R_LAZY], regs[R_FOUND] = n_states, n_heap, n_lazy, found
-    return status, t_out
+    return status
+
+
+@njit(cache=True)
+def _segments_after(segs: Segments, leave: np.ndarray, t_from: float) -> Segments:
+    """The segments ``segs`` still occupied at some time ≥ ``t_from`` (``leave`` ≥ it).
+
+    :meth:`planner.traffic.Traffic.after` as the compiled passes take it: the
+    same rows in the same order.
+    """
+    keep = np.flatnonzero(leave >= t_from)
+    return (
+        segs[0][keep], segs[1][keep], segs[2][keep], segs[3][keep], segs[4][keep],
+        segs[5][keep], segs[6][keep],
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def batch_of(
+    u: int,
+    idx: np.ndarray,
+    t_from: float,
+    nbrs: np.ndarray,
+    hv: np.ndarray,
+    ev: Evaluation,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forbidden departures of the edges ``idx`` (CSR order) out of ``u`` from ``t_from`` on.
+
+    :func:`planner.kernels.batch_forbidden` on the traffic segments still
+    occupied at ``t_from`` or later, with the search's bound and time to go
+    ``hv``. Returns (E + 1,) where each edge's rows start, and the merged
+    intervals (n, 2).
+    """
+    points, lens, prof, _, before, _, sep, teth = ev
+    block_time, sep_cert, parked_at, parked_from, headway, segs, leave, tables, fronts = sep
+    separate, tethered, speed, piece, reach, t_segs, t_leave, sight, sight_obs = teth
+    return batch_forbidden(
+        (points, u, nbrs, lens, idx, prof),
+        (
+            block_time, sep_cert, parked_at, parked_from, t_from, headway,
+            _segments_after(segs, leave, t_from), tables, fronts,
+        ),
+        separate, tethered, speed, piece, reach, _segments_after(t_segs, t_leave, t_from),
+        sight, sight_obs, before, hv,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def evaluate(
+    u: int,
+    pos: int,
+    t_from: float,
+    indptr: np.ndarray,
+    nbrs: np.ndarray,
+    hv: np.ndarray,
+    edges: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pool_n: int,
+    ev: Evaluation,
+) -> tuple[int, int]:
+    """Evaluate a batch of edges out of ``u`` (``pos`` among them) from ``t_from`` on.
+
+    The edges still to evaluate from ``t_from``
+    (:func:`planner.kernels.edge_batch`, up to ``BATCH`` of them: ``ev``'s
+    last entry) are marked evaluated from then, and their merged forbidden
+    departures (:func:`batch_of`) go into the edge cache's pool from row
+    ``pool_n``.
+
+    Returns:
+        (edges evaluated, rows of the pool used after it); (-1, rows needed)
+        when the pool has no room (nothing is changed: grow it and call again).
+    """
+    valid, first, end, pool = edges
+    lo, hi = indptr[u], indptr[u + 1]
+    marks = valid[lo:hi]
+    before = marks.copy()
+    batch = edge_batch(marks, t_from, pos, ev[2][5][lo:hi], hv, nbrs[lo:hi], ev[5])
+    cut, forb = batch_of(u, batch + lo, t_from, nbrs, hv, ev)
+    if pool_n + len(forb) > pool.shape[1]:
+        marks[:] = before
+        return -1, pool_n + len(forb)
+    store(pool, first, end, pool_n, lo, batch, cut, forb)
+    return len(batch), pool_n + len(forb)
 
 
 @njit(cache=True)
@@ -421,11 +534,15 @@ def store(
 
 
 def warm_up() -> None:
-    """Compile :func:`run` (or load it from the cache) on a one-vertex search."""
-    i1, f1 = np.zeros(1, dtype=np.int64), np.zeros(1)
+    """Compile :func:`run` (or load it from the cache) on a one-vertex search.
+
+    With the batch evaluation it calls (:func:`evaluate`, :func:`batch_of`), on
+    arguments of the types the search passes.
+    """
+    i1, f1, f2 = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros((1, 2))
     ptr = np.array([0, 1], dtype=np.int64)
-    graph = (np.array([0, 0], dtype=np.int64), i1, f1, f1, ptr, np.zeros((1, 2)))
-    edges = (np.full(1, np.inf), i1, i1, f1, f1)
+    graph = (np.array([0, 0], dtype=np.int64), i1, f1, f1, ptr, f2)
+    edges = (np.full(1, np.inf), i1, i1, np.zeros((2, 1)))
     ip = np.zeros(9, dtype=np.int64)
     fp = np.zeros(6)
     states = (
@@ -439,6 +556,16 @@ def warm_up() -> None:
     lazy = (np.zeros((1, 2)), np.zeros((1, 2), dtype=np.int64))
     seen = (f1, np.zeros(1, dtype=np.bool_))
     regs, out = np.zeros(N_REGS, dtype=np.int64), np.zeros(3, dtype=np.int64)
-    run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out)
-    store(np.zeros((2, 1)), i1, i1, 0, 0, i1, i1, np.zeros((0, 2)))
+    f7 = np.zeros((1, 7))
+    prof = (f7, f7, f7, f7, f7, f1, f1)
+    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
+    tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
+    o3 = np.zeros((1, 3, 2))
+    sight = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
+    sep = (0.1, f1, f2, f1, 0.0, segs, f1, tables, f1)
+    teth = (True, False, 1.0, 0.3, f1, segs, f1, False, sight)
+    ev = (f2, f1, prof, np.ones(1, dtype=np.bool_), np.inf, 12, sep, teth)
+    run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out, ev)
+    evaluate(0, 0, 0.0, ptr, i1, f1, edges, 0, ev)
+    batch_of(0, i1, 0.0, i1, f1, ev)
     earliest_free(f1, f1, 0, 1, 0.0, 1.0)

@@ -102,28 +102,40 @@ class EdgeProfiles:
 
     graph: VisibilityGraph
     limits: KinematicLimits
-    _rows: dict[int, ProfileTable] = field(default_factory=dict, repr=False)
     _durations: sp.csr_matrix | None = field(default=None, repr=False)
     _to_go: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
     _all: np.ndarray | None = field(default=None, repr=False)
 
-    def row(self, u: int) -> ProfileTable:
-        """Profiles of the edges out of ``u``, in neighbour order.
+    def __post_init__(self) -> None:
+        nnz = self.graph.adjacency.nnz
+        z7 = (np.zeros((nnz, 7)) for _ in range(5))
+        #: every edge's profile in CSR order, the rows of a vertex filled when
+        #: :meth:`ensure` builds its block (``built``)
+        self.table = ProfileTable(np.zeros(nnz), np.zeros(nnz), *z7)
+        self.built = np.zeros(self.graph.n_vertices, dtype=np.bool_)
 
-        Built for :data:`PROFILE_BLOCK` vertices at a time (one vectorised pass,
-        the same numbers as row by row: the arithmetic is elementwise).
+    def ensure(self, u: int) -> None:
+        """Build the profiles of the :data:`PROFILE_BLOCK` vertices around ``u`` if not yet.
+
+        One vectorised pass for the block, the same numbers as row by row (the
+        arithmetic is elementwise), into :attr:`table`.
         """
-        got = self._rows.get(u)
-        if got is None:
-            adj = self.graph.adjacency
-            lo = u - u % PROFILE_BLOCK
-            hi = min(lo + PROFILE_BLOCK, self.graph.n_vertices)
-            ptr = adj.indptr
-            block = ProfileTable.build(adj.data[ptr[lo] : ptr[hi]], self.limits)
-            for v in range(lo, hi):
-                self._rows[v] = block.rows(int(ptr[v] - ptr[lo]), int(ptr[v + 1] - ptr[lo]))
-            got = self._rows[u]
-        return got
+        if self.built[u]:
+            return
+        ptr = self.graph.adjacency.indptr
+        lo = u - u % PROFILE_BLOCK
+        hi = min(lo + PROFILE_BLOCK, self.graph.n_vertices)
+        a, b = int(ptr[lo]), int(ptr[hi])
+        block = ProfileTable.build(self.graph.adjacency.data[a:b], self.limits)
+        for mine, got in zip(self.table.columns, block.columns, strict=True):
+            mine[a:b] = got
+        self.built[lo:hi] = True
+
+    def row(self, u: int) -> ProfileTable:
+        """Profiles of the edges out of ``u``, in neighbour order (views of :attr:`table`)."""
+        self.ensure(u)
+        ptr = self.graph.adjacency.indptr
+        return self.table.rows(int(ptr[u]), int(ptr[u + 1]))
 
     def durations(self) -> np.ndarray:
         """The motion time of every edge, in CSR order [s] (cached: read only).
@@ -449,54 +461,81 @@ class SafeIntervalPlanner:
         return self._profiles.time_to_go(goal)
 
     def _evaluate_from(self, u: int, pos: int, t_from: float) -> None:
-        """Evaluate edges out of ``u`` (``pos`` among them) from ``t_from`` on, into the cache."""
-        nbr = self.graph.neighbors(u)[0]
-        lo = int(self._indptr[u])
-        row = self.profiles_from(u)
-        # the edges still to evaluate from t_from (marked evaluated from then on, in
-        # place: a view of the cache)
-        valid = self._valid[lo : lo + len(nbr)]
-        idx = kernels.edge_batch(valid, t_from, pos, row.duration, self._h, nbr, BATCH)
-        self.edge_evaluations += len(idx)
-        # segments left for good before t_from cannot matter for departures after it
-        traffic = self.traffic.after(t_from)
-        if self._tethered or len(self.traffic.seg_len):
-            cut, forb = self._compiled_batch(u, idx, traffic, t_from)
-        else:  # nobody to avoid
-            cut, forb = np.zeros(len(idx) + 1, dtype=np.int64), np.zeros((0, 2))
-        m, n = self._pool_n, len(forb)
-        if m + n > self._pool.shape[1]:
-            grown = np.empty((2, max(2 * self._pool.shape[1], m + n)))
-            grown[:, :m] = self._pool[:, :m]
-            self._pool = grown
-        search_loop.store(self._pool, self._first, self._end, m, lo, idx, cut, forb)
-        self._pool_n = m + n
+        """Evaluate edges out of ``u`` (``pos`` among them) from ``t_from`` on, into the cache.
 
-    def _compiled_batch(
-        self, u: int, idx: np.ndarray, traffic: Traffic, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Forbidden departures of the edges ``idx`` out of ``u`` in one compiled pass.
-
-        See :func:`planner.kernels.batch_forbidden` (``tests/reference.py`` has the
-        same step by step).
+        :func:`planner.search_loop.evaluate`, which the compiled search calls
+        itself; here for :meth:`edge_forbidden` (and the tests' Python loop).
         """
-        nbr, lens = self.graph.neighbors(u)
-        sight = self.sight
-        tethers = self._tether_traffic.after(t_from) if self._tethered else traffic
-        edges = (self.graph.points, u, nbr, lens, idx, self.profiles_from(u).columns)
+        self._profiles.ensure(u)
+        ev = self._evaluation()
+        while True:
+            edges = (self._valid, self._first, self._end, self._pool)
+            n_ev, rows = search_loop.evaluate(
+                u, pos, float(t_from), self._indptr, self._neighbours, self._h, edges,
+                self._pool_n, ev,
+            )  # fmt: skip
+            if n_ev >= 0:
+                break
+            self._grow_pool(rows)
+        self.edge_evaluations += n_ev
+        self._pool_n = rows
+
+    def _grow_pool(self, rows: int) -> None:
+        """Room for ``rows`` rows in the edge cache's pool (at least doubled)."""
+        m = self._pool_n
+        grown = np.empty((2, max(2 * self._pool.shape[1], rows)))
+        grown[:, :m] = self._pool[:, :m]
+        self._pool = grown
+
+    def _evaluation(self) -> search_loop.Evaluation:
+        """What a batch evaluation needs (:data:`planner.search_loop.Evaluation`)."""
+        tr, teth, sight = self.traffic, self._tether_traffic, self.sight
+        separation = (
+            BLOCK_TIME,
+            self._sep_cert,
+            *self._parked,
+            float(self.headway),
+            tr.columns,
+            tr.seg_leave,
+            tr._tables,
+            tr.fronts(self.headway),
+        )
         tether = (
-            bool(len(self.traffic.seg_len)),
+            bool(len(tr.seg_len)),
             self._tethered,
-            self.limits.max_velocity,
+            float(self.limits.max_velocity),
             2 * TETHER_MARGIN,
             self._reach,
-            tethers.columns,
+            teth.columns,
+            teth.seg_leave,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
         )
-        return kernels.batch_forbidden(
-            edges, self._separation_args(traffic, t_from), *tether, self._before, self._h
+        prof = self._profiles
+        return (
+            self.graph.points,
+            self.graph.adjacency.data,
+            prof.table.columns,
+            prof.built,
+            self._before,
+            BATCH,
+            separation,
+            tether,
         )
+
+    def _compiled_batch(
+        self, u: int, idx: np.ndarray, t_from: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Forbidden departures of the edges ``idx`` out of ``u`` in one compiled pass.
+
+        What the search's evaluation computes (:func:`planner.search_loop.batch_of`:
+        :func:`planner.kernels.batch_forbidden` on the traffic still there from
+        ``t_from`` on; ``tests/reference.py`` has the same step by step).
+        """
+        self._profiles.ensure(u)
+        idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
+        ev = self._evaluation()
+        return search_loop.batch_of(u, idx, float(t_from), self._neighbours, self._h, ev)
 
     def _separation_args(self, traffic: Traffic, t_from: float) -> tuple:
         """The separation's arguments of the compiled passes, from ``t_from`` on."""
@@ -627,13 +666,14 @@ class SafeIntervalPlanner:
         # forbidden instead of evaluated (kernels.batch_forbidden): the cache then holds
         # them, and is emptied after it
         self._before = before
+        ev = self._evaluation()
         try:
             while True:
                 regs[search_loop.R_EVALS] = self.edge_evaluations
-                pool = self._pool
-                status, t_from = search_loop.run(
+                regs[search_loop.R_POOL] = self._pool_n
+                status = search_loop.run(
                     graph,
-                    (self._valid, self._first, self._end, pool[0], pool[1]),
+                    (self._valid, self._first, self._end, self._pool),
                     iparams,
                     fparams,
                     free_from,
@@ -644,7 +684,11 @@ class SafeIntervalPlanner:
                     (room.best, room.closed),
                     regs,
                     out,
+                    ev,
                 )
+                # what its evaluations did
+                self.edge_evaluations = int(regs[search_loop.R_EVALS])
+                self._pool_n = int(regs[search_loop.R_POOL])
                 if status in (search_loop.FOUND, search_loop.EXHAUSTED):
                     break
                 if status == search_loop.TOO_LATE:
@@ -656,8 +700,10 @@ class SafeIntervalPlanner:
                     )
                 if timed and time.perf_counter() > deadline:
                     raise OutOfTime(self.robot, "its search ran out of the time budget")
-                if status == search_loop.EVALUATE:
-                    self._evaluate_from(int(out[0]), int(out[2]), t_from)
+                if status == search_loop.PROFILES:
+                    self._profiles.ensure(int(out[0]))
+                elif status == search_loop.POOL:
+                    self._grow_pool(int(out[0]))
                 elif status == search_loop.TURNS:
                     sid = int(out[0])
                     u, parent = int(room.s_int[sid, 0]), int(room.s_par[sid])

@@ -80,7 +80,7 @@ class Traffic:
         a robot's last segment).
         """
         seg = np.arange(len(self.seg_len))
-        return self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1]
+        return np.ascontiguousarray(self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1])
 
     @cached_property
     def _leave_sorted(self) -> np.ndarray:

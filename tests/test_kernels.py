@@ -315,7 +315,9 @@ def test_warm_up_compiles_what_the_search_uses():
     assert kernels.warm_up() >= 0.0
     names = ("separation_forbidden", "tether_pieces", "arc_windows", "grouped_gaps")
     names += ("grouped_merge", "sight_pieces", "point_ranges", "batch_forbidden", "edge_batch")
-    loops = ("run", "store", "earliest_free")  # the compiled search's
+    # the compiled search's (the loops it calls from compiled code only, such as
+    # search_loop.store, keep no signatures of their own)
+    loops = ("run", "evaluate", "batch_of", "earliest_free")
 
     def signatures() -> dict[str, int]:
         got = {n: len(getattr(kernels, n).signatures) for n in names}

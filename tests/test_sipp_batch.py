@@ -194,7 +194,7 @@ def _compare_batches(rng, g, sipp, compiled, trial):
             idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
             if trial % 2:
                 idx = np.sort(idx)
-            cut_a, forb_a = compiled(sipp, u, idx, tr, t_from)
+            cut_a, forb_a = compiled(sipp, u, idx, t_from)
             cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
             assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
             rows += len(forb_a)
@@ -276,7 +276,7 @@ def test_a_bounded_search_forbids_departures_past_its_horizon(tethered):
                     for before in (8.0, 15.0, 30.0):
                         idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
                         sipp._before = before
-                        cut_a, forb_a = sipp._compiled_batch(u, idx, tr, t_from)
+                        cut_a, forb_a = sipp._compiled_batch(u, idx, t_from)
                         sipp._before = np.inf
                         cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
                         d = sipp.profiles_from(u).duration[idx]
