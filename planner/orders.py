@@ -77,6 +77,12 @@ REINSERT_ROUNDS = 3
 #: 2.0621 on 12 seeds of 25 robots (250-261), 2.0320 -> 2.0299 on 10 of 10 robots
 #: (100-109), which also stop sooner (median 1.10 -> 0.96 s); 5 and 12 did less.
 LNS_SIZE = 8
+#: ... and they stop after this many rounds in a row without improvement, or as many
+#: as there are robots when that is more (a round per robot: the delayed robot of a
+#: round is drawn, so the more robots, the more rounds until each had its chance).
+#: Since stop 24: 25 robots, seeds 250-261, mean score 2.0562 -> 2.0528 and 2.0548
+#: (two runs; 50 rounds: 2.0536, taking the whole budget), the teams of 12 robots or
+#: fewer unchanged (20 rounds on 10 robots: 2.0299 -> 2.0298, max 0.98 -> 1.32 s).
 LNS_PATIENCE = 12
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
@@ -334,9 +340,10 @@ class OrderSearch:
         latest arrival that can still improve it (:meth:`_arrival_bound`, the
         robots not re-planned yet at their solo arrivals), and a group drawn
         again before anything changed is not re-planned (it counts as a round
-        without improvement). Stops after :data:`LNS_PATIENCE` rounds
-        in a row without improvement, or when ``room`` has no time for
-        another round (as long as the longest so far); a round still running
+        without improvement). Stops after :data:`LNS_PATIENCE` rounds (or one
+        per robot, when there are more) in a row without improvement, or
+        when ``room`` has no time for another round (as long as the longest
+        so far); a round still running
         at ``deadline`` is given up. Deterministic (seeded) while no round
         is given up.
 
@@ -357,7 +364,8 @@ class OrderSearch:
         def score(rs: dict[str, RobotPlan]) -> float:
             return self._score_arrivals([r.arrival_time for r in rs.values()])
 
-        while fails < LNS_PATIENCE and room(longest):
+        patience = max(LNS_PATIENCE, len(names))
+        while fails < patience and room(longest):
             delay = np.array([robots[n].arrival_time - solo[n] for n in names])
             if not np.any(delay > 1e-6):
                 break
