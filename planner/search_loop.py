@@ -471,8 +471,8 @@ def evaluate(
     """Evaluate a batch of edges out of ``u`` (``pos`` among them) from ``t_from`` on.
 
     The edges still to evaluate from ``t_from``
-    (:func:`planner.kernels.edge_batch`, up to ``BATCH`` of them: ``ev``'s
-    last entry) are marked evaluated from then, and their merged forbidden
+    (:func:`planner.kernels.edge_batch`, at most ``ev[5]`` of them) are
+    marked evaluated from then, and their merged forbidden
     departures (:func:`batch_of`) go into the edge cache's pool from row
     ``pool_n``.
 
@@ -482,12 +482,12 @@ def evaluate(
     """
     valid, first, end, pool = edges
     lo, hi = indptr[u], indptr[u + 1]
-    marks = valid[lo:hi]
-    before = marks.copy()
+    marks = valid[lo:hi]  # a view: edge_batch marks the batch in place
+    saved = marks.copy()
     batch = edge_batch(marks, t_from, pos, ev[2][5][lo:hi], hv, nbrs[lo:hi], ev[5])
     cut, forb = batch_of(u, batch + lo, t_from, nbrs, hv, ev)
     if pool_n + len(forb) > pool.shape[1]:
-        marks[:] = before
+        marks[:] = saved
         return -1, pool_n + len(forb)
     store(pool, first, end, pool_n, lo, batch, cut, forb)
     return len(batch), pool_n + len(forb)

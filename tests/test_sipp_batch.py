@@ -220,6 +220,16 @@ def test_the_compiled_separation_batch_equals_its_composition():
     assert closed > 0  # edges closed for good by parked robots were among them
 
 
+def _random_tethered(rng, tethered=True):
+    """Random traffic of 6, a graph, separations, and tether robots (the first always)."""
+    traffic, lim = _random_traffic(rng, 6)
+    g = _random_graph(rng)
+    sep = rng.uniform(0.3, 0.9, len(traffic))
+    tether = (rng.random(len(traffic)) < 0.6) & tethered
+    tether[0] = tethered
+    return traffic, lim, g, sep, tether
+
+
 @pytest.mark.parametrize("sight", [False, True])
 def test_the_compiled_tethered_batch_equals_its_composition(sight):
     """With a tether (and line of sight), the same: one compiled pass against the
@@ -229,11 +239,7 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
     rng = np.random.default_rng(23 + sight)
     n_rows = closed = 0
     for trial in range(8):
-        traffic, lim = _random_traffic(rng, 6)
-        g = _random_graph(rng)
-        sep = rng.uniform(0.3, 0.9, len(traffic))
-        tether = rng.random(len(traffic)) < 0.6
-        tether[0] = True
+        traffic, lim, g, sep, tether = _random_tethered(rng)
         moving = standing = None
         if sight:
             boxes = [rng.uniform(1, 8, 2) for _ in range(3)]
@@ -261,11 +267,7 @@ def test_a_bounded_search_forbids_departures_past_its_horizon(tethered):
     rng = np.random.default_rng(31 + tethered)
     before_t_from = within = 0
     for _ in range(6):
-        traffic, lim = _random_traffic(rng, 6)
-        g = _random_graph(rng)
-        sep = rng.uniform(0.3, 0.9, len(traffic))
-        tether = (rng.random(len(traffic)) < 0.6) & tethered
-        tether[0] = tethered
+        traffic, lim, g, sep, tether = _random_tethered(rng, tethered)
         for headway in (0.0, 0.6):
             sipp = SafeIntervalPlanner(g, lim, traffic, sep, tether, 3.5, headway=headway)
             sipp._h = sipp.time_to_go(int(rng.integers(g.n_vertices)))
