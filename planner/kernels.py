@@ -1374,7 +1374,7 @@ def warm_up() -> float:
     """Compile every loop the search uses, or load it from numba's on-disk cache.
 
     Runs each on a one-row input of the types the search passes. The first call
-    after an installation compiles (about 45 s on the development VM, the search
+    after an installation compiles (about 70 s on the development VM, the search
     loop of :mod:`planner.search_loop` included); then
     it loads the cache (well under a second).
 
