@@ -537,19 +537,6 @@ class SafeIntervalPlanner:
         ev = self._evaluation()
         return search_loop.batch_of(u, idx, float(t_from), self._neighbours, self._h, ev)
 
-    def _separation_args(self, traffic: Traffic, t_from: float) -> tuple:
-        """The separation's arguments of the compiled passes, from ``t_from`` on."""
-        return (
-            BLOCK_TIME,
-            self._sep_cert,
-            *self._parked,
-            t_from,
-            self.headway,
-            traffic.columns,
-            traffic._tables,
-            traffic.fronts(self.headway),
-        )
-
     def _visible(
         self,
         p: np.ndarray,

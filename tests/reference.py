@@ -20,7 +20,7 @@ from planner.errors import OutOfTime, PlanningFailed, SearchGaveUp
 from planner.geometry import disc_chords, point_segment_distance
 from planner.intervals import earliest_free_in, grouped_gaps, grouped_merge
 from planner.sight import Sight
-from planner.sipp import TETHER_MARGIN
+from planner.sipp import BLOCK_TIME, TETHER_MARGIN
 from planner.timing import ProfileTable
 from planner.traffic import Traffic
 
@@ -683,14 +683,20 @@ def separation_forbidden(
         (edges closed for every departure from ``t_from`` on (E,), edge of
         each interval, forbidden departure intervals).
     """
-    no_horizon = np.full(len(e.lengths), np.inf)
     return kernels.separation_forbidden(
         e.origins,
         e.dirs,
         e.lengths,
         e.table.columns,
-        *self._separation_args(traffic, t_from),
-        no_horizon,
+        BLOCK_TIME,
+        self._sep_cert,
+        *self._parked,
+        t_from,
+        self.headway,
+        traffic.columns,
+        traffic._tables,
+        traffic.fronts(self.headway),
+        np.full(len(e.lengths), np.inf),  # no horizon
     )
 
 
