@@ -427,36 +427,6 @@ def _segments_after(segs: Segments, leave: np.ndarray, t_from: float) -> Segment
 
 
 @njit(cache=True)
-def batch_of(
-    u: int,
-    idx: np.ndarray,
-    t_from: float,
-    nbrs: np.ndarray,
-    hv: np.ndarray,
-    ev: Evaluation,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Forbidden departures of the edges ``idx`` (CSR order) out of ``u`` from ``t_from`` on.
-
-    :func:`planner.kernels.batch_forbidden` on the traffic segments still
-    occupied at ``t_from`` or later, with the search's bound and time to go
-    ``hv``. Returns (E + 1,) where each edge's rows start, and the merged
-    intervals (n, 2).
-    """
-    points, lens, prof, _, before, _, sep, teth = ev
-    block_time, sep_cert, parked_at, parked_from, headway, segs, leave, tables, fronts = sep
-    separate, tethered, speed, piece, reach, t_segs, t_leave, sight, sight_obs = teth
-    return batch_forbidden(
-        (points, u, nbrs, lens, idx, prof),
-        (
-            block_time, sep_cert, parked_at, parked_from, t_from, headway,
-            _segments_after(segs, leave, t_from), tables, fronts,
-        ),
-        separate, tethered, speed, piece, reach, _segments_after(t_segs, t_leave, t_from),
-        sight, sight_obs, before, hv,
-    )  # fmt: skip
-
-
-@njit(cache=True)
 def evaluate(
     u: int,
     pos: int,
@@ -472,9 +442,11 @@ def evaluate(
 
     The edges still to evaluate from ``t_from``
     (:func:`planner.kernels.edge_batch`, at most ``ev[5]`` of them) are
-    marked evaluated from then, and their merged forbidden
-    departures (:func:`batch_of`) go into the edge cache's pool from row
-    ``pool_n``.
+    marked evaluated from then, and their merged forbidden departures
+    (:func:`planner.kernels.batch_forbidden` on the traffic segments still
+    occupied at ``t_from`` or later, with the search's bound and time to go
+    ``hv``) go into the edge cache's pool from row ``pool_n``. Called by
+    :func:`run` itself (and by the Python side for ``edge_forbidden``).
 
     Returns:
         (edges evaluated, rows of the pool used after it); (-1, rows needed)
@@ -482,10 +454,22 @@ def evaluate(
     """
     valid, first, end, pool = edges
     lo, hi = indptr[u], indptr[u + 1]
+    points, lens, prof, _, bound, size, sep, teth = ev
+    block_time, sep_cert, parked_at, parked_from, headway, segs, leave, tables, fronts = sep
+    separate, tethered, speed, piece, reach, t_segs, t_leave, sight, sight_obs = teth
     marks = valid[lo:hi]  # a view: edge_batch marks the batch in place
     saved = marks.copy()
-    batch = edge_batch(marks, t_from, pos, ev[2][5][lo:hi], hv, nbrs[lo:hi], ev[5])
-    cut, forb = batch_of(u, batch + lo, t_from, nbrs, hv, ev)
+    batch = edge_batch(marks, t_from, pos, prof[5][lo:hi], hv, nbrs[lo:hi], size)
+    # the traffic segments still occupied at t_from or later
+    cut, forb = batch_forbidden(
+        (points, u, nbrs, lens, batch + lo, prof),
+        (
+            block_time, sep_cert, parked_at, parked_from, t_from, headway,
+            _segments_after(segs, leave, t_from), tables, fronts,
+        ),
+        separate, tethered, speed, piece, reach, _segments_after(t_segs, t_leave, t_from),
+        sight, sight_obs, bound, hv,
+    )  # fmt: skip
     if pool_n + len(forb) > pool.shape[1]:
         marks[:] = saved
         return -1, pool_n + len(forb)
@@ -536,8 +520,8 @@ def store(
 def warm_up() -> None:
     """Compile :func:`run` (or load it from the cache) on a one-vertex search.
 
-    With the batch evaluation it calls (:func:`evaluate`, :func:`batch_of`), on
-    arguments of the types the search passes.
+    With the batch evaluation it calls (:func:`evaluate`), on arguments of the
+    types the search passes.
     """
     i1, f1, f2 = np.zeros(1, dtype=np.int64), np.zeros(1), np.zeros((1, 2))
     ptr = np.array([0, 1], dtype=np.int64)
@@ -567,5 +551,4 @@ def warm_up() -> None:
     ev = (f2, f1, prof, np.ones(1, dtype=np.bool_), np.inf, 12, sep, teth)
     run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out, ev)
     evaluate(0, 0, 0.0, ptr, i1, f1, edges, 0, ev)
-    batch_of(0, i1, 0.0, i1, f1, ev)
     earliest_free(f1, f1, 0, 1, 0.0, 1.0)

@@ -528,14 +528,26 @@ class SafeIntervalPlanner:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Forbidden departures of the edges ``idx`` out of ``u`` in one compiled pass.
 
-        What the search's evaluation computes (:func:`planner.search_loop.batch_of`:
-        :func:`planner.kernels.batch_forbidden` on the traffic still there from
-        ``t_from`` on; ``tests/reference.py`` has the same step by step).
+        :func:`planner.kernels.batch_forbidden` as the search's evaluation
+        (:func:`planner.search_loop.evaluate`) calls it, on the traffic still
+        there from ``t_from`` on (:meth:`planner.traffic.Traffic.after`, the
+        same segments as the evaluation keeps; ``tests/reference.py`` has the
+        same step by step).
         """
         self._profiles.ensure(u)
+        points, lens, prof, _, bound, _, sep, teth = self._evaluation()
+        block_time, sep_cert, parked_at, parked_from, headway, _, _, tables, fronts = sep
+        separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
+        tr = self.traffic.after(t_from)
+        tethers = self._tether_traffic.after(t_from)
         idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
-        ev = self._evaluation()
-        return search_loop.batch_of(u, idx, float(t_from), self._neighbours, self._h, ev)
+        return kernels.batch_forbidden(
+            (points, u, self._neighbours, lens, idx, prof),
+            (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
+             tables, fronts),
+            separate, tethered, speed, piece, reach, tethers.columns, sight, sight_obs, bound,
+            self._h,
+        )  # fmt: skip
 
     def _visible(
         self,

@@ -317,7 +317,7 @@ def test_warm_up_compiles_what_the_search_uses():
     names += ("grouped_merge", "sight_pieces", "point_ranges", "batch_forbidden", "edge_batch")
     # the compiled search's (the loops it calls from compiled code only, such as
     # search_loop.store, keep no signatures of their own)
-    loops = ("run", "evaluate", "batch_of", "earliest_free")
+    loops = ("run", "evaluate", "earliest_free")
 
     def signatures() -> dict[str, int]:
         got = {n: len(getattr(kernels, n).signatures) for n in names}

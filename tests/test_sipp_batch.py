@@ -183,6 +183,23 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
     assert dropped > 0 and sum(closed) > 0 and sum(parked) > 0
 
 
+def test_the_compiled_evaluation_keeps_the_segments_of_traffic_after():
+    """The compiled evaluation filters the traffic by the time each segment is left for
+    good: the same rows, in the same order, as Traffic.after's view."""
+    from planner.search_loop import _segments_after
+
+    rng = np.random.default_rng(9)
+    dropped = 0
+    for _ in range(5):
+        traffic, _ = _random_traffic(rng, 6)
+        for t_from in (0.0, 3.0, 8.0, 15.0, 40.0):
+            got = _segments_after(traffic.columns, traffic.seg_leave, t_from)
+            view = traffic.after(t_from)
+            assert all(np.array_equal(a, b) for a, b in zip(got, view.columns, strict=True))
+            dropped += len(traffic.seg_len) - len(got[3])
+    assert dropped > 0
+
+
 def _compare_batches(rng, g, sipp, compiled, trial):
     """Random batches out of the first vertices from several times: the compiled pass
     ``compiled`` against the step-by-step composition; (rows, edges closed for good)."""
