@@ -778,13 +778,13 @@ def separation_forbidden(
     out_e = np.empty(cap, dtype=np.int64)
     out = np.empty((cap, 2))
     m = 0
+    grow = 0.0  # the bounding boxes' margin: the largest separation
+    for r in range(len(sep)):
+        if sep[r] > 0:
+            grow = max(grow, sep[r])
     for e in range(n_edges):
         if closed[e] or horizon[e] <= t_from:
             continue
-        grow = 0.0
-        for r in range(len(sep)):
-            if sep[r] > 0:
-                grow = max(grow, sep[r])
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
         box = _edge_box(origins, dirs, lengths, e, grow)
         for sg in range(n_segs):
@@ -914,56 +914,34 @@ def _batch_edges(
 
 @njit(cache=True)
 def _merged_per_edge(
-    g: np.ndarray, forb: np.ndarray, closed: np.ndarray
+    g: np.ndarray, forb: np.ndarray, closed: np.ndarray, horizon: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Intervals ``forb`` of edges ``g``, and every time for the ``closed`` edges, merged.
+    """Intervals ``forb`` of edges ``g`` with the edges' own rows, merged per edge.
+
+    Every time for the ``closed`` edges, and [``horizon``, inf] for the others
+    (nothing for an infinite horizon).
 
     Returns:
         (E + 1,) where each edge's rows start, merged intervals (n, 2).
     """
     n_e = len(closed)
-    n_closed = 0
+    n_own = 0
     for k in range(n_e):
-        if closed[k]:
-            n_closed += 1
-    g_all = np.empty(len(g) + n_closed, dtype=np.int64)
-    iv_all = np.empty((len(g) + n_closed, 2))
+        if closed[k] or horizon[k] < INF:
+            n_own += 1
+    g_all = np.empty(len(g) + n_own, dtype=np.int64)
+    iv_all = np.empty((len(g) + n_own, 2))
     g_all[: len(g)] = g
     iv_all[: len(g)] = forb
     m = len(g)
     for k in range(n_e):
-        if closed[k]:
+        if closed[k] or horizon[k] < INF:
             g_all[m] = k
-            iv_all[m, 0] = -INF
+            iv_all[m, 0] = -INF if closed[k] else horizon[k]
             iv_all[m, 1] = INF
             m += 1
     out_g, out = grouped_merge(g_all, iv_all)
     return group_cuts(out_g, n_e), out
-
-
-@njit(cache=True)
-def _with_horizon(
-    g: np.ndarray, forb: np.ndarray, closed: np.ndarray, horizon: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Intervals ``forb`` of edges ``g`` and, per edge not closed, [``horizon``, inf]."""
-    n = 0
-    for k in range(len(closed)):
-        if not closed[k] and horizon[k] < INF:
-            n += 1
-    if n == 0:
-        return g, forb
-    g_all = np.empty(len(g) + n, dtype=np.int64)
-    iv_all = np.empty((len(g) + n, 2))
-    g_all[: len(g)] = g
-    iv_all[: len(g)] = forb
-    m = len(g)
-    for k in range(len(closed)):
-        if not closed[k] and horizon[k] < INF:
-            g_all[m] = k
-            iv_all[m, 0] = horizon[k]
-            iv_all[m, 1] = INF
-            m += 1
-    return g_all, iv_all
 
 
 @njit(cache=True)
@@ -1034,9 +1012,8 @@ def batch_forbidden(
         closed, g_sep, f_sep = separation_forbidden(
             origins, dirs, lengths, prof, *separation, horizon
         )
-    g_sep, f_sep = _with_horizon(g_sep, f_sep, closed, horizon)
     if not tethered:
-        return _merged_per_edge(g_sep, f_sep, closed)
+        return _merged_per_edge(g_sep, f_sep, closed, horizon)
     steps = np.empty(n_e)
     skip = np.empty(n_e, dtype=np.bool_)  # forbidden anyway from t_from on
     for k in range(n_e):
@@ -1081,7 +1058,7 @@ def batch_forbidden(
             iv_all[m, 0] = gaps[i, 0] - p_t1[q]
             iv_all[m, 1] = gaps[i, 1] - p_t0[q]
             m += 1
-    return _merged_per_edge(g_all, iv_all, closed)
+    return _merged_per_edge(g_all, iv_all, closed, horizon)
 
 
 @njit(cache=True)
@@ -1397,10 +1374,9 @@ def warm_up() -> float:
     separation = (0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1)
     edges = (f2, 0, nbr, f1, idx, prof)
     for tethered, sight in ((False, False), (True, False), (True, True)):
-        for before in (INF, 1.0):
-            batch_forbidden(
-                edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs, before, f1
-            )
+        batch_forbidden(
+            edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs, INF, f1
+        )
     tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)

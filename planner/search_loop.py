@@ -260,6 +260,10 @@ def run(
     found = regs[R_FOUND]
     pops = 0
     status = EXHAUSTED
+    # an expanded state's keys, times to go and waits per neighbour (room for any vertex)
+    f_all = np.empty(max_deg)
+    h_all = np.empty(max_deg)
+    w_all = np.zeros(max_deg, dtype=np.int64)
     while n_heap > 0:
         if n_states > max_states:
             break
@@ -325,10 +329,8 @@ def run(
                 out[0] = sid
                 break
             deg = hi_e - lo_e
-            f_all = np.empty(deg)
-            h_all = np.empty(deg)
-            w_all = np.zeros(deg, dtype=np.int64)
             for k in range(deg):
+                w_all[k] = 0
                 ready = t_arr + s_turn_time(turns, s_turn, sid, k) if with_turns else t_arr
                 if sid == 0:
                     ready = max(ready, release)  # the start state: held until then

@@ -14,8 +14,9 @@ floored at the opening of the goal's last safe interval, ties go towards the
 goal, and a plan whose delay is within :data:`DELAY_TOLERANCE` of the least
 delay still possible is accepted (bounded-suboptimal: an earliest-arrival
 search would explore every state that might arrive a little earlier).
-The loop itself runs compiled (:mod:`planner.search_loop`), returning here for
-what only Python computes (batch evaluations, turns, the clock).
+The loop itself runs compiled (:mod:`planner.search_loop`), batch evaluations
+included, returning here for what only Python computes (turns, edge profiles,
+more room, the clock).
 
 Continuous-time guarantee: for the separation, each edge is cut into pieces
 of :data:`BLOCK_TIME` of motion, and a departure is forbidden when, during a
@@ -522,32 +523,6 @@ class SafeIntervalPlanner:
             separation,
             tether,
         )
-
-    def _compiled_batch(
-        self, u: int, idx: np.ndarray, t_from: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Forbidden departures of the edges ``idx`` out of ``u`` in one compiled pass.
-
-        :func:`planner.kernels.batch_forbidden` as the search's evaluation
-        (:func:`planner.search_loop.evaluate`) calls it, on the traffic still
-        there from ``t_from`` on (:meth:`planner.traffic.Traffic.after`, the
-        same segments as the evaluation keeps; ``tests/reference.py`` has the
-        same step by step).
-        """
-        self._profiles.ensure(u)
-        points, lens, prof, _, bound, _, sep, teth = self._evaluation()
-        block_time, sep_cert, parked_at, parked_from, headway, _, _, tables, fronts = sep
-        separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
-        tr = self.traffic.after(t_from)
-        tethers = self._tether_traffic.after(t_from)
-        idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
-        return kernels.batch_forbidden(
-            (points, u, self._neighbours, lens, idx, prof),
-            (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
-             tables, fronts),
-            separate, tethered, speed, piece, reach, tethers.columns, sight, sight_obs, bound,
-            self._h,
-        )  # fmt: skip
 
     def _visible(
         self,

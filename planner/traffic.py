@@ -82,14 +82,6 @@ class Traffic:
         seg = np.arange(len(self.seg_len))
         return np.ascontiguousarray(self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1])
 
-    @cached_property
-    def _leave_sorted(self) -> np.ndarray:
-        return np.sort(self.seg_leave)
-
-    @cached_property
-    def _views(self) -> dict[int, Traffic]:
-        return {}
-
     @property
     def columns(
         self,
@@ -138,15 +130,11 @@ class Traffic:
         """The segments still occupied at some time ≥ ``t`` (a view sharing the arc tables).
 
         Every conflict query answered by the view equals the full one at times ≥ ``t``.
-        Views are cached by how many segments they drop.
+        (The compiled search filters its segments the same way itself:
+        :func:`planner.search_loop.evaluate`.)
         """
-        drop = int(np.searchsorted(self._leave_sorted, t, side="left"))
-        if drop == 0:
-            return self
-        got = self._views.get(drop)
-        if got is None:
-            got = self._views[drop] = self._view(self.seg_leave >= t)
-        return got
+        keep = self.seg_leave >= t
+        return self if keep.all() else self._view(keep)
 
     def occupancy(
         self, points: np.ndarray, dist: np.ndarray

@@ -613,8 +613,8 @@ def batch_forbidden(
 
     ``self`` is the planner. Step by step (the edges, :func:`separation_forbidden`,
     :func:`tether_forbidden` and the merge: the search's code until stop 22); the
-    search runs :meth:`planner.sipp.SafeIntervalPlanner._compiled_batch`, which the
-    tests compare with this, number for number.
+    search runs the compiled pass (:func:`compiled_batch`), which the tests
+    compare with this, number for number.
 
     Returns:
         (E + 1,) where each edge's rows start, merged intervals (n, 2).
@@ -648,6 +648,33 @@ def batch_forbidden(
     else:
         g, forb = np.zeros(0, np.int64), np.zeros((0, 2))
     return kernels.group_cuts(g, len(ws)), forb
+
+
+def compiled_batch(
+    self: Any, u: int, idx: np.ndarray, t_from: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`planner.kernels.batch_forbidden` as the search's evaluation calls it.
+
+    ``self`` is the planner; its evaluation's arguments
+    (:meth:`planner.sipp.SafeIntervalPlanner._evaluation`) on the traffic still
+    there from ``t_from`` on, here :meth:`planner.traffic.Traffic.after`'s views
+    (the evaluation filters the same segments itself, a test checks). The
+    tests compare it with :func:`batch_forbidden`, number for number.
+    """
+    self._profiles.ensure(u)
+    points, lens, prof, _, bound, _, sep, teth = self._evaluation()
+    block_time, sep_cert, parked_at, parked_from, headway, _, _, tables, fronts = sep
+    separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
+    tr = self.traffic.after(t_from)
+    tethers = self._tether_traffic.after(t_from)
+    idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
+    return kernels.batch_forbidden(
+        (points, u, self._neighbours, lens, idx, prof),
+        (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
+         tables, fronts),
+        separate, tethered, speed, piece, reach, tethers.columns, sight, sight_obs, bound,
+        self._h,
+    )  # fmt: skip
 
 
 def separation_forbidden(

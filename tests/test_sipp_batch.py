@@ -200,9 +200,9 @@ def test_the_compiled_evaluation_keeps_the_segments_of_traffic_after():
     assert dropped > 0
 
 
-def _compare_batches(rng, g, sipp, compiled, trial):
+def _compare_batches(rng, g, sipp, trial):
     """Random batches out of the first vertices from several times: the compiled pass
-    ``compiled`` against the step-by-step composition; (rows, edges closed for good)."""
+    against the step-by-step composition; (rows, edges closed for good)."""
     rows = closed = 0
     for u in range(4):
         nbr = g.neighbors(u)[0]
@@ -211,7 +211,7 @@ def _compare_batches(rng, g, sipp, compiled, trial):
             idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
             if trial % 2:
                 idx = np.sort(idx)
-            cut_a, forb_a = compiled(sipp, u, idx, t_from)
+            cut_a, forb_a = ref.compiled_batch(sipp, u, idx, t_from)
             cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
             assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
             rows += len(forb_a)
@@ -233,7 +233,7 @@ def test_the_compiled_separation_batch_equals_its_composition():
             sipp = SafeIntervalPlanner(
                 g, lim, traffic, sep, np.zeros(len(traffic), bool), 5.0, headway=headway
             )
-            closed += _compare_batches(rng, g, sipp, SafeIntervalPlanner._compiled_batch, trial)[1]
+            closed += _compare_batches(rng, g, sipp, trial)[1]
     assert closed > 0  # edges closed for good by parked robots were among them
 
 
@@ -267,7 +267,7 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
                 g, lim, traffic, sep, tether, 3.5, headway=headway, sight=moving,
                 sight_standing=standing,
             )  # fmt: skip
-            rows, shut = _compare_batches(rng, g, sipp, SafeIntervalPlanner._compiled_batch, trial)
+            rows, shut = _compare_batches(rng, g, sipp, trial)
             n_rows += rows
             closed += shut
     assert n_rows > 100 and closed > 0
@@ -295,7 +295,7 @@ def test_a_bounded_search_forbids_departures_past_its_horizon(tethered):
                     for before in (8.0, 15.0, 30.0):
                         idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
                         sipp._before = before
-                        cut_a, forb_a = sipp._compiled_batch(u, idx, t_from)
+                        cut_a, forb_a = ref.compiled_batch(sipp, u, idx, t_from)
                         sipp._before = np.inf
                         cut_b, forb_b = ref.batch_forbidden(sipp, u, idx, tr, t_from)
                         d = sipp.profiles_from(u).duration[idx]
