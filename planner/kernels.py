@@ -34,7 +34,7 @@ Segments = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, float]:
     """Interval of x where lo ≤ f0 + f1 x ≤ hi (empty as (inf, -inf))."""
     if abs(f1) < 1e-12:
@@ -47,7 +47,7 @@ def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, fl
     return min(x1, x2), max(x1, x2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _disc(d2: float, sc: float, w2: float) -> tuple[float, float]:
     h2 = d2 - (w2 - sc * sc)
     if h2 >= 0:
@@ -56,7 +56,7 @@ def _disc(d2: float, sc: float, w2: float) -> tuple[float, float]:
     return INF, -INF
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def capsule_chord(
     ox: float,
     oy: float,
@@ -105,7 +105,7 @@ def capsule_chord(
     return max(lo - 1e-9, 0.0), min(hi + 1e-9, length)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def disc_chord(
     ax: float, ay: float, ux: float, uy: float, length: float, cx: float, cy: float, dist: float
 ) -> tuple[float, float]:
@@ -185,12 +185,12 @@ def _grown(a: np.ndarray, cap: int) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _passes(s: np.ndarray, i: int, v: float, right: bool) -> bool:
     return s[i] > v if right else s[i] >= v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _search(s: np.ndarray, lo: int, hi: int, v: float, right: bool) -> int:
     """First index in [lo, hi) with s[i] ≥ v (``right``: s[i] > v), else hi."""
     while lo < hi:
@@ -202,7 +202,7 @@ def _search(s: np.ndarray, lo: int, hi: int, v: float, right: bool) -> int:
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gallop(s: np.ndarray, lo: int, hi: int, v: float, right: bool, h: int) -> int:
     """:func:`_search` starting from a guess ``h`` in [lo, hi] (steps doubling from it)."""
     if h < lo or h > hi:
@@ -225,7 +225,7 @@ def _gallop(s: np.ndarray, lo: int, hi: int, v: float, right: bool, h: int) -> i
     return _search(s, max(probe + 1, lo), b, v, right)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arc_window(
     t: np.ndarray,
     fronts: np.ndarray,
@@ -482,7 +482,7 @@ def grouped_merge(group: np.ndarray, iv: np.ndarray) -> tuple[np.ndarray, np.nda
     return out_g[: m + 1], out[: m + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _profile_eval(
     prof: Profiles,
     span: float,
@@ -511,7 +511,7 @@ def _profile_eval(
     return min(max(s, 0.0), length[w])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _first_reaching(
     vals: np.ndarray, lo: int, hi: int, base: float, key: float, strict: bool
 ) -> int:
@@ -580,7 +580,7 @@ def _cut_pieces(
     return span_t, start, pe, p_t0, p_t1, p_a0, p_a1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _edge_box(
     origins: np.ndarray, dirs: np.ndarray, lengths: np.ndarray, e: int, grow: float
 ) -> tuple[float, float, float, float]:
@@ -590,30 +590,22 @@ def _edge_box(
     return min(ox, ex) - grow, max(ox, ex) + grow, min(oy, ey) - grow, max(oy, ey) + grow
 
 
-@njit(cache=True)
-def _boxes_meet(seg_box: np.ndarray, sg: int, box: tuple[float, float, float, float]) -> bool:
-    """Whether segment sg's bounding box (x min, y min, x max, y max) meets ``box``."""
-    return (
-        seg_box[sg, 0] <= box[1]
-        and seg_box[sg, 2] >= box[0]
-        and seg_box[sg, 1] <= box[3]
-        and seg_box[sg, 3] >= box[2]
-    )
+@njit(cache=True, inline="always")
+def _boxes_meet(
+    x_min: float, y_min: float, x_max: float, y_max: float, box: tuple[float, float, float, float]
+) -> bool:
+    """Whether a segment's bounding box (x min, y min, x max, y max) meets ``box``."""
+    return x_min <= box[1] and x_max >= box[0] and y_min <= box[3] and y_max >= box[2]
 
 
 @njit(cache=True)
-def _pair_pieces(
-    e: int,
-    sg: int,
-    reach: float,
+def _edge_pairs(
+    active: np.ndarray,
+    reach: np.ndarray,
     origins: np.ndarray,
     dirs: np.ndarray,
     lengths: np.ndarray,
-    seg_a: np.ndarray,
-    seg_dirs: np.ndarray,
-    seg_units: np.ndarray,
-    seg_len: np.ndarray,
-    seg_s0: np.ndarray,
+    segs: Segments,
     start: np.ndarray,
     p_t0: np.ndarray,
     p_t1: np.ndarray,
@@ -622,59 +614,92 @@ def _pair_pieces(
     span_l: float,
     t_span: float,
     t_from: float,
-    t: np.ndarray,
-    s: np.ndarray,
-    off: float,
-    first: int,
-    end: int,
-    ahead: float,
+    tables: Tables,
+    ahead: np.ndarray,
     fronts: np.ndarray,
-    horizon: float,
-) -> tuple[int, int]:
-    """The pieces k0 .. k1 - 1 of edge e that segment sg can come within ``reach`` of.
+    horizon: np.ndarray,
+    grow: float,
+) -> np.ndarray:
+    """The (edge, traffic segment) pairs that can come within ``reach`` of each other.
 
-    Those overlapping the edge's chord of the segment's capsule (pieces
-    reaching up to ``ahead`` further along the edge than they end), less those
-    starting (since departure) after the last time the segment's robot is
-    near the edge less ``t_from`` (they only matter for earlier departures);
-    an empty range when the capsule misses the edge (the array form's
-    searches over offset keys repeated, rounding included). With a finite
-    ``horizon``, less the pieces ending so early that every departure they
-    forbid is at or after it: the robot reaches (its braking room with a
-    headway: ``fronts``) the edge's neighbourhood at W at the earliest, so a
-    piece ending at t1 forbids departures from W - t1 on at the earliest.
+    For each ``active`` edge e and segment sg (``reach`` per robot), the
+    pieces k0 .. k1 - 1 of e that sg can come within reach of: those
+    overlapping the edge's chord of the segment's capsule (pieces reaching up
+    to ``ahead[e]`` further along the edge than they end), less those starting
+    (since departure) after the last time the segment's robot is near the
+    edge less ``t_from`` (they only matter for earlier departures); none when
+    the capsule misses the edge or the segment's bounding box misses the
+    edge's grown by ``grow`` (the array form's searches over offset keys
+    repeated, rounding included). With a finite ``horizon[e]``, less the
+    pieces ending so early that every departure they forbid is at or after
+    it: the robot reaches (its braking room with a headway: ``fronts``) the
+    edge's neighbourhood at W at the earliest, so a piece ending at t1
+    forbids departures from W - t1 on at the earliest.
+
+    One call per batch, its loops written out here: the arrays a compiled
+    helper takes are reference-counted at every call, which cost a tenth of a
+    search when this was a function called per (edge, segment) pair.
+
+    Returns:
+        (edge, segment, k0, k1) of the pairs with pieces (k0 < k1), by edge
+        then segment, as (m, 4).
     """
-    ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
-    lo, hi = capsule_chord(
-        ox, oy, ux, uy, ln, seg_a[sg, 0], seg_a[sg, 1], seg_dirs[sg, 0], seg_dirs[sg, 1],
-        seg_len[sg], reach,
-    )  # fmt: skip
-    if not lo <= hi:
-        return 0, 0
-    base = float(e) * span_l
-    k0 = _first_reaching(p_a1, start[e], start[e + 1], base, base + lo - ahead, False)
-    k1 = _first_reaching(p_a0, k0, start[e + 1], base, base + hi, True)
-    if t_from > -INF or horizon < INF:
-        n_lo, n_hi = capsule_chord(
-            seg_a[sg, 0], seg_a[sg, 1], seg_units[sg, 0], seg_units[sg, 1], seg_len[sg],
-            ox, oy, ux, uy, ln, reach,
-        )  # fmt: skip
-        last = INF
-        near = -INF
-        if n_lo <= n_hi:
-            s0 = seg_s0[sg]
-            # the lower end a micrometre early: the pieces' chords lie within this one
-            # up to round-off
-            near, last, _, _ = _arc_window(
-                t, fronts, s, off, first, end, s0 + n_lo - 1e-6, s0 + n_hi, -1, -1
-            )
-        if t_from > -INF:
-            cut = min(max(last - t_from, -0.5), t_span - 0.5)
-            base = float(e) * t_span
-            k1 = min(k1, _first_reaching(p_t0, start[e], start[e + 1], base, base + cut, True))
-        if horizon < INF and near > -INF:
-            k0 = _first_reaching(p_t1, k0, max(k0, k1), 0.0, near - horizon - 1e-9, True)
-    return k0, k1
+    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
+    t, s, off, first, end = tables
+    cap = 64
+    out = np.empty((cap, 4), dtype=np.int64)
+    m = 0
+    for e in range(len(lengths)):
+        if not active[e]:
+            continue
+        ox, oy, ux, uy, ln = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1], lengths[e]
+        box = _edge_box(origins, dirs, lengths, e, grow)
+        base_l = float(e) * span_l
+        base_t = float(e) * t_span
+        e0, e1 = start[e], start[e + 1]
+        for sg in range(len(seg_len)):
+            if not _boxes_meet(seg_box[sg, 0], seg_box[sg, 1], seg_box[sg, 2], seg_box[sg, 3], box):
+                continue
+            r = seg_robot[sg]
+            d = reach[r]
+            lo, hi = capsule_chord(
+                ox, oy, ux, uy, ln, seg_a[sg, 0], seg_a[sg, 1], seg_dirs[sg, 0],
+                seg_dirs[sg, 1], seg_len[sg], d,
+            )  # fmt: skip
+            if not lo <= hi:
+                continue
+            k0 = _first_reaching(p_a1, e0, e1, base_l, base_l + lo - ahead[e], False)
+            k1 = _first_reaching(p_a0, k0, e1, base_l, base_l + hi, True)
+            if t_from > -INF or horizon[e] < INF:
+                n_lo, n_hi = capsule_chord(
+                    seg_a[sg, 0], seg_a[sg, 1], seg_units[sg, 0], seg_units[sg, 1],
+                    seg_len[sg], ox, oy, ux, uy, ln, d,
+                )  # fmt: skip
+                last = INF
+                near = -INF
+                if n_lo <= n_hi:
+                    s0 = seg_s0[sg]
+                    # the lower end a micrometre early: the pieces' chords lie within
+                    # this one up to round-off
+                    near, last, _, _ = _arc_window(
+                        t, fronts, s, off[r], first[r], end[r], s0 + n_lo - 1e-6,
+                        s0 + n_hi, -1, -1,
+                    )  # fmt: skip
+                if t_from > -INF:
+                    cut = min(max(last - t_from, -0.5), t_span - 0.5)
+                    k1 = min(k1, _first_reaching(p_t0, e0, e1, base_t, base_t + cut, True))
+                if horizon[e] < INF and near > -INF:
+                    k0 = _first_reaching(p_t1, k0, max(k0, k1), 0.0, near - horizon[e] - 1e-9, True)
+            if k0 >= k1:
+                continue
+            if m == cap:
+                cap *= 2
+                grown = np.empty((cap, 4), dtype=np.int64)
+                grown[:m] = out[:m]
+                out = grown
+            out[m, 0], out[m, 1], out[m, 2], out[m, 3] = e, sg, k0, k1
+            m += 1
+    return out[:m]
 
 
 @njit(cache=True)
@@ -716,7 +741,7 @@ def separation_forbidden(
         (edges closed for every departure from ``t_from`` on (E,), edge of
         each interval (n,), forbidden departure intervals (n, 2)).
     """
-    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
+    seg_a, _, seg_units, seg_len, seg_s0, seg_robot, _ = segs
     t, s, off, first, end = tables
     tab_duration = prof[5]
     n_edges = len(lengths)
@@ -782,69 +807,68 @@ def separation_forbidden(
     for r in range(len(sep)):
         if sep[r] > 0:
             grow = max(grow, sep[r])
+    reach = np.empty(len(sep))
+    for r in range(len(sep)):
+        reach[r] = sep[r] if sep[r] > 0 else 0.0
+    active = np.empty(n_edges, dtype=np.bool_)
     for e in range(n_edges):
-        if closed[e] or horizon[e] <= t_from:
-            continue
+        active[e] = not (closed[e] or horizon[e] <= t_from)
+    pairs = _edge_pairs(
+        active, reach, origins, dirs, lengths, segs, start, p_t0, p_t1, p_a0, p_a1, span_l,
+        t_span, t_from, tables, most, fronts, horizon, grow,
+    )  # fmt: skip
+    for q in range(len(pairs)):
+        e, sg, k0, k1 = pairs[q, 0], pairs[q, 1], pairs[q, 2], pairs[q, 3]
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
-        box = _edge_box(origins, dirs, lengths, e, grow)
-        for sg in range(n_segs):
-            if not _boxes_meet(seg_box, sg, box):
+        r = seg_robot[sg]
+        # each piece's capsule against the segment; chains of overlapping rows merged
+        d0 = sep[r]
+        h_lo = h_hi = -1
+        prev_a = 0.0
+        prev_b = 0.0
+        chain = False
+        for k in range(k0, k1):
+            reach_k = min(p_a1[k] + extra[k], lengths[e]) if headway > 0 else p_a1[k]
+            cx = ox + p_a0[k] * ux
+            cy = oy + p_a0[k] * uy
+            s_lo, s_hi = capsule_chord(
+                seg_a[sg, 0],
+                seg_a[sg, 1],
+                seg_units[sg, 0],
+                seg_units[sg, 1],
+                seg_len[sg],
+                cx,
+                cy,
+                ux,
+                uy,
+                max(reach_k - p_a0[k], 0.0),
+                d0,
+            )
+            if not s_lo <= s_hi:
                 continue
-            r = seg_robot[sg]
-            reach = sep[r] if sep[r] > 0 else 0.0
-            k0, k1 = _pair_pieces(
-                e, sg, reach, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
-                seg_s0, start, p_t0, p_t1, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r], most[e], fronts, horizon[e],
-            )  # fmt: skip
-            # each piece's capsule against the segment; chains of overlapping rows merged
-            d0 = sep[r]
-            h_lo = h_hi = -1
-            prev_a = 0.0
-            prev_b = 0.0
-            chain = False
-            for k in range(k0, k1):
-                reach_k = min(p_a1[k] + extra[k], lengths[e]) if headway > 0 else p_a1[k]
-                cx = ox + p_a0[k] * ux
-                cy = oy + p_a0[k] * uy
-                s_lo, s_hi = capsule_chord(
-                    seg_a[sg, 0],
-                    seg_a[sg, 1],
-                    seg_units[sg, 0],
-                    seg_units[sg, 1],
-                    seg_len[sg],
-                    cx,
-                    cy,
-                    ux,
-                    uy,
-                    max(reach_k - p_a0[k], 0.0),
-                    d0,
-                )
-                if not s_lo <= s_hi:
-                    continue
-                s0 = seg_s0[sg]
-                w_lo, w_hi, h_lo, h_hi = _arc_window(
-                    t, fronts, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
-                )
-                a = w_lo - p_t1[k]
-                b = w_hi - p_t0[k]
-                if chain and a <= prev_b and prev_a <= b:
-                    out[m - 1, 0] = min(out[m - 1, 0], a)
-                    out[m - 1, 1] = max(out[m - 1, 1], b)
-                else:
-                    if m == cap:
-                        cap *= 2
-                        grown_e = np.empty(cap, dtype=np.int64)
-                        grown = np.empty((cap, 2))
-                        grown_e[:m] = out_e[:m]
-                        grown[:m] = out[:m]
-                        out_e, out = grown_e, grown
-                    out_e[m] = e
-                    out[m, 0] = a
-                    out[m, 1] = b
-                    m += 1
-                chain = True
-                prev_a, prev_b = a, b
+            s0 = seg_s0[sg]
+            w_lo, w_hi, h_lo, h_hi = _arc_window(
+                t, fronts, s, off[r], first[r], end[r], s0 + s_lo, s0 + s_hi, h_lo, h_hi
+            )
+            a = w_lo - p_t1[k]
+            b = w_hi - p_t0[k]
+            if chain and a <= prev_b and prev_a <= b:
+                out[m - 1, 0] = min(out[m - 1, 0], a)
+                out[m - 1, 1] = max(out[m - 1, 1], b)
+            else:
+                if m == cap:
+                    cap *= 2
+                    grown_e = np.empty(cap, dtype=np.int64)
+                    grown = np.empty((cap, 2))
+                    grown_e[:m] = out_e[:m]
+                    grown[:m] = out[:m]
+                    out_e, out = grown_e, grown
+                out_e[m] = e
+                out[m, 0] = a
+                out[m, 1] = b
+                m += 1
+            chain = True
+            prev_a, prev_b = a, b
     return closed, out_e[:m], out[:m]
 
 
@@ -874,7 +898,23 @@ def edge_batch(
         key = np.empty(len(idx))
         for i in range(len(idx)):
             key[i] = -INF if idx[i] == pos else durations[idx[i]] + time_to_go[nbr[idx[i]]]
-        idx = idx[np.argsort(key, kind="mergesort")[:batch]]
+        # the first ``batch`` of a stable sort by key: those below the batch-th
+        # smallest key and, of those equal to it, the first in neighbour order, then
+        # sorted stably (a selection, not a sort of every edge)
+        thr = np.partition(key, batch - 1)[batch - 1]
+        ties = batch
+        for i in range(len(idx)):
+            if key[i] < thr:
+                ties -= 1
+        sel = np.empty(batch, dtype=np.int64)
+        m = 0
+        for i in range(len(idx)):
+            if key[i] < thr or (key[i] == thr and ties > 0):
+                if key[i] == thr:
+                    ties -= 1
+                sel[m] = i
+                m += 1
+        idx = idx[sel[np.argsort(key[sel], kind="mergesort")]]
     for i in idx:
         valid_from[i] = t_from
     return idx
@@ -989,7 +1029,7 @@ def batch_forbidden(
     horizon ``before`` - d - h on (a nanosecond later against round-off), are
     forbidden instead of evaluated: the search expands the same states, and
     traffic passing the edge only later is never looked at
-    (:func:`_pair_pieces`); the tether of an edge whose horizon is at or before
+    (:func:`_edge_pairs`); the tether of an edge whose horizon is at or before
     ``t_from`` is not evaluated either. From ``t_from`` on the result is the
     steps' with [horizon, inf] added to each edge.
 
@@ -1020,7 +1060,7 @@ def batch_forbidden(
         skip[k] = closed[k] or horizon[k] <= t_from
         steps[k] = 1.0 if skip[k] else math.ceil(prof[5][k] * speed / piece)
     pe, p_t0, p_t1, a0, a1, kk, sg, a_lo, a_hi = tether_pieces(
-        origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables
+        origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables, horizon
     )
     seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _ = tether_segs
     if sight and len(kk):
@@ -1079,6 +1119,7 @@ def tether_pieces(
     t_from: float,
     segs: Segments,
     tables: Tables,
+    horizon: np.ndarray,
 ) -> tuple[
     np.ndarray,
     np.ndarray,
@@ -1094,16 +1135,22 @@ def tether_pieces(
 
     Edge e is cut into ``steps[e]`` pieces of equal motion time;
     for every (piece, traffic segment) pair that can be in range (``reach``
-    per robot; the pairs :func:`_pair_pieces` leaves, edges with ``skip``
+    per robot; the pairs :func:`_edge_pairs` leaves, edges with ``skip``
     left out), the segment's arc range within range of *every* point of the
     piece (the lens of its two end discs).
+
+    With a finite ``horizon[e]`` (:func:`batch_forbidden`), the pairs whose
+    robot comes within reach of the edge only so late that a departure
+    using them is at or after the horizon are left out too: a departure τ
+    before it has its piece window [τ + t0, τ + t1] over before that robot
+    is near, so whether the window is covered (in range throughout) does not
+    depend on them.
 
     Returns:
         (edge, start and end time, start and end arc of each piece; piece,
         segment, arc lo and hi of each non-empty range, by edge, segment, piece).
     """
-    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
-    t, s, off, first, end = tables
+    seg_a, seg_dirs, _, seg_len, _, seg_robot, _ = segs
     n_edges = len(lengths)
     n_of = np.empty(n_edges, dtype=np.int64)
     for e in range(n_edges):
@@ -1122,49 +1169,43 @@ def tether_pieces(
     out_s = np.empty(cap, dtype=np.int64)
     out = np.empty((cap, 2))
     m = 0
-    for e in range(n_edges if len(seg_len) else 0):
-        if skip[e]:
-            continue
+    pairs = _edge_pairs(
+        ~skip, reach, origins, dirs, lengths, segs, start, p_t0, p_t1, p_a0, p_a1, span_l,
+        t_span, t_from, tables, np.zeros(n_edges), tables[1], horizon, grow,
+    )  # fmt: skip
+    for q in range(len(pairs)):
+        e, sg, k0, k1 = pairs[q, 0], pairs[q, 1], pairs[q, 2], pairs[q, 3]
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
-        box = _edge_box(origins, dirs, lengths, e, grow)
-        for sg in range(len(seg_len)):
-            if not _boxes_meet(seg_box, sg, box):
+        r = seg_robot[sg]
+        d = reach[r]
+        ax, ay, sx, sy, sl = (
+            seg_a[sg, 0],
+            seg_a[sg, 1],
+            seg_dirs[sg, 0],
+            seg_dirs[sg, 1],
+            seg_len[sg],
+        )
+        for k in range(k0, k1):
+            lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
+            lo1, hi1 = disc_chord(ax, ay, sx, sy, sl, ox + p_a1[k] * ux, oy + p_a1[k] * uy, d)
+            lo = max(lo0, lo1)
+            hi = min(hi0, hi1)
+            if not lo <= hi:
                 continue
-            r = seg_robot[sg]
-            d = reach[r]
-            k0, k1 = _pair_pieces(
-                e, sg, d, origins, dirs, lengths, seg_a, seg_dirs, seg_units, seg_len,
-                seg_s0, start, p_t0, p_t1, p_a0, p_a1, span_l, t_span, t_from, t, s, off[r],
-                first[r], end[r], 0.0, s, INF,
-            )  # fmt: skip
-            ax, ay, sx, sy, sl = (
-                seg_a[sg, 0],
-                seg_a[sg, 1],
-                seg_dirs[sg, 0],
-                seg_dirs[sg, 1],
-                seg_len[sg],
-            )
-            for k in range(k0, k1):
-                lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
-                lo1, hi1 = disc_chord(ax, ay, sx, sy, sl, ox + p_a1[k] * ux, oy + p_a1[k] * uy, d)
-                lo = max(lo0, lo1)
-                hi = min(hi0, hi1)
-                if not lo <= hi:
-                    continue
-                if m == cap:
-                    cap *= 2
-                    grown_k = np.empty(cap, dtype=np.int64)
-                    grown_s = np.empty(cap, dtype=np.int64)
-                    grown = np.empty((cap, 2))
-                    grown_k[:m] = out_k[:m]
-                    grown_s[:m] = out_s[:m]
-                    grown[:m] = out[:m]
-                    out_k, out_s, out = grown_k, grown_s, grown
-                out_k[m] = k
-                out_s[m] = sg
-                out[m, 0] = lo
-                out[m, 1] = hi
-                m += 1
+            if m == cap:
+                cap *= 2
+                grown_k = np.empty(cap, dtype=np.int64)
+                grown_s = np.empty(cap, dtype=np.int64)
+                grown = np.empty((cap, 2))
+                grown_k[:m] = out_k[:m]
+                grown_s[:m] = out_s[:m]
+                grown[:m] = out[:m]
+                out_k, out_s, out = grown_k, grown_s, grown
+            out_k[m] = k
+            out_s[m] = sg
+            out[m, 0] = lo
+            out[m, 1] = hi
+            m += 1
     return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()
 
 
@@ -1377,7 +1418,7 @@ def warm_up() -> float:
         batch_forbidden(
             edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs, INF, f1
         )
-    tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables)
+    tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables, f1)
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)

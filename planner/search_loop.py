@@ -81,7 +81,7 @@ R_POOL = 7  # rows of the edge cache's pool used
 N_REGS = 8
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _less(hk: np.ndarray, hw: np.ndarray, hh: np.ndarray, hi: np.ndarray, a: int, b: int) -> bool:
     """Heap item a before item b: (key, waits, time to go, kind, state, position)."""
     if hk[a] != hk[b]:
@@ -96,7 +96,7 @@ def _less(hk: np.ndarray, hw: np.ndarray, hh: np.ndarray, hi: np.ndarray, a: int
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _swap(hk: np.ndarray, hw: np.ndarray, hh: np.ndarray, hi: np.ndarray, a: int, b: int) -> None:
     hk[a], hk[b] = hk[b], hk[a]
     hw[a], hw[b] = hw[b], hw[a]
@@ -105,7 +105,7 @@ def _swap(hk: np.ndarray, hw: np.ndarray, hh: np.ndarray, hi: np.ndarray, a: int
         hi[a, q], hi[b, q] = hi[b, q], hi[a, q]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _push(
     heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     n: int,
@@ -131,7 +131,7 @@ def _push(
     return n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _push_lazy(
     heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     n: int,
@@ -144,7 +144,7 @@ def _push_lazy(
     return _push(heap, n, lz_flt[r, 0], lz_int[r, 0], lz_flt[r, 1], 1, sid, lz_int[r, 1])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pop(heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], n: int) -> int:
     """Remove the top of the heap of ``n`` items; returns the new size."""
     hk, hw, hh, hi = heap
@@ -166,7 +166,7 @@ def _pop(heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], n: int) ->
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def earliest_free(
     starts: np.ndarray, ends: np.ndarray, a: int, b: int, lo: float, hi: float
 ) -> float:
@@ -479,13 +479,13 @@ def evaluate(
     return len(batch), pool_n + len(forb)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def s_turn_time(turns: np.ndarray, s_turn: np.ndarray, sid: int, k: int) -> float:
     """The turn of state ``sid`` towards its vertex's neighbour number ``k`` [s]."""
     return turns[s_turn[sid] + k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _after(lz_flt: np.ndarray, lz_int: np.ndarray, x: int, f: float, w: int, h: float) -> bool:
     """Lazy row x goes after a row (f, w, h) added later (a stable sort)."""
     if lz_flt[x, 0] != f:

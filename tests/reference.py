@@ -752,6 +752,7 @@ def tether_forbidden(
         t_from,
         traffic.columns,
         traffic._tables,
+        np.full(len(e.lengths), np.inf),
     )
     if self.sight is not None and len(k):
         # the robot is within half a piece (≤ TETHER_MARGIN) of its middle

@@ -243,7 +243,7 @@ def test_tether_kernel_equals_the_array_composition():
                 view = traffic.after(t_from)
                 got = kernels.tether_pieces(
                     e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
-                    skip, t_from, view.columns, view._tables,
+                    skip, t_from, view.columns, view._tables, np.full(len(nbr), np.inf),
                 )  # fmt: skip
                 pieces = ref.pieces(tab, steps)
                 for a, b in zip(got[:5], pieces, strict=True):
@@ -301,6 +301,36 @@ def test_sight_kernel_equals_the_array_composition():
         rows += len(got[0])
         seen_points += int(((got[2] - got[1]) <= 1e-12).sum())
     assert rows > 500 and seen_points > 50
+
+
+def test_an_edge_batch_takes_the_first_edges_of_a_stable_sort():
+    """More edges to evaluate than a batch: edge ``pos`` and those with the least time
+    via them to the goal, ties in neighbour order (inf included), in the sort's order;
+    every edge taken is marked as evaluated from ``t_from`` on, the others untouched."""
+    rng = np.random.default_rng(41)
+    cut = 0
+    for _ in range(400):
+        n = int(rng.integers(1, 60))
+        valid = np.where(rng.random(n) < 0.7, np.inf, rng.uniform(0, 10, n))
+        dur = rng.choice([0.5, 1.0, 1.5, 2.0], n)  # many ties
+        nbr = rng.integers(0, 20, n)
+        h = rng.choice([0.0, 1.0, 2.5, np.inf], 20)
+        t_from = float(rng.uniform(0, 10))
+        pos, batch = int(rng.integers(n)), int(rng.integers(1, 12))
+        todo = np.flatnonzero(valid > t_from)
+        if len(todo) > batch:
+            key = np.where(todo == pos, -np.inf, dur[todo] + h[nbr[todo]])
+            want = todo[np.argsort(key, kind="stable")[:batch]]
+            cut += 1
+        else:
+            want = todo
+        got_valid = valid.copy()
+        got = kernels.edge_batch(got_valid, t_from, pos, dur, h, nbr, batch)
+        assert np.array_equal(got, want)
+        assert np.all(got_valid[want] == t_from)
+        rest = np.setdiff1d(np.arange(n), want)
+        assert np.array_equal(got_valid[rest], valid[rest])
+    assert cut > 100
 
 
 def test_warm_up_compiles_what_the_search_uses():
