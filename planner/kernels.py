@@ -1209,24 +1209,30 @@ def tether_pieces(
     return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()
 
 
-@njit(cache=True)
-def _point_segment_distance(
+@njit(cache=True, inline="always")
+def _point_segment_distance2(
     cx: float, cy: float, ax: float, ay: float, bx: float, by: float
 ) -> float:
-    """:func:`planner.geometry.point_segment_distance` for one point and segment."""
+    """The square of :func:`planner.geometry.point_segment_distance`, one point and segment.
+
+    Squared, without ``math.hypot`` (a libm call that took a fifth of a
+    line-of-sight search): it only decides whether an obstacle's enclosing
+    disc can meet a triangle, and one whose disc passes within rounding of
+    the triangle's 1e-9 margin casts no shadow on it either way.
+    """
     abx, aby = bx - ax, by - ay
     t = ((cx - ax) * abx + (cy - ay) * aby) / max(abx * abx + aby * aby, 1e-300)
     t = min(max(t, 0.0), 1.0)
     rx, ry = cx - (ax + t * abx), cy - (ay + t * aby)
-    return math.hypot(rx, ry)
+    return rx * rx + ry * ry
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cross2(ax: float, ay: float, bx: float, by: float) -> float:
     return ax * by - ay * bx
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip_one(lo: float, hi: float, g0: float, g1: float) -> tuple[float, float]:
     """[lo, hi] ∩ {σ : g0 + g1 σ <= 0} (empty as (inf, -inf), which stays empty)."""
     if abs(g1) < 1e-12:
@@ -1338,18 +1344,18 @@ def sight_pieces(
             ):
                 continue
             cx, cy = centroid[o, 0], centroid[o, 1]
-            dist = min(
+            dist2 = min(
                 min(
-                    _point_segment_distance(cx, cy, px, py, bx, by),
-                    _point_segment_distance(cx, cy, bx, by, dx, dy),
+                    _point_segment_distance2(cx, cy, px, py, bx, by),
+                    _point_segment_distance2(cx, cy, bx, by, dx, dy),
                 ),
-                _point_segment_distance(cx, cy, dx, dy, px, py),
+                _point_segment_distance2(cx, cy, dx, dy, px, py),
             )
             s1 = _cross2(bx - px, by - py, cx - px, cy - py)
             s2 = _cross2(dx - bx, dy - by, cx - bx, cy - by)
             s3 = _cross2(px - dx, py - dy, cx - dx, cy - dy)
             inside = (s1 >= 0 and s2 >= 0 and s3 >= 0) or (s1 <= 0 and s2 <= 0 and s3 <= 0)
-            if not (inside or dist <= radius[o] + 1e-9):
+            if not (inside or dist2 <= (radius[o] + 1e-9) ** 2):
                 continue
             h0, h1 = _shadow(
                 px, py, ax, ay, ux, uy, seg_len[r], vertices[o], count[o], normals[o], cx, cy,
