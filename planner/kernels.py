@@ -1245,7 +1245,7 @@ def _clip_one(lo: float, hi: float, g0: float, g1: float) -> tuple[float, float]
     return max(lo, root), hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shadow(
     px: float,
     py: float,
@@ -1257,22 +1257,23 @@ def _shadow(
     vertices: np.ndarray,
     count: int,
     normals: np.ndarray,
+    o: int,
     cx: float,
     cy: float,
     front: np.ndarray,
 ) -> tuple[float, float]:
-    """Arc interval of the segment origin + σ u, σ ∈ [0, length], hidden from p by one obstacle.
+    """Arc interval of the segment origin + σ u, σ ∈ [0, length], hidden from p by obstacle o.
 
-    ``Sight``'s arrays for one convex obstacle; empty where lo > hi; all of the
-    segment when p is inside. The shadow is the intersection of the half-planes
-    behind the edges facing p and of the two half-planes bounded by the tangent
-    lines from p (``front`` is scratch).
+    ``Sight``'s arrays (all obstacles: no view per call); empty where lo > hi;
+    all of the segment when p is inside. The shadow is the intersection of the
+    half-planes behind the edges facing p and of the two half-planes bounded by
+    the tangent lines from p (``front`` is scratch).
     """
     lo, hi = -INF, INF
     any_front = False
     for m in range(count):
-        nx, ny = normals[m, 0], normals[m, 1]
-        vx, vy = vertices[m, 0], vertices[m, 1]
+        nx, ny = normals[o, m, 0], normals[o, m, 1]
+        vx, vy = vertices[o, m, 0], vertices[o, m, 1]
         front[m] = (px - vx) * nx + (py - vy) * ny > 1e-12
         if front[m]:  # behind the edge: (x - v)·n <= 0
             any_front = True
@@ -1283,7 +1284,7 @@ def _shadow(
         prev = m - 1 if m > 0 else count - 1
         if front[m] == front[prev]:
             continue
-        rx, ry = vertices[m, 0] - px, vertices[m, 1] - py
+        rx, ry = vertices[o, m, 0] - px, vertices[o, m, 1] - py
         sgn = 1.0 if _cross2(rx, ry, cx - px, cy - py) >= 0 else -1.0
         # on the obstacle's side of the tangent line p→v
         lo, hi = _clip_one(
@@ -1358,7 +1359,7 @@ def sight_pieces(
             if not (inside or dist2 <= (radius[o] + 1e-9) ** 2):
                 continue
             h0, h1 = _shadow(
-                px, py, ax, ay, ux, uy, seg_len[r], vertices[o], count[o], normals[o], cx, cy,
+                px, py, ax, ay, ux, uy, seg_len[r], vertices, count[o], normals, o, cx, cy,
                 front,
             )  # fmt: skip
             if h1 >= h0:
@@ -1398,7 +1399,7 @@ def warm_up() -> float:
     """Compile every loop the search uses, or load it from numba's on-disk cache.
 
     Runs each on a one-row input of the types the search passes. The first call
-    after an installation compiles (about 70 s on the development VM, the search
+    after an installation compiles (about 75 s on the development VM, the search
     loop of :mod:`planner.search_loop` included); then
     it loads the cache (well under a second).
 

@@ -132,19 +132,6 @@ def _push(
 
 
 @njit(cache=True, inline="always")
-def _push_lazy(
-    heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    n: int,
-    lz_flt: np.ndarray,
-    lz_int: np.ndarray,
-    r: int,
-    sid: int,
-) -> int:
-    """Push lazy row ``r`` of state ``sid`` (kind 1) onto the heap of ``n`` items."""
-    return _push(heap, n, lz_flt[r, 0], lz_int[r, 0], lz_flt[r, 1], 1, sid, lz_int[r, 1])
-
-
-@njit(cache=True, inline="always")
 def _pop(heap: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], n: int) -> int:
     """Remove the top of the heap of ``n`` items; returns the new size."""
     hk, hw, hh, hi = heap
