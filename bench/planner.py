@@ -166,7 +166,7 @@ def main():
 
 def sight_success(seeds: int) -> None:
     """How many random 5-robot line-of-sight teams plan, and why the others do not."""
-    planned, at_once, searched, refused, times = 0, [], [], 0, []
+    planned, at_once, every, searched, refused, times = 0, [], [], [], 0, []
     for k in range(seeds):
         doc = {
             "name": f"sight-{k}",
@@ -188,6 +188,8 @@ def sight_success(seeds: int) -> None:
         except PlanningFailed as err:
             if "no order keeps the team connected" in str(err):
                 at_once.append(k)
+            elif "orders tried" in str(err):
+                every.append(k)
             else:
                 searched.append(k)
         times.append(time.perf_counter() - t0)
@@ -196,7 +198,8 @@ def sight_success(seeds: int) -> None:
         f"line of sight, 5 robots, 24 x 16 m, 12 obstacles, range 10 m, connectivity on: "
         f"{planned}/{valid} plan ({refused} of {seeds} seeds refused as disconnected); of the "
         f"others {len(at_once)} have no tether-compatible order (found at once: seeds "
-        f"{_seeds(at_once)}), {len(searched)} no plan within the budget (seeds "
+        f"{_seeds(at_once)}), {len(every)} none among all orders (seeds {_seeds(every)}), "
+        f"{len(searched)} no plan within the budget (seeds "
         f"{_seeds(searched)}); time {np.median(times):.2f}/{max(times):.2f} s (median/max)",
         flush=True,
     )

@@ -748,6 +748,7 @@ class OrderSearch:
         reserve = 0.0
 
         spent: list[float] = []
+        plain: dict[tuple[str, ...], float] = {}  # orders planned as they are: their times
 
         failures: list[tuple[tuple[str, ...], PlanningFailed]] = []
 
@@ -791,6 +792,8 @@ class OrderSearch:
                 if not release:
                     failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
+            if not release:
+                plain[o] = spent[-1]
             if found and checked is None and mode == "auto" and not exhaustive:
                 certify(found[-1])
 
@@ -827,16 +830,16 @@ class OrderSearch:
             self._improve(found, tried, attempt, room)
         if not found and conn:
             self._held_orders(failures, attempt, room, found)
+        n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
         if not found and not exhaustive:
             rng = np.random.default_rng(0)
-            seen = {o for o, _ in tried}
-            n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
-            while room() and not found:
-                if n_orders is not None and len(seen) >= n_orders:
+            # room for one more order as long as the longest planned as it is: the
+            # held orders' searches (robots waiting, then catching up) take longer
+            while room(max(plain.values(), default=0.0)) and not found:
+                if n_orders is not None and len(plain) >= n_orders:
                     break  # every order has been tried
                 o = tuple(rng.permutation(list(prob.names)).tolist())
-                if o not in seen:
-                    seen.add(o)
+                if o not in plain:
                     attempt(o)
         ranked = sorted(found, key=self.score)
         if ranked and mode == "auto" and not exhaustive:
@@ -860,11 +863,17 @@ class OrderSearch:
                 tried.append((p.order, f"failed the final check: {err}"))
                 last_error = err
         if best is None:
-            reason = (
-                f"no priority order gave a valid plan ({len(tried)} tried"
-                + (f" within the {budget:g} s time budget" if not exhaustive else "")
-                + f"); last failure: {last_error}"
-            )
+            if n_orders is not None and len(plain) >= n_orders:
+                # a definite answer (for the planner's tethered prioritised plans)
+                reason = f"no priority order gave a valid plan: all {n_orders} orders tried"
+                if len(tried) > n_orders:
+                    reason += f" (and {len(tried) - n_orders} with robots held at their starts)"
+            else:  # the budget ended the search
+                reason = (
+                    f"no priority order gave a valid plan ({len(tried)} tried within the "
+                    f"{budget:g} s time budget)"
+                )
+            reason += f"; last failure: {last_error}"
             raise PlanningFailed(None, reason) from last_error
         return _with_time(best, t0, tried)
 

@@ -569,6 +569,25 @@ def test_time_budget_ends_the_order_search():
     assert len(plan.info["orders_tried"]) == 1 and "reinserted" not in plan.info
 
 
+def test_auto_says_when_every_order_failed():
+    """A line-of-sight team with no working tethered order among all 120 (bench seed 55):
+    ``auto`` tries every one (the held orders' long searches do not use up the room for
+    the quick ones) and says so, instead of blaming the budget."""
+    from mrpp_mj.scenario import parse_scenario
+
+    doc = {
+        "name": "sight-55",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 12, "seed": 55, "spacing": 1.0},
+        "random_robots": {"count": 5, "seed": 58, "connected": True},
+        "communication": {"range": 10.0, "line_of_sight": True},
+        "planner": {"connectivity": True, "time_budget": 30.0},
+    }
+    sc = parse_scenario(doc, "test")
+    with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
+        PrioritizedPlanner(sc.problem, sc.name).plan()
+
+
 def test_auto_checks_its_first_plan_once_and_goes_on_when_it_fails(monkeypatch):
     """The first plan is checked when it is found (its time is kept free at the end of
     the budget) and not again when it is returned; one failing the check is dropped
