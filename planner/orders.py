@@ -749,6 +749,7 @@ class OrderSearch:
 
         spent: list[float] = []
         plain: dict[tuple[str, ...], float] = {}  # orders planned as they are: their times
+        held_runs: list[tuple[str, ...]] = []  # orders planned with robots held back
 
         failures: list[tuple[tuple[str, ...], PlanningFailed]] = []
 
@@ -792,7 +793,9 @@ class OrderSearch:
                 if not release:
                     failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
-            if not release:
+            if release:
+                held_runs.append(o)
+            else:
                 plain[o] = spent[-1]
             if found and checked is None and mode == "auto" and not exhaustive:
                 certify(found[-1])
@@ -866,8 +869,8 @@ class OrderSearch:
             if n_orders is not None and len(plain) >= n_orders:
                 # a definite answer (for the planner's tethered prioritised plans)
                 reason = f"no priority order gave a valid plan: all {n_orders} orders tried"
-                if len(tried) > n_orders:
-                    reason += f" (and {len(tried) - n_orders} with robots held at their starts)"
+                if held_runs:
+                    reason += f" (and {len(held_runs)} with robots held at their starts)"
             else:  # the budget ended the search
                 reason = (
                     f"no priority order gave a valid plan ({len(tried)} tried within the "
