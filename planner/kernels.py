@@ -29,7 +29,9 @@ INF = math.inf
 #: :attr:`planner.timing.ProfileTable.columns`.
 Profiles = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 #: Traffic segments' columns: :attr:`planner.traffic.Traffic.columns`.
-Segments = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+Segments = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]
 #: Traffic arc tables (times, shifted arcs, shift, first row, end row per robot).
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
@@ -644,7 +646,7 @@ def _edge_pairs(
         (edge, segment, k0, k1) of the pairs with pieces (k0 < k1), by edge
         then segment, as (m, 4).
     """
-    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box = segs
+    seg_a, seg_dirs, seg_units, seg_len, seg_s0, seg_robot, seg_box, seg_leave = segs
     t, s, off, first, end = tables
     cap = 64
     out = np.empty((cap, 4), dtype=np.int64)
@@ -658,6 +660,8 @@ def _edge_pairs(
         base_t = float(e) * t_span
         e0, e1 = start[e], start[e + 1]
         for sg in range(len(seg_len)):
+            if seg_leave[sg] < t_from:
+                continue  # left for good before the earliest departure
             if not _boxes_meet(seg_box[sg, 0], seg_box[sg, 1], seg_box[sg, 2], seg_box[sg, 3], box):
                 continue
             r = seg_robot[sg]
@@ -741,7 +745,7 @@ def separation_forbidden(
         (edges closed for every departure from ``t_from`` on (E,), edge of
         each interval (n,), forbidden departure intervals (n, 2)).
     """
-    seg_a, _, seg_units, seg_len, seg_s0, seg_robot, _ = segs
+    seg_a, _, seg_units, seg_len, seg_s0, seg_robot, _, _ = segs
     t, s, off, first, end = tables
     tab_duration = prof[5]
     n_edges = len(lengths)
@@ -1062,7 +1066,7 @@ def batch_forbidden(
     pe, p_t0, p_t1, a0, a1, kk, sg, a_lo, a_hi = tether_pieces(
         origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables, horizon
     )
-    seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _ = tether_segs
+    seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _, _ = tether_segs
     if sight and len(kk):
         at = np.empty((len(kk), 2))
         for i in range(len(kk)):
@@ -1150,7 +1154,7 @@ def tether_pieces(
         (edge, start and end time, start and end arc of each piece; piece,
         segment, arc lo and hi of each non-empty range, by edge, segment, piece).
     """
-    seg_a, seg_dirs, _, seg_len, _, seg_robot, _ = segs
+    seg_a, seg_dirs, _, seg_len, _, seg_robot, _, _ = segs
     n_edges = len(lengths)
     n_of = np.empty(n_edges, dtype=np.int64)
     for e in range(n_edges):
@@ -1410,7 +1414,7 @@ def warm_up() -> float:
     f1, f2, i1 = np.zeros(1), np.zeros((1, 2)), np.zeros(1, dtype=np.int64)
     f7 = np.zeros((1, 7))
     prof = (f7, f7, f7, f7, f7, f1, f1)
-    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
+    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)), f1)
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
     separation_forbidden(f2, f2, f1, prof, 0.1, f1, f2, f1, 0.0, 0.0, segs, tables, f1, f1)
     # the search's neighbours are int64 (the graph's CSR indices converted)

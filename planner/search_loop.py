@@ -36,16 +36,16 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from planner.kernels import Segments, batch_forbidden, edge_batch
+from planner.kernels import batch_forbidden, edge_batch
 
 #: What a batch evaluation needs (:meth:`planner.sipp.SafeIntervalPlanner._evaluation`):
 #: (points, edge lengths (CSR order), edge profiles (CSR order, the 7 columns of
 #: :attr:`planner.timing.ProfileTable.columns`), profiles built per vertex, the
 #: search's bound, the batch size, the separation's arguments (block time,
-#: separation, parked-at, parked-from, headway, traffic segments, the time each
-#: leaves them for good, arc tables, braking fronts) and the tether's (with a
-#: separation, tethered, speed, piece, reach, tether segments and their leave
-#: times, line of sight, the sight obstacles)).
+#: separation, parked-at, parked-from, headway, traffic segments (with the time
+#: each is left for good), arc tables, braking fronts) and the tether's (with a
+#: separation, tethered, speed, piece, reach, tether segments, line of sight,
+#: the sight obstacles)).
 Evaluation = tuple[Any, ...]
 
 # -- what a run of the loop ended with ------------------------------------------------
@@ -402,20 +402,6 @@ def run(
 
 
 @njit(cache=True)
-def _segments_after(segs: Segments, leave: np.ndarray, t_from: float) -> Segments:
-    """The segments ``segs`` still occupied at some time ≥ ``t_from`` (``leave`` ≥ it).
-
-    :meth:`planner.traffic.Traffic.after` as the compiled passes take it: the
-    same rows in the same order.
-    """
-    keep = np.flatnonzero(leave >= t_from)
-    return (
-        segs[0][keep], segs[1][keep], segs[2][keep], segs[3][keep], segs[4][keep],
-        segs[5][keep], segs[6][keep],
-    )  # fmt: skip
-
-
-@njit(cache=True)
 def evaluate(
     u: int,
     pos: int,
@@ -432,9 +418,9 @@ def evaluate(
     The edges still to evaluate from ``t_from``
     (:func:`planner.kernels.edge_batch`, at most ``ev[5]`` of them) are
     marked evaluated from then, and their merged forbidden departures
-    (:func:`planner.kernels.batch_forbidden` on the traffic segments still
-    occupied at ``t_from`` or later, with the search's bound and time to go
-    ``hv``) go into the edge cache's pool from row ``pool_n``. Called by
+    (:func:`planner.kernels.batch_forbidden`, which skips the traffic
+    segments left for good before ``t_from``, with the search's bound and time
+    to go ``hv``) go into the edge cache's pool from row ``pool_n``. Called by
     :func:`run` itself (and by the Python side for ``edge_forbidden``).
 
     Returns:
@@ -444,20 +430,16 @@ def evaluate(
     valid, first, end, pool = edges
     lo, hi = indptr[u], indptr[u + 1]
     points, lens, prof, _, bound, size, sep, teth = ev
-    block_time, sep_cert, parked_at, parked_from, headway, segs, leave, tables, fronts = sep
-    separate, tethered, speed, piece, reach, t_segs, t_leave, sight, sight_obs = teth
+    block_time, sep_cert, parked_at, parked_from, headway, segs, tables, fronts = sep
+    separate, tethered, speed, piece, reach, t_segs, sight, sight_obs = teth
     marks = valid[lo:hi]  # a view: edge_batch marks the batch in place
     saved = marks.copy()
     batch = edge_batch(marks, t_from, pos, prof[5][lo:hi], hv, nbrs[lo:hi], size)
-    # the traffic segments still occupied at t_from or later
+    # (the traffic segments left for good before t_from are skipped there)
     cut, forb = batch_forbidden(
         (points, u, nbrs, lens, batch + lo, prof),
-        (
-            block_time, sep_cert, parked_at, parked_from, t_from, headway,
-            _segments_after(segs, leave, t_from), tables, fronts,
-        ),
-        separate, tethered, speed, piece, reach, _segments_after(t_segs, t_leave, t_from),
-        sight, sight_obs, bound, hv,
+        (block_time, sep_cert, parked_at, parked_from, t_from, headway, segs, tables, fronts),
+        separate, tethered, speed, piece, reach, t_segs, sight, sight_obs, bound, hv,
     )  # fmt: skip
     if pool_n + len(forb) > pool.shape[1]:
         marks[:] = saved
@@ -531,12 +513,12 @@ def warm_up() -> None:
     regs, out = np.zeros(N_REGS, dtype=np.int64), np.zeros(3, dtype=np.int64)
     f7 = np.zeros((1, 7))
     prof = (f7, f7, f7, f7, f7, f1, f1)
-    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)))
+    segs = (f2, f2, f2, f1, f1, i1, np.zeros((1, 4)), f1)
     tables = (f1, f1, f1, i1, np.ones(1, dtype=np.int64))
     o3 = np.zeros((1, 3, 2))
     sight = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
-    sep = (0.1, f1, f2, f1, 0.0, segs, f1, tables, f1)
-    teth = (True, False, 1.0, 0.3, f1, segs, f1, False, sight)
+    sep = (0.1, f1, f2, f1, 0.0, segs, tables, f1)
+    teth = (True, False, 1.0, 0.3, f1, segs, False, sight)
     ev = (f2, f1, prof, np.ones(1, dtype=np.bool_), np.inf, 12, sep, teth)
     run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out, ev)
     evaluate(0, 0, 0.0, ptr, i1, f1, edges, 0, ev)

@@ -497,7 +497,6 @@ class SafeIntervalPlanner:
             *self._parked,
             float(self.headway),
             tr.columns,
-            tr.seg_leave,
             tr._tables,
             tr.fronts(self.headway),
         )
@@ -508,7 +507,6 @@ class SafeIntervalPlanner:
             2 * TETHER_MARGIN,
             self._reach,
             teth.columns,
-            teth.seg_leave,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
         )
@@ -698,6 +696,7 @@ class SafeIntervalPlanner:
             if before < np.inf:
                 self._before = np.inf
                 self._valid[:] = np.inf
+                self._pool_n = 0  # every row is stale
 
     def _no_path(self) -> PlanningFailed:
         """The failure of a search that ran out of states to explore."""

@@ -83,12 +83,11 @@ class Traffic:
         return np.ascontiguousarray(self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1])
 
     @property
-    def columns(
-        self,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def columns(self) -> kernels.Segments:
         """The segments as the compiled loops take them (with :attr:`_tables`).
 
-        (starts, directions, unit directions, lengths, arc starts, robots, boxes).
+        (starts, directions, unit directions, lengths, arc starts, robots, boxes,
+        the time each is left for good: :attr:`seg_leave`).
         """
         return (
             self.seg_a,
@@ -98,6 +97,7 @@ class Traffic:
             self.seg_s0,
             self.seg_robot,
             self._seg_box,
+            self.seg_leave,
         )
 
     def only(self, robots: np.ndarray) -> Traffic:
@@ -130,8 +130,8 @@ class Traffic:
         """The segments still occupied at some time ≥ ``t`` (a view sharing the arc tables).
 
         Every conflict query answered by the view equals the full one at times ≥ ``t``.
-        (The compiled search filters its segments the same way itself:
-        :func:`planner.search_loop.evaluate`.)
+        (The compiled passes skip the same segments themselves:
+        :func:`planner.kernels._edge_pairs`.)
         """
         keep = self.seg_leave >= t
         return self if keep.all() else self._view(keep)

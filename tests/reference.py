@@ -651,22 +651,23 @@ def batch_forbidden(
 
 
 def compiled_batch(
-    self: Any, u: int, idx: np.ndarray, t_from: float
+    self: Any, u: int, idx: np.ndarray, t_from: float, views: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`planner.kernels.batch_forbidden` as the search's evaluation calls it.
 
     ``self`` is the planner; its evaluation's arguments
     (:meth:`planner.sipp.SafeIntervalPlanner._evaluation`) on the traffic still
     there from ``t_from`` on, here :meth:`planner.traffic.Traffic.after`'s views
-    (the evaluation filters the same segments itself, a test checks). The
-    tests compare it with :func:`batch_forbidden`, number for number.
+    (``views=False``: all of it, as the search passes it; the pass skips the
+    same segments itself, a test checks). The tests compare it with
+    :func:`batch_forbidden`, number for number.
     """
     self._profiles.ensure(u)
     points, lens, prof, _, bound, _, sep, teth = self._evaluation()
-    block_time, sep_cert, parked_at, parked_from, headway, _, _, tables, fronts = sep
-    separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
-    tr = self.traffic.after(t_from)
-    tethers = self._tether_traffic.after(t_from)
+    block_time, sep_cert, parked_at, parked_from, headway, _, tables, fronts = sep
+    separate, tethered, speed, piece, reach, _, sight, sight_obs = teth
+    tr = self.traffic.after(t_from) if views else self.traffic
+    tethers = self._tether_traffic.after(t_from) if views else self._tether_traffic
     idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
     return kernels.batch_forbidden(
         (points, u, self._neighbours, lens, idx, prof),

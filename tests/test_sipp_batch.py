@@ -184,20 +184,25 @@ def test_edge_forbidden_from_a_time_equals_the_full_set_after_it():
 
 
 def test_the_compiled_evaluation_keeps_the_segments_of_traffic_after():
-    """The compiled evaluation filters the traffic by the time each segment is left for
-    good: the same rows, in the same order, as Traffic.after's view."""
-    from planner.search_loop import _segments_after
-
+    """The compiled evaluation skips the traffic segments left for good before its start
+    time itself: on all the traffic (as the search passes it) a batch gives the same
+    rows, in the same order, as on Traffic.after's view, tether and headway included."""
     rng = np.random.default_rng(9)
-    dropped = 0
-    for _ in range(5):
-        traffic, _ = _random_traffic(rng, 6)
-        for t_from in (0.0, 3.0, 8.0, 15.0, 40.0):
-            got = _segments_after(traffic.columns, traffic.seg_leave, t_from)
-            view = traffic.after(t_from)
-            assert all(np.array_equal(a, b) for a, b in zip(got, view.columns, strict=True))
-            dropped += len(traffic.seg_len) - len(got[3])
-    assert dropped > 0
+    dropped = rows = 0
+    for _ in range(4):
+        traffic, lim, g, sep, tether = _random_tethered(rng)
+        for headway in (0.0, 0.6):
+            sipp = SafeIntervalPlanner(g, lim, traffic, sep, tether, 3.5, headway=headway)
+            for u in range(3):
+                nbr = g.neighbors(u)[0]
+                for t_from in (0.0, 3.0, 8.0, 15.0, 40.0):
+                    idx = rng.permutation(len(nbr))[: int(rng.integers(1, len(nbr) + 1))]
+                    cut_a, forb_a = ref.compiled_batch(sipp, u, idx, t_from, views=False)
+                    cut_b, forb_b = ref.compiled_batch(sipp, u, idx, t_from)
+                    assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
+                    dropped += len(traffic.seg_len) - len(traffic.after(t_from).seg_len)
+                    rows += len(forb_a)
+    assert dropped > 0 and rows > 100
 
 
 def _compare_batches(rng, g, sipp, trial):
