@@ -47,7 +47,8 @@ def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
 
 
 def measure(sc, connectivity):
-    """(makespan/LB, sum/LB, min λ2, sum/least) of ``auto`` or None, its time, and the time
+    """(makespan/LB, sum/LB, min λ2, sum/least, time of its first checked plan) of
+    ``auto`` or None, its time, and the time
     and the edge evaluations (None when it fails) of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = list(pl.solo_arrivals().values())
@@ -74,6 +75,7 @@ def measure(sc, connectivity):
             plan.sum_of_arrival_times / lb_sum,
             plan.metrics()["min_lambda2"],
             plan.sum_of_arrival_times / least,
+            plan.info.get("first_plan_time", dt),
         ),
         dt,
         one,
@@ -100,7 +102,9 @@ def main():
         "auto: heuristic orders, repair, re-insertion and neighbourhood rounds (the last two\n"
         f"connectivity off) within time_budget {args.budget:g} s; one order: the first\n"
         "heuristic order alone, and its edge evaluations in thousands when it plans (search\n"
-        "effort, which does not vary with the machine's speed as times do).\n"
+        "effort, which does not vary with the machine's speed as times do); auto 1st: when\n"
+        "auto's first plan passed the check (auto is an anytime search: the rounds go on\n"
+        "while they improve, see planner.orders.LNS_STALL).\n"
         "LB: each robot alone on its Ruckig-timed shortest path; least: each robot's least\n"
         "motion time on the graph with every detour vertex (a true lower bound on what the\n"
         "planner can reach, below LB where a route with fewer stops is faster).\n"
@@ -109,7 +113,7 @@ def main():
     print(
         f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>13} {'1 order [s]':>13} "
         f"{'1 order evals':>18} {'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7} "
-        f"{'sum/least':>11}"
+        f"{'sum/least':>11} {'auto 1st [s]':>13}"
     )
     for n in args.teams:
         n_obs = 30 if n >= 10 else 6
@@ -138,7 +142,11 @@ def main():
                 mk = f"{np.median(a[:, 0]):.3f}/{a[:, 0].max():.3f}"
                 sm = f"{np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f}"
                 sl = f"{np.median(a[:, 3]):.3f}/{a[:, 3].max():.3f}"
-                print(f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11}", flush=True)
+                fp = f"{np.median(a[:, 4]):.2f}/{a[:, 4].max():.2f}"
+                print(
+                    f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11} {fp:>13}",
+                    flush=True,
+                )
             else:
                 print(head, flush=True)
     if args.sight:

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from planner.connectivity import algebraic_connectivity
+from planner.orders import LNS_STALL
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 
@@ -66,6 +67,10 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         # later robots' starts that earlier robots avoided for good ("all": every one)
         "protected_starts": plan.info.get("protected_starts", []),
     }
+    if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
+        out["first_plan_time"] = plan.info["first_plan_time"]
+    if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
+        out["rounds_stopped"] = plan.info["rounds_stopped"]
     if baseline is not None:
         off = baseline.makespan
         on = plan.makespan
@@ -79,6 +84,18 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
             "makespan_reduction_percent": (off - on) / off * 100.0 if off > 0 else 0.0,
         }
     return out
+
+
+#: Why ``auto``'s neighbourhood rounds stopped (``rounds_stopped`` of the report).
+ROUNDS_STOPPED = {
+    "stalled": (
+        f"no improvement for {LNS_STALL:g} times the work (edge evaluations) that came "
+        "before the last one"
+    ),
+    "repeats": "every group drawn had been re-planned already",
+    "no delay": "no robot arrives later than alone",
+    "budget": "the time budget ended",
+}
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -99,6 +116,8 @@ def format_report(rep: dict[str, Any]) -> str:
             "then re-planned together (better score): "
             + "; ".join(", ".join(g) for g in rep["replanned_groups"])
         )
+    if rep.get("rounds_stopped"):
+        lines.append(f"(the neighbourhood rounds stopped: {ROUNDS_STOPPED[rep['rounds_stopped']]})")
     lines.append("")
     lines.append(
         f"{'robot':<8} {'path (vertex ids)':<34} {'distance [m]':>12} "
@@ -124,7 +143,12 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{m['makespan']:.2f} s",
         f"min λ2 of the communication graph over the plan {m['min_lambda2']:.3f}, "
         f"min separation slack {m['min_separation_slack']:.3f} m, planned in "
-        f"{m['planning_time']:.3f} s",
+        f"{m['planning_time']:.3f} s"
+        + (
+            f" (the first valid plan after {rep['first_plan_time']:.3f} s)"
+            if "first_plan_time" in rep
+            else ""
+        ),
     ]
     off = rep.get("without_connectivity")
     if off:

@@ -84,6 +84,15 @@ LNS_SIZE = 8
 #: (two runs; 50 rounds: 2.0536, taking the whole budget), the teams of 12 robots or
 #: fewer unchanged (20 rounds on 10 robots: 2.0299 -> 2.0298, max 0.98 -> 1.32 s).
 LNS_PATIENCE = 12
+#: ... and only once the work since the last improvement (the planner's work clock:
+#: edge evaluations) is this many times the work of the whole plan until then, from
+#: its first order: the longer the search has been productive, the longer it keeps
+#: trying. Since stop 26 (before, the rounds stopped after the patience alone: 0): 25
+#: robots, seeds 250-261, mean score 2.0528 / 2.0548 -> 2.0451 / 2.0463 (two runs
+#: each; 1.0: 2.0472, 0.5: 2.0511; rounds until the budget ends: 2.0505); 10 robots,
+#: seeds 100-109, 2.0299 -> 2.0218, median time 0.61 -> 0.50 s, max 1.08 -> 2.37 s
+#: (1.0: 2.0223, 0.5: 2.0295; until the budget ends: 2.0106 in 10 s).
+LNS_STALL = 2.0
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
@@ -114,6 +123,8 @@ class OrderSearch:
         _least: dict[str, float]
         _blocking: dict[bool, dict[str, int]]
         _links_at_ends: tuple[np.ndarray, np.ndarray] | None
+        _work: int
+        _rounds_stop: str
 
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(
@@ -327,7 +338,11 @@ class OrderSearch:
         return _with_robots(plan, robots, "reinserted", moved)
 
     def _neighbourhoods(
-        self, plan: Plan, room: Callable[[float], bool], deadline: float = np.inf
+        self,
+        plan: Plan,
+        room: Callable[[float], bool],
+        deadline: float = np.inf,
+        started: int | None = None,
     ) -> Plan:
         """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
 
@@ -341,11 +356,16 @@ class OrderSearch:
         robots not re-planned yet at their solo arrivals), and a group drawn
         again before anything changed is not re-planned (it counts as a round
         without improvement). Stops after :data:`LNS_PATIENCE` rounds (or one
-        per robot, when there are more) in a row without improvement, or
+        per robot, when there are more) in a row without improvement once
+        the work since the last improvement (the planner's work clock: edge
+        evaluations, plus one per robot re-planned) is :data:`LNS_STALL`
+        times the work from ``started`` (the work clock when the plan began;
+        by default the rounds' own start) until then, or once that many of
+        the groups drawn in a row were re-planned already, or
         when ``room`` has no time for another round (as long as the longest
         so far); a round still running
-        at ``deadline`` is given up. Deterministic (seeded) while no round
-        is given up.
+        at ``deadline`` is given up. Deterministic (seeded, and counted in
+        work, not time) while the budget does not end them.
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
@@ -365,9 +385,21 @@ class OrderSearch:
             return self._score_arrivals([r.arrival_time for r in rs.values()])
 
         patience = max(LNS_PATIENCE, len(names))
-        while fails < patience and room(longest):
+        since = self._work if started is None else started
+        w_best = self._work  # the work clock when the plan in hand was last improved
+        repeats = 0  # groups in a row drawn again before anything changed
+        self._rounds_stop = "budget"
+        while room(longest):
+            if fails >= patience:
+                if repeats >= patience:
+                    self._rounds_stop = "repeats"  # the same few groups again and again
+                    break
+                if self._work - w_best >= LNS_STALL * (w_best - since):
+                    self._rounds_stop = "stalled"
+                    break
             delay = np.array([robots[n].arrival_time - solo[n] for n in names])
             if not np.any(delay > 1e-6):
+                self._rounds_stop = "no delay"
                 break
             w = np.maximum(delay, 0.0)
             d = names[int(rng.choice(len(names), p=w / w.sum()))]
@@ -384,7 +416,9 @@ class OrderSearch:
             group = [str(n) for n in rng.permutation([d, *pick])]
             if tuple(group) in tried:
                 fails += 1  # the same re-plans against the same motions: the same result
+                repeats += 1
                 continue
+            repeats = 0
             tried.add(tuple(group))
             t0 = time.perf_counter()
             trial = {n: r for n, r in robots.items() if n not in group}
@@ -409,6 +443,7 @@ class OrderSearch:
                 groups.append(group)
                 fails = 0
                 tried.clear()
+                w_best = self._work
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups)
@@ -720,6 +755,7 @@ class OrderSearch:
             PlanningFailed: no order gives a valid plan within the time budget.
         """
         t0 = time.perf_counter()
+        w0 = self._work
         prob = self.problem
         conn = prob.settings.connectivity if connectivity is None else connectivity
         if conn:
@@ -746,6 +782,7 @@ class OrderSearch:
         # connectivity, which used to run past the budget)
         checked: Plan | None = None
         reserve = 0.0
+        first_time: float | None = None  # when the first plan passed the check
 
         spent: list[float] = []
         plain: dict[tuple[str, ...], float] = {}  # orders planned as they are: their times
@@ -755,10 +792,11 @@ class OrderSearch:
 
         def certify(p: Plan) -> None:
             """Check the first plan found: its time sets the reserve."""
-            nonlocal checked, last_error, reserve
+            nonlocal checked, last_error, reserve, first_time
             t_c = time.perf_counter()
             try:
                 checked = self._checked(p)
+                first_time = time.perf_counter() - t0
             except PlanningFailed as err:  # a planner bug, or λ₂ dipping between samples
                 found.remove(p)
                 tried.append((p.order, f"failed the check: {err}"))
@@ -845,11 +883,13 @@ class OrderSearch:
                 if o not in plain:
                     attempt(o)
         ranked = sorted(found, key=self.score)
+        rounds_stop = ""
         if ranked and mode == "auto" and not exhaustive:
             # a re-plan running past the end is given up
             better = self._reinsert(ranked[0], room, end())
             if not ranked[0].connectivity:
-                better = self._neighbourhoods(better, room, end())
+                better = self._neighbourhoods(better, room, end(), w0)
+                rounds_stop = self._rounds_stop
             if better is not ranked[0]:
                 ranked.insert(0, better)  # it scores better
         # only the plan returned is checked (if it fails, the next best: λ₂ can dip
@@ -878,7 +918,12 @@ class OrderSearch:
                 )
             reason += f"; last failure: {last_error}"
             raise PlanningFailed(None, reason) from last_error
-        return _with_time(best, t0, tried)
+        out = _with_time(best, t0, tried)
+        if first_time is not None:
+            out.info["first_plan_time"] = first_time
+        if rounds_stop:
+            out.info["rounds_stopped"] = rounds_stop
+        return out
 
 
 def _with_robots(plan: Plan, robots: dict[str, RobotPlan], key: str, changes: list[Any]) -> Plan:

@@ -159,6 +159,11 @@ class PrioritizedPlanner(OrderSearch):
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
         default_factory=dict, repr=False
     )
+    # the work clock: edge evaluations of every search so far, plus one per robot
+    # re-planned (machine-independent, unlike wall time; see OrderSearch._neighbourhoods)
+    _work: int = field(default=0, repr=False)
+    # why the last neighbourhood rounds stopped (OrderSearch._neighbourhoods)
+    _rounds_stop: str = field(default="", repr=False)
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
@@ -549,6 +554,7 @@ class PrioritizedPlanner(OrderSearch):
             )
             return RobotPlan(name, spec.radius, tuple(verts), motion)
 
+        self._work += 1
         if spec.start == spec.goal:
             return timed(self.graph(spec), [self.graph(spec).vertex("start", name)], []), 0
         evaluations = 0
@@ -624,6 +630,7 @@ class PrioritizedPlanner(OrderSearch):
                 continue
             finally:
                 evaluations += sipp.edge_evaluations
+                self._work += sipp.edge_evaluations
             first = found is None and detours is False
             found, found_ignore = timed(graph, verts, deps), ignore_later
             solo = self.solo_arrivals()[name] + release  # the earliest it could arrive

@@ -1,10 +1,12 @@
 import time
+from typing import Any
 
 import numpy as np
 import pytest
 
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario
+from planner import orders
 from planner.errors import PlanningFailed
 from planner.geometry import normalize_polygon
 from planner.prioritized import PrioritizedPlanner
@@ -588,6 +590,26 @@ def test_auto_says_when_every_order_failed():
         PrioritizedPlanner(sc.problem, sc.name).plan()
 
 
+def test_auto_reports_its_first_plan_and_why_its_rounds_stopped():
+    """auto (an anytime search) records when its first plan passed the check and why the
+    neighbourhood rounds ended; the report prints both. One order records neither."""
+    from mrpp_mj.report import ROUNDS_STOPPED, format_report, plan_report
+
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan("auto", connectivity=False)
+    first = plan.info["first_plan_time"]
+    assert 0 < first < plan.planning_time
+    assert plan.info["rounds_stopped"] in ROUNDS_STOPPED
+    assert plan.info["rounds_stopped"] != "budget"  # 10 s: the rounds end on their own
+    text = format_report(plan_report(pl, plan, None))
+    assert f"(the first valid plan after {first:.3f} s)" in text
+    assert ROUNDS_STOPPED[plan.info["rounds_stopped"]] in text
+    one = pl.plan(sc.problem.names, connectivity=False)
+    assert "first_plan_time" not in one.info and "rounds_stopped" not in one.info
+    assert "first valid plan" not in format_report(plan_report(pl, one, None))
+
+
 def test_auto_checks_its_first_plan_once_and_goes_on_when_it_fails(monkeypatch):
     """The first plan is checked when it is found (its time is kept free at the end of
     the budget) and not again when it is returned; one failing the check is dropped
@@ -655,6 +677,54 @@ def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
     for a, b in zip(base.robots, better.robots, strict=True):
         if a.name not in touched:
             assert b is a
+
+
+def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_productive(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    """After LNS_PATIENCE failed rounds in a row (or one per robot) the rounds go on
+    until the work since the last improvement (edge evaluations: the planner's work
+    clock) is LNS_STALL times the work from the start until then; drawing only groups
+    tried already also ends them."""
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    base = pl.plan_order(pl.candidate_orders(False)[0], connectivity=False, check=False)
+    calls: list[int] = []
+    plan_robot = pl._plan_robot
+
+    def counted(*a: Any, **k: Any) -> Any:
+        calls.append(pl._work)
+        return plan_robot(*a, **k)
+
+    monkeypatch.setattr(pl, "_plan_robot", counted)
+    # counted from their own start: nothing before, so they stop after the patience
+    w_short = pl._work
+    short = pl._neighbourhoods(base, lambda expect: True)
+    assert pl._rounds_stop == "stalled" and short is base  # no round improved it
+    n_short = len(calls)
+    assert n_short >= orders.LNS_PATIENCE
+    # as if that work had been spent before the rounds, all of it productive: they go
+    # on until the work since the last improvement is LNS_STALL times as much
+    spent = pl._work - w_short
+    calls.clear()
+    w0 = pl._work
+    again = pl._neighbourhoods(base, lambda expect: True, started=w0 - spent)
+    assert len(calls) > n_short
+    if pl._rounds_stop == "stalled":
+        assert pl._work - w0 >= orders.LNS_STALL * spent
+    else:
+        assert pl._rounds_stop in ("repeats", "no delay")
+    assert pl.score(again) <= pl.score(short)
+    # 40 000 before: they go on long enough to improve it, and end once every group
+    # they draw was tried already
+    calls.clear()
+    w0 = pl._work
+    long = pl._neighbourhoods(base, lambda expect: True, started=w0 - 40_000)
+    assert pl._rounds_stop == "repeats"
+    assert pl.score(long) < pl.score(short)
+    _check(long)
+    # the work clock: one per robot re-planned, plus the searches' edge evaluations
+    assert pl._work - w0 > len(calls)
 
 
 def test_blocking_order_parks_late_and_leaves_early():
