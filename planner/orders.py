@@ -381,6 +381,7 @@ class OrderSearch:
         rng = np.random.default_rng(0)
         groups: list[list[str]] = []
         tried: set[tuple[str, ...]] = set()  # groups re-planned since the last change
+        near_of: dict[str, list[str]] = {}  # the robots near each robot, since then
         fails, longest = 0, 0.0
 
         def score(rs: dict[str, RobotPlan]) -> float:
@@ -405,15 +406,17 @@ class OrderSearch:
                 break
             w = np.maximum(delay, 0.0)
             d = names[int(rng.choice(len(names), p=w / w.sum()))]
-            t = np.linspace(0.0, robots[d].arrival_time, 200)
-            at = robots[d].motion.position(t)
-            near = [
-                n
-                for n in names
-                if n != d
-                and np.min(np.linalg.norm(robots[n].motion.position(t) - at, axis=1))
-                < 2 * (radius[n] + radius[d] + clear)
-            ]
+            near = near_of.get(d)
+            if near is None:  # the motions changed since d was last drawn
+                t = np.linspace(0.0, robots[d].arrival_time, 200)
+                at = robots[d].motion.position(t)
+                near = near_of[d] = [
+                    n
+                    for n in names
+                    if n != d
+                    and np.min(np.linalg.norm(robots[n].motion.position(t) - at, axis=1))
+                    < 2 * (radius[n] + radius[d] + clear)
+                ]
             pick = rng.permutation(near)[: LNS_SIZE - 1].tolist() if near else []
             group = [str(n) for n in rng.permutation([d, *pick])]
             if tuple(group) in tried:
@@ -445,6 +448,7 @@ class OrderSearch:
                 groups.append(group)
                 fails = 0
                 tried.clear()
+                near_of.clear()
                 w_best = self._work
             else:
                 fails += 1

@@ -51,6 +51,22 @@ def test_timed_path_waits_and_arc_inversion():
         assert inside.min() - lo <= 0.0125 and (hi - inside.max() <= 0.0125 or np.isinf(hi))
 
 
+def test_arc_is_the_distance_travelled_along_the_path():
+    """arc(t) (computed without the positions) is the waypoints' cumulative length up
+    to the current segment plus the distance from its start to position(t)."""
+    lim = KinematicLimits()
+    wp = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [1.0, -1.0]])
+    tp = TimedPath.build(wp, [2.0, 10.0, 12.5], lim)
+    t = np.linspace(-1.0, tp.arrival_time + 1.0, 5001)
+    s = tp.arc(t)
+    pos = tp.position(t)
+    k = np.clip(np.searchsorted(tp.cumulative, s, side="right") - 1, 0, len(wp) - 2)
+    along = tp.cumulative[k] + np.linalg.norm(pos - wp[k], axis=1)
+    assert np.allclose(s, along, atol=1e-9)
+    assert np.all(np.diff(s) >= -1e-12) and s[0] == 0.0
+    assert s[-1] == pytest.approx(tp.cumulative[-1], abs=1e-9)
+
+
 def test_interval_algebra_against_brute_force():
     rng = np.random.default_rng(0)
     grid = np.linspace(0, 20, 4001)
