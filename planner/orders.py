@@ -88,13 +88,13 @@ LNS_PATIENCE = 12
 #: edge evaluations) is this many times the work of the whole plan until then, from
 #: its first order: the longer the search has been productive, the longer it keeps
 #: trying. Since stop 26 (before, the rounds stopped after the patience alone: 0): 25
-#: robots, seeds 250-261, mean score 2.0528 / 2.0548 -> 2.0451 / 2.0463 (two runs
-#: each; 1.0: 2.0472, 0.5: 2.0511; rounds until the budget ends: 2.0505); 10 robots,
-#: seeds 100-109, 2.0299 -> 2.0218, median time 0.50 / 0.53 -> 0.91 / 0.90 s, max
-#: 0.86 / 0.82 -> 3.85 / 3.54 s (seed 109, which improves 2.0703 -> 1.9859 meanwhile;
-#: interleaved runs; 1.0: 2.0223, 0.69 / 0.75 s; 0.5: 2.0295; until the budget ends:
-#: 2.0106 in 10 s); with a budget of 1 s, 2.0291 against 2.0299.
-LNS_STALL = 2.0
+#: robots, seeds 250-261, mean score 2.0528 / 2.0548 -> 2.0472 / 2.0510 / 2.0514 /
+#: 2.0496 (2: 2.0451 / 2.0463 / 2.0493 / 2.0513, interleaved with those, the same within
+#: the noise of these budget-bound runs; 0.5: 2.0511; rounds until the budget ends:
+#: 2.0505); 10 robots, seeds 100-109 (deterministic), 2.0299 -> 2.0223 (2: 2.0218 for
+#: about a fifth more work: bench seeds 100-102, 54 / 59 / 33 against 60 / 71 / 46
+#: thousand edge evaluations; 0.5: 2.0295; until the budget ends: 2.0106 in 10 s).
+LNS_STALL = 1.0
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))

@@ -1,3 +1,4 @@
+import math
 import time
 from typing import Any
 
@@ -705,13 +706,15 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     assert n_short >= orders.LNS_PATIENCE
     # as if that work had been spent before the rounds, all of it productive: they go
     # on until the work since the last improvement is LNS_STALL times as much
+    # (so much that the rounds go on for twice the short run's work)
     spent = pl._work - w_short
+    earlier = math.ceil(2 * spent / orders.LNS_STALL)
     calls.clear()
     w0 = pl._work
-    again = pl._neighbourhoods(base, lambda expect: True, started=w0 - spent)
+    again = pl._neighbourhoods(base, lambda expect: True, started=w0 - earlier)
     assert len(calls) > n_short
     if pl._rounds_stop == "stalled":
-        assert pl._work - w0 >= orders.LNS_STALL * spent
+        assert pl._work - w0 >= orders.LNS_STALL * earlier >= 2 * spent
     else:
         assert pl._rounds_stop in ("repeats", "no delay")
     assert pl.score(again) <= pl.score(short)
