@@ -89,8 +89,8 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
 #: Why ``auto``'s neighbourhood rounds stopped (``rounds_stopped`` of the report).
 ROUNDS_STOPPED = {
     "stalled": (
-        f"no improvement for {LNS_STALL:g} times the work (edge evaluations) done "
-        "before the last improvement"
+        f"no improvement for {LNS_STALL:g}× the work (edge evaluations) done before "
+        "the last improvement"
     ),
     "repeats": "every group drawn had been re-planned already",
     "no delay": "no robot arrives later than alone",
