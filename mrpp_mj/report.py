@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from planner.connectivity import algebraic_connectivity
-from planner.orders import LNS_STALL
+from planner.orders import ROUNDS_STOPPED
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 
@@ -84,18 +84,6 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
             "makespan_reduction_percent": (off - on) / off * 100.0 if off > 0 else 0.0,
         }
     return out
-
-
-#: Why ``auto``'s neighbourhood rounds stopped (``rounds_stopped`` of the report).
-ROUNDS_STOPPED = {
-    "stalled": (
-        f"no improvement for {LNS_STALL:g}× the work (edge evaluations) done before "
-        "the last improvement"
-    ),
-    "repeats": "every group drawn had been re-planned already",
-    "no delay": "no robot arrives later than alone",
-    "budget": "the time budget ended",
-}
 
 
 def format_report(rep: dict[str, Any]) -> str:

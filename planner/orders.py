@@ -95,6 +95,16 @@ LNS_PATIENCE = 12
 #: about a fifth more work: bench seeds 100-102, 54 / 59 / 33 against 60 / 71 / 46
 #: thousand edge evaluations; 0.5: 2.0295; until the budget ends: 2.0106 in 10 s).
 LNS_STALL = 1.0
+#: Why the neighbourhood rounds stopped (``info["rounds_stopped"]`` of a plan of ``auto``).
+ROUNDS_STOPPED = {
+    "stalled": (
+        f"no improvement for {LNS_STALL:g}× the work (edge evaluations) done before "
+        "the last improvement"
+    ),
+    "repeats": "every group drawn had been re-planned already",
+    "no delay": "no robot arrives later than alone",
+    "budget": "the time budget ended",
+}
 #: The searches of a robot re-planned by those rounds: detour rings near its path
 #: first (every other robot is planned, so none is ignored).
 IMPROVE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (("near", False), (True, False))
@@ -126,7 +136,6 @@ class OrderSearch:
         _blocking: dict[bool, dict[str, int]]
         _links_at_ends: tuple[np.ndarray, np.ndarray] | None
         _work: int
-        _rounds_stop: str
 
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(
@@ -345,7 +354,7 @@ class OrderSearch:
         room: Callable[[float], bool],
         deadline: float = np.inf,
         started: int | None = None,
-    ) -> Plan:
+    ) -> tuple[Plan, str]:
         """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
 
         Each round draws a delayed robot (the more delayed, the likelier) and
@@ -371,7 +380,8 @@ class OrderSearch:
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
-            ``info["replanned_groups"]`` listing the groups kept, in turn.
+            ``info["replanned_groups"]`` listing the groups kept, in turn; and
+            why the rounds stopped (a key of :data:`ROUNDS_STOPPED`).
         """
         solo = self.solo_arrivals()
         names = list(plan.order)
@@ -391,18 +401,18 @@ class OrderSearch:
         since = self._work if started is None else started
         w_best = self._work  # the work clock when the plan in hand was last improved
         repeats = 0  # groups in a row drawn again before anything changed
-        self._rounds_stop = "budget"
+        why = "budget"
         while room(longest):
             if fails >= patience:
                 if repeats >= patience:
-                    self._rounds_stop = "repeats"  # the same few groups again and again
+                    why = "repeats"  # the same few groups again and again
                     break
                 if self._work - w_best >= LNS_STALL * (w_best - since):
-                    self._rounds_stop = "stalled"
+                    why = "stalled"
                     break
             delay = np.array([robots[n].arrival_time - solo[n] for n in names])
             if not np.any(delay > 1e-6):
-                self._rounds_stop = "no delay"
+                why = "no delay"
                 break
             w = np.maximum(delay, 0.0)
             d = names[int(rng.choice(len(names), p=w / w.sum()))]
@@ -452,7 +462,7 @@ class OrderSearch:
                 w_best = self._work
             else:
                 fails += 1
-        return _with_robots(plan, robots, "replanned_groups", groups)
+        return _with_robots(plan, robots, "replanned_groups", groups), why
 
     def check_tether(self) -> None:
         """Fail at once when no order can keep the tether invariant (connectivity on).
@@ -894,8 +904,7 @@ class OrderSearch:
             # a re-plan running past the end is given up
             better = self._reinsert(ranked[0], room, end())
             if not ranked[0].connectivity:
-                better = self._neighbourhoods(better, room, end(), w0)
-                rounds_stop = self._rounds_stop
+                better, rounds_stop = self._neighbourhoods(better, room, end(), w0)
             if better is not ranked[0]:
                 ranked.insert(0, better)  # it scores better
         # only the plan returned is checked (if it fails, the next best: λ₂ can dip

@@ -162,8 +162,6 @@ class PrioritizedPlanner(OrderSearch):
     # the work clock: edge evaluations of every search so far, plus one per robot
     # re-planned (machine-independent, unlike wall time; see OrderSearch._neighbourhoods)
     _work: int = field(default=0, repr=False)
-    # why the last neighbourhood rounds stopped (OrderSearch._neighbourhoods)
-    _rounds_stop: str = field(default="", repr=False)
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:

@@ -667,9 +667,9 @@ def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
     sc = load_scenario("random-10")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     base = pl.plan_order(tuple(reversed(sc.problem.names)), connectivity=False, check=False)
-    assert pl._neighbourhoods(base, lambda expect: False) is base  # no room: unchanged
-    better = pl._neighbourhoods(base, lambda expect: True)
-    again = pl._neighbourhoods(base, lambda expect: True)
+    assert pl._neighbourhoods(base, lambda expect: False)[0] is base  # no room: unchanged
+    better, _ = pl._neighbourhoods(base, lambda expect: True)
+    again, _ = pl._neighbourhoods(base, lambda expect: True)
     _check(better)
     groups = better.info["replanned_groups"]
     assert groups and groups == again.info["replanned_groups"]
@@ -700,8 +700,8 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     monkeypatch.setattr(pl, "_plan_robot", counted)
     # counted from their own start: nothing before, so they stop after the patience
     w_short = pl._work
-    short = pl._neighbourhoods(base, lambda expect: True)
-    assert pl._rounds_stop == "stalled" and short is base  # no round improved it
+    short, why = pl._neighbourhoods(base, lambda expect: True)
+    assert why == "stalled" and short is base  # no round improved it
     n_short = len(calls)
     assert n_short >= orders.LNS_PATIENCE
     # as if that work had been spent before the rounds, all of it productive: they go
@@ -711,19 +711,19 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     earlier = math.ceil(2 * spent / orders.LNS_STALL)
     calls.clear()
     w0 = pl._work
-    again = pl._neighbourhoods(base, lambda expect: True, started=w0 - earlier)
+    again, why = pl._neighbourhoods(base, lambda expect: True, started=w0 - earlier)
     assert len(calls) > n_short
-    if pl._rounds_stop == "stalled":
+    if why == "stalled":
         assert pl._work - w0 >= orders.LNS_STALL * earlier >= 2 * spent
     else:
-        assert pl._rounds_stop in ("repeats", "no delay")
+        assert why in ("repeats", "no delay")
     assert pl.score(again) <= pl.score(short)
     # 40 000 before: they go on long enough to improve it, and end once every group
     # they draw was tried already
     calls.clear()
     w0 = pl._work
-    long = pl._neighbourhoods(base, lambda expect: True, started=w0 - 40_000)
-    assert pl._rounds_stop == "repeats"
+    long, why = pl._neighbourhoods(base, lambda expect: True, started=w0 - 40_000)
+    assert why == "repeats"
     assert pl.score(long) < pl.score(short)
     _check(long)
     # the work clock: one per robot re-planned, plus the searches' edge evaluations
