@@ -36,7 +36,7 @@ Segments = tuple[
 Tables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, float]:
     """Interval of x where lo ≤ f0 + f1 x ≤ hi (empty as (inf, -inf))."""
     if abs(f1) < 1e-12:
@@ -49,7 +49,7 @@ def _linear_range(f0: float, f1: float, lo: float, hi: float) -> tuple[float, fl
     return min(x1, x2), max(x1, x2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _disc(d2: float, sc: float, w2: float) -> tuple[float, float]:
     h2 = d2 - (w2 - sc * sc)
     if h2 >= 0:
@@ -58,7 +58,7 @@ def _disc(d2: float, sc: float, w2: float) -> tuple[float, float]:
     return INF, -INF
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def capsule_chord(
     ox: float,
     oy: float,
@@ -107,7 +107,7 @@ def capsule_chord(
     return max(lo - 1e-9, 0.0), min(hi + 1e-9, length)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def disc_chord(
     ax: float, ay: float, ux: float, uy: float, length: float, cx: float, cy: float, dist: float
 ) -> tuple[float, float]:
@@ -592,7 +592,7 @@ def _edge_box(
     return min(ox, ex) - grow, max(ox, ex) + grow, min(oy, ey) - grow, max(oy, ey) + grow
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _boxes_meet(
     x_min: float, y_min: float, x_max: float, y_max: float, box: tuple[float, float, float, float]
 ) -> bool:
@@ -902,23 +902,10 @@ def edge_batch(
         key = np.empty(len(idx))
         for i in range(len(idx)):
             key[i] = -INF if idx[i] == pos else durations[idx[i]] + time_to_go[nbr[idx[i]]]
-        # the first ``batch`` of a stable sort by key: those below the batch-th
-        # smallest key and, of those equal to it, the first in neighbour order, then
-        # sorted stably (a selection, not a sort of every edge)
-        thr = np.partition(key, batch - 1)[batch - 1]
-        ties = batch
-        for i in range(len(idx)):
-            if key[i] < thr:
-                ties -= 1
-        sel = np.empty(batch, dtype=np.int64)
-        m = 0
-        for i in range(len(idx)):
-            if key[i] < thr or (key[i] == thr and ties > 0):
-                if key[i] == thr:
-                    ties -= 1
-                sel[m] = i
-                m += 1
-        idx = idx[sel[np.argsort(key[sel], kind="mergesort")]]
+        # the first ``batch`` of a stable sort by key (ties in neighbour order)
+        order = np.arange(len(idx))
+        _merge_sort(order, 0, len(idx), key)
+        idx = idx[order[:batch]]
     for i in idx:
         valid_from[i] = t_from
     return idx
@@ -1213,7 +1200,7 @@ def tether_pieces(
     return pe, p_t0, p_t1, p_a0, p_a1, out_k[:m], out_s[:m], out[:m, 0].copy(), out[:m, 1].copy()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _point_segment_distance2(
     cx: float, cy: float, ax: float, ay: float, bx: float, by: float
 ) -> float:
@@ -1231,12 +1218,12 @@ def _point_segment_distance2(
     return rx * rx + ry * ry
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cross2(ax: float, ay: float, bx: float, by: float) -> float:
     return ax * by - ay * bx
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip_one(lo: float, hi: float, g0: float, g1: float) -> tuple[float, float]:
     """[lo, hi] ∩ {σ : g0 + g1 σ <= 0} (empty as (inf, -inf), which stays empty)."""
     if abs(g1) < 1e-12:
@@ -1381,7 +1368,8 @@ def sight_pieces(
                 out_hi[m] = l1
                 m += 1
             continue
-        order = np.argsort(s_lo[:k], kind="mergesort")
+        order = np.arange(k)
+        _merge_sort(order, 0, k, s_lo)  # stable: ties in row order
         run = l0
         for j in order:
             end = min(s_lo[j], l1)
@@ -1403,9 +1391,12 @@ def warm_up() -> float:
     """Compile every loop the search uses, or load it from numba's on-disk cache.
 
     Runs each on a one-row input of the types the search passes. The first call
-    after an installation compiles (about 75 s on the development VM, the search
-    loop of :mod:`planner.search_loop` included); then
-    it loads the cache (well under a second).
+    after an installation compiles (60-75 s on the development VM, the search
+    loop of :mod:`planner.search_loop` included); then it loads the cache
+    (well under a second). Of that, numba's own inlining (``inline="always"``)
+    of helpers on scalars only cost about a tenth: LLVM inlines those anyway;
+    helpers taking arrays stay inlined by numba, since a compiled call
+    reference-counts its arrays.
 
     Returns:
         the time it took [s].
