@@ -10,6 +10,7 @@ import itertools
 import json
 import math
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -50,12 +51,34 @@ def _validate_order(scenario, order: Any) -> None:
         )
 
 
+#: After this long, a warm-up that has not finished is compiling: say so while it runs [s].
+WARM_UP_NOTICE = 1.0
+
+
 def _warm_planner() -> None:
-    """Compile the planner's loops before planning (numba caches them on disk: once)."""
+    """Compile the planner's loops before planning (numba caches them on disk: once).
+
+    Loading the cache takes well under a second; compiling takes about a minute,
+    so when the warm-up is still running after :data:`WARM_UP_NOTICE` the user is
+    told what is happening before it ends, and how long it took after.
+    """
     from planner.kernels import warm_up
 
-    took = warm_up()
-    if took > 1.0:
+    notice = threading.Timer(
+        WARM_UP_NOTICE,
+        lambda: print(
+            "mrpp-mj: compiling the planner's loops (once per installation, about a minute) ...",
+            file=sys.stderr,
+            flush=True,
+        ),
+    )
+    notice.daemon = True
+    notice.start()
+    try:
+        took = warm_up()
+    finally:
+        notice.cancel()
+    if took > WARM_UP_NOTICE:
         print(
             f"mrpp-mj: compiled the planner's loops in {took:.1f} s (once per installation)",
             file=sys.stderr,

@@ -210,3 +210,29 @@ def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, caps
     assert "no order keeps the team connected" in reasons.pop()
     assert main(["plan", str(path), "--out", str(tmp_path / "p.json")]) == 1
     assert "line of sight of r1-r5 passes within" in capsys.readouterr().err
+
+
+def test_a_cold_warm_up_says_it_is_compiling_while_it_runs(monkeypatch, capsys):
+    """A compile takes about a minute: the user hears of it before it ends, then how
+    long it took; a warm cache (well under a second) says nothing."""
+    import time
+
+    from mrpp_mj import cli
+    from planner import kernels
+
+    said_before_end = []
+
+    def slow_warm_up() -> float:
+        time.sleep(0.4)
+        said_before_end.append("compiling the planner's loops" in capsys.readouterr().err)
+        return 0.4
+
+    monkeypatch.setattr(cli, "WARM_UP_NOTICE", 0.05)
+    monkeypatch.setattr(kernels, "warm_up", slow_warm_up)
+    cli._warm_planner()
+    assert said_before_end == [True]
+    assert "compiled the planner's loops in 0.4 s" in capsys.readouterr().err
+    monkeypatch.setattr(kernels, "warm_up", lambda: 0.01)
+    cli._warm_planner()
+    time.sleep(0.1)  # a notice would have fired by now
+    assert capsys.readouterr().err == ""
