@@ -67,6 +67,8 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         # later robots' starts that earlier robots avoided for good ("all": every one)
         "protected_starts": plan.info.get("protected_starts", []),
     }
+    if plan.info.get("one_at_a_time"):  # no priority order kept the team connected
+        out["one_at_a_time"] = True
     if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
         out["first_plan_time"] = plan.info["first_plan_time"]
     if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
@@ -89,6 +91,12 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
 def format_report(rep: dict[str, Any]) -> str:
     """Plain-text table of :func:`plan_report`."""
     lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}"]
+    if rep.get("one_at_a_time"):
+        lines.append(
+            "no priority order keeps the team connected: the robots move one at a time in "
+            "this order, each leaving once the one before it has arrived, the others "
+            "standing connected"
+        )
     prot = rep.get("protected_starts")
     if prot == "all":
         lines.append("every later robot's start avoided for good by the robots before it")

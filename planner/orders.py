@@ -125,6 +125,16 @@ HELD_ORDERS = 4
 CHECK_RESERVE = 2.0
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
+#: With connectivity, when no priority order plans, teams of up to this many robots
+#: are planned moving one robot at a time (:meth:`OrderSearch._one_at_a_time`).
+ONE_AT_A_TIME_ROBOTS = 7
+#: The searches of a robot moving alone: no pass ignores the robots waiting at their
+#: starts (they stay there until it has arrived).
+ALONE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
+    (False, False),
+    ("near", False),
+    (True, False),
+)
 
 
 class OrderSearch:
@@ -157,7 +167,10 @@ class OrderSearch:
             before: float = ...,
             deadline: float = ...,
             *,
+            protected: frozenset[str] | None = ...,
+            release: float = ...,
             all_tethers: bool = ...,
+            tether_waiting: bool = ...,
         ) -> tuple[RobotPlan, int]: ...
         def plan_order(  # noqa: D102
             self,
@@ -463,6 +476,107 @@ class OrderSearch:
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups), why
+
+    def _one_at_a_time(
+        self, room: Callable[[float], bool], deadline: float
+    ) -> tuple[Plan | None, str]:
+        """With connectivity, the team moving one robot at a time (no priority order planned).
+
+        The sequential tether keeps each robot in range of one planned before
+        it, which no order may allow: in a 5-robot line-of-sight team (bench
+        seed 27) one robot's start is in range of one other robot only and
+        that robot's goal of the first only. Moving one robot at a time, the
+        others standing (the earlier ones at their goals, the later ones at
+        their starts), the team stays connected when the robots standing keep
+        λ₂ above ``communication.min_lambda2`` among themselves and the one
+        moving stays in range (and sight) of one of them: it is planned
+        tethered to all of them, leaving its start once the robot before it
+        has arrived. The orders whose standing robots stay connected at every
+        move are tried in turn (the plans of a common prefix shared); the
+        first plan found is returned, checked later like any other. Slow by
+        design (the makespan is about the sum of the trips): a last resort.
+
+        Returns:
+            (the plan or None, what was tried, for the failure's reason).
+        """
+        prob = self.problem
+        names = list(prob.names)
+        n = len(names)
+        if n < 2 or n > ONE_AT_A_TIME_ROBOTS:
+            return None, ""
+        starts = np.array([r.start for r in prob.robots], dtype=float)
+        goals = np.array([r.goal for r in prob.robots], dtype=float)
+        comm, obstacles = prob.communication, prob.world.obstacles
+        ok_cache: dict[frozenset[int], bool] = {}
+
+        def standing_ok(moved: frozenset[int], mover: int) -> bool:
+            """Whether the robots standing while ``mover`` moves keep λ₂ above the threshold."""
+            key = moved | frozenset([n + mover])  # (moved, mover) as one key
+            got = ok_cache.get(key)
+            if got is None:
+                rest = [i for i in range(n) if i != mover]
+                pts = np.array([goals[i] if i in moved else starts[i] for i in rest])
+                w = communication_weights(pts, comm, obstacles=obstacles)
+                got = ok_cache[key] = len(rest) < 2 or (
+                    algebraic_connectivity(w) > comm.min_lambda2
+                )
+            return got
+
+        orders = []
+        for perm in itertools.permutations(range(n)):
+            moved: frozenset[int] = frozenset()
+            for i in perm:
+                if not standing_ok(moved, i):
+                    break
+                moved = moved | {i}
+            else:
+                orders.append(tuple(names[i] for i in perm))
+        if not orders:
+            return None, "no order keeps the robots standing connected at every move"
+        prefixes: dict[tuple[str, ...], dict[str, RobotPlan] | PlanningFailed] = {(): {}}
+        tried = 0
+        for order in orders:
+            if not room(0.0):
+                break
+            tried += 1
+            planned: dict[str, RobotPlan] | PlanningFailed = {}
+            for k in range(1, n + 1):
+                got = prefixes.get(order[:k])
+                if got is None:
+                    before = prefixes[order[: k - 1]]
+                    assert isinstance(before, dict)
+                    release = max((p.arrival_time for p in before.values()), default=0.0)
+                    try:
+                        plan_k, _ = self._plan_robot(
+                            order[k - 1],
+                            before,
+                            True,
+                            ALONE_PASSES,
+                            deadline=deadline,
+                            protected=None,
+                            release=release,
+                            tether_waiting=True,
+                        )
+                        got = {**before, order[k - 1]: plan_k}
+                    except PlanningFailed as err:
+                        got = err
+                    prefixes[order[:k]] = got
+                planned = got
+                if isinstance(got, PlanningFailed):
+                    break
+            if isinstance(planned, dict):
+                plan = Plan(
+                    prob,
+                    order,
+                    tuple(planned[m] for m in names),
+                    connectivity=True,
+                    info={"scenario": getattr(self, "scenario", ""), "one_at_a_time": True},
+                )
+                return plan, ""
+        return None, (
+            f"{len(orders)} orders keep the robots standing connected at every move; "
+            f"{tried} tried, none planned"
+        )
 
     def check_tether(self) -> None:
         """Fail at once when no order can keep the tether invariant (connectivity on).
@@ -885,6 +999,20 @@ class OrderSearch:
             i += 1
         if found and mode == "auto" and not exhaustive:
             self._improve(found, tried, attempt, room)
+        # the last resort with connectivity, planned as soon as the heuristic orders have
+        # failed (it takes well under a second for 5 robots) and used only if no priority
+        # order plans in the rest of the budget
+        alone, alone_plan, alone_time = "", None, None
+        if not found and conn:
+            got, alone = self._one_at_a_time(room, end())
+            if got is not None:
+                t_c = time.perf_counter()
+                try:
+                    alone_plan = self._checked(got)
+                    alone_time = time.perf_counter() - t0
+                    reserve = CHECK_RESERVE * (time.perf_counter() - t_c)
+                except PlanningFailed as err:
+                    alone = f"its plan failed the check: {err}"
         if not found and conn:
             self._held_orders(failures, attempt, room, found)
         n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
@@ -898,6 +1026,11 @@ class OrderSearch:
                 o = tuple(rng.permutation(list(prob.names)).tolist())
                 if o not in plain:
                     attempt(o)
+        if alone_plan is not None and not found:
+            found.append(alone_plan)
+            checked = alone_plan
+            first_time = alone_time
+            tried.append((alone_plan.order, "ok (moving one robot at a time)"))
         ranked = sorted(found, key=self.score)
         rounds_stop = ""
         if ranked and mode == "auto" and not exhaustive:
@@ -931,6 +1064,8 @@ class OrderSearch:
                     f"no priority order gave a valid plan ({len(tried)} tried within the "
                     f"{budget:g} s time budget)"
                 )
+            if alone:
+                reason += f"; moving one robot at a time: {alone}"
             reason += f"; last failure: {last_error}"
             raise PlanningFailed(None, reason) from last_error
         out = _with_time(best, t0, tried)

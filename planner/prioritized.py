@@ -502,6 +502,7 @@ class PrioritizedPlanner(OrderSearch):
         protected: frozenset[str] | None = None,
         release: float = 0.0,
         all_tethers: bool = True,
+        tether_waiting: bool = False,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
 
@@ -510,7 +511,9 @@ class PrioritizedPlanner(OrderSearch):
         searches give up at ``deadline`` (``time.perf_counter()``); the robot
         leaves its start at ``release`` or later; with ``all_tethers`` False and
         a tether, only the few robots most often in range are tried as its
-        tether, not all of them after. Of the
+        tether, not all of them after; with ``tether_waiting`` the robots
+        waiting at their starts may keep it in range too (they must then stay
+        there until it has arrived: :meth:`planner.orders.OrderSearch._one_at_a_time`). Of the
         robots not planned yet, only those in ``protected`` (all of them when
         None) are avoided, and those only by the passes that do not ignore
         them.
@@ -540,7 +543,9 @@ class PrioritizedPlanner(OrderSearch):
         fixed = later & np.array(
             [o.name in self.held or o.start == o.goal for o in others], dtype=bool
         )
-        tether = np.array([conn and o.name in planned for o in others], dtype=bool)
+        tether = np.array(
+            [conn and (tether_waiting or o.name in planned) for o in others], dtype=bool
+        )
         # the invariant holds with any subset of the earlier robots: the few most often
         # in range make a much cheaper search, and all of them are tried if it fails
         few = self._tether_subset(spec, paths, tether)

@@ -1,3 +1,4 @@
+import itertools
 import math
 import time
 from typing import Any
@@ -589,6 +590,61 @@ def test_auto_says_when_every_order_failed():
     sc = parse_scenario(doc, "test")
     with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
         PrioritizedPlanner(sc.problem, sc.name).plan()
+
+
+def _sight_team(seed):
+    """A bench/planner.py --sight team (5 robots, line of sight, connectivity on)."""
+    from mrpp_mj.scenario import parse_scenario
+
+    doc = {
+        "name": f"sight-{seed}",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 12, "seed": seed, "spacing": 1.0},
+        "random_robots": {"count": 5, "seed": seed + 3, "connected": True},
+        "communication": {"range": 10.0, "line_of_sight": True},
+        "planner": {"connectivity": True, "time_budget": 10.0},
+    }
+    return parse_scenario(doc, "test")
+
+
+def test_a_team_no_priority_order_keeps_connected_moves_one_robot_at_a_time():
+    """Bench seed 27: every one of the 120 orders fails under the sequential tether (a
+    robot's start is in range of one robot only, whose goal is in range of the first
+    only), but the team can move one robot at a time, the others standing connected:
+    each robot leaves once the one before it has arrived, tethered to all the others,
+    and the plan passes the independent checker with λ₂ above the threshold. The same
+    order planned as a priority order fails."""
+    sc = _sight_team(27)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    assert plan is not None and why == ""
+    assert plan.connectivity and plan.info["one_at_a_time"]
+    by = {r.name: r for r in plan.robots}
+    for a, b in itertools.pairwise(plan.order):
+        assert by[b].motion.departures[0] >= by[a].arrival_time - 1e-9  # one at a time
+    pl._checked(plan)  # raises unless the checker and the λ₂ threshold pass
+    check = verify_plan(plan)
+    assert check.ok and check.min_lambda2 > sc.problem.communication.min_lambda2
+    with pytest.raises(PlanningFailed):
+        pl.plan_order(plan.order)
+    from mrpp_mj.report import format_report, plan_report
+
+    assert "the robots move one at a time in this order" in format_report(
+        plan_report(pl, plan, None)
+    )
+
+
+def test_moving_one_at_a_time_says_why_it_cannot():
+    """Bench seed 61: some robot's move leaves the robots standing disconnected in every
+    order; seed 55: the orders that keep them connected all fail (the moving robot
+    loses range or sight on every way)."""
+    pl = PrioritizedPlanner(_sight_team(61).problem, "sight-61")
+    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    assert plan is None and why == "no order keeps the robots standing connected at every move"
+    pl = PrioritizedPlanner(_sight_team(55).problem, "sight-55")
+    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    assert plan is None
+    assert why == "6 orders keep the robots standing connected at every move; 6 tried, none planned"
 
 
 def test_auto_reports_its_first_plan_and_why_its_rounds_stopped():
