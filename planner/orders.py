@@ -25,7 +25,10 @@ worked, one that fails at some robot is followed by the order starting with
 that robot and, with connectivity, first by the order that plans another
 robot right before it (:meth:`OrderSearch._after_failure`); when none works,
 failed orders are planned again with the robots before the failed one held
-at their starts for a while (:meth:`OrderSearch._held_orders`). ``best`` tries every order (up
+at their starts for a while (:meth:`OrderSearch._held_orders`), and the team
+moving one robot at a time, the others standing connected, is the last
+resort (:meth:`OrderSearch._one_at_a_time`: planned before the held orders,
+kept only if no order plans). ``best`` tries every order (up
 to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the
 first plan ``auto`` finds (:data:`CHECK_RESERVE` times its duration is then
 kept free at the end of the budget, so that the final check fits in it) and
