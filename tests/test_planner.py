@@ -573,26 +573,7 @@ def test_time_budget_ends_the_order_search():
     assert len(plan.info["orders_tried"]) == 1 and "reinserted" not in plan.info
 
 
-def test_auto_says_when_every_order_failed():
-    """A line-of-sight team with no working tethered order among all 120 (bench seed 55):
-    ``auto`` tries every one (the held orders' long searches do not use up the room for
-    the quick ones) and says so, instead of blaming the budget."""
-    from mrpp_mj.scenario import parse_scenario
-
-    doc = {
-        "name": "sight-55",
-        "workspace": {"size": [24.0, 16.0]},
-        "random_obstacles": {"count": 12, "seed": 55, "spacing": 1.0},
-        "random_robots": {"count": 5, "seed": 58, "connected": True},
-        "communication": {"range": 10.0, "line_of_sight": True},
-        "planner": {"connectivity": True, "time_budget": 30.0},
-    }
-    sc = parse_scenario(doc, "test")
-    with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
-        PrioritizedPlanner(sc.problem, sc.name).plan()
-
-
-def _sight_team(seed):
+def _sight_team(seed, budget=10.0):
     """A bench/planner.py --sight team (5 robots, line of sight, connectivity on)."""
     from mrpp_mj.scenario import parse_scenario
 
@@ -602,9 +583,18 @@ def _sight_team(seed):
         "random_obstacles": {"count": 12, "seed": seed, "spacing": 1.0},
         "random_robots": {"count": 5, "seed": seed + 3, "connected": True},
         "communication": {"range": 10.0, "line_of_sight": True},
-        "planner": {"connectivity": True, "time_budget": 10.0},
+        "planner": {"connectivity": True, "time_budget": budget},
     }
     return parse_scenario(doc, "test")
+
+
+def test_auto_says_when_every_order_failed():
+    """A line-of-sight team with no working tethered order among all 120 (bench seed 55):
+    ``auto`` tries every one (the held orders' long searches do not use up the room for
+    the quick ones) and says so, instead of blaming the budget."""
+    sc = _sight_team(55, budget=30.0)
+    with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
+        PrioritizedPlanner(sc.problem, sc.name).plan()
 
 
 def test_a_team_no_priority_order_keeps_connected_moves_one_robot_at_a_time():
