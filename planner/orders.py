@@ -487,8 +487,8 @@ class OrderSearch:
 
         The sequential tether keeps each robot in range of one planned before
         it, which no order may allow: in a 5-robot line-of-sight team (bench
-        seed 27) one robot's start is in range of one other robot only and
-        that robot's goal of the first only. Moving one robot at a time, the
+        seed 27, where r5's start is in range and sight of r1's alone) all 120
+        orders fail, held back or not. Moving one robot at a time, the
         others standing (the earlier ones at their goals, the later ones at
         their starts), the team stays connected when the robots standing keep
         λ₂ above ``communication.min_lambda2`` among themselves and the one

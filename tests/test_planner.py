@@ -598,9 +598,9 @@ def test_auto_says_when_every_order_failed():
 
 
 def test_a_team_no_priority_order_keeps_connected_moves_one_robot_at_a_time():
-    """Bench seed 27: every one of the 120 orders fails under the sequential tether (a
-    robot's start is in range of one robot only, whose goal is in range of the first
-    only), but the team can move one robot at a time, the others standing connected:
+    """Bench seed 27: every one of the 120 orders fails under the sequential tether (r5's
+    start is in range and sight of r1's alone), but the team can move one robot at a
+    time, the others standing connected:
     each robot leaves once the one before it has arrived, tethered to all the others,
     and the plan passes the independent checker with λ₂ above the threshold. The same
     order planned as a priority order fails."""
