@@ -131,6 +131,9 @@ MAX_BEST_ROBOTS = 7
 #: With connectivity, when no priority order plans, teams of up to this many robots
 #: are planned moving one robot at a time (:meth:`OrderSearch._one_at_a_time`).
 ONE_AT_A_TIME_ROBOTS = 7
+#: ... within this share of the budget left (the held orders, which give better plans
+#: when they work, come after it).
+ALONE_SHARE = 0.25
 #: The searches of a robot moving alone: no pass ignores the robots waiting at their
 #: starts (they stay there until it has arrived).
 ALONE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
@@ -480,9 +483,7 @@ class OrderSearch:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups), why
 
-    def _one_at_a_time(
-        self, room: Callable[[float], bool], deadline: float
-    ) -> tuple[Plan | None, str]:
+    def _one_at_a_time(self, until: float) -> tuple[Plan | None, str]:
         """With connectivity, the team moving one robot at a time (no priority order planned).
 
         The sequential tether keeps each robot in range of one planned before
@@ -497,7 +498,8 @@ class OrderSearch:
         has arrived. The orders whose standing robots stay connected at every
         move are tried in turn (the plans of a common prefix shared); the
         first plan found is returned, checked later like any other. Slow by
-        design (the makespan is about the sum of the trips): a last resort.
+        design (the makespan is about the sum of the trips): a last resort,
+        which gives up at ``until`` (``time.perf_counter()``).
 
         Returns:
             (the plan or None, what was tried, for the failure's reason).
@@ -539,7 +541,7 @@ class OrderSearch:
         prefixes: dict[tuple[str, ...], dict[str, RobotPlan] | PlanningFailed] = {(): {}}
         tried = 0
         for order in orders:
-            if not room(0.0):
+            if time.perf_counter() >= until:
                 break
             tried += 1
             planned: dict[str, RobotPlan] | PlanningFailed = {}
@@ -555,7 +557,7 @@ class OrderSearch:
                             before,
                             True,
                             ALONE_PASSES,
-                            deadline=deadline,
+                            deadline=until,
                             protected=None,
                             release=release,
                             tether_waiting=True,
@@ -1007,7 +1009,8 @@ class OrderSearch:
         # order plans in the rest of the budget
         alone, alone_plan, alone_time = "", None, None
         if not found and conn:
-            got, alone = self._one_at_a_time(room, end())
+            now = time.perf_counter()
+            got, alone = self._one_at_a_time(now + ALONE_SHARE * max(end() - now, 0.0))
             if got is not None:
                 t_c = time.perf_counter()
                 try:

@@ -606,7 +606,7 @@ def test_a_team_no_priority_order_keeps_connected_moves_one_robot_at_a_time():
     order planned as a priority order fails."""
     sc = _sight_team(27)
     pl = PrioritizedPlanner(sc.problem, sc.name)
-    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    plan, why = pl._one_at_a_time(math.inf)
     assert plan is not None and why == ""
     assert plan.connectivity and plan.info["one_at_a_time"]
     by = {r.name: r for r in plan.robots}
@@ -629,10 +629,10 @@ def test_moving_one_at_a_time_says_why_it_cannot():
     order; seed 55: the orders that keep them connected all fail (the moving robot
     loses range or sight on every way)."""
     pl = PrioritizedPlanner(_sight_team(61).problem, "sight-61")
-    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    plan, why = pl._one_at_a_time(math.inf)
     assert plan is None and why == "no order keeps the robots standing connected at every move"
     pl = PrioritizedPlanner(_sight_team(55).problem, "sight-55")
-    plan, why = pl._one_at_a_time(lambda expect: True, math.inf)
+    plan, why = pl._one_at_a_time(math.inf)
     assert plan is None
     assert why == "6 orders keep the robots standing connected at every move; 6 tried, none planned"
 
