@@ -134,13 +134,6 @@ ONE_AT_A_TIME_ROBOTS = 7
 #: ... within this share of the budget left (the held orders, which give better plans
 #: when they work, come after it).
 ALONE_SHARE = 0.25
-#: The searches of a robot moving alone: no pass ignores the robots waiting at their
-#: starts (they stay there until it has arrived).
-ALONE_PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
-    (False, False),
-    ("near", False),
-    (True, False),
-)
 
 
 class OrderSearch:
@@ -556,7 +549,6 @@ class OrderSearch:
                             order[k - 1],
                             before,
                             True,
-                            ALONE_PASSES,
                             deadline=until,
                             protected=None,
                             release=release,

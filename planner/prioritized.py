@@ -513,7 +513,8 @@ class PrioritizedPlanner(OrderSearch):
         a tether, only the few robots most often in range are tried as its
         tether, not all of them after; with ``tether_waiting`` the robots
         waiting at their starts may keep it in range too (they must then stay
-        there until it has arrived: :meth:`planner.orders.OrderSearch._one_at_a_time`). Of the
+        there until it has arrived: :meth:`planner.orders.OrderSearch._one_at_a_time`),
+        and no pass ignores them. Of the
         robots not planned yet, only those in ``protected`` (all of them when
         None) are avoided, and those only by the passes that do not ignore
         them.
@@ -546,6 +547,8 @@ class PrioritizedPlanner(OrderSearch):
         tether = np.array(
             [conn and (tether_waiting or o.name in planned) for o in others], dtype=bool
         )
+        if tether_waiting:  # they stay at their starts: they cannot get out of the way
+            passes = tuple(p for p in passes if not p[1])
         # the invariant holds with any subset of the earlier robots: the few most often
         # in range make a much cheaper search, and all of them are tried if it fails
         few = self._tether_subset(spec, paths, tether)
