@@ -141,6 +141,7 @@ class OrderSearch:
 
     if TYPE_CHECKING:  # provided by the planner
         problem: Problem
+        scenario: str
         _least: dict[str, float]
         _blocking: dict[bool, dict[str, int]]
         _links_at_ends: tuple[np.ndarray, np.ndarray] | None
@@ -505,11 +506,11 @@ class OrderSearch:
         starts = np.array([r.start for r in prob.robots], dtype=float)
         goals = np.array([r.goal for r in prob.robots], dtype=float)
         comm, obstacles = prob.communication, prob.world.obstacles
-        ok_cache: dict[frozenset[int], bool] = {}
+        ok_cache: dict[tuple[frozenset[int], int], bool] = {}
 
         def standing_ok(moved: frozenset[int], mover: int) -> bool:
             """Whether the robots standing while ``mover`` moves keep λ₂ above the threshold."""
-            key = moved | frozenset([n + mover])  # (moved, mover) as one key
+            key = (moved, mover)
             got = ok_cache.get(key)
             if got is None:
                 rest = [i for i in range(n) if i != mover]
@@ -567,7 +568,7 @@ class OrderSearch:
                     order,
                     tuple(planned[m] for m in names),
                     connectivity=True,
-                    info={"scenario": getattr(self, "scenario", ""), "one_at_a_time": True},
+                    info={"scenario": self.scenario, "one_at_a_time": True},
                 )
                 return plan, ""
         return None, (
@@ -1000,7 +1001,7 @@ class OrderSearch:
         # failed (it takes well under a second for 5 robots) and used only if no priority
         # order plans in the rest of the budget
         alone, alone_plan, alone_time = "", None, None
-        if not found and conn:
+        if not found and conn:  # then the held orders
             now = time.perf_counter()
             got, alone = self._one_at_a_time(now + ALONE_SHARE * max(end() - now, 0.0))
             if got is not None:
@@ -1011,7 +1012,6 @@ class OrderSearch:
                     reserve = CHECK_RESERVE * (time.perf_counter() - t_c)
                 except PlanningFailed as err:
                     alone = f"its plan failed the check: {err}"
-        if not found and conn:
             self._held_orders(failures, attempt, room, found)
         n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
         if not found and not exhaustive:

@@ -445,10 +445,10 @@ class TimedPath:
         i = np.searchsorted(t0, t, side="right") - 1
         dt = np.where(np.isfinite(t0[i]), t - t0[i], 0.0)
         p, v, a, j = coef[i, 0], coef[i, 1], coef[i, 2], coef[i, 3]
-        if order < 0:  # the arc only (no positions)
-            return org[:0], offs[i] + (p + dt * (v + dt * (a / 2 + dt * j / 6)))
-        if order == 0:
+        if order <= 0:
             s = p + dt * (v + dt * (a / 2 + dt * j / 6))
+            if order < 0:  # the arc only (no positions)
+                return org[:0], offs[i] + s
             return org[i] + s[..., None] * dirs[i], offs[i] + s
         if order == 1:
             s = v + dt * (a + dt * j / 2)
