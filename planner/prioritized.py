@@ -159,6 +159,11 @@ class PrioritizedPlanner(OrderSearch):
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
         default_factory=dict, repr=False
     )
+    # per graph, robot and set of those (point, distance): whether its start and goal stay
+    # joined (the robots parked for good repeat from search to search)
+    _open: dict[tuple[int, str, frozenset[tuple[float, float, float]]], bool] = field(
+        default_factory=dict, repr=False
+    )
     # the work clock: edge evaluations of every search so far, plus one per robot
     # re-planned (machine-independent, unlike wall time; see OrderSearch._neighbourhoods)
     _work: int = field(default=0, repr=False)
@@ -674,16 +679,21 @@ class PrioritizedPlanner(OrderSearch):
             for p, d in zip(paths, dist, strict=True)
             if d > 0
         ]
+        if not keys:
+            return True
+        key = (id(graph), spec.name, frozenset(keys))
+        got = self._open.get(key)
+        if got is not None:
+            return got
         missing = [k for k in dict.fromkeys(keys) if k not in cache]
         if missing:
             m = np.array(missing)
             cache.update(zip(missing, graph.edges_near(m[:, :2], m[:, 2]), strict=True))
-        if not keys:
-            return True
         removed = np.logical_or.reduce([cache[k] for k in keys])
-        return graph.joined(
+        got = self._open[key] = graph.joined(
             graph.vertex("start", spec.name), graph.vertex("goal", spec.name), removed
         )
+        return got
 
     def _tether_subset(
         self,

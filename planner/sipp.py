@@ -339,7 +339,8 @@ class SafeIntervalPlanner:
         self._tethered = bool(np.any(self.tether)) and len(self.traffic) > 0
         # the tether robots' segments only: the others never count for the tether
         self._tether_traffic = self.traffic.only(self.tether) if self._tethered else self.traffic
-        vmax_others = max((p.peak_speed for p in self.traffic.paths), default=0.0)
+        peaks = self.traffic.peak_speeds
+        vmax_others = float(peaks.max()) if len(peaks) else 0.0
         # arc-table widening of other robots' in-range intervals (tether), as distance
         self._table_margin = 2.0 * vmax_others * TABLE_DT
         # the range a tether robot must be within, less that margin (0: not a tether)
@@ -348,7 +349,7 @@ class SafeIntervalPlanner:
         # samples every VERIFY_DT and allows for the motion in between, can certify it
         others_v = self.others_vmax
         if others_v is None and (self.others_amax is None or self.headway > 0):
-            others_v = np.array([p.peak_speed for p in self.traffic.paths])
+            others_v = peaks
         cert = certification_margin(
             self.limits.max_velocity,
             others_v,
@@ -358,10 +359,7 @@ class SafeIntervalPlanner:
         )
         self._sep_cert = np.where(self.separation > 0, self.separation + cert, 0.0)
         # where each traffic robot stays for good, and from when
-        self._parked = (
-            np.array([p.waypoints[-1] for p in self.traffic.paths]).reshape(-1, 2),
-            np.array([p.arrival_time for p in self.traffic.paths]),
-        )
+        self._parked = self.traffic.parked
         self._h = np.zeros(self.graph.n_vertices)  # time to go, set by plan()
         self._before = np.inf  # the bound of the search running (plan()), else inf
         # the edge cache, per edge in CSR order: the departure time from which its

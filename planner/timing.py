@@ -411,32 +411,54 @@ class TimedPath:
         return np.concatenate([[0.0], np.cumsum(self.lengths)])
 
     @cached_property
+    def segment_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(starts (k, 2), ends (k, 2), lengths (k,), arc at the starts (k,)) of its segments.
+
+        A robot that never moves has one segment of length 0 at its point.
+        """
+        wp = self.waypoints
+        if len(wp) == 1:
+            return wp[:1], wp[:1], np.zeros(1), np.zeros(1)
+        return wp[:-1], wp[1:], self.lengths, self.cumulative[:-1]
+
+    @cached_property
     def _phases(self) -> tuple[np.ndarray, ...]:
-        """Phase table: start time, origin, direction, p0, v0, a0, jerk, arc offset."""
-        t0: list[np.ndarray] = [np.array([-np.inf])]
-        org = [self.waypoints[:1]]
-        dirs = [np.zeros((1, 2))]
-        coef = [np.zeros((1, 4))]
-        offs = [np.zeros(1)]
-        for i, prof in enumerate(self.profiles):
-            a, b = self.waypoints[i], self.waypoints[i + 1]
-            d = (b - a) / prof.length if prof.length > 0 else np.zeros(2)
-            t0.append(self.departures[i] + prof.t0)
-            org.append(np.repeat(a[None], 7, axis=0))
-            dirs.append(np.repeat(d[None], 7, axis=0))
-            coef.append(np.stack([prof.p0, prof.v0, prof.a0, prof.jerk], axis=1))
-            offs.append(np.full(7, self.cumulative[i]))
-            t0.append(np.array([self.arrivals[i]]))
-            org.append(b[None])
-            dirs.append(np.zeros((1, 2)))
-            coef.append(np.zeros((1, 4)))
-            offs.append(np.array([self.cumulative[i + 1]]))
+        """Phase table: start time, origin, direction, p0, v0, a0, jerk, arc offset.
+
+        A row before the first segment (from -inf, at the start), then per
+        segment its 7 phases and a row from its arrival (at rest at its end).
+        """
+        k = len(self.profiles)
+        wp = self.waypoints
+        if k == 0:
+            return (np.array([-np.inf]), wp[:1], np.zeros((1, 2)), np.zeros((1, 4)), np.zeros(1))
+        a, b = wp[:-1], wp[1:]
+        ln = np.array([q.length for q in self.profiles])
+        d = np.zeros((k, 2))
+        moving = ln > 0
+        d[moving] = (b[moving] - a[moving]) / ln[moving, None]
+        t0 = np.empty((k, 8))
+        t0[:, :7] = self.departures[:, None] + np.array([q.t0 for q in self.profiles])
+        t0[:, 7] = self.arrivals
+        org = np.empty((k, 8, 2))
+        org[:, :7] = a[:, None]
+        org[:, 7] = b
+        dirs = np.zeros((k, 8, 2))
+        dirs[:, :7] = d[:, None]
+        coef = np.zeros((k, 8, 4))
+        coef[:, :7] = np.array([[q.p0, q.v0, q.a0, q.jerk] for q in self.profiles]).transpose(
+            0, 2, 1
+        )
+        cum = self.cumulative
+        offs = np.empty((k, 8))
+        offs[:, :7] = cum[:-1, None]
+        offs[:, 7] = cum[1:]
         return (
-            np.concatenate(t0),
-            np.concatenate(org),
-            np.concatenate(dirs),
-            np.concatenate(coef),
-            np.concatenate(offs),
+            np.concatenate([[-np.inf], t0.ravel()]),
+            np.concatenate([wp[:1], org.reshape(-1, 2)]),
+            np.concatenate([np.zeros((1, 2)), dirs.reshape(-1, 2)]),
+            np.concatenate([np.zeros((1, 4)), coef.reshape(-1, 4)]),
+            np.concatenate([[0.0], offs.ravel()]),
         )
 
     def _eval(self, t: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:

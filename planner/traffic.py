@@ -42,35 +42,34 @@ class Traffic:
     @staticmethod
     def from_paths(paths: Sequence[TimedPath]) -> Traffic:
         """Index a list of timed paths."""
-        a, b, ln, s0, rob = [], [], [], [], []
-        for r, p in enumerate(paths):
-            wp = p.waypoints
-            if len(wp) == 1:
-                a.append(wp[:1])
-                b.append(wp[:1])
-                ln.append(np.zeros(1))
-                s0.append(np.zeros(1))
-                rob.append(np.array([r]))
-                continue
-            a.append(wp[:-1])
-            b.append(wp[1:])
-            ln.append(p.lengths)
-            s0.append(p.cumulative[:-1])
-            rob.append(np.full(len(wp) - 1, r))
-        if not a:
+        if not paths:
             z2, z1 = np.zeros((0, 2)), np.zeros(0)
             return Traffic((), z2, z2, z1, z1, np.zeros(0, dtype=int))
+        cols = [p.segment_columns for p in paths]
         return Traffic(
             tuple(paths),
-            np.concatenate(a),
-            np.concatenate(b),
-            np.concatenate(ln),
-            np.concatenate(s0),
-            np.concatenate(rob),
+            np.concatenate([c[0] for c in cols]),
+            np.concatenate([c[1] for c in cols]),
+            np.concatenate([c[2] for c in cols]),
+            np.concatenate([c[3] for c in cols]),
+            np.repeat(np.arange(len(cols)), [len(c[2]) for c in cols]),
         )
 
     def __len__(self) -> int:
         return len(self.paths)
+
+    @cached_property
+    def peak_speeds(self) -> np.ndarray:
+        """(R,) each robot's :attr:`planner.timing.TimedPath.peak_speed` [m/s]."""
+        return np.array([p.peak_speed for p in self.paths])
+
+    @cached_property
+    def parked(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where each robot stays for good ((R, 2) [m]: its last waypoint), from when ((R,) [s])."""
+        return (
+            np.array([p.waypoints[-1] for p in self.paths]).reshape(-1, 2),
+            np.array([p.arrival_time for p in self.paths]),
+        )
 
     @cached_property
     def seg_leave(self) -> np.ndarray:

@@ -67,6 +67,38 @@ def test_arc_is_the_distance_travelled_along_the_path():
     assert s[-1] == pytest.approx(tp.cumulative[-1], abs=1e-9)
 
 
+def test_positions_with_a_zero_length_segment_and_a_robot_that_never_moves():
+    """The phase table is built for all segments at once: a repeated waypoint (a segment
+    of length 0) keeps the robot there, phase by phase the positions are each segment's
+    own profile along it, and the traffic index holds one point for a robot that never
+    moves."""
+    lim = KinematicLimits(0.8, 1.5, 4.0)
+    wp = np.array([[1.0, 1.0], [5.0, 1.0], [5.0, 1.0], [5.0, 4.0]])
+    tp = TimedPath.build(wp, [0.5, 8.0, 9.0], lim)
+    t = np.linspace(-1.0, tp.arrival_time + 1.0, 4001)
+    pos = tp.position(t)
+    for k, prof in enumerate(tp.profiles):
+        inside = (t >= tp.departures[k]) & (t <= tp.arrivals[k])
+        d = wp[k + 1] - wp[k]
+        u = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.zeros(2)
+        want = wp[k] + prof.arc(t[inside] - tp.departures[k])[:, None] * u
+        assert np.allclose(pos[inside], want, atol=1e-9)
+    assert np.allclose(tp.position(np.array([8.5])), [[5.0, 1.0]])
+    assert np.allclose(tp.velocity(np.array([8.5])), 0.0)
+    still = TimedPath.stationary(np.array([2.0, 3.0]))
+    assert np.allclose(still.position(np.array([0.0, 50.0])), [[2, 3], [2, 3]])
+    assert np.all(still.arc(np.array([0.0, 50.0])) == 0.0)
+    tr = Traffic.from_paths([tp, still])
+    assert np.allclose(tr.seg_a, [[1, 1], [5, 1], [5, 1], [2, 3]])
+    assert np.allclose(tr.seg_b, [[5, 1], [5, 1], [5, 4], [2, 3]])
+    assert np.allclose(tr.seg_len, [4.0, 0.0, 3.0, 0.0])
+    assert np.allclose(tr.seg_s0, [0.0, 4.0, 4.0, 0.0])
+    assert tr.seg_robot.tolist() == [0, 0, 0, 1]
+    assert np.allclose(tr.peak_speeds, [tp.peak_speed, 0.0])
+    assert np.allclose(tr.parked[0], [[5, 4], [2, 3]])
+    assert np.allclose(tr.parked[1], [tp.arrival_time, 0.0])
+
+
 def test_interval_algebra_against_brute_force():
     rng = np.random.default_rng(0)
     grid = np.linspace(0, 20, 4001)
