@@ -52,7 +52,7 @@ from planner.connectivity import (
     communication_weights,
     components,
 )
-from planner.errors import EndpointFailed, PlanningFailed
+from planner.errors import EndpointFailed, OutOfTime, PlanningFailed
 from planner.geometry import near_path
 from planner.plan import Plan, RobotPlan
 
@@ -63,6 +63,8 @@ if TYPE_CHECKING:
     from planner.sipp import EdgeProfiles
     from planner.visibility import VisibilityGraph
 
+#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound.
+_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float]
 #: Heuristic orders tried by ``auto`` before the repair rounds.
 AUTO_CANDIDATES = 4
 #: Heuristic orders tried even past the time budget while no plan is found.
@@ -406,6 +408,7 @@ class OrderSearch:
         tried: set[tuple[str, ...]] = set()  # groups re-planned since the last change
         near_of: dict[str, list[str]] = {}  # the robots near each robot, since then
         fails, longest = 0, 0.0
+        replans: dict[_ReplanKey, tuple[RobotPlan | PlanningFailed, int]] = {}
 
         def score(rs: dict[str, RobotPlan]) -> float:
             return self._score_arrivals([r.arrival_time for r in rs.values()])
@@ -459,10 +462,7 @@ class OrderSearch:
                     rest = [r.arrival_time for r in trial.values()]
                     rest += [solo[m] for m in group[k + 1 :]]
                     before = self._arrival_bound(rest, target)
-                    new, _ = self._plan_robot(
-                        n, trial, False, IMPROVE_PASSES, before, deadline=deadline
-                    )
-                    trial[n] = new
+                    trial[n] = self._replan(n, trial, before, deadline, replans)
             except PlanningFailed:
                 trial = {}
             longest = max(longest, time.perf_counter() - t0)
@@ -476,6 +476,45 @@ class OrderSearch:
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups), why
+
+    def _replan(
+        self,
+        name: str,
+        planned: dict[str, RobotPlan],
+        before: float,
+        deadline: float,
+        memo: dict[_ReplanKey, tuple[RobotPlan | PlanningFailed, int]],
+    ) -> RobotPlan:
+        """A neighbourhood round's re-plan of ``name`` after ``planned``, remembered.
+
+        The same robot against the same motions (the others waiting at their
+        starts) with the same bound is the same search: rounds drawing the same
+        robots in other orders repeat many (10 robots, bench seeds 100 and 101:
+        a third of the re-plans, 28 % of their edge evaluations). Its result,
+        plan or failure, is given again, and the work clock is charged the
+        work it took, so the rounds stop where they would have.
+
+        Raises:
+            OutOfTime: ``deadline`` passed (never remembered).
+            PlanningFailed: it has no plan arriving before ``before``.
+        """
+        key = (name, frozenset(r.fingerprint for r in planned.values()), before)
+        got = memo.get(key)
+        if got is None:
+            w0 = self._work
+            result: RobotPlan | PlanningFailed
+            try:
+                result = self._plan_robot(name, planned, False, IMPROVE_PASSES, before, deadline)[0]
+            except OutOfTime:
+                raise  # the budget ended it: not its result
+            except PlanningFailed as err:
+                result = err
+            got = memo[key] = (result, self._work - w0)
+        else:
+            self._work += got[1]
+        if isinstance(got[0], PlanningFailed):
+            raise got[0].with_traceback(None)
+        return got[0]
 
     def _one_at_a_time(self, until: float) -> tuple[Plan | None, str]:
         """With connectivity, the team moving one robot at a time (no priority order planned).

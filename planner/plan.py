@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,12 @@ class RobotPlan:
     def arrival_time(self) -> float:
         """Arrival time at the goal [s]."""
         return self.motion.arrival_time
+
+    @cached_property
+    def fingerprint(self) -> tuple[str, bytes, bytes]:
+        """What the robots planned after it depend on: its name and motion (bytes)."""
+        m = self.motion
+        return self.name, m.waypoints.tobytes(), m.departures.tobytes()
 
 
 @dataclass(frozen=True)

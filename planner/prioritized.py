@@ -391,7 +391,7 @@ class PrioritizedPlanner(OrderSearch):
             name = order[k]
             # the later starts it protects (None: all)
             mine = None if protected is None else protected & frozenset(order[k + 1 :])
-            before = frozenset(_fingerprint(p) for p in planned.values())
+            before = frozenset(p.fingerprint for p in planned.values())
             who = (name, release.get(name, 0.0))  # and when it may leave its start
             key = (conn, who, mine, before)
             got: RobotPlan | PlanningFailed | None = self._robot_plans.get(key)
@@ -765,12 +765,6 @@ def _failure_for(
         if protected is None or (fewer is not None and fewer <= protected):
             return err
     return None
-
-
-def _fingerprint(plan: RobotPlan) -> tuple[str, bytes, bytes]:
-    """What of a robot's plan the robots planned after it depend on: its motion."""
-    m = plan.motion
-    return plan.name, m.waypoints.tobytes(), m.departures.tobytes()
 
 
 def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:

@@ -776,6 +776,42 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     assert pl._work - w0 > len(calls)
 
 
+def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest.MonkeyPatch):
+    """A robot re-planned again against the same motions with the same bound (a round
+    drawing the same robots in another order) is not searched again: its plan or its
+    failure is given again and the work clock charged what the search took, so the
+    rounds end with the same plan at the same point as when every re-plan is searched."""
+    sc = load_scenario("random-10")
+    runs = []
+    for remember in (True, False):
+        pl = PrioritizedPlanner(sc.problem, sc.name)
+        base = pl.plan_order(pl.candidate_orders(False)[0], connectivity=False, check=False)
+        searched: list[str] = []
+        plan_robot, replan = pl._plan_robot, pl._replan
+
+        def counted(name: str, *a: Any, _log: list[str] = searched, _f: Any = plan_robot) -> Any:
+            _log.append(name)
+            return _f(name, *a)
+
+        def forgetful(
+            name: str, planned: Any, before: float, deadline: float, memo: Any, _f: Any = replan
+        ) -> Any:
+            return _f(name, planned, before, deadline, {})  # a new memo every time
+
+        monkeypatch.setattr(pl, "_plan_robot", counted)
+        if not remember:
+            monkeypatch.setattr(pl, "_replan", forgetful)
+        w0 = pl._work
+        got, why = pl._neighbourhoods(base, lambda expect: True, started=w0 - 40_000)
+        runs.append((got, why, pl._work - w0, searched))
+    (a, why_a, work_a, searched_a), (b, why_b, work_b, searched_b) = runs
+    assert why_a == why_b and work_a == work_b
+    assert a.info["replanned_groups"] == b.info["replanned_groups"]
+    assert [r.arrival_time for r in a.robots] == [r.arrival_time for r in b.robots]
+    assert len(searched_a) < len(searched_b)  # the repeats were not searched again
+    _check(a)
+
+
 def test_blocking_order_parks_late_and_leaves_early():
     """a parks on b's straight path and c starts on d's: a goes after b, c before d,
     whatever the base order; robots blocking nobody keep their base positions."""
