@@ -104,7 +104,7 @@ def main():
         "heuristic order alone, and its edge evaluations in thousands when it plans (search\n"
         "effort, which does not vary with the machine's speed as times do); auto 1st: when\n"
         "auto's first plan passed the check (auto is an anytime search: the rounds go on\n"
-        "while they improve, see planner.orders.LNS_STALL).\n"
+        "while they improve, see planner.rounds.LNS_STALL).\n"
         "LB: each robot alone on its Ruckig-timed shortest path; least: each robot's least\n"
         "motion time on the graph with every detour vertex (a true lower bound on what the\n"
         "planner can reach, below LB where a route with fewer stops is faster).\n"

@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 
 from planner.connectivity import algebraic_connectivity
-from planner.orders import ROUNDS_STOPPED
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
+from planner.rounds import ROUNDS_STOPPED
 
 
 def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) -> dict[str, Any]:

@@ -61,9 +61,10 @@ from planner.errors import (
     Unreachable,
 )
 from planner.geometry import ConfigurationSpace, configuration_space, near_path
-from planner.orders import COARSE_DT, OrderSearch
+from planner.orders import OrderSearch
 from planner.plan import Plan, RobotPlan
 from planner.problem import KinematicLimits, Problem, RobotSpec
+from planner.rounds import COARSE_DT
 from planner.search import GraphPath, dijkstra
 from planner.sight import Sight, links_blocked
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
@@ -165,7 +166,7 @@ class PrioritizedPlanner(OrderSearch):
         default_factory=dict, repr=False
     )
     # the work clock: edge evaluations of every search so far, plus one per robot
-    # re-planned (machine-independent, unlike wall time; see OrderSearch._neighbourhoods)
+    # re-planned (machine-independent, unlike wall time; see PlanImprovement._neighbourhoods)
     _work: int = field(default=0, repr=False)
 
     # -- graphs ---------------------------------------------------------------

@@ -8,7 +8,7 @@ import pytest
 
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario
-from planner import orders
+from planner import rounds
 from planner.errors import PlanningFailed
 from planner.geometry import normalize_polygon
 from planner.prioritized import PrioritizedPlanner
@@ -749,18 +749,18 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     short, why = pl._neighbourhoods(base, lambda expect: True)
     assert why == "stalled" and short is base  # no round improved it
     n_short = len(calls)
-    assert n_short >= orders.LNS_PATIENCE
+    assert n_short >= rounds.LNS_PATIENCE
     # as if that work had been spent before the rounds, all of it productive: they go
     # on until the work since the last improvement is LNS_STALL times as much
     # (so much that the rounds go on for twice the short run's work)
     spent = pl._work - w_short
-    earlier = math.ceil(2 * spent / orders.LNS_STALL)
+    earlier = math.ceil(2 * spent / rounds.LNS_STALL)
     calls.clear()
     w0 = pl._work
     again, why = pl._neighbourhoods(base, lambda expect: True, started=w0 - earlier)
     assert len(calls) > n_short
     if why == "stalled":
-        assert pl._work - w0 >= orders.LNS_STALL * earlier >= 2 * spent
+        assert pl._work - w0 >= rounds.LNS_STALL * earlier >= 2 * spent
     else:
         assert why in ("repeats", "no delay")
     assert pl.score(again) <= pl.score(short)
