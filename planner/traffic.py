@@ -130,7 +130,7 @@ class Traffic:
 
         Every conflict query answered by the view equals the full one at times ≥ ``t``.
         (The compiled passes skip the same segments themselves:
-        :func:`planner.kernels._edge_pairs`.)
+        :func:`planner.kernels.pairs._edge_pairs`.)
         """
         keep = self.seg_leave >= t
         return self if keep.all() else self._view(keep)

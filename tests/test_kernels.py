@@ -9,6 +9,7 @@ from shapely.geometry import Polygon
 from planner import kernels
 from planner.geometry import disc_chords
 from planner.intervals import grouped_gaps, grouped_merge, merge
+from planner.kernels import grouping
 from tests import reference as ref
 
 
@@ -129,7 +130,7 @@ def test_group_order_is_a_stable_sort_of_the_key():
         iv[::3, 0] = np.round(iv[::3, 0])  # ties
         iv[::5] += 1e-10 * rng.random((len(iv[::5]), 2))  # starts the key rounds together
         iv[::17, 0] = -np.inf
-        got = kernels._group_order(group, iv, n_groups)
+        got = grouping._group_order(group, iv, n_groups)
         assert np.array_equal(got, _sorted_reference(group, iv))
 
 
