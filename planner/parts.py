@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Literal
 
-import numpy as np
-
 if TYPE_CHECKING:
+    import numpy as np
+
     from planner.plan import Plan, RobotPlan
     from planner.problem import KinematicLimits, Problem, RobotSpec
     from planner.search import GraphPath
