@@ -1,7 +1,9 @@
 """Prioritised planner: time and quality on random scenarios, connectivity off and on.
 
 Quality is measured against the lower bound where every robot runs alone on
-its Ruckig-timed shortest path (makespan and sum of arrival times). Also the
+its Ruckig-timed shortest path (makespan and sum of arrival times), and the
+sum's excess over it split three ways: waiting at the start, waiting on the
+way, and the rest of the motion (longer routes and their extra stops). Also the
 success rate on random connected 5-robot scenarios (24 x 16 m, 8 obstacles,
 range 4 m) with connectivity on, and the makespan and sum ratios of those
 planned (``--teams`` with no value runs only that).
@@ -46,10 +48,31 @@ def scenario(n_robots, n_obstacles, size, comm, seed, budget=10.0):
     )
 
 
+def excess(plan, solo):
+    """Where the sum of arrivals exceeds its bound, as shares of the bound.
+
+    (waiting at the start, waiting on the way, the rest of the motion against
+    the solo time: longer routes and the stops of their extra vertices); the
+    three add up to sum/LB - 1.
+    """
+    start = way = route = 0.0
+    for r in plan.robots:
+        m = r.motion
+        if len(m.departures) == 0:
+            continue
+        start += float(m.departures[0])
+        way += float(np.sum(m.departures[1:] - m.arrivals[:-1]))
+        route += float(np.sum(m.arrivals - m.departures)) - solo[r.name]
+    lb = sum(solo.values())
+    parts = (start / lb, way / lb, route / lb)
+    assert abs(sum(parts) - (plan.sum_of_arrival_times / lb - 1.0)) < 1e-9
+    return parts
+
+
 def measure(sc, connectivity):
-    """(makespan/LB, sum/LB, min λ2, sum/least, time of its first checked plan) of
-    ``auto`` or None, its time, and the time
-    and the edge evaluations (None when it fails) of one order."""
+    """(makespan/LB, sum/LB, min λ2, sum/least, time of its first checked plan, and
+    the three parts of the sum's excess, :func:`excess`) of ``auto`` or None, its
+    time, and the time and the edge evaluations (None when it fails) of one order."""
     pl = PrioritizedPlanner(sc.problem, sc.name)
     solo = list(pl.solo_arrivals().values())
     lb_make, lb_sum = max(solo), sum(solo)
@@ -76,6 +99,7 @@ def measure(sc, connectivity):
             plan.metrics()["min_lambda2"],
             plan.sum_of_arrival_times / least,
             plan.info.get("first_plan_time", dt),
+            *excess(plan, pl.solo_arrivals()),
         ),
         dt,
         one,
@@ -108,12 +132,14 @@ def main():
         "LB: each robot alone on its Ruckig-timed shortest path; least: each robot's least\n"
         "motion time on the graph with every detour vertex (a true lower bound on what the\n"
         "planner can reach, below LB where a route with fewer stops is faster).\n"
+        "excess s/w/r: sum/LB - 1 in three parts, medians: waiting at the start, on the\n"
+        "way, and the rest of the motion (longer routes and their extra stops).\n"
         "Times, evaluations and ratios: median / max over trials.\n"
     )
     print(
         f"{'robots':>6} {'obst':>4} {'conn':>5} {'ok':>5} {'auto [s]':>13} {'1 order [s]':>13} "
         f"{'1 order evals':>18} {'makespan/LB':>13} {'sum arr/LB':>13} {'min λ2':>7} "
-        f"{'sum/least':>11} {'auto 1st [s]':>13}"
+        f"{'sum/least':>11} {'auto 1st [s]':>13} {'excess s/w/r':>19}"
     )
     for n in args.teams:
         n_obs = 30 if n >= 10 else 6
@@ -143,8 +169,9 @@ def main():
                 sm = f"{np.median(a[:, 1]):.3f}/{a[:, 1].max():.3f}"
                 sl = f"{np.median(a[:, 3]):.3f}/{a[:, 3].max():.3f}"
                 fp = f"{np.median(a[:, 4]):.2f}/{a[:, 4].max():.2f}"
+                ex = "/".join(f"{np.median(a[:, c]):.3f}" for c in (5, 6, 7))
                 print(
-                    f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11} {fp:>13}",
+                    f"{head} {mk:>13} {sm:>13} {a[:, 2].min():>7.3f} {sl:>11} {fp:>13} {ex:>19}",
                     flush=True,
                 )
             else:
