@@ -46,6 +46,7 @@ from planner.connectivity import (
     communication_links,
     communication_weights,
     components,
+    lambda2_series,
 )
 from planner.errors import EndpointFailed, PlanningFailed
 from planner.geometry import near_path
@@ -457,16 +458,18 @@ class OrderSearch(PlanImprovement):
             communication_weights(p, prob.communication, obstacles=obstacles)
             for p in (starts, goals)
         ]
-        full = [algebraic_connectivity(w) for w in weights]
-        score = {}
-        for i, r in enumerate(prob.robots):
-            keep = [j for j in range(len(prob.robots)) if j != i]
-            drop = 0.0
-            for w, lam in zip(weights, full, strict=True):
-                sub = w[np.ix_(keep, keep)]
-                drop += lam - (algebraic_connectivity(sub) if len(keep) > 1 else 0.0)
-            score[r.name] = (round(drop, 9), solo[r.name])
-        return tuple(sorted(prob.names, key=lambda n: (-score[n][0], -score[n][1])))
+        n = len(prob.robots)
+        # every robot left out in turn: the n graphs of n - 1 robots, solved as one stack
+        keep = np.array([[j for j in range(n) if j != i] for i in range(n)]).reshape(n, n - 1)
+        drop = np.zeros(n)
+        for w in weights:
+            lam = algebraic_connectivity(w)
+            subs = w[keep[:, :, None], keep[:, None, :]]  # (n, n - 1, n - 1)
+            drop += lam - (lambda2_series(subs) if n > 2 else np.zeros(n))
+        score = {
+            r.name: (round(float(drop[i]), 9), solo[r.name]) for i, r in enumerate(prob.robots)
+        }
+        return tuple(sorted(prob.names, key=lambda m: (-score[m][0], -score[m][1])))
 
     def end_links(self) -> tuple[np.ndarray, np.ndarray]:
         """(:meth:`tether_links` at the starts, at the goals), in scenario order (cached)."""

@@ -812,6 +812,40 @@ def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest
     _check(a)
 
 
+def test_paper_order_ranks_robots_by_the_lambda2_they_carry_then_by_trip():
+    """The paper's priority: each robot's importance is how much λ₂ of the start and of
+    the goal communication graphs drops without it (networkx on the graph left, 0 when
+    it is cut), ties to the longer trip; the order ranks by that."""
+    import networkx as nx
+
+    from planner.connectivity import communication_weights
+
+    for name in ("random-10", "paper-s1"):
+        sc = load_scenario(name)
+        prob = sc.problem
+        pl = PrioritizedPlanner(prob, sc.name)
+        solo = pl.solo_arrivals()
+        order = pl.paper_order(solo)
+        drop = dict.fromkeys(prob.names, 0.0)
+        for pts in ([r.start for r in prob.robots], [r.goal for r in prob.robots]):
+            w = communication_weights(
+                np.array(pts), prob.communication, obstacles=prob.world.obstacles
+            )
+
+            def lam2(idx: list[int], w: np.ndarray = w) -> float:
+                g = nx.from_numpy_array(w[np.ix_(idx, idx)])
+                if len(idx) < 2 or not nx.is_connected(g):
+                    return 0.0
+                return float(nx.algebraic_connectivity(g, method="tracemin_lu", tol=1e-12))
+
+            every = list(range(len(pts)))
+            for i, r in enumerate(prob.robots):
+                drop[r.name] += lam2(every) - lam2([j for j in every if j != i])
+        key = {n: (-round(drop[n], 6), -solo[n]) for n in prob.names}
+        assert sorted(order, key=key.__getitem__) == list(order)
+        assert sorted(order) == sorted(prob.names)
+
+
 def test_blocking_order_parks_late_and_leaves_early():
     """a parks on b's straight path and c starts on d's: a goes after b, c before d,
     whatever the base order; robots blocking nobody keep their base positions."""
