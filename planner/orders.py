@@ -71,6 +71,9 @@ HELD_ORDERS = 4
 #: budget for the final check (1.5 let one 50-robot run of stop 22's bench end at
 #: 10.16 s of a 10 s budget on a VM whose speed varied by 1.5x between runs).
 CHECK_RESERVE = 2.0
+#: The paper's order solves the graphs with one robot left out as stacks of at most
+#: this many weights (32 MB; one stack up to about 2 000 robots).
+PAPER_STACK = 4_000_000
 #: ``best`` tries every order up to this many robots.
 MAX_BEST_ROBOTS = 7
 #: With connectivity, when no priority order plans, teams of up to this many robots
@@ -459,13 +462,17 @@ class OrderSearch(PlanImprovement):
             for p in (starts, goals)
         ]
         n = len(prob.robots)
-        # every robot left out in turn: the n graphs of n - 1 robots, solved as one stack
+        # every robot left out in turn: the n graphs of n - 1 robots, solved as stacks
         keep = np.array([[j for j in range(n) if j != i] for i in range(n)]).reshape(n, n - 1)
+        chunk = max(1, PAPER_STACK // max((n - 1) ** 2, 1))
         drop = np.zeros(n)
         for w in weights:
-            lam = algebraic_connectivity(w)
-            subs = w[keep[:, :, None], keep[:, None, :]]  # (n, n - 1, n - 1)
-            drop += lam - (lambda2_series(subs) if n > 2 else np.zeros(n))
+            drop += algebraic_connectivity(w)
+            if n <= 2:
+                continue  # one robot left: λ₂ = 0
+            for a in range(0, n, chunk):
+                k = keep[a : a + chunk]
+                drop[a : a + chunk] -= lambda2_series(w[k[:, :, None], k[:, None, :]])
         score = {
             r.name: (round(float(drop[i]), 9), solo[r.name]) for i, r in enumerate(prob.robots)
         }

@@ -8,7 +8,7 @@ import pytest
 
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario
-from planner import rounds
+from planner import orders, rounds
 from planner.errors import PlanningFailed
 from planner.geometry import normalize_polygon
 from planner.prioritized import PrioritizedPlanner
@@ -812,7 +812,9 @@ def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest
     _check(a)
 
 
-def test_paper_order_ranks_robots_by_the_lambda2_they_carry_then_by_trip():
+def test_paper_order_ranks_robots_by_the_lambda2_they_carry_then_by_trip(
+    monkeypatch: pytest.MonkeyPatch,
+):
     """The paper's priority: each robot's importance is how much λ₂ of the start and of
     the goal communication graphs drops without it (networkx on the graph left, 0 when
     it is cut), ties to the longer trip; the order ranks by that."""
@@ -844,6 +846,10 @@ def test_paper_order_ranks_robots_by_the_lambda2_they_carry_then_by_trip():
         key = {n: (-round(drop[n], 6), -solo[n]) for n in prob.names}
         assert sorted(order, key=key.__getitem__) == list(order)
         assert sorted(order) == sorted(prob.names)
+        # solved a few graphs at a time (the stacks are bounded in size): the same order
+        monkeypatch.setattr(orders, "PAPER_STACK", 2 * (len(prob.names) - 1) ** 2)
+        assert pl.paper_order(solo) == order
+        monkeypatch.undo()
 
 
 def test_blocking_order_parks_late_and_leaves_early():
