@@ -59,10 +59,10 @@ class PlannerParts:
         def plan_order(  # noqa: D102
             self,
             order: tuple[str, ...],
-            connectivity: bool | None = None,
-            check: bool = True,
-            bound: float | None = None,
-            deadline: float | None = None,
-            protect: Literal["lazy", "all"] = "lazy",
-            release: dict[str, float] | None = None,
+            connectivity: bool | None = ...,
+            check: bool = ...,
+            bound: float | None = ...,
+            deadline: float | None = ...,
+            protect: Literal["lazy", "all"] = ...,
+            release: dict[str, float] | None = ...,
         ) -> Plan: ...

@@ -433,7 +433,7 @@ class TimedPath:
         if k == 0:
             return (np.array([-np.inf]), wp[:1], np.zeros((1, 2)), np.zeros((1, 4)), np.zeros(1))
         a, b = wp[:-1], wp[1:]
-        ln = np.array([q.length for q in self.profiles])
+        ln = self.lengths
         d = np.zeros((k, 2))
         moving = ln > 0
         d[moving] = (b[moving] - a[moving]) / ln[moving, None]
