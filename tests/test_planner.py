@@ -1063,6 +1063,69 @@ def test_a_later_robot_that_cannot_leave_in_time_gets_its_start_protected():
         pl._plan_robot("b", {"a": straight}, False)
 
 
+def test_the_sampled_braking_check_never_reports_more_room_than_there_is():
+    """The checker measures braking room on 5 ms samples, with the motion allowance
+    (v_a + v_b) dt / 2: wherever it reports no violation, the braking room of a robot
+    (h * v ahead of it, up to its segment's end, v its instantaneous speed) keeps the
+    separation from another robot at every instant too (0.125 ms grid). Random
+    one-segment motions (slow robots braking hard, long headways: the mean speed of a
+    step is furthest from the speed at its start there), the other robot standing or
+    crossing, moved until the check is exactly at its limit."""
+    from planner.timing import TimedPath
+    from planner.verify import VERIFY_DT, _braking_slack
+
+    rng = np.random.default_rng(2)
+    dt, sep = VERIFY_DT, 0.5
+    limits, checked = [], 0
+    for _ in range(40):
+        v, a, j = rng.uniform(0.1, 1.2), rng.uniform(0.3, 5.0), rng.uniform(2.0, 40.0)
+        h, length = rng.choice([0.2, 0.4, 1.0, 2.0]), rng.uniform(0.2, 4.0)
+        path_a = np.array([[0.0, 0.0], [length, 0.0]])
+        ma = TimedPath.build(path_a, [rng.uniform(0, dt)], KinematicLimits(v, a, j))
+        vb = rng.uniform(0.1, 1.2)
+        b0 = np.array([rng.uniform(-1, length + 1), rng.uniform(-1.5, 1.5)])
+        ang = rng.uniform(0, 2 * np.pi)
+        path_b = np.array([b0, b0 + rng.uniform(0.5, 4.0) * np.array([np.cos(ang), np.sin(ang)])])
+        moving = rng.random() < 0.6
+        mb = TimedPath.build(
+            path_b if moving else path_b[:1],
+            [rng.uniform(0, ma.arrival_time)] if moving else [],
+            KinematicLimits(vb, rng.uniform(0.3, 5.0), rng.uniform(2.0, 40.0)),
+        )
+        end = max(ma.arrival_time, mb.arrival_time) + 0.02
+        t, fine = np.arange(0, end, dt), np.arange(0, end, dt / 40)
+        pa, pf, speed = ma.position(t), ma.position(fine), np.linalg.norm(ma.velocity(fine), axis=1)
+        room = np.minimum(h * speed, np.maximum(length - pf[:, 0], 0.0))
+        shift = rng.normal(size=2)
+        shift /= np.linalg.norm(shift)
+        need = np.full((2, 2), sep + (v + vb) / 2 * dt)
+        need[1] = -np.inf  # a's braking room only
+
+        def sampled(s, need=need, t=t, pa=pa, mb=mb, shift=shift, wa=path_a, wb=path_b, h=h):
+            pos = np.stack([pa, mb.position(t) + s * shift], axis=1)
+            wps = [wa, wb + s * shift]
+            return _braking_slack(t, pos, np.diff(pos, axis=0), wps, h, need)[0]
+
+        grid = np.linspace(-3.0, 3.0, 41)
+        vals = np.array([sampled(s) for s in grid])
+        for i in np.flatnonzero((vals[:-1] < 0) != (vals[1:] < 0)):
+            lo, hi = grid[i], grid[i + 1]
+            neg_lo = sampled(lo) < 0
+            for _ in range(40):  # the shift where the sampled check is at its limit
+                mid = (lo + hi) / 2
+                lo, hi = (mid, hi) if (sampled(mid) < 0) == neg_lo else (lo, mid)
+            s = hi if sampled(hi) >= 0 else lo
+            assert sampled(s) >= 0
+            q = mb.position(fine) + s * shift - pf
+            along = np.clip(q[:, 0], 0.0, room)
+            gap = np.hypot(q[:, 0] - along, q[:, 1]) - sep
+            # instants with a room of at least 0.1 mm (below that, the separation check)
+            limits.append(float(np.min(gap[room > 1e-4], initial=np.inf)))
+            checked += 1
+    assert checked >= 40
+    assert min(limits) >= 0.0, min(limits)
+
+
 def test_a_robot_that_never_moves_is_always_protected():
     b = RobotSpec("b", (6.0, 4.0), (6.0, 4.0))
     plan = _a_drives_over_the_start_of(b).plan_order(("a", "b"))
