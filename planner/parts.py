@@ -31,6 +31,9 @@ class PlannerParts:
         _links_at_ends: tuple[np.ndarray, np.ndarray] | None
         _work: int
 
+        @property
+        def immovable(self) -> frozenset[str]: ...  # noqa: D102
+
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(
             self, graph: VisibilityGraph, limits: KinematicLimits

@@ -383,7 +383,7 @@ class PrioritizedPlanner(OrderSearch):
         # are always protected
         protected: frozenset[str] | None = None
         if protect == "lazy":
-            protected = self.held | frozenset(r.name for r in prob.robots if r.start == r.goal)
+            protected = self.immovable
         release = {n: t for n, t in (release or {}).items() if t > 0.0}
         planned: dict[str, RobotPlan] = {}
         evaluations = 0
@@ -750,6 +750,11 @@ class PrioritizedPlanner(OrderSearch):
                 f"order {' > '.join(plan.order)}: λ₂ falls to {lam:.4g}, not above "
                 f"communication.min_lambda2 = {threshold}",
             )
+
+    @property
+    def immovable(self) -> frozenset[str]:
+        """Robots that cannot get out of anyone's way: the held ones, and those that never move."""
+        return self.held | frozenset(r.name for r in self.problem.robots if r.start == r.goal)
 
     def solo_arrivals(self) -> dict[str, float]:
         """Each robot's arrival time alone on its timed shortest path [s] (cached)."""

@@ -224,7 +224,18 @@ class PlanImprovement(PlannerParts):
         up to :data:`LNS_SIZE` - 1 robots that come within twice the
         separation of it while it moves, removes them, and plans them again
         one by one in a random order against everyone else (MAPF-LNS, Li et
-        al. 2021, with agent-based neighbourhoods). The new motions are kept
+        al. 2021, with agent-based neighbourhoods). A robot re-planned ignores
+        the starts of the group's robots still to re-plan (but those of
+        robots that cannot get out of the way,
+        :attr:`planner.prioritized.PrioritizedPlanner.immovable`): like the
+        lazy starts of :meth:`planner.prioritized.PrioritizedPlanner.plan_order`,
+        they must leave in time, and the round fails when one cannot. Until
+        stop 29 it avoided those starts for good (revised prioritised
+        planning): 25 robots, seeds 250-261, mean score 2.0467 / 2.0468 (two
+        runs) -> 2.0398 / 2.0406, median sum of arrivals 1.0661× / 1.0665× ->
+        1.0594× / 1.0614× of the bound; 10 robots, seeds 100-109, 2.0223 ->
+        2.0169; 50 robots, seeds 500-505, 2.1446 -> 2.1456 (the rounds have
+        about 0.3 s of the 10 s budget there). The new motions are kept
         if the :meth:`score` improves; each robot's search is bounded by the
         latest arrival that can still improve it (:meth:`_arrival_bound`, the
         robots not re-planned yet at their solo arrivals), and a group drawn
@@ -335,8 +346,9 @@ class PlanImprovement(PlannerParts):
     ) -> RobotPlan:
         """A neighbourhood round's re-plan of ``name`` after ``planned``, remembered.
 
-        The same robot against the same motions (the others waiting at their
-        starts) with the same bound is the same search: rounds drawing the same
+        The same robot against the same motions (the rest of the group waiting
+        at their starts, which it may cross: :meth:`_neighbourhoods`) with the
+        same bound is the same search: rounds drawing the same
         robots in other orders repeat many (10 robots, bench seeds 100 and 101:
         a third of the re-plans, 28 % of their edge evaluations). Its result,
         plan or failure, is given again, and the work clock is charged the
@@ -352,7 +364,9 @@ class PlanImprovement(PlannerParts):
             w0 = self._work
             result: RobotPlan | PlanningFailed
             try:
-                result = self._plan_robot(name, planned, False, IMPROVE_PASSES, before, deadline)[0]
+                result = self._plan_robot(
+                    name, planned, False, IMPROVE_PASSES, before, deadline, protected=self.immovable
+                )[0]
             except OutOfTime:
                 raise  # the budget ended it: not its result
             except PlanningFailed as err:

@@ -735,7 +735,7 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     tried already also ends them."""
     sc = load_scenario("random-10")
     pl = PrioritizedPlanner(sc.problem, sc.name)
-    base = pl.plan_order(pl.candidate_orders(False)[0], connectivity=False, check=False)
+    first = pl.plan_order(pl.candidate_orders(False)[0], connectivity=False, check=False)
     calls: list[int] = []
     plan_robot = pl._plan_robot
 
@@ -744,12 +744,24 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
         return plan_robot(*a, **k)
 
     monkeypatch.setattr(pl, "_plan_robot", counted)
-    # counted from their own start: nothing before, so they stop after the patience
+    # 40 000 before: they go on long enough to improve the first order's plan, and end
+    # once every group they draw was tried already
+    w0 = pl._work
+    base, why = pl._neighbourhoods(first, lambda expect: True, started=w0 - 40_000)
+    assert why == "repeats"
+    assert pl.score(base) < pl.score(first)
+    _check(base)
+    # the work clock: one per robot re-planned, plus the searches' edge evaluations
+    assert pl._work - w0 > len(calls)
+    # from that plan, counted from their own start: nothing before, so they stop after
+    # the patience
+    calls.clear()
     w_short = pl._work
-    short, why = pl._neighbourhoods(base, lambda expect: True)
+    drawn: list[float] = []  # the rounds: each asks for room first
+    short, why = pl._neighbourhoods(base, lambda expect: drawn.append(expect) is None)
     assert why == "stalled" and short is base  # no round improved it
+    assert len(drawn) >= rounds.LNS_PATIENCE
     n_short = len(calls)
-    assert n_short >= rounds.LNS_PATIENCE
     # as if that work had been spent before the rounds, all of it productive: they go
     # on until the work since the last improvement is LNS_STALL times as much
     # (so much that the rounds go on for twice the short run's work)
@@ -764,16 +776,6 @@ def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_product
     else:
         assert why in ("repeats", "no delay")
     assert pl.score(again) <= pl.score(short)
-    # 40 000 before: they go on long enough to improve it, and end once every group
-    # they draw was tried already
-    calls.clear()
-    w0 = pl._work
-    long, why = pl._neighbourhoods(base, lambda expect: True, started=w0 - 40_000)
-    assert why == "repeats"
-    assert pl.score(long) < pl.score(short)
-    _check(long)
-    # the work clock: one per robot re-planned, plus the searches' edge evaluations
-    assert pl._work - w0 > len(calls)
 
 
 def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest.MonkeyPatch):
@@ -789,9 +791,11 @@ def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest
         searched: list[str] = []
         plan_robot, replan = pl._plan_robot, pl._replan
 
-        def counted(name: str, *a: Any, _log: list[str] = searched, _f: Any = plan_robot) -> Any:
+        def counted(
+            name: str, *a: Any, _log: list[str] = searched, _f: Any = plan_robot, **k: Any
+        ) -> Any:
             _log.append(name)
-            return _f(name, *a)
+            return _f(name, *a, **k)
 
         def forgetful(
             name: str, planned: Any, before: float, deadline: float, memo: Any, _f: Any = replan
@@ -993,6 +997,29 @@ def test_a_failure_reports_the_proof_not_an_effort_limit(monkeypatch):
 def _a_drives_over_the_start_of(b):
     """a drives straight along y = 4 and is planned first; ``b`` starts on that line."""
     return PrioritizedPlanner(_problem([RobotSpec("a", (1.0, 4.0), (11.0, 4.0)), b]))
+
+
+def test_a_neighbourhood_re_plan_crosses_the_starts_of_the_group_still_to_re_plan():
+    """In a neighbourhood round a robot re-planned before b (b in the group, not re-planned
+    yet) may drive over b's start, which b must then leave in time: a goes straight; b
+    re-planned after it does leave in time, and the pair passes the checker. A robot
+    that never moves cannot leave: its start is avoided (a detours)."""
+    from planner.plan import Plan
+
+    b = RobotSpec("b", (6.0, 4.0), (6.0, 7.0))
+    pl = _a_drives_over_the_start_of(b)
+    memo: dict = {}
+    a = pl._replan("a", {}, np.inf, np.inf, memo)
+    assert len(a.waypoints) == 2
+    assert a.arrival_time == pytest.approx(pl.solo_arrivals()["a"])
+    then_b = pl._replan("b", {"a": a}, np.inf, np.inf, memo)
+    _check(Plan(pl.problem, ("a", "b"), (a, then_b)))
+    still = RobotSpec("b", (6.0, 4.0), (6.0, 4.0))
+    pl = _a_drives_over_the_start_of(still)
+    assert pl.immovable == frozenset({"b"})
+    around = pl._replan("a", {}, np.inf, np.inf, {})
+    assert len(around.waypoints) > 2
+    assert around.arrival_time > pl.solo_arrivals()["a"] + 0.1
 
 
 def test_an_earlier_robot_drives_over_a_later_start_the_later_robot_leaves_in_time():
