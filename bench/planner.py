@@ -124,7 +124,8 @@ def main():
     print(f"(warm-up: the planner's compiled loops ready in {warm_up():.1f} s)")
     print(
         "auto: heuristic orders, repair, re-insertion and neighbourhood rounds (the last two\n"
-        f"connectivity off) within time_budget {args.budget:g} s; one order: the first\n"
+        "screened by λ2 with connectivity) within time_budget "
+        f"{args.budget:g} s; one order: the first\n"
         "heuristic order alone, and its edge evaluations in thousands when it plans (search\n"
         "effort, which does not vary with the machine's speed as times do); auto 1st: when\n"
         "auto's first plan passed the check (auto is an anytime search: the rounds go on\n"

@@ -3,10 +3,11 @@
 Re-insertion rounds (:meth:`PlanImprovement._reinsert`: each delayed robot
 re-planned against everyone else's final motion, kept if it arrives
 earlier, and with connectivity if the team's λ₂ stays above the threshold)
-and, connectivity off, neighbourhood rounds (:meth:`PlanImprovement._neighbourhoods`:
-a delayed robot and robots passing near it re-planned together, kept if the
-score improves); their searches try detour rings near the robot's path
-first (:data:`IMPROVE_PASSES`). The score (:meth:`PlanImprovement.score`) is
+and neighbourhood rounds (:meth:`PlanImprovement._neighbourhoods`: a delayed
+robot and robots passing near it re-planned together, kept if the score
+improves, and with connectivity if λ₂ stays above the threshold); their
+searches try detour rings near the robot's path first (:data:`IMPROVE_PASSES`,
+and :data:`TETHERED_PASSES` with a tether). The score (:meth:`PlanImprovement.score`) is
 the makespan and the sum of arrivals, each over its lower bound. Mixed into
 :class:`planner.prioritized.PrioritizedPlanner` with the order search
 (:mod:`planner.orders`), which runs these rounds on its best plan.
@@ -24,11 +25,12 @@ from planner.errors import OutOfTime, PlanningFailed
 from planner.parts import PlannerParts
 from planner.plan import Plan, RobotPlan
 
-#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound.
-_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float]
+#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound,
+#: and whether it is tethered (connectivity).
+_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float, bool]
 #: Re-insertion rounds of ``auto`` on the plan it returns.
 REINSERT_ROUNDS = 3
-#: Neighbourhood rounds of ``auto`` (connectivity off): robots re-planned together, and
+#: Neighbourhood rounds of ``auto``: robots re-planned together, and
 #: tries in a row without improvement before they stop. Groups of up to 8 (3 before
 #: stop 22): mean score (makespan plus sum of arrivals over their bounds) 2.0717 ->
 #: 2.0621 on 12 seeds of 25 robots (250-261), 2.0320 -> 2.0299 on 10 of 10 robots
@@ -236,7 +238,19 @@ class PlanImprovement(PlannerParts):
         1.0594× / 1.0614× of the bound; 10 robots, seeds 100-109, 2.0223 ->
         2.0169; 50 robots, seeds 500-505, 2.1446 -> 2.1456 (the rounds have
         about 0.3 s of the 10 s budget there). The new motions are kept
-        if the :meth:`score` improves; each robot's search is bounded by the
+        if the :meth:`score` improves. With connectivity (since stop 29;
+        before, only the re-insertion rounds ran) each robot re-planned is
+        tethered to the few robots most often in range among all the others
+        (:data:`TETHERED_PASSES`, as in :meth:`_reinsert`), and since robots
+        tethered to the old motions may lose the team, the new motions are
+        kept only if λ₂ of the whole team, screened every
+        :data:`COARSE_DT`, stays above the threshold (the plan returned is
+        certified by the checker). 10 robots, seeds 100-109, connectivity
+        on: mean score 2.0720 -> 2.0141, mean sum 1.0772× -> 1.0560× (median
+        time 0.54 -> 0.83 s, the longest 0.77 -> 2.37 s; with
+        ``time_budget: 1``: 2.0198, all within 0.97 s); 25 robots, seeds
+        250-261: 2.0994 -> 2.0866, median sum 1.1409× -> 1.1088×, better or
+        the same on each seed; 50 robots (500-505): the same. Each robot's search is bounded by the
         latest arrival that can still improve it (:meth:`_arrival_bound`, the
         robots not re-planned yet at their solo arrivals), and a group drawn
         again before anything changed is not re-planned (it counts as a round
@@ -321,7 +335,13 @@ class PlanImprovement(PlannerParts):
                     rest = [r.arrival_time for r in trial.values()]
                     rest += [solo[m] for m in group[k + 1 :]]
                     before = self._arrival_bound(rest, target)
-                    trial[n] = self._replan(n, trial, before, deadline, replans)
+                    trial[n] = self._replan(n, trial, before, deadline, replans, plan.connectivity)
+                if plan.connectivity and score(trial) < target:
+                    # the robots tethered to the old motions may lose the team: screen it
+                    cand = _with_robots(plan, trial, "replanned_groups", [group])
+                    lam = float(np.min(cand.lambda2(cand.time_grid(COARSE_DT))))
+                    if lam <= self.problem.communication.min_lambda2:
+                        trial = {}
             except PlanningFailed:
                 trial = {}
             longest = max(longest, time.perf_counter() - t0)
@@ -343,6 +363,7 @@ class PlanImprovement(PlannerParts):
         before: float,
         deadline: float,
         memo: dict[_ReplanKey, tuple[RobotPlan | PlanningFailed, int]],
+        conn: bool = False,
     ) -> RobotPlan:
         """A neighbourhood round's re-plan of ``name`` after ``planned``, remembered.
 
@@ -352,20 +373,29 @@ class PlanImprovement(PlannerParts):
         robots in other orders repeat many (10 robots, bench seeds 100 and 101:
         a third of the re-plans, 28 % of their edge evaluations). Its result,
         plan or failure, is given again, and the work clock is charged the
-        work it took, so the rounds stop where they would have.
+        work it took, so the rounds stop where they would have. With ``conn``
+        the robot is tethered to the few robots most often in range
+        (:data:`TETHERED_PASSES`).
 
         Raises:
             OutOfTime: ``deadline`` passed (never remembered).
             PlanningFailed: it has no plan arriving before ``before``.
         """
-        key = (name, frozenset(r.fingerprint for r in planned.values()), before)
+        key = (name, frozenset(r.fingerprint for r in planned.values()), before, conn)
         got = memo.get(key)
         if got is None:
             w0 = self._work
             result: RobotPlan | PlanningFailed
             try:
                 result = self._plan_robot(
-                    name, planned, False, IMPROVE_PASSES, before, deadline, protected=self.immovable
+                    name,
+                    planned,
+                    conn,
+                    TETHERED_PASSES if conn else IMPROVE_PASSES,
+                    before,
+                    deadline,
+                    protected=self.immovable,
+                    all_tethers=False,
                 )[0]
             except OutOfTime:
                 raise  # the budget ended it: not its result

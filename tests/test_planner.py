@@ -726,6 +726,29 @@ def test_neighbourhood_rounds_keep_the_plan_valid_and_never_worse():
             assert b is a
 
 
+def test_neighbourhood_rounds_with_connectivity_keep_the_team_connected(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    """With connectivity the rounds re-plan groups tethered to the others and keep a
+    group only if λ₂ of the whole team stays above the threshold: the plan improves and
+    the checker certifies its λ₂; with the screening always failing, nothing is kept."""
+    from planner.plan import Plan
+
+    sc = load_scenario("random-10")
+    assert sc.problem.settings.connectivity
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    base = pl.plan_order(pl.candidate_orders(True)[0], connectivity=True, check=False)
+    better, _ = pl._neighbourhoods(base, lambda expect: True)
+    assert better.connectivity and better.info["replanned_groups"]
+    assert pl.score(better) < pl.score(base)
+    res = _check(better)
+    assert res.min_lambda2 > sc.problem.communication.min_lambda2
+    monkeypatch.setattr(Plan, "lambda2", lambda self, t, names=None: np.zeros(len(t)))
+    fresh = PrioritizedPlanner(sc.problem, sc.name)
+    base = fresh.plan_order(fresh.candidate_orders(True)[0], connectivity=True, check=False)
+    assert fresh._neighbourhoods(base, lambda expect: True)[0] is base
+
+
 def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_productive(
     monkeypatch: pytest.MonkeyPatch,
 ):
@@ -798,9 +821,15 @@ def test_neighbourhood_rounds_search_a_repeated_re_plan_once(monkeypatch: pytest
             return _f(name, *a, **k)
 
         def forgetful(
-            name: str, planned: Any, before: float, deadline: float, memo: Any, _f: Any = replan
+            name: str,
+            planned: Any,
+            before: float,
+            deadline: float,
+            memo: Any,
+            conn: bool = False,
+            _f: Any = replan,
         ) -> Any:
-            return _f(name, planned, before, deadline, {})  # a new memo every time
+            return _f(name, planned, before, deadline, {}, conn)  # a new memo every time
 
         monkeypatch.setattr(pl, "_plan_robot", counted)
         if not remember:
