@@ -25,9 +25,9 @@ from planner.errors import OutOfTime, PlanningFailed
 from planner.parts import PlannerParts
 from planner.plan import Plan, RobotPlan
 
-#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound,
-#: and whether it is tethered (connectivity).
-_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float, bool]
+#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound
+#: (the memo lives for one call of the rounds, whose plan is tethered or not throughout).
+_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float]
 #: Re-insertion rounds of ``auto`` on the plan it returns.
 REINSERT_ROUNDS = 3
 #: Neighbourhood rounds of ``auto``: robots re-planned together, and
@@ -196,10 +196,8 @@ class PlanImprovement(PlannerParts):
                         all_tethers=False,
                     )
                     if plan.connectivity and new.arrival_time < robots[name].arrival_time - 1e-6:
-                        # the robots tethered to its old motion may lose the team: screen
-                        trial = _with_robots(plan, {**robots, name: new}, "reinserted", [name])
-                        lam = float(np.min(trial.lambda2(trial.time_grid(COARSE_DT))))
-                        if lam <= self.problem.communication.min_lambda2:
+                        # the robots tethered to its old motion may lose the team
+                        if not self._stays_connected(plan, {**robots, name: new}):
                             continue
                 except PlanningFailed:
                     continue
@@ -337,10 +335,8 @@ class PlanImprovement(PlannerParts):
                     before = self._arrival_bound(rest, target)
                     trial[n] = self._replan(n, trial, before, deadline, replans, plan.connectivity)
                 if plan.connectivity and score(trial) < target:
-                    # the robots tethered to the old motions may lose the team: screen it
-                    cand = _with_robots(plan, trial, "replanned_groups", [group])
-                    lam = float(np.min(cand.lambda2(cand.time_grid(COARSE_DT))))
-                    if lam <= self.problem.communication.min_lambda2:
+                    # the robots tethered to the old motions may lose the team
+                    if not self._stays_connected(plan, trial):
                         trial = {}
             except PlanningFailed:
                 trial = {}
@@ -355,6 +351,15 @@ class PlanImprovement(PlannerParts):
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups), why
+
+    def _stays_connected(self, plan: Plan, robots: dict[str, RobotPlan]) -> bool:
+        """Whether ``plan`` with the motions of ``robots`` keeps λ₂ above the threshold.
+
+        Screened every :data:`COARSE_DT` (the plan returned is certified by the checker).
+        """
+        trial = Plan(plan.problem, plan.order, tuple(robots[r.name] for r in plan.robots))
+        lam = float(np.min(trial.lambda2(trial.time_grid(COARSE_DT))))
+        return lam > self.problem.communication.min_lambda2
 
     def _replan(
         self,
@@ -381,7 +386,7 @@ class PlanImprovement(PlannerParts):
             OutOfTime: ``deadline`` passed (never remembered).
             PlanningFailed: it has no plan arriving before ``before``.
         """
-        key = (name, frozenset(r.fingerprint for r in planned.values()), before, conn)
+        key = (name, frozenset(r.fingerprint for r in planned.values()), before)
         got = memo.get(key)
         if got is None:
             w0 = self._work
