@@ -1,6 +1,8 @@
 """Faults, the online monitor's triggers and replanning during execution."""
 
+import itertools
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.run import run_mission
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from planner.connectivity import communication_weights, lambda2_series
+from planner.prioritized import PrioritizedPlanner
 
 from .conftest import fuzz_team
 
@@ -313,28 +316,48 @@ def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
 
 
 def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
-    """Found by fuzzing: r5 fails beside r1's goal (r1's goal is then 0.10 m inside r5's
+    """Found by fuzzing: r5 failed beside r1's goal (r1's goal was then 0.10 m inside r5's
     disc inflated by r1's radius and the clearance); every replan can only say so again,
     so the mission ends at the first one (it held and retried 10 times, 20 s, before),
-    naming the failed robot and the depth."""
+    naming the failed robot and the depth. The robot that fails and when are taken from
+    the plan (where a robot passes deepest over a goal not reached yet), so that the
+    case stays the same when the planner finds other motions."""
+    team = {
+        "communication": {"range": 4.0},
+        "planner": {"connectivity": True, "time_budget": 10.0},
+    }
+    base = parse_scenario(fuzz_team("cut-off", (12, 12), (6, 15), **team))
+    plan = PrioritizedPlanner(base.problem, base.name).plan("auto")
+    motion = {r.name: r.motion for r in plan.robots}
+    spec = {r.name: r for r in base.problem.robots}
+    t = np.arange(0.0, plan.makespan, 0.01)
+    deepest = (0.0, 0.0, "", "")  # depth, time, the robot failing, the robot cut off
+    for f, v in itertools.permutations(spec, 2):
+        sep = spec[f].radius + spec[v].radius + base.problem.settings.clearance
+        depth = sep - np.linalg.norm(motion[f].position(t) - np.array(spec[v].goal), axis=1)
+        k = int(np.argmax(depth))
+        deepest = max(deepest, (float(depth[k]), float(t[k]), f, v))
+    depth, at, failed, cut = deepest
+    assert depth > 0.05 and at < motion[cut].arrival_time
     sc = parse_scenario(
         fuzz_team(
             "cut-off",
             (12, 12),
             (6, 15),
-            communication={"range": 4.0},
-            planner={"connectivity": True, "time_budget": 10.0},
-            faults=[{"kind": "robot_failure", "robot": "r5", "at": 17.26}],
+            **team,
+            faults=[{"kind": "robot_failure", "robot": failed, "at": round(at, 2)}],
         )
     )
     mission = run_mission(sc, tmp_path)
     s = mission.summary
     assert not mission.success
-    assert "robot r1: its goal lies 0.101 m deep inside" in s["reason"]
-    assert "failed robots, now obstacles: r5" in s["reason"]
+    said = re.search(rf"robot {cut}: its goal lies ([0-9.]+) m deep inside", s["reason"])
+    # as deep as measured in the simulation, where the robot lags its plan a little
+    assert said and 0.0 < float(said[1]) < depth + 0.05
+    assert f"failed robots, now obstacles: {failed}" in s["reason"]
     events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     ends = [e for e in events if e["kind"] == "replan_failed"]
-    assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < 18.0
+    assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < at + 0.74
     assert (tmp_path / "summary.json").exists()
 
 
