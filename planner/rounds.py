@@ -25,9 +25,9 @@ from planner.errors import OutOfTime, PlanningFailed
 from planner.parts import PlannerParts
 from planner.plan import Plan, RobotPlan
 
-#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its bound
-#: (the memo lives for one call of the rounds, whose plan is tethered or not throughout).
-_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float]
+#: A neighbourhood round's re-plan: the robot, the motions it is planned after, its
+#: bound, and whether it is tethered.
+_ReplanKey = tuple[str, frozenset[tuple[str, bytes, bytes]], float, bool]
 #: Re-insertion rounds of ``auto`` on the plan it returns.
 REINSERT_ROUNDS = 3
 #: Neighbourhood rounds of ``auto``: robots re-planned together, and
@@ -145,13 +145,15 @@ class PlanImprovement(PlannerParts):
         first, against the final motions of all the others (every pair then
         stays separated: the others already avoid each other), and keeps the
         new motion only if it arrives earlier. Makespan and sum of arrivals
-        never grow. With connectivity the robot is tethered to all the others
-        (any of them may keep it in the team), and since the robots tethered
-        to its old motion may then lose the team, the new motion is kept only
-        if λ₂ of the whole team, screened every :data:`COARSE_DT`, stays above
-        the threshold (the plan returned is certified by the checker, and the
-        plan before falls back if it fails); its searches use the near detour
-        rings only (:data:`TETHERED_PASSES`). On the 10-robot bench, seeds
+        never grow. With connectivity, since the robots tethered to its old
+        motion may lose the team, the new motion is kept only if λ₂ of the
+        whole team, screened every :data:`COARSE_DT`, stays above the
+        threshold (the plan returned is certified by the checker, and the
+        plan before falls back if it fails). The robot is re-planned
+        untethered first (since stop 30, as in :meth:`_neighbourhoods`), and
+        when that motion arrives earlier but loses the team, again, tethered
+        to the few robots most often in range, with the near detour rings
+        only (:data:`TETHERED_PASSES`). On the 10-robot bench, seeds
         100–105, connectivity on, it took the sum of arrivals from 1.0635× to
         1.0519× of the solo bound (median; mean 1.0849× to 1.0645×) in about
         the same time (−0.5 to +0.3 s per seed); at 25 robots (3 seeds) the
@@ -185,25 +187,32 @@ class PlanImprovement(PlannerParts):
                 tried_at[name] = len(moved)
                 t0 = time.perf_counter()
                 others = {n: r for n, r in robots.items() if n != name}
+                new: RobotPlan | None = None
                 try:
-                    new, _ = self._plan_robot(
-                        name,
-                        others,
-                        plan.connectivity,
-                        TETHERED_PASSES if plan.connectivity else IMPROVE_PASSES,
-                        robots[name].arrival_time - 1e-6,
-                        deadline,
-                        all_tethers=False,
-                    )
-                    if plan.connectivity and new.arrival_time < robots[name].arrival_time - 1e-6:
+                    # untethered first, as in the neighbourhood rounds
+                    for tether in (False, True) if plan.connectivity else (False,):
+                        got, _ = self._plan_robot(
+                            name,
+                            others,
+                            tether,
+                            TETHERED_PASSES if tether else IMPROVE_PASSES,
+                            robots[name].arrival_time - 1e-6,
+                            deadline,
+                            all_tethers=False,
+                        )
+                        if got.arrival_time >= robots[name].arrival_time - 1e-6:
+                            break
                         # the robots tethered to its old motion may lose the team
-                        if not self._stays_connected(plan, {**robots, name: new}):
-                            continue
+                        if not plan.connectivity or self._stays_connected(
+                            plan, {**robots, name: got}
+                        ):
+                            new = got
+                            break
                 except PlanningFailed:
-                    continue
+                    pass
                 finally:
                     longest = max(longest, time.perf_counter() - t0)
-                if new.arrival_time < robots[name].arrival_time - 1e-6:
+                if new is not None:
                     robots[name] = new
                     moved.append(name)
                     improved = True
@@ -237,20 +246,26 @@ class PlanImprovement(PlannerParts):
         2.0169; 50 robots, seeds 500-505, 2.1446 -> 2.1456 (the rounds have
         about 0.3 s of the 10 s budget there). The new motions are kept
         if the :meth:`score` improves. With connectivity (since stop 29;
-        before, only the re-insertion rounds ran) each robot re-planned is
-        tethered to the few robots most often in range among all the others
-        (:data:`TETHERED_PASSES`, as in :meth:`_reinsert`), and since robots
-        tethered to the old motions may lose the team, the new motions are
-        kept only if λ₂ of the whole team, screened every
-        :data:`COARSE_DT`, stays above the threshold (the plan returned is
-        certified by the checker). 10 robots, seeds 100-109, connectivity
-        on: mean score 2.0720 -> 2.0141, mean sum 1.0772× -> 1.0560× (median
-        time 0.54 -> 0.83 s, the longest 0.77 -> 2.37 s; with
-        ``time_budget: 1``: 2.0198, all within 0.97 s); 25 robots, seeds
-        250-261: 2.0994 -> 2.0866, median sum 1.1409× -> 1.1088×, better or
-        the same on each seed; 50 robots (500-505): the same. Each robot's search is bounded by the
-        latest arrival that can still improve it (:meth:`_arrival_bound`, the
-        robots not re-planned yet at their solo arrivals), and a group drawn
+        before, only the re-insertion rounds ran), since robots tethered to
+        the old motions may lose the team, the new motions are kept only if
+        λ₂ of the whole team, screened every :data:`COARSE_DT`, stays above
+        the threshold (the plan returned is certified by the checker). 10
+        robots, seeds 100-109, connectivity on: mean score 2.0720 -> 2.0141,
+        mean sum 1.0772× -> 1.0560× (median time 0.54 -> 0.83 s); 25 robots,
+        seeds 250-261: 2.0994 -> 2.0866, median sum 1.1409× -> 1.1088×; 50
+        robots (500-505): the same. The group is planned untethered first
+        (since stop 30), and again with each robot tethered to the few robots
+        most often in range among all the others (:data:`TETHERED_PASSES`)
+        only when untethered it improves the score but loses the team: a
+        tether only narrows the searches, and a tethered search costs about
+        four untethered ones. Stop 29 tethered every group; with this and the
+        same in :meth:`_reinsert`: 10 robots, seeds 100-129, mean score
+        1.9993 -> 1.9990, median time 0.86 -> 0.59 s, the longest 2.21 ->
+        1.31 s; 25 robots, seeds 250-261 (10 s): 2.0868 -> 2.0635, median
+        sum 1.1125× -> 1.0862×; 50 robots: 2.2352 -> 2.2347. Each robot's
+        search is bounded by the latest arrival that can still improve it
+        (:meth:`_arrival_bound`, the robots not re-planned yet at their solo
+        arrivals), and a group drawn
         again before anything changed is not re-planned (it counts as a round
         without improvement). Stops after :data:`LNS_PATIENCE` rounds (or one
         per robot, when there are more) in a row without improvement once
@@ -323,23 +338,30 @@ class PlanImprovement(PlannerParts):
             repeats = 0
             tried.add(tuple(group))
             t0 = time.perf_counter()
-            trial = {n: r for n, r in robots.items() if n not in group}
             target = score(robots) - 1e-9
-            try:
-                for k, n in enumerate(group):
-                    # the latest arrival that can still beat the score, the robots not
-                    # re-planned yet counted at their solo arrivals: a search that
-                    # cannot reach it stops early (most rounds fail)
-                    rest = [r.arrival_time for r in trial.values()]
-                    rest += [solo[m] for m in group[k + 1 :]]
-                    before = self._arrival_bound(rest, target)
-                    trial[n] = self._replan(n, trial, before, deadline, replans, plan.connectivity)
-                if plan.connectivity and score(trial) < target:
-                    # the robots tethered to the old motions may lose the team
-                    if not self._stays_connected(plan, trial):
-                        trial = {}
-            except PlanningFailed:
-                trial = {}
+            trial: dict[str, RobotPlan] = {}
+            # with connectivity, untethered first: a tether only narrows the searches,
+            # so a group that does not improve untethered is given up; one that does
+            # but loses the team is planned again, tethered
+            for tether in (False, True) if plan.connectivity else (False,):
+                trial = {n: r for n, r in robots.items() if n not in group}
+                try:
+                    for k, n in enumerate(group):
+                        # the latest arrival that can still beat the score, the robots
+                        # not re-planned yet counted at their solo arrivals: a search
+                        # that cannot reach it stops early (most rounds fail)
+                        rest = [r.arrival_time for r in trial.values()]
+                        rest += [solo[m] for m in group[k + 1 :]]
+                        before = self._arrival_bound(rest, target)
+                        trial[n] = self._replan(n, trial, before, deadline, replans, tether)
+                except PlanningFailed:
+                    trial = {}
+                if not trial or score(trial) >= target:
+                    trial = {}
+                    break
+                if not plan.connectivity or self._stays_connected(plan, trial):
+                    break
+                trial = {}  # the robots tethered to the old motions lose the team
             longest = max(longest, time.perf_counter() - t0)
             if trial and score(trial) < target:
                 robots = trial
@@ -380,13 +402,14 @@ class PlanImprovement(PlannerParts):
         plan or failure, is given again, and the work clock is charged the
         work it took, so the rounds stop where they would have. With ``conn``
         the robot is tethered to the few robots most often in range
-        (:data:`TETHERED_PASSES`).
+        (:data:`TETHERED_PASSES`; the same robot against the same motions
+        untethered is another search).
 
         Raises:
             OutOfTime: ``deadline`` passed (never remembered).
             PlanningFailed: it has no plan arriving before ``before``.
         """
-        key = (name, frozenset(r.fingerprint for r in planned.values()), before)
+        key = (name, frozenset(r.fingerprint for r in planned.values()), before, conn)
         got = memo.get(key)
         if got is None:
             w0 = self._work

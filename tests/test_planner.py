@@ -749,6 +749,61 @@ def test_neighbourhood_rounds_with_connectivity_keep_the_team_connected(
     assert fresh._neighbourhoods(base, lambda expect: True)[0] is base
 
 
+def test_neighbourhood_rounds_with_connectivity_tether_only_groups_that_lose_the_team(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    """With connectivity a group (or, in re-insertion, a robot) is re-planned untethered
+    first, and tethered only when untethered it improves the score but the λ₂ screening
+    fails: with the screening always passing no robot is tethered and every change kept
+    was screened; with it always failing the improving groups are re-planned tethered,
+    and nothing is kept."""
+    sc = load_scenario("random-10")
+
+    def counting(pl: PrioritizedPlanner, passes: bool) -> tuple[list[bool], list[int]]:
+        tethered: list[bool] = []  # the conn flag of each robot re-planned
+        screened: list[int] = []  # the searches done before each screening
+        plan_robot = pl._plan_robot
+
+        def counted(name: str, planned: Any, conn: bool, *a: Any, **k: Any) -> Any:
+            tethered.append(conn)
+            return plan_robot(name, planned, conn, *a, **k)
+
+        def screen(plan: Any, robots: Any) -> bool:
+            screened.append(len(tethered))
+            return passes
+
+        monkeypatch.setattr(pl, "_plan_robot", counted)
+        monkeypatch.setattr(pl, "_stays_connected", screen)
+        return tethered, screened
+
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    base = pl.plan_order(pl.candidate_orders(True)[0], connectivity=True, check=False)
+    tethered, screened = counting(pl, True)
+    better, _ = pl._neighbourhoods(base, lambda expect: True)
+    assert tethered and not any(tethered)
+    assert len(screened) == len(better.info["replanned_groups"]) > 0
+    assert pl.score(better) < pl.score(base)
+
+    fresh = PrioritizedPlanner(sc.problem, sc.name)
+    base = fresh.plan_order(fresh.candidate_orders(True)[0], connectivity=True, check=False)
+    tethered, screened = counting(fresh, False)
+    assert fresh._neighbourhoods(base, lambda expect: True)[0] is base
+    assert screened
+    # no tethered re-plan before the first screening, and some after it
+    assert not any(tethered[: screened[0]]) and any(tethered[screened[0] :])
+    # the re-insertion rounds alike
+    for passes in (True, False):
+        pl = PrioritizedPlanner(sc.problem, sc.name)
+        base = pl.plan_order(pl.candidate_orders(True)[0], connectivity=True, check=False)
+        tethered, screened = counting(pl, passes)
+        got = pl._reinsert(base, lambda expect: True)
+        assert screened and not any(tethered[: screened[0]])
+        if passes:
+            assert not any(tethered) and len(screened) == len(got.info["reinserted"])
+        else:
+            assert got is base and any(tethered)
+
+
 def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_productive(
     monkeypatch: pytest.MonkeyPatch,
 ):
