@@ -38,8 +38,9 @@ order matters (:mod:`planner.orders` searches it; when no such order exists,
 counting only links clear of the searches' line-of-sight margin, it says so
 at once, :meth:`planner.orders.OrderSearch.check_tether`). The invariant holds for
 any subset of the earlier robots: a robot is first tethered to the
-:data:`TETHER_ROBOTS` most often in range of it (a much cheaper search), and
-to all of them only if that fails. A positive
+:data:`TETHER_ROBOTS` most often in range of it, one of them in range of its
+goal at the end and one of its start (a much cheaper search), and to all of
+them only if that fails. A positive
 ``communication.min_lambda2`` is checked on the finished plan. When no order
 works the planner says so.
 """
@@ -94,7 +95,9 @@ LATE_RETRY = 0.2
 #: ... and only a plan cutting its delay by at least this fraction of it is wanted.
 RETRY_GAIN = 0.5
 #: A robot is first searched tethered to at most this many robots planned before it
-#: (those most often in range of it), then, if that fails, to all of them.
+#: (those most often in range of it, with one in range of its goal at the end and one of
+#: its start when some are: :meth:`PrioritizedPlanner._tether_subset`), then, if that
+#: fails, to all of them.
 TETHER_ROBOTS = 8
 #: A search on the graph with rings round every start and goal (the last resort of a
 #: robot) gives up after this many edge evaluations: when it fails it is most often
@@ -706,7 +709,13 @@ class PrioritizedPlanner(OrderSearch):
 
         Counted on a time grid over the plan so far, for three guesses of where
         the robot is: on its solo schedule, still at its start, already at its
-        goal. ``None`` when there are not more tether robots than that.
+        goal. ``None`` when there are not more tether robots than that. When
+        none of them ends in range of its goal, or starts in range of its
+        start, but some other tether robot does, the one of those most often
+        in range takes the place of the last one chosen: the search with the
+        few could only fail at once (at the goal) or after exploring every
+        way (50 robots, bench seed 505: r4's goal is in range of none of its
+        8, and the search with all 41 tethers took 4.2 s).
         """
         idx = np.flatnonzero(tether)
         if len(idx) <= TETHER_ROBOTS:
@@ -723,9 +732,25 @@ class PrioritizedPlanner(OrderSearch):
         )  # (3, T, 2)
         where = np.stack([paths[i].position(np.minimum(t, paths[i].arrival_time)) for i in idx])
         dist = np.linalg.norm(guesses[:, None] - where[None], axis=-1)  # (3, K, T)
-        score = (dist <= self.problem.communication.range).sum(axis=(0, 2))
+        reach = self.problem.communication.range
+        score = (dist <= reach).sum(axis=(0, 2))
+        ranked = idx[np.argsort(-score, kind="stable")]
+        chosen = [int(i) for i in ranked[:TETHER_ROBOTS]]
+        pinned: set[int] = set()  # the best chosen in range of each end: kept
+        for k, end in ((-1, spec.goal), (0, spec.start)):  # at the end, at time 0
+            # the tether robots in range of that end then, best ranked first
+            at = np.array([paths[i].position(np.array([t[k]]))[0] for i in ranked])
+            ok = [int(i) for i in ranked[np.linalg.norm(at - np.asarray(end), axis=1) <= reach]]
+            inside = [i for i in ok if i in chosen]
+            if inside:
+                pinned.add(inside[0])
+                continue
+            free = [i for i in chosen if i not in pinned]
+            if ok and free:
+                chosen[chosen.index(free[-1])] = ok[0]
+                pinned.add(ok[0])
         few = np.zeros_like(tether)
-        few[idx[np.argsort(-score, kind="stable")[:TETHER_ROBOTS]]] = True
+        few[chosen] = True
         return few
 
     def _checked(self, plan: Plan) -> Plan:

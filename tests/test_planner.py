@@ -1020,6 +1020,37 @@ def test_tether_subset_is_the_robots_most_often_in_range():
     assert [r.name for r, f in zip(others, few, strict=True) if f] == ["beside", "start"]
 
 
+def test_tether_subset_keeps_a_robot_in_range_of_the_goal_and_of_the_start():
+    """When none of the robots most often in range ends in range of the robot's goal (or
+    starts in range of its start) but another one does, that one takes the last place:
+    with the few only, the search would fail at the goal (or the start). The goal first."""
+    from planner import prioritized
+    from planner.timing import TimedPath
+
+    z = RobotSpec("z", (1.0, 4.0), (11.0, 4.0))
+
+    def few(robots: list[RobotSpec], k: int) -> list[str]:
+        pl = PrioritizedPlanner(_problem([z, *robots], comm=3.0, connectivity=True))
+        paths = [TimedPath.stationary(np.array(r.start)) for r in robots]  # parked
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(prioritized, "TETHER_ROBOTS", k)
+            got = pl._tether_subset(z, paths, np.ones(len(robots), bool))
+        assert got is not None
+        return [r.name for r, f in zip(robots, got, strict=True) if f]
+
+    start = RobotSpec("start", (2.0, 2.5), (2.0, 2.5))  # by z's start (2.5 m)
+    goal = RobotSpec("goal", (11.0, 6.9), (11.0, 6.9))  # by its goal (2.9 m), less often
+    far = RobotSpec("far", (6.0, 7.8), (6.0, 7.8))  # never in range
+    assert few([start, goal, far], 1) == ["goal"]  # "start" is in range most often
+    assert few([start, goal, far], 2) == ["start", "goal"]
+    assert few([start, far], 1) == ["start"]  # nobody ends in range of the goal
+    # two by the goal in range most often, one by the start (2.9 m) less often
+    g1 = RobotSpec("g1", (10.0, 6.0), (10.0, 6.0))
+    g2 = RobotSpec("g2", (10.5, 6.5), (10.5, 6.5))
+    by_start = RobotSpec("s", (1.0, 6.9), (1.0, 6.9))
+    assert few([g1, g2, by_start, far], 2) == ["g1", "s"]
+
+
 @pytest.mark.parametrize("tether_robots", [1, 1000])
 def test_connected_plans_with_a_tether_subset_and_its_fallback(monkeypatch, tether_robots):
     """Tethered to one earlier robot first (falling back to all when that fails) or to
