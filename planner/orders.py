@@ -696,7 +696,7 @@ class OrderSearch(PlanImprovement):
         if ranked and mode == "auto" and not exhaustive:
             # a re-plan running past the end is given up
             better = self._reinsert(ranked[0], room, end())
-            better, rounds_stop = self._neighbourhoods(better, room, end(), w0)
+            better, rounds_stop = self._restarted_neighbourhoods(better, room, end(), w0)
             if better is not ranked[0]:
                 ranked.insert(0, better)  # it scores better
         # only the plan returned is checked (if it fails, the next best: λ₂ can dip

@@ -58,7 +58,7 @@ LNS_STALL = 1.0
 ROUNDS_STOPPED = {
     "stalled": (
         f"no improvement for {LNS_STALL:g}× the work (edge evaluations) done before "
-        "the last improvement"
+        "the last improvement, nor from restarting with other random draws"
     ),
     "repeats": "every group drawn had been re-planned already",
     "no delay": "no robot arrives later than alone",
@@ -220,12 +220,52 @@ class PlanImprovement(PlannerParts):
                 break
         return _with_robots(plan, robots, "reinserted", moved)
 
+    def _restarted_neighbourhoods(
+        self,
+        plan: Plan,
+        room: Callable[[float], bool],
+        deadline: float = np.inf,
+        started: int | None = None,
+    ) -> tuple[Plan, str]:
+        """:meth:`_neighbourhoods`, restarted from the best plan while the restarts pay.
+
+        When the rounds stall with time left, they start again from the plan
+        they reached with other random draws (seed 1, 2, ...), each restart
+        counting its stall from its own start: one that improves nothing
+        stops after the patience, and ends the restarts; one that improves
+        goes on like the first rounds. Since stop 30 (the rounds stopped at
+        the first stall before): 25 robots, seeds 250-261, the two that
+        stalled before the 10 s budget, 250 2.0536 -> 2.0450 (sum of
+        arrivals 1.0536x -> 1.0450x, the bench's median seed), 254 the same
+        (its first restart found nothing); 10 robots, seeds 100-129: mean
+        score 1.9944 -> 1.9942 without connectivity (median time 0.42 ->
+        0.50 s), 1.9990 -> 1.9950 with it (0.59 -> 0.64 s; the longest 1.31
+        -> 1.23 s). A restart counting its stall like the first rounds (for
+        as long again as all the work before): 250 2.0419, 254 2.0011, but
+        10 robots with connectivity 1.9901 at a median 0.80 s (the longest
+        1.50 s).
+
+        Returns:
+            as :meth:`_neighbourhoods`, ``info["replanned_groups"]`` listing
+            the groups of every restart in turn.
+        """
+        plan, why = self._neighbourhoods(plan, room, deadline, started)
+        seed = 0
+        while why == "stalled":
+            seed += 1
+            again, why = self._neighbourhoods(plan, room, deadline, seed=seed)
+            if again is plan:
+                break  # nothing more from other draws
+            plan = again
+        return plan, why
+
     def _neighbourhoods(
         self,
         plan: Plan,
         room: Callable[[float], bool],
         deadline: float = np.inf,
         started: int | None = None,
+        seed: int = 0,
     ) -> tuple[Plan, str]:
         """Neighbourhood rounds: re-plan a delayed robot with robots that pass near it.
 
@@ -276,12 +316,13 @@ class PlanImprovement(PlannerParts):
         the groups drawn in a row were re-planned already, or
         when ``room`` has no time for another round (as long as the longest
         so far); a round still running
-        at ``deadline`` is given up. Deterministic (seeded, and counted in
-        work, not time) while the budget does not end them.
+        at ``deadline`` is given up. Deterministic (seeded by ``seed``, and
+        counted in work, not time) while the budget does not end them.
 
         Returns:
             the improved plan (``plan`` itself when nothing improved), with
-            ``info["replanned_groups"]`` listing the groups kept, in turn; and
+            ``info["replanned_groups"]`` listing the groups kept, in turn (after
+            those of ``plan``); and
             why the rounds stopped (a key of :data:`ROUNDS_STOPPED`).
         """
         solo = self.solo_arrivals()
@@ -289,7 +330,7 @@ class PlanImprovement(PlannerParts):
         robots = {r.name: r for r in plan.robots}
         radius = {r.name: r.radius for r in self.problem.robots}
         clear = self.problem.settings.clearance
-        rng = np.random.default_rng(0)
+        rng = np.random.default_rng(seed)
         groups: list[list[str]] = []
         tried: set[tuple[str, ...]] = set()  # groups re-planned since the last change
         near_of: dict[str, list[str]] = {}  # the robots near each robot, since then
@@ -438,7 +479,7 @@ class PlanImprovement(PlannerParts):
 
 
 def _with_robots(plan: Plan, robots: dict[str, RobotPlan], key: str, changes: list[Any]) -> Plan:
-    """``plan`` with the robots' motions of ``robots`` and ``info[key] = changes``.
+    """``plan`` with the robots' motions of ``robots`` and ``changes`` after ``info[key]``.
 
     ``plan`` itself when there are no changes.
     """
@@ -450,5 +491,5 @@ def _with_robots(plan: Plan, robots: dict[str, RobotPlan], key: str, changes: li
         tuple(robots[r.name] for r in plan.robots),
         planning_time=plan.planning_time,
         connectivity=plan.connectivity,
-        info={**plan.info, key: changes},
+        info={**plan.info, key: [*plan.info.get(key, []), *changes]},
     )

@@ -804,6 +804,52 @@ def test_neighbourhood_rounds_with_connectivity_tether_only_groups_that_lose_the
             assert got is base and any(tethered)
 
 
+def test_stalled_neighbourhood_rounds_restart_with_other_draws_while_that_pays(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    """Rounds that stall start again from the plan they reached with the next seed,
+    counting their stall from their own start, until a restart improves nothing or
+    the rounds stop for another reason; the groups of every restart are listed."""
+    from planner.plan import Plan
+
+    sc = load_scenario("random-10")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    first = pl.plan_order(pl.candidate_orders(False)[0], connectivity=False, check=False)
+    # the rounds list their groups after those of the plan they start from
+    once, _ = pl._neighbourhoods(first, lambda expect: True)
+    groups = once.info["replanned_groups"]
+    assert groups
+    marked = Plan(first.problem, first.order, first.robots, info={"replanned_groups": [["x"]]})
+    again, _ = pl._neighbourhoods(marked, lambda expect: True)
+    assert again.info["replanned_groups"] == [["x"], *groups]
+    # the restarts, with scripted rounds: two improve, the third does not
+    twice = object()
+    plans = [first, once, twice]
+    calls: list[tuple[Any, int | None, int]] = []
+
+    def scripted(plan: Any, room: Any, deadline: Any = None, started: Any = None, seed=0):
+        calls.append((plan, started, seed))
+        return plans[min(len(calls), 2)] if len(calls) < 3 else plan, "stalled"
+
+    monkeypatch.setattr(pl, "_neighbourhoods", scripted)
+    got, why = pl._restarted_neighbourhoods(first, lambda expect: True, np.inf, 123)
+    assert got is twice and why == "stalled"
+    # the first from the given start, the restarts each from their own (None)
+    assert calls == [(first, 123, 0), (once, None, 1), (twice, None, 2)]
+    # a restart that stops for another reason ends them
+    calls.clear()
+    monkeypatch.setattr(
+        pl,
+        "_neighbourhoods",
+        lambda plan, room, deadline=None, started=None, seed=0: (
+            calls.append((plan, started, seed)) or (once if seed == 0 else twice),
+            "stalled" if seed == 0 else "budget",
+        ),
+    )
+    assert pl._restarted_neighbourhoods(first, lambda expect: True) == (twice, "budget")
+    assert [c[2] for c in calls] == [0, 1]
+
+
 def test_neighbourhood_rounds_stop_once_stalled_for_as_long_as_they_were_productive(
     monkeypatch: pytest.MonkeyPatch,
 ):
