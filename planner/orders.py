@@ -10,7 +10,8 @@ without, slowest first re-sorted that way, two ways, then the paper's
 that move the most delayed robots up the order while the score improves
 (:meth:`OrderSearch._improve`), then the improvement rounds of
 :mod:`planner.rounds` on the best plan: re-insertion, then neighbourhood
-rounds (with connectivity too, since stop 29). Every order is only
+rounds (with connectivity too, since stop 29; restarted while that pays,
+since stop 30). Every order is only
 started if it fits in ``planner.time_budget`` (the longest order so far is
 the estimate; without a plan in hand the first :data:`MIN_ORDERS` are always
 tried), given up when the budget runs out while a plan is already in

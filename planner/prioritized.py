@@ -712,7 +712,8 @@ class PrioritizedPlanner(OrderSearch):
         goal. ``None`` when there are not more tether robots than that. When
         none of them ends in range of its goal, or starts in range of its
         start, but some other tether robot does, the one of those most often
-        in range takes the place of the last one chosen: the search with the
+        in range takes the place of the last one chosen (not one kept for the
+        goal; the goal first when there is one place): the search with the
         few could only fail at once (at the goal) or after exploring every
         way (50 robots, bench seed 505: r4's goal is in range of none of its
         8, and the search with all 41 tethers took 4.2 s).

@@ -5,7 +5,10 @@ re-planned against everyone else's final motion, kept if it arrives
 earlier, and with connectivity if the team's λ₂ stays above the threshold)
 and neighbourhood rounds (:meth:`PlanImprovement._neighbourhoods`: a delayed
 robot and robots passing near it re-planned together, kept if the score
-improves, and with connectivity if λ₂ stays above the threshold); their
+improves, and with connectivity if λ₂ stays above the threshold; restarted
+with other random draws while that pays,
+:meth:`PlanImprovement._restarted_neighbourhoods`). With connectivity both
+re-plan untethered first, and tethered only when the team is lost. Their
 searches try detour rings near the robot's path first (:data:`IMPROVE_PASSES`,
 and :data:`TETHERED_PASSES` with a tether). The score (:meth:`PlanImprovement.score`) is
 the makespan and the sum of arrivals, each over its lower bound. Mixed into
@@ -404,7 +407,7 @@ class PlanImprovement(PlannerParts):
                     break
                 trial = {}  # the robots tethered to the old motions lose the team
             longest = max(longest, time.perf_counter() - t0)
-            if trial and score(trial) < target:
+            if trial:  # it improves the score (and keeps the team)
                 robots = trial
                 groups.append(group)
                 fails = 0
