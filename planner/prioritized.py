@@ -735,13 +735,13 @@ class PrioritizedPlanner(OrderSearch):
         dist = np.linalg.norm(guesses[:, None] - where[None], axis=-1)  # (3, K, T)
         reach = self.problem.communication.range
         score = (dist <= reach).sum(axis=(0, 2))
-        ranked = idx[np.argsort(-score, kind="stable")]
+        rank = np.argsort(-score, kind="stable")
+        ranked = idx[rank]
         chosen = [int(i) for i in ranked[:TETHER_ROBOTS]]
         pinned: set[int] = set()  # the best chosen in range of each end: kept
-        for k, end in ((-1, spec.goal), (0, spec.start)):  # at the end, at time 0
+        for guess, k in ((2, -1), (1, 0)):  # in range of its goal at the end, of its start at 0
             # the tether robots in range of that end then, best ranked first
-            at = np.array([paths[i].position(np.array([t[k]]))[0] for i in ranked])
-            ok = [int(i) for i in ranked[np.linalg.norm(at - np.asarray(end), axis=1) <= reach]]
+            ok = [int(i) for i in ranked[dist[guess, rank, k] <= reach]]
             inside = [i for i in ok if i in chosen]
             if inside:
                 pinned.add(inside[0])

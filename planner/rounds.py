@@ -18,6 +18,7 @@ the makespan and the sum of arrivals, each over its lower bound. Mixed into
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from typing import Any, Literal
@@ -189,34 +190,15 @@ class PlanImprovement(PlannerParts):
                     break
                 tried_at[name] = len(moved)
                 t0 = time.perf_counter()
-                others = {n: r for n, r in robots.items() if n != name}
-                new: RobotPlan | None = None
-                try:
-                    # untethered first, as in the neighbourhood rounds
-                    for tether in (False, True) if plan.connectivity else (False,):
-                        got, _ = self._plan_robot(
-                            name,
-                            others,
-                            tether,
-                            TETHERED_PASSES if tether else IMPROVE_PASSES,
-                            robots[name].arrival_time - 1e-6,
-                            deadline,
-                            all_tethers=False,
-                        )
-                        if got.arrival_time >= robots[name].arrival_time - 1e-6:
-                            break
-                        # the robots tethered to its old motion may lose the team
-                        if not plan.connectivity or self._stays_connected(
-                            plan, {**robots, name: got}
-                        ):
-                            new = got
-                            break
-                except PlanningFailed:
-                    pass
-                finally:
-                    longest = max(longest, time.perf_counter() - t0)
+                new = self._untethered_first(
+                    plan,
+                    functools.partial(self._reinserted, name, robots, deadline),
+                    functools.partial(_arrival_of, name),
+                    robots[name].arrival_time - 1e-6,
+                )
+                longest = max(longest, time.perf_counter() - t0)
                 if new is not None:
-                    robots[name] = new
+                    robots = new
                     moved.append(name)
                     improved = True
             if not improved:
@@ -383,31 +365,14 @@ class PlanImprovement(PlannerParts):
             tried.add(tuple(group))
             t0 = time.perf_counter()
             target = score(robots) - 1e-9
-            trial: dict[str, RobotPlan] = {}
-            # with connectivity, untethered first: a tether only narrows the searches,
-            # so a group that does not improve untethered is given up; one that does
-            # but loses the team is planned again, tethered
-            for tether in (False, True) if plan.connectivity else (False,):
-                trial = {n: r for n, r in robots.items() if n not in group}
-                try:
-                    for k, n in enumerate(group):
-                        # the latest arrival that can still beat the score, the robots
-                        # not re-planned yet counted at their solo arrivals: a search
-                        # that cannot reach it stops early (most rounds fail)
-                        rest = [r.arrival_time for r in trial.values()]
-                        rest += [solo[m] for m in group[k + 1 :]]
-                        before = self._arrival_bound(rest, target)
-                        trial[n] = self._replan(n, trial, before, deadline, replans, tether)
-                except PlanningFailed:
-                    trial = {}
-                if not trial or score(trial) >= target:
-                    trial = {}
-                    break
-                if not plan.connectivity or self._stays_connected(plan, trial):
-                    break
-                trial = {}  # the robots tethered to the old motions lose the team
+            trial = self._untethered_first(
+                plan,
+                functools.partial(self._replanned_group, group, robots, target, deadline, replans),
+                score,
+                target,
+            )
             longest = max(longest, time.perf_counter() - t0)
-            if trial:  # it improves the score (and keeps the team)
+            if trial is not None:
                 robots = trial
                 groups.append(group)
                 fails = 0
@@ -417,6 +382,87 @@ class PlanImprovement(PlannerParts):
             else:
                 fails += 1
         return _with_robots(plan, robots, "replanned_groups", groups), why
+
+    def _untethered_first(
+        self,
+        plan: Plan,
+        motions: Callable[[bool], dict[str, RobotPlan]],
+        key: Callable[[dict[str, RobotPlan]], float],
+        target: float,
+    ) -> dict[str, RobotPlan] | None:
+        """The team's motions after a change of a round, planned untethered first.
+
+        ``motions(tether)`` re-plans the change (a robot, or a group) and gives
+        the whole team's motions; it improves when their ``key`` is below
+        ``target``. A change that fails (:class:`PlanningFailed`) or does not
+        improve untethered is given up: a tether only narrows the searches.
+        With connectivity, one that improves but loses the team
+        (:meth:`_stays_connected`: robots tethered to the old motions may
+        lose it) is planned again tethered, and kept only if that improves
+        and keeps the team.
+
+        Returns:
+            the team's new motions, or None.
+        """
+        for tether in (False, True) if plan.connectivity else (False,):
+            try:
+                trial = motions(tether)
+            except PlanningFailed:
+                return None
+            if key(trial) >= target:
+                return None
+            if not plan.connectivity or self._stays_connected(plan, trial):
+                return trial
+        return None
+
+    def _reinserted(
+        self, name: str, robots: dict[str, RobotPlan], deadline: float, tether: bool
+    ) -> dict[str, RobotPlan]:
+        """The team with ``name`` re-planned against everyone else's motion, arriving earlier.
+
+        Raises:
+            PlanningFailed: it has no plan arriving earlier.
+        """
+        others = {n: r for n, r in robots.items() if n != name}
+        got, _ = self._plan_robot(
+            name,
+            others,
+            tether,
+            TETHERED_PASSES if tether else IMPROVE_PASSES,
+            robots[name].arrival_time - 1e-6,
+            deadline,
+            all_tethers=False,
+        )
+        return {**robots, name: got}
+
+    def _replanned_group(
+        self,
+        group: list[str],
+        robots: dict[str, RobotPlan],
+        target: float,
+        deadline: float,
+        memo: dict[_ReplanKey, tuple[RobotPlan | PlanningFailed, int]],
+        tether: bool,
+    ) -> dict[str, RobotPlan]:
+        """The team with ``group`` removed and re-planned one by one, in turn.
+
+        Each robot's search is bounded by the latest arrival that can still
+        bring the score below ``target``, the robots not re-planned yet
+        counted at their solo arrivals (:meth:`_arrival_bound`): a search that
+        cannot reach it stops early (most rounds fail).
+
+        Raises:
+            PlanningFailed: a robot of the group has no plan within its bound.
+        """
+        solo = self.solo_arrivals()
+        trial = {n: r for n, r in robots.items() if n not in group}
+        for k, n in enumerate(group):
+            rest = [r.arrival_time for r in trial.values()]
+            rest += [solo[m] for m in group[k + 1 :]]
+            trial[n] = self._replan(
+                n, trial, self._arrival_bound(rest, target), deadline, memo, tether
+            )
+        return trial
 
     def _stays_connected(self, plan: Plan, robots: dict[str, RobotPlan]) -> bool:
         """Whether ``plan`` with the motions of ``robots`` keeps λ₂ above the threshold.
@@ -479,6 +525,11 @@ class PlanImprovement(PlannerParts):
         if isinstance(got[0], PlanningFailed):
             raise got[0].with_traceback(None)
         return got[0]
+
+
+def _arrival_of(name: str, robots: dict[str, RobotPlan]) -> float:
+    """The arrival time of ``name`` among ``robots`` [s]."""
+    return robots[name].arrival_time
 
 
 def _with_robots(plan: Plan, robots: dict[str, RobotPlan], key: str, changes: list[Any]) -> Plan:
