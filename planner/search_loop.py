@@ -44,7 +44,8 @@ from planner.kernels import batch_forbidden, edge_batch
 #: search's bound, the batch size, the separation's arguments (block time,
 #: separation, parked-at, parked-from, headway, traffic segments (with the time
 #: each is left for good), arc tables, braking fronts) and the tether's (with a
-#: separation, tethered, speed, piece, reach, tether segments, line of sight,
+#: separation, tethered, speed, piece, reach, tether segments, their
+#: :attr:`planner.traffic.Traffic.seg_cover`, line of sight,
 #: the sight obstacles)).
 Evaluation = tuple[Any, ...]
 
@@ -431,7 +432,7 @@ def evaluate(
     lo, hi = indptr[u], indptr[u + 1]
     points, lens, prof, _, bound, size, sep, teth = ev
     block_time, sep_cert, parked_at, parked_from, headway, segs, tables, fronts = sep
-    separate, tethered, speed, piece, reach, t_segs, sight, sight_obs = teth
+    separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs = teth
     marks = valid[lo:hi]  # a view: edge_batch marks the batch in place
     saved = marks.copy()
     batch = edge_batch(marks, t_from, pos, prof[5][lo:hi], hv, nbrs[lo:hi], size)
@@ -439,7 +440,7 @@ def evaluate(
     cut, forb = batch_forbidden(
         (points, u, nbrs, lens, batch + lo, prof),
         (block_time, sep_cert, parked_at, parked_from, t_from, headway, segs, tables, fronts),
-        separate, tethered, speed, piece, reach, t_segs, sight, sight_obs, bound, hv,
+        separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs, bound, hv,
     )  # fmt: skip
     if pool_n + len(forb) > pool.shape[1]:
         marks[:] = saved
@@ -518,7 +519,7 @@ def warm_up() -> None:
     o3 = np.zeros((1, 3, 2))
     sight = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
     sep = (0.1, f1, f2, f1, 0.0, segs, tables, f1)
-    teth = (True, False, 1.0, 0.3, f1, segs, False, sight)
+    teth = (True, False, 1.0, 0.3, f1, segs, np.zeros((2, 1)), False, sight)
     ev = (f2, f1, prof, np.ones(1, dtype=np.bool_), np.inf, 12, sep, teth)
     run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out, ev)
     evaluate(0, 0, 0.0, ptr, i1, f1, edges, 0, ev)

@@ -505,6 +505,7 @@ class SafeIntervalPlanner:
             2 * TETHER_MARGIN,
             self._reach,
             teth.columns,
+            teth.seg_cover,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
         )

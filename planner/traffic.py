@@ -81,6 +81,25 @@ class Traffic:
         seg = np.arange(len(self.seg_len))
         return np.ascontiguousarray(self.arc_times(seg, np.zeros(len(seg)), self.seg_len)[:, 1])
 
+    @cached_property
+    def seg_cover(self) -> np.ndarray:
+        """(2, S) per segment: the earliest time its robot is on it, and when it parks there [s].
+
+        Row 0 is the start of :meth:`arc_times` at the segment's first point (a lower
+        bound on every time interval on the segment); row 1, for a robot's last
+        segment, the start of :meth:`arc_times` at its last point (it stays there
+        from then on), ``inf`` for the others. The tether pass uses them to leave
+        out what a robot parked in range already covers
+        (:func:`planner.kernels.tether_pieces`).
+        """
+        seg = np.arange(len(self.seg_len))
+        zero = np.zeros(len(seg))
+        enter = self.arc_times(seg, zero, zero)[:, 0]
+        last = np.append(self.seg_robot[1:] != self.seg_robot[:-1], True)[: len(seg)]
+        park = np.full(len(seg), np.inf)
+        park[last] = self.arc_times(seg[last], self.seg_len[last], self.seg_len[last])[:, 0]
+        return np.ascontiguousarray(np.stack([enter, park]))
+
     @property
     def columns(self) -> kernels.Segments:
         """The segments as the compiled loops take them (with :attr:`_tables`).
@@ -121,6 +140,7 @@ class Traffic:
         got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
         got.__dict__["_seg_units"] = self._seg_units[keep]
         got.__dict__["seg_leave"] = self.seg_leave[keep]
+        got.__dict__["seg_cover"] = np.ascontiguousarray(self.seg_cover[:, keep])
         got.__dict__["_seg_box"] = self._seg_box[keep]
         got.__dict__["_fronts"] = self._fronts  # shared: indexed like the arc tables
         return got

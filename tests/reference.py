@@ -665,7 +665,7 @@ def compiled_batch(
     self._profiles.ensure(u)
     points, lens, prof, _, bound, _, sep, teth = self._evaluation()
     block_time, sep_cert, parked_at, parked_from, headway, _, tables, fronts = sep
-    separate, tethered, speed, piece, reach, _, sight, sight_obs = teth
+    separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
     tr = self.traffic.after(t_from) if views else self.traffic
     tethers = self._tether_traffic.after(t_from) if views else self._tether_traffic
     idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
@@ -673,7 +673,8 @@ def compiled_batch(
         (points, u, self._neighbours, lens, idx, prof),
         (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
          tables, fronts),
-        separate, tethered, speed, piece, reach, tethers.columns, sight, sight_obs, bound,
+        separate, tethered, speed, piece, reach, tethers.columns, tethers.seg_cover, sight,
+        sight_obs, bound,
         self._h,
     )  # fmt: skip
 
@@ -754,6 +755,8 @@ def tether_forbidden(
         traffic.columns,
         traffic._tables,
         np.full(len(e.lengths), np.inf),
+        traffic.seg_cover,
+        False,  # every range, as the step by step reference computes them
     )
     if self.sight is not None and len(k):
         # the robot is within half a piece (≤ TETHER_MARGIN) of its middle

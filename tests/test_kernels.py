@@ -245,6 +245,7 @@ def test_tether_kernel_equals_the_array_composition():
                 got = kernels.tether_pieces(
                     e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
                     skip, t_from, view.columns, view._tables, np.full(len(nbr), np.inf),
+                    view.seg_cover, False,
                 )  # fmt: skip
                 pieces = ref.pieces(tab, steps)
                 for a, b in zip(got[:5], pieces, strict=True):
@@ -261,6 +262,53 @@ def test_tether_kernel_equals_the_array_composition():
                 assert not skip[pe[got[5]]].any()
                 rows += len(want[0])
     assert rows > 100
+
+
+def test_tether_pass_leaves_out_only_what_parked_robots_cover():
+    """With ``prune``, the tether pass leaves out ranges of segments entered after a
+    robot parked in the piece's lens covers it, and nothing else: the rows kept are
+    rows of the full pass, some are left out, and every piece's in-range times (their
+    union, and so its gaps) are the same number for number."""
+    from planner.sipp import SafeIntervalPlanner
+    from tests.test_sipp_batch import _random_graph, _random_traffic
+
+    rng = np.random.default_rng(31)
+    rows = {False: 0, True: 0}
+    pieces = 0
+    for _ in range(8):
+        traffic, lim = _random_traffic(rng, 8)
+        g = _random_graph(rng)
+        tether = rng.random(len(traffic)) < 0.8
+        sipp = SafeIntervalPlanner(g, lim, traffic, np.full(len(traffic), 0.6), tether, 6.0)
+        reach = np.where(tether, 6.0 - sipp._table_margin, 0.0)
+        for u in range(4):
+            nbr, lengths = g.neighbors(u)
+            o = np.repeat(g.points[u][None], len(nbr), axis=0)
+            e = ref.Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
+            steps = np.ceil(e.table.duration * 1.0 / 0.3).astype(float)
+            skip = np.zeros(len(nbr), dtype=bool)
+            for t_from in (0.0, 5.0, 15.0):
+                args = (
+                    e.origins, e.dirs, e.lengths, e.table.columns, steps, reach, skip, t_from,
+                    traffic.columns, traffic._tables, np.full(len(nbr), np.inf),
+                    traffic.seg_cover,
+                )  # fmt: skip
+                full = kernels.tether_pieces(*args, False)
+                kept = kernels.tether_pieces(*args, True)
+                for a, b in zip(full[:5], kept[:5], strict=True):
+                    assert np.array_equal(a, b)  # the same pieces
+                key = {(k, sg, lo, hi) for k, sg, lo, hi in zip(*full[5:], strict=True)}
+                assert all(r in key for r in zip(*kept[5:], strict=True))
+                gaps = []
+                for _, _, _, _, _, k, sg, lo, hi in (full, kept):
+                    inr = traffic.arc_times(sg, lo, hi)
+                    gaps.append(grouped_gaps(k, inr, len(full[0]), lo=0.0))
+                for a, b in zip(*gaps, strict=True):
+                    assert np.array_equal(a, b)
+                rows[False] += len(full[5])
+                rows[True] += len(kept[5])
+                pieces += len(full[0])
+    assert pieces > 1000 and rows[True] < 0.9 * rows[False]
 
 
 def test_sight_kernel_equals_the_array_composition():

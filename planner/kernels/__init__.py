@@ -95,9 +95,13 @@ def warm_up() -> float:
     edges = (f2, 0, nbr, f1, idx, prof)
     for tethered, sight in ((False, False), (True, False), (True, True)):
         batch_forbidden(
-            edges, separation, True, tethered, 1.0, 0.3, f1, segs, sight, sight_obs, INF, f1
-        )
-    tether_pieces(f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables, f1)
+            edges, separation, True, tethered, 1.0, 0.3, f1, segs, np.zeros((2, 1)), sight,
+            sight_obs, INF, f1,
+        )  # fmt: skip
+    tether_pieces(
+        f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables, f1,
+        np.zeros((2, 1)), True,
+    )  # fmt: skip
     arc_windows(f1, f1, f1, i1, np.ones(1, dtype=np.int64), i1, f1, f1, f1)
     grouped_gaps(i1, f2, 1, 0.0, INF)
     grouped_merge(i1, f2)

@@ -125,6 +125,7 @@ def batch_forbidden(
     piece: float,
     reach: np.ndarray,
     tether_segs: Segments,
+    tether_cover: np.ndarray,
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     before: float,
@@ -144,7 +145,9 @@ def batch_forbidden(
     ``tests/reference.py`` (``tether_forbidden``) computes it:
     edges not closed for good cut into pieces of at most ``piece`` of motion
     at ``speed`` (the robot's fastest), the in-range arc ranges of
-    ``tether_segs`` (:func:`tether_pieces`), with ``sight`` what the
+    ``tether_segs`` (:func:`tether_pieces`; ``tether_cover``, their
+    :attr:`planner.traffic.Traffic.seg_cover`, leaves out what robots parked
+    in range cover, unless ``sight``), with ``sight`` what the
     obstacles (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays)
     leave of them seen from each piece's middle (:func:`sight_pieces`), their
     times (the arc tables), and the departures whose piece windows leave
@@ -189,8 +192,9 @@ def batch_forbidden(
         skip[k] = closed[k] or horizon[k] <= t_from
         steps[k] = 1.0 if skip[k] else math.ceil(prof[5][k] * speed / piece)
     pe, p_t0, p_t1, a0, a1, kk, sg, a_lo, a_hi = tether_pieces(
-        origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables, horizon
-    )
+        origins, dirs, lengths, prof, steps, reach, skip, t_from, tether_segs, tables, horizon,
+        tether_cover, not sight,
+    )  # fmt: skip
     seg_a, seg_dirs, _, seg_len, seg_s0, seg_robot, _, _ = tether_segs
     if sight and len(kk):
         at = np.empty((len(kk), 2))

@@ -58,6 +58,15 @@ def _first_reaching(
 
 
 @njit(cache=True)
+def _rows(pairs: np.ndarray) -> int:
+    """The pieces of all (edge, segment, k0, k1) ``pairs``: at most one output row each."""
+    n = 0
+    for q in range(len(pairs)):
+        n += pairs[q, 3] - pairs[q, 2]
+    return n
+
+
+@njit(cache=True)
 def _longest(lengths: np.ndarray) -> float:
     longest = 0.0
     for x in lengths:

@@ -8,7 +8,14 @@ import numpy as np
 from numba import njit
 
 from planner.kernels.columns import INF, Profiles, Segments, Tables
-from planner.kernels.pairs import _cut_pieces, _edge_pairs, _first_reaching, _longest, _profile_eval
+from planner.kernels.pairs import (
+    _cut_pieces,
+    _edge_pairs,
+    _first_reaching,
+    _longest,
+    _profile_eval,
+    _rows,
+)
 from planner.kernels.ranges import _arc_window, capsule_chord, disc_chord
 
 
@@ -109,10 +116,6 @@ def separation_forbidden(
             v = _profile_eval(prof, span_t, e, mid, 1)
             extra[k] = headway * v
             most[e] = max(most[e], extra[k])
-    cap = 64
-    out_e = np.empty(cap, dtype=np.int64)
-    out = np.empty((cap, 2))
-    m = 0
     grow = 0.0  # the bounding boxes' margin: the largest separation
     for r in range(len(sep)):
         if sep[r] > 0:
@@ -127,6 +130,11 @@ def separation_forbidden(
         active, reach, origins, dirs, lengths, segs, start, p_t0, p_t1, p_a0, p_a1, span_l,
         t_span, t_from, tables, most, fronts, horizon, grow,
     )  # fmt: skip
+    # room for a row per piece of every pair (arrays grown in the loop would cost
+    # reference counts on every piece)
+    out_e = np.empty(_rows(pairs), dtype=np.int64)
+    out = np.empty((len(out_e), 2))
+    m = 0
     for q in range(len(pairs)):
         e, sg, k0, k1 = pairs[q, 0], pairs[q, 1], pairs[q, 2], pairs[q, 3]
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
@@ -166,13 +174,6 @@ def separation_forbidden(
                 out[m - 1, 0] = min(out[m - 1, 0], a)
                 out[m - 1, 1] = max(out[m - 1, 1], b)
             else:
-                if m == cap:
-                    cap *= 2
-                    grown_e = np.empty(cap, dtype=np.int64)
-                    grown = np.empty((cap, 2))
-                    grown_e[:m] = out_e[:m]
-                    grown[:m] = out[:m]
-                    out_e, out = grown_e, grown
                 out_e[m] = e
                 out[m, 0] = a
                 out[m, 1] = b

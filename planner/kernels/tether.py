@@ -7,7 +7,7 @@ from numba import njit
 
 from planner.kernels.columns import INF, Profiles, Segments, Tables
 from planner.kernels.grouping import _merge_sort
-from planner.kernels.pairs import _cut_pieces, _edge_pairs, _longest
+from planner.kernels.pairs import _cut_pieces, _edge_pairs, _longest, _rows
 from planner.kernels.ranges import disc_chord
 
 
@@ -24,6 +24,8 @@ def tether_pieces(
     segs: Segments,
     tables: Tables,
     horizon: np.ndarray,
+    cover: np.ndarray,
+    prune: bool,
 ) -> tuple[
     np.ndarray,
     np.ndarray,
@@ -50,6 +52,15 @@ def tether_pieces(
     is near, so whether the window is covered (in range throughout) does not
     depend on them.
 
+    With ``prune``, a piece within range of a robot parked for good (its last
+    segment's last point, where it stays from ``cover[1, sg]`` on, in the
+    piece's lens) is covered from then on: the ranges of segments that no
+    robot enters before then (``cover[0, sg]``, the earliest time on a
+    segment) lie within that covered time, and are left out. The union of the
+    in-range times of each piece, and so its gaps, stays the same. (Not with
+    line of sight, which may hide the parked robot afterwards.) With 41
+    tether robots (50 robots, seed 507) this left out 2/3 of the ranges.
+
     Returns:
         (edge, start and end time, start and end arc of each piece; piece,
         segment, arc lo and hi of each non-empty range, by edge, segment, piece).
@@ -68,15 +79,36 @@ def tether_pieces(
     grow = 0.0
     for r in range(len(reach)):
         grow = max(grow, reach[r])
-    cap = 64
-    out_k = np.empty(cap, dtype=np.int64)
-    out_s = np.empty(cap, dtype=np.int64)
-    out = np.empty((cap, 2))
-    m = 0
     pairs = _edge_pairs(
         ~skip, reach, origins, dirs, lengths, segs, start, p_t0, p_t1, p_a0, p_a1, span_l,
         t_span, t_from, tables, np.zeros(n_edges), tables[1], horizon, grow,
     )  # fmt: skip
+    # per piece, from when a robot parked in its lens covers it (inf: none does)
+    covered = np.full(len(pe), INF)
+    if prune:
+        for q in range(len(pairs)):
+            e, sg, k0, k1 = pairs[q, 0], pairs[q, 1], pairs[q, 2], pairs[q, 3]
+            park = cover[1, sg]
+            if park == INF:
+                continue  # not a robot's last segment
+            ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
+            d = reach[seg_robot[sg]]
+            ax, ay, sx, sy, sl = (
+                seg_a[sg, 0], seg_a[sg, 1], seg_dirs[sg, 0], seg_dirs[sg, 1], seg_len[sg]
+            )  # fmt: skip
+            for k in range(k0, k1):
+                if park >= covered[k]:
+                    continue
+                lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
+                lo1, hi1 = disc_chord(ax, ay, sx, sy, sl, ox + p_a1[k] * ux, oy + p_a1[k] * uy, d)
+                if max(lo0, lo1) <= min(hi0, hi1) and min(hi0, hi1) >= sl:
+                    covered[k] = park  # its range reaches the last point: in range for good
+    # room for a range per piece of every pair: arrays that grew in the loop below cost
+    # reference counts on every piece (two thirds of the pass at 41 tether robots)
+    out_k = np.empty(_rows(pairs), dtype=np.int64)
+    out_s = np.empty(len(out_k), dtype=np.int64)
+    out = np.empty((len(out_k), 2))
+    m = 0
     for q in range(len(pairs)):
         e, sg, k0, k1 = pairs[q, 0], pairs[q, 1], pairs[q, 2], pairs[q, 3]
         ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
@@ -89,22 +121,22 @@ def tether_pieces(
             seg_dirs[sg, 1],
             seg_len[sg],
         )
+        enter = cover[0, sg]
+        lo1, hi1, known = INF, -INF, False  # the chord at the end of piece k - 1
         for k in range(k0, k1):
-            lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
+            if enter > covered[k]:
+                known = False
+                continue  # within the time a parked robot covers the piece
+            if known:  # pieces share their ends (:func:`_cut_pieces`): the same chord
+                lo0, hi0 = lo1, hi1
+            else:
+                lo0, hi0 = disc_chord(ax, ay, sx, sy, sl, ox + p_a0[k] * ux, oy + p_a0[k] * uy, d)
             lo1, hi1 = disc_chord(ax, ay, sx, sy, sl, ox + p_a1[k] * ux, oy + p_a1[k] * uy, d)
+            known = True
             lo = max(lo0, lo1)
             hi = min(hi0, hi1)
             if not lo <= hi:
                 continue
-            if m == cap:
-                cap *= 2
-                grown_k = np.empty(cap, dtype=np.int64)
-                grown_s = np.empty(cap, dtype=np.int64)
-                grown = np.empty((cap, 2))
-                grown_k[:m] = out_k[:m]
-                grown_s[:m] = out_s[:m]
-                grown[:m] = out[:m]
-                out_k, out_s, out = grown_k, grown_s, grown
             out_k[m] = k
             out_s[m] = sg
             out[m, 0] = lo
