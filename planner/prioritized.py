@@ -113,6 +113,13 @@ CLOSED_WAY_EVALUATIONS = 5_000
 #: after this many edge evaluations: the plan in hand is kept (on 50 robots, seed 504,
 #: one such search took 46 900 evaluations and 5 s, and found nothing better).
 RETRY_EVALUATIONS = 10_000
+#: In an order's lazy try (:meth:`PrioritizedPlanner.plan_order`, some later starts not
+#: protected), every search of a robot gives up after this many edge evaluations: its
+#: failure only sends the order to the fallback (its start protected, or every start),
+#: which then searches it again without the limit. Searches that succeed in a lazy try
+#: took up to 44 000 evaluations on 50 robots (seeds 500-509); those that fail explore
+#: the whole graph, up to 127 000 (seed 507's r41, 16 s with and without the few tethers).
+LAZY_EVALUATIONS = 60_000
 
 
 @dataclass
@@ -411,6 +418,8 @@ class PrioritizedPlanner(OrderSearch):
                         deadline=np.inf if deadline is None else deadline,
                         protected=mine,
                         release=release.get(name, 0.0),
+                        # a lazy try has a fallback: its searches are bounded
+                        effort_cap=np.inf if protected is None else LAZY_EVALUATIONS,
                     )
                     evaluations += n_eval
                 except OutOfTime as err:
@@ -512,6 +521,7 @@ class PrioritizedPlanner(OrderSearch):
         release: float = 0.0,
         all_tethers: bool = True,
         tether_waiting: bool = False,
+        effort_cap: float = np.inf,
     ) -> tuple[RobotPlan, int]:
         """Plan one robot after ``planned`` (the others wait at their starts).
 
@@ -526,13 +536,14 @@ class PrioritizedPlanner(OrderSearch):
         and no pass ignores them. Of the
         robots not planned yet, only those in ``protected`` (all of them when
         None) are avoided, and those only by the passes that do not ignore
-        them.
+        them. Every search gives up after ``effort_cap`` edge evaluations.
 
         Returns:
             (its plan, edge evaluations).
 
         Raises:
             OutOfTime: ``deadline`` passed before a plan was found.
+            SearchGaveUp: no plan was found, and some search stopped at ``effort_cap``.
             PlanningFailed: it has no plan.
         """
         prob = self.problem
@@ -576,6 +587,7 @@ class PrioritizedPlanner(OrderSearch):
         failure: PlanningFailed | None = None
         found: RobotPlan | None = None
         found_ignore = False
+        capped = False  # some search stopped at effort_cap
         bound = before
         # 1) avoid the protected starts of later robots for good (they can then wait);
         # 2) with detour vertices, first near its path; 3) ignore later robots, which
@@ -609,6 +621,8 @@ class PrioritizedPlanner(OrderSearch):
                 effort = CLOSED_WAY_EVALUATIONS
             if found is not None:
                 effort = min(effort, RETRY_EVALUATIONS)  # optional: the plan in hand stays
+            cap_binds = effort_cap < effort
+            effort = min(effort, effort_cap)
             sipp = SafeIntervalPlanner(
                 graph,
                 spec.limits,
@@ -640,6 +654,7 @@ class PrioritizedPlanner(OrderSearch):
                     break  # the rings gave nothing earlier: keep the late plan
                 if isinstance(err, OutOfTime):
                     raise  # not a failure of this robot: the budget ended
+                capped |= cap_binds and isinstance(err, SearchGaveUp)
                 if failure is None or not isinstance(err, SearchGaveUp):
                     failure = err  # the reason told is a proof over a graph when there is one
                 continue
@@ -662,7 +677,13 @@ class PrioritizedPlanner(OrderSearch):
         if found is None:
             assert failure is not None
             # the failure at its start or goal is kept as such (no hold changes it)
-            cls = EndpointFailed if isinstance(failure, EndpointFailed) else PlanningFailed
+            cls = (
+                EndpointFailed
+                if isinstance(failure, EndpointFailed)
+                else SearchGaveUp
+                if capped
+                else PlanningFailed
+            )
             raise cls(name, failure.reason, [n for n in planned])
         return found, evaluations
 
@@ -792,8 +813,15 @@ class PrioritizedPlanner(OrderSearch):
 def _failure_for(
     failed: list[tuple[frozenset[str] | None, PlanningFailed]], protected: frozenset[str] | None
 ) -> PlanningFailed | None:
-    """A failure that protected a subset of ``protected`` (None: every start), if any."""
+    """A failure that protected a subset of ``protected`` (None: every start), if any.
+
+    A search that gave up at its effort limit in a lazy try (:data:`LAZY_EVALUATIONS`)
+    stands only for other lazy tries: with every start protected it is searched
+    without the limit.
+    """
     for fewer, err in failed:
+        if protected is None and isinstance(err, SearchGaveUp):
+            continue
         if protected is None or (fewer is not None and fewer <= protected):
             return err
     return None

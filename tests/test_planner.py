@@ -1211,6 +1211,33 @@ def test_an_earlier_robot_drives_over_a_later_start_the_later_robot_leaves_in_ti
             assert np.array_equal(x.motion.departures, y.motion.departures)
 
 
+def test_a_lazy_try_gives_up_at_its_effort_limit_and_the_fallback_searches_fully(monkeypatch):
+    """The searches of an order's lazy try stop at LAZY_EVALUATIONS (the fallback, every
+    start protected, searches again without the limit): with a limit of one evaluation
+    every lazy search round the wall gives up, and the order plans as revised
+    prioritised planning does, the same motions. The first robot's lazy failure, with
+    nothing planned before it, is not taken for its failure with every start protected."""
+    from planner import prioritized
+
+    wall = [(5.5, 2.0), (6.5, 2.0), (6.5, 6.0), (5.5, 6.0)]
+    robots = [RobotSpec("a", (1.0, 4.0), (11.0, 4.0)), RobotSpec("b", (1.0, 1.0), (11.0, 7.0))]
+    every = PrioritizedPlanner(_problem(robots, [wall])).plan_order(("a", "b"), protect="all")
+    lazy = PrioritizedPlanner(_problem(robots, [wall])).plan_order(("a", "b"))
+    assert lazy.info["protected_starts"] == []
+    monkeypatch.setattr(prioritized, "LAZY_EVALUATIONS", 1)
+    pl = PrioritizedPlanner(_problem(robots, [wall]))
+    capped = pl.plan_order(("a", "b"))
+    _check(capped)
+    assert capped.info["protected_starts"] == "all"
+    for x, y in zip(capped.robots, every.robots, strict=True):
+        assert len(x.vertex_ids) > 2
+        assert x.vertex_ids == y.vertex_ids
+        assert np.array_equal(x.motion.departures, y.motion.departures)
+    # the lazy try's failure, kept for other lazy tries, says it gave up
+    ((mine, failed),) = pl._failed_with[(False, ("a", 0.0), frozenset())]
+    assert mine == frozenset() and type(failed).__name__ == "SearchGaveUp"
+
+
 def test_a_held_robots_start_is_avoided_for_good():
     """``held`` (replanning: a stalled robot cannot leave in time): a keeps clear of b's
     start at every instant instead of driving over it."""
