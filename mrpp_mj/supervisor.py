@@ -175,9 +175,10 @@ class Supervisor:
         Applies when nothing can change: binary weights from exact ranges, the whole team
         alive, no blocked link, no trigger active or pending, the same communication graph
         as at the last sample (so the same λ₂, no transition), every robot on track, no
-        separation problem and λ₂ above its threshold. It computes no pairwise distance:
-        the reference row's margin (:class:`ReferenceBands`) bounds them. The result is the
-        one the full path would give (``monitor.last_d2`` keeps the last full sample's).
+        separation problem and λ₂ above its threshold (or no λ₂ trigger: a plan without
+        connectivity). It computes no pairwise distance: the reference row's margin
+        (:class:`ReferenceBands`) bounds them. The result is the one the full path would
+        give (``monitor.last_d2`` keeps the last full sample's).
         """
         mon = self.monitor
         faults = self.faults
@@ -189,7 +190,7 @@ class Supervisor:
             and not self._active
             and not self._pending_triggers
             and mon._last_adj is not None
-            and mon.lambda2 > self._lambda2_trigger
+            and (mon.lambda2 > self._lambda2_trigger or not self._kept_connected)
         ):
             return False
         # every robot within e (max-norm) of its reference row: distances are within
@@ -326,7 +327,7 @@ class Supervisor:
         conds: dict[str, str] = {}
         troubled: set[str] = set()
         thr = sc.problem.communication.min_lambda2 + mon.lambda2_margin
-        if lam <= thr + self.monitor.connected_above and alive.sum() >= 2:
+        if lam <= thr + self.monitor.connected_above and alive.sum() >= 2 and self._kept_connected:
             conds["lambda2"] = f"λ₂ {lam:.3f} ≤ {thr:g}"
         # cheap vectorised tests first; names and messages only when something is wrong
         dev = pos - self.ref.pos[kk]
@@ -371,6 +372,19 @@ class Supervisor:
             if k in self._active or k.startswith(("failure:", "settle:")) or k == "hold"
         }
         self._replan_if_due(t, lam)
+
+    @property
+    def _kept_connected(self) -> bool:
+        """Whether the plan executed now keeps the team connected (``planner.connectivity``).
+
+        Without it (the scenario's ``connectivity: false``, or a replan that had to give
+        it up) λ₂ is still measured and its transitions logged, but a low or predicted
+        low λ₂ is no trigger: the plan does not keep the team connected, and a replan,
+        made under the same constraints, would not either (fuzz seed 153: a team planned
+        without connectivity replanned ten times for λ₂ and gave up the mission).
+        """
+        plan = self.replans[-1].plan if self.replans else self.plan
+        return plan.connectivity
 
     def _replan_if_due(self, t: float, lam: float) -> None:
         """Replan for the pending triggers once ``min_replan_interval`` has passed.
@@ -420,7 +434,7 @@ class Supervisor:
             if conflict is not None:
                 slow["separation_prediction"] = conflict[0]
                 troubled.add(conflict[1])
-        if mon.horizon > 0 and alive.sum() >= 2:
+        if mon.horizon > 0 and alive.sum() >= 2 and self._kept_connected:
             # the current deviation carried along the plan, at 4 instants within the horizon
             steps = self._predict_steps
             rows = np.minimum(kk + steps, len(self.ref) - 1)

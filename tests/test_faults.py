@@ -149,6 +149,25 @@ def test_a_lost_packet_is_not_a_lost_link(timeout, tmp_path):
     assert mission.summary["collisions"] == 0
 
 
+def test_without_connectivity_a_low_lambda2_is_logged_but_no_trigger(tmp_path):
+    """The same lossy links with ``planner.connectivity: false``: the plan does not keep
+    the team connected and a replan would not either, so the disconnections are logged
+    but trigger nothing, and the mission completes (fuzz seed 153: a team planned
+    without connectivity replanned ten times for λ₂ and gave the mission up)."""
+    from dataclasses import replace
+
+    sc = load_scenario("paper-s1")
+    comm = replace(sc.problem.communication, dropout=0.1, link_timeout=0.0)
+    settings = replace(sc.problem.settings, connectivity=False)
+    prob = replace(sc.problem, communication=comm, settings=settings)
+    mission = run_mission(replace(sc, problem=prob), tmp_path)
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    assert sum(e["kind"] == "connectivity_lost" for e in events) > 20
+    assert not [e for e in events if e["kind"] == "trigger" and "λ₂" in e["reason"]]
+    assert mission.success, mission.summary["reason"]
+    assert mission.summary["replans"] == 0 and mission.summary["collisions"] == 0
+
+
 def test_monitor_off_runs_the_faults_without_replanning(tmp_path):
     mission = run_mission(load_scenario("faults-push"), tmp_path, monitor=False)
     s = mission.summary
