@@ -118,7 +118,8 @@ RETRY_EVALUATIONS = 10_000
 #: failure only sends the order to the fallback (its start protected, or every start),
 #: which then searches it again without the limit. Searches that succeed in a lazy try
 #: took up to 44 000 evaluations on 50 robots (seeds 500-509); those that fail explore
-#: the whole graph, up to 127 000 (seed 507's r41, 16 s with and without the few tethers).
+#: the whole graph, up to 127 000 (seed 507's r41: 4.8 s with the few tethers, 11.7 s
+#: with all 41).
 LAZY_EVALUATIONS = 60_000
 
 

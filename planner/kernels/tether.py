@@ -59,7 +59,8 @@ def tether_pieces(
     segment) lie within that covered time, and are left out. The union of the
     in-range times of each piece, and so its gaps, stays the same. (Not with
     line of sight, which may hide the parked robot afterwards.) With 41
-    tether robots (50 robots, seed 507) this left out 2/3 of the ranges.
+    tether robots (50 robots, seed 507's r41) this left out about a quarter
+    of the ranges (1 225 instead of 1 586 per edge).
 
     Returns:
         (edge, start and end time, start and end arc of each piece; piece,
@@ -104,7 +105,7 @@ def tether_pieces(
                 if max(lo0, lo1) <= min(hi0, hi1) and min(hi0, hi1) >= sl:
                     covered[k] = park  # its range reaches the last point: in range for good
     # room for a range per piece of every pair: arrays that grew in the loop below cost
-    # reference counts on every piece (two thirds of the pass at 41 tether robots)
+    # reference counts on every piece (the pass took 3.4x as long at 41 tether robots)
     out_k = np.empty(_rows(pairs), dtype=np.int64)
     out_s = np.empty(len(out_k), dtype=np.int64)
     out = np.empty((len(out_k), 2))
