@@ -219,48 +219,58 @@ def test_separation_kernel_equals_the_array_composition(headway):
     assert checked > 100 and closed_seen > 0
 
 
-def test_tether_kernel_equals_the_array_composition():
-    """The compiled tether pass cuts the same pieces and returns the same lens ranges
-    as ``_pieces`` and ``edge_piece_ranges(lens=True)``, skipped edges left out."""
+def _tether_cases(rng, teams, robots, share, comm, vertices):
+    """Random tether cases: (traffic, reach, the edges out of a vertex) for ``teams``
+    random traffics of ``robots`` robots, each a tether robot with probability
+    ``share``, range ``comm``, the edges out of the first ``vertices`` vertices of a
+    random graph per traffic."""
     from planner.sipp import SafeIntervalPlanner
     from tests.test_sipp_batch import _random_graph, _random_traffic
 
-    rng = np.random.default_rng(13)
-    rows = 0
-    for _ in range(6):
-        traffic, lim = _random_traffic(rng, 6)
+    for _ in range(teams):
+        traffic, lim = _random_traffic(rng, robots)
         g = _random_graph(rng)
-        tether = rng.random(len(traffic)) < 0.7
-        sipp = SafeIntervalPlanner(g, lim, traffic, np.full(len(traffic), 0.6), tether, 4.0)
-        reach = np.where(tether, 4.0 - sipp._table_margin, 0.0)
-        for u in range(3):
+        tether = rng.random(len(traffic)) < share
+        sipp = SafeIntervalPlanner(g, lim, traffic, np.full(len(traffic), 0.6), tether, comm)
+        reach = np.where(tether, comm - sipp._table_margin, 0.0)
+        for u in range(vertices):
             nbr, lengths = g.neighbors(u)
             o = np.repeat(g.points[u][None], len(nbr), axis=0)
             e = ref.Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
-            skip = rng.random(len(nbr)) < 0.2
-            steps = np.where(skip, 1, np.ceil(e.table.duration * 1.0 / 0.3))
-            tab = e.table
-            for t_from in (0.0, 7.0):
-                view = traffic.after(t_from)
-                got = kernels.tether_pieces(
-                    e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
-                    skip, t_from, view.columns, view._tables, np.full(len(nbr), np.inf),
-                    view.seg_cover, False,
-                )  # fmt: skip
-                pieces = ref.pieces(tab, steps)
-                for a, b in zip(got[:5], pieces, strict=True):
-                    assert np.array_equal(a, b)
-                pe, t0, _, a0, a1 = pieces
-                dist = np.broadcast_to(reach[None], (len(lengths), len(reach)))
-                want = ref.edge_piece_ranges(
-                    view,
-                    e.origins, e.dirs, e.lengths, pe, a0, a1, dist, None, t0, t_from,
-                    lens=True, skip=skip,
-                )  # fmt: skip
-                for a, b in zip(got[5:], want, strict=True):
-                    assert np.array_equal(a, b)
-                assert not skip[pe[got[5]]].any()
-                rows += len(want[0])
+            yield traffic, reach, e
+
+
+def test_tether_kernel_equals_the_array_composition():
+    """The compiled tether pass cuts the same pieces and returns the same lens ranges
+    as ``_pieces`` and ``edge_piece_ranges(lens=True)``, skipped edges left out."""
+    rng = np.random.default_rng(13)
+    rows = 0
+    for traffic, reach, e in _tether_cases(rng, 6, 6, 0.7, 4.0, 3):
+        n = len(e.lengths)
+        skip = rng.random(n) < 0.2
+        steps = np.where(skip, 1, np.ceil(e.table.duration * 1.0 / 0.3))
+        tab = e.table
+        for t_from in (0.0, 7.0):
+            view = traffic.after(t_from)
+            got = kernels.tether_pieces(
+                e.origins, e.dirs, e.lengths, tab.columns, steps.astype(float), reach,
+                skip, t_from, view.columns, view._tables, np.full(n, np.inf),
+                view.seg_cover, False,
+            )  # fmt: skip
+            pieces = ref.pieces(tab, steps)
+            for a, b in zip(got[:5], pieces, strict=True):
+                assert np.array_equal(a, b)
+            pe, t0, _, a0, a1 = pieces
+            dist = np.broadcast_to(reach[None], (n, len(reach)))
+            want = ref.edge_piece_ranges(
+                view,
+                e.origins, e.dirs, e.lengths, pe, a0, a1, dist, None, t0, t_from,
+                lens=True, skip=skip,
+            )  # fmt: skip
+            for a, b in zip(got[5:], want, strict=True):
+                assert np.array_equal(a, b)
+            assert not skip[pe[got[5]]].any()
+            rows += len(want[0])
     assert rows > 100
 
 
@@ -269,45 +279,33 @@ def test_tether_pass_leaves_out_only_what_parked_robots_cover():
     robot parked in the piece's lens covers it, and nothing else: the rows kept are
     rows of the full pass, some are left out, and every piece's in-range times (their
     union, and so its gaps) are the same number for number."""
-    from planner.sipp import SafeIntervalPlanner
-    from tests.test_sipp_batch import _random_graph, _random_traffic
-
     rng = np.random.default_rng(31)
     rows = {False: 0, True: 0}
     pieces = 0
-    for _ in range(8):
-        traffic, lim = _random_traffic(rng, 8)
-        g = _random_graph(rng)
-        tether = rng.random(len(traffic)) < 0.8
-        sipp = SafeIntervalPlanner(g, lim, traffic, np.full(len(traffic), 0.6), tether, 6.0)
-        reach = np.where(tether, 6.0 - sipp._table_margin, 0.0)
-        for u in range(4):
-            nbr, lengths = g.neighbors(u)
-            o = np.repeat(g.points[u][None], len(nbr), axis=0)
-            e = ref.Edges(o, (g.points[nbr] - o) / lengths[:, None], lengths, sipp.profiles_from(u))
-            steps = np.ceil(e.table.duration * 1.0 / 0.3).astype(float)
-            skip = np.zeros(len(nbr), dtype=bool)
-            for t_from in (0.0, 5.0, 15.0):
-                args = (
-                    e.origins, e.dirs, e.lengths, e.table.columns, steps, reach, skip, t_from,
-                    traffic.columns, traffic._tables, np.full(len(nbr), np.inf),
-                    traffic.seg_cover,
-                )  # fmt: skip
-                full = kernels.tether_pieces(*args, False)
-                kept = kernels.tether_pieces(*args, True)
-                for a, b in zip(full[:5], kept[:5], strict=True):
-                    assert np.array_equal(a, b)  # the same pieces
-                key = {(k, sg, lo, hi) for k, sg, lo, hi in zip(*full[5:], strict=True)}
-                assert all(r in key for r in zip(*kept[5:], strict=True))
-                gaps = []
-                for _, _, _, _, _, k, sg, lo, hi in (full, kept):
-                    inr = traffic.arc_times(sg, lo, hi)
-                    gaps.append(grouped_gaps(k, inr, len(full[0]), lo=0.0))
-                for a, b in zip(*gaps, strict=True):
-                    assert np.array_equal(a, b)
-                rows[False] += len(full[5])
-                rows[True] += len(kept[5])
-                pieces += len(full[0])
+    for traffic, reach, e in _tether_cases(rng, 8, 8, 0.8, 6.0, 4):
+        n = len(e.lengths)
+        steps = np.ceil(e.table.duration * 1.0 / 0.3).astype(float)
+        skip = np.zeros(n, dtype=bool)
+        for t_from in (0.0, 5.0, 15.0):
+            args = (
+                e.origins, e.dirs, e.lengths, e.table.columns, steps, reach, skip, t_from,
+                traffic.columns, traffic._tables, np.full(n, np.inf), traffic.seg_cover,
+            )  # fmt: skip
+            full = kernels.tether_pieces(*args, False)
+            kept = kernels.tether_pieces(*args, True)
+            for a, b in zip(full[:5], kept[:5], strict=True):
+                assert np.array_equal(a, b)  # the same pieces
+            key = {(k, sg, lo, hi) for k, sg, lo, hi in zip(*full[5:], strict=True)}
+            assert all(r in key for r in zip(*kept[5:], strict=True))
+            gaps = []
+            for _, _, _, _, _, k, sg, lo, hi in (full, kept):
+                inr = traffic.arc_times(sg, lo, hi)
+                gaps.append(grouped_gaps(k, inr, len(full[0]), lo=0.0))
+            for a, b in zip(*gaps, strict=True):
+                assert np.array_equal(a, b)
+            rows[False] += len(full[5])
+            rows[True] += len(kept[5])
+            pieces += len(full[0])
     assert pieces > 1000 and rows[True] < 0.9 * rows[False]
 
 
