@@ -92,6 +92,8 @@ TICK_POPS = 256
 
 #: No obstacles block communication: :attr:`planner.sight.Sight.arrays` of none.
 _NO_SIGHT = Sight.build([]).arrays
+#: No tether segments to cover (an untethered search never reads them).
+_NO_COVER = np.zeros((2, 0))
 #: An edge's merged forbidden departures as the search reads them: the edge cache's
 #: pool of interval starts and ends, and the edge's first and end rows in it.
 _Forbidden = tuple[np.ndarray, np.ndarray, int, int]
@@ -505,7 +507,7 @@ class SafeIntervalPlanner:
             2 * TETHER_MARGIN,
             self._reach,
             teth.columns,
-            teth.seg_cover,
+            teth.seg_cover if self._tethered else _NO_COVER,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
         )

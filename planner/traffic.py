@@ -140,7 +140,8 @@ class Traffic:
         got.__dict__["_seg_dirs"] = self._seg_dirs[keep]
         got.__dict__["_seg_units"] = self._seg_units[keep]
         got.__dict__["seg_leave"] = self.seg_leave[keep]
-        got.__dict__["seg_cover"] = np.ascontiguousarray(self.seg_cover[:, keep])
+        if "seg_cover" in self.__dict__:  # else the view computes its own, the same
+            got.__dict__["seg_cover"] = np.ascontiguousarray(self.seg_cover[:, keep])
         got.__dict__["_seg_box"] = self._seg_box[keep]
         got.__dict__["_fronts"] = self._fronts  # shared: indexed like the arc tables
         return got

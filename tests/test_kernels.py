@@ -10,6 +10,7 @@ from planner import kernels
 from planner.geometry import disc_chords
 from planner.intervals import grouped_gaps, grouped_merge, merge
 from planner.kernels import grouping
+from planner.traffic import Traffic
 from tests import reference as ref
 
 
@@ -293,6 +294,10 @@ def test_tether_pass_leaves_out_only_what_parked_robots_cover():
             )  # fmt: skip
             full = kernels.tether_pieces(*args, False)
             kept = kernels.tether_pieces(*args, True)
+            # a view computes the cover of its segments as the whole traffic has it
+            fresh = Traffic.from_paths(traffic.paths).after(t_from)
+            keep = traffic.seg_leave >= t_from
+            assert np.array_equal(fresh.seg_cover, traffic.seg_cover[:, keep])
             for a, b in zip(full[:5], kept[:5], strict=True):
                 assert np.array_equal(a, b)  # the same pieces
             key = {(k, sg, lo, hi) for k, sg, lo, hi in zip(*full[5:], strict=True)}
