@@ -13,7 +13,9 @@ and they may depart late without risk.
 A stop point touching an obstacle (a robot resting against it) is moved out
 onto free space by at most 5 cm (the only place the reference may step). If
 the separation at the stop points is below the nominal clearance (after a
-push, say), the clearance of this plan is reduced to what is available; if
+push, say), the clearance of this plan is reduced to what is available for
+those pairs of robots, and those robots near obstacles, only (every other
+pair and robot keeps the nominal clearance); if
 the survivors cannot stay connected (a failed robot was their only link),
 the plan is made without the connectivity constraint and that is reported.
 """
@@ -30,7 +32,7 @@ from planner.errors import PlanningFailed, Unreachable
 from planner.geometry import ConfigurationSpace, configuration_space
 from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
-from planner.problem import KinematicLimits, Problem, World
+from planner.problem import KinematicLimits, Problem, Relaxed, World
 from planner.sipp import certification_margin
 from planner.timing import Brake, brake
 
@@ -170,24 +172,33 @@ def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, l
     return out, notes
 
 
-def _usable_clearance(spaces: _Spaces, robots: list, nominal: float, headway: float) -> float:
-    """Largest clearance ≤ nominal at which every stop point is a valid start.
+def _relaxed_clearance(spaces: _Spaces, robots: list, nominal: float, headway: float) -> Relaxed:
+    """The clearances below ``nominal`` that the stop points need, per robot and pair.
+
+    A pair whose stop points are closer than the nominal clearance (and the
+    planner's certification margin, :func:`_cert_gap`) keeps what it has; a
+    robot whose stop point is closer than that to an obstacle keeps half the
+    clearance, or none (two steps, so that the robots share few configuration
+    spaces). Every other pair and robot keeps the nominal clearance.
 
     Raises:
         PlanningFailed: a stop point is in collision even with zero clearance.
     """
     stops = np.array([r.start for r in robots])
     radii = np.array([r.radius for r in robots])
-    c = nominal
+    pairs: list[tuple[str, str, float]] = []
     if len(robots) >= 2:
         iu, ju, cert = _cert_gap(robots, headway)
-        gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju]
-        c = min(c, max(0.0, float(np.min(gap - cert))))
+        gap = np.linalg.norm(stops[iu] - stops[ju], axis=1) - radii[iu] - radii[ju] - cert
+        for k in np.flatnonzero(gap < nominal).tolist():
+            pairs.append((robots[iu[k]].name, robots[ju[k]].name, max(0.0, float(gap[k]))))
+    obstacles: list[tuple[str, float]] = []
     for r in robots:
-        for trial in (c, c / 2, 0.0):
+        for trial in (nominal, nominal / 2, 0.0):
             cs = spaces(r.radius + trial)
             if float(cs.point_clearance(np.array([r.start]))[0]) > 1e-6:
-                c = trial
+                if trial < nominal:
+                    obstacles.append((r.name, trial))
                 break
         else:
             cs = spaces(r.radius)
@@ -197,7 +208,15 @@ def _usable_clearance(spaces: _Spaces, robots: list, nominal: float, headway: fl
                 f"its stop point {np.round(r.start, 3).tolist()} overlaps an obstacle or a "
                 f"failed robot ({depth:.3f} m deep)",
             )
-    return c
+    return Relaxed(tuple(obstacles), tuple(pairs))
+
+
+def _relaxed_note(relaxed: Relaxed, nominal: float) -> str:
+    """What :func:`_relaxed_clearance` relaxed, in words (for the replan's notes)."""
+    parts = [f"{n} to obstacles {c:.3f} m" for n, c in relaxed.obstacles]
+    parts += [f"{a}–{b} {c:.3f} m" for a, b, c in relaxed.pairs]
+    which = ", ".join(parts)
+    return f"clearance reduced from {nominal:g} m at the stop points, for these only: {which}"
 
 
 #: Emergency braking (a robot failed, or two robots are too close): this many times the
@@ -316,13 +335,11 @@ def replan_from_state(
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
-    c = _usable_clearance(spaces, robots, prob.settings.clearance, prob.settings.headway)
-    if c < prob.settings.clearance:
-        notes.append(
-            f"clearance reduced from {prob.settings.clearance:g} to {c:.3f} m at the stop points"
-        )
-    settings = replace(prob.settings, clearance=c, time_budget=min(prob.settings.time_budget, 10.0))
-    problem = Problem(world, tuple(robots), prob.communication, settings)
+    relaxed = _relaxed_clearance(spaces, robots, prob.settings.clearance, prob.settings.headway)
+    if relaxed:
+        notes.append(_relaxed_note(relaxed, prob.settings.clearance))
+    settings = replace(prob.settings, time_budget=min(prob.settings.time_budget, 10.0))
+    problem = Problem(world, tuple(robots), prob.communication, settings, relaxed)
     names = [r.name for r in robots]
     late = [n for n in troubled if n in names]
     # the robots in trouble cannot be relied on to leave their stop points in time

@@ -419,7 +419,7 @@ class OrderSearch(PlanImprovement):
         if got is not None:
             return got
         robots = self.problem.robots
-        clear = self.problem.settings.clearance
+        clear = self.problem.clearances()
         starts = np.array([r.start for r in robots])
         goals = np.array([r.goal for r in robots])
         radius = np.array([r.radius for r in robots])
@@ -428,7 +428,7 @@ class OrderSearch(PlanImprovement):
         on_start = np.zeros((n, n), dtype=bool)
         for j, r in enumerate(robots):
             path = self.graph(r).points[list(self.shortest_path(r).vertices)]
-            sep = radius + radius[j] + clear
+            sep = radius + radius[j] + clear[:, j]
             on_goal[:, j] = near_path(goals, path, sep)
             on_start[:, j] = near_path(starts, path, sep)
         np.fill_diagonal(on_goal, False)

@@ -134,7 +134,7 @@ class Plan:
         slack = np.inf
         if n >= 2:
             r = np.array([x.radius for x in self.robots])
-            need = r[:, None] + r[None] + self.problem.settings.clearance
+            need = r[:, None] + r[None] + self.problem.clearances([x.name for x in self.robots])
             d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
             iu = np.triu_indices(n, 1)
             slack = float((d[:, iu[0], iu[1]] - need[iu]).min())
@@ -169,6 +169,10 @@ class Plan:
     def to_json(self, sample_dt: float = 0.05) -> dict[str, Any]:
         """The plan as a ``mrpp-mj/plan/1`` document.
 
+        A replan whose problem relaxes some clearances (:class:`planner.problem.Relaxed`)
+        adds ``relaxed_clearance``: the nominal clearance, the robots' clearances to
+        obstacles and the pairs' clearances that are below it.
+
         Raises:
             InputError: ``sample_dt`` gives too many samples (:meth:`check_sample_dt`).
         """
@@ -198,7 +202,7 @@ class Plan:
                     },
                 }
             )
-        return {
+        doc = {
             "schema": PLAN_SCHEMA,
             "scenario": self.problem_name,
             "order": list(self.order),
@@ -207,6 +211,14 @@ class Plan:
             "robots": robots,
             "metrics": self.metrics(),
         }
+        relaxed = self.problem.relaxed
+        if relaxed:  # a replan's: min_separation_slack is against these
+            doc["relaxed_clearance"] = {
+                "nominal": self.problem.settings.clearance,
+                "obstacles": {n: c for n, c in relaxed.obstacles},
+                "pairs": [{"robots": [a, b], "clearance": c} for a, b, c in relaxed.pairs],
+            }
+        return doc
 
     @property
     def problem_name(self) -> str:

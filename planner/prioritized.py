@@ -179,11 +179,23 @@ class PrioritizedPlanner(OrderSearch):
     # the work clock: edge evaluations of every search so far, plus one per robot
     # re-planned (machine-independent, unlike wall time; see PlanImprovement._neighbourhoods)
     _work: int = field(default=0, repr=False)
+    _clearances: dict[str, dict[str, float]] | None = field(default=None, repr=False)
+
+    @property
+    def _clearance(self) -> dict[str, dict[str, float]]:
+        """Robot → robot → the clearance the two keep [m] (:meth:`Problem.clearances`)."""
+        if self._clearances is None:
+            names = self.problem.names
+            m = self.problem.clearances()
+            self._clearances = {
+                a: {b: float(m[i, j]) for j, b in enumerate(names)} for i, a in enumerate(names)
+            }
+        return self._clearances
 
     # -- graphs ---------------------------------------------------------------
     def inflation(self, robot: RobotSpec) -> float:
-        """Obstacle inflation for a robot: radius + clearance [m]."""
-        return robot.radius + self.problem.settings.clearance
+        """Obstacle inflation for a robot: radius + its clearance to obstacles [m]."""
+        return robot.radius + self.problem.obstacle_clearance(robot.name)
 
     def cspace(self, robot: RobotSpec) -> ConfigurationSpace:
         """Configuration space of a robot (shared by robots of equal radius)."""
@@ -491,12 +503,11 @@ class PrioritizedPlanner(OrderSearch):
             of the first robot to plan again).
         """
         spec = self.problem.robot(name)
-        c = self.problem.settings.clearance
+        clear = self._clearance[name]
         start = np.array([spec.start])
+        sep = {o: spec.radius + planned[o].radius + clear[o] for o in before}
         near = [
-            i
-            for i, o in enumerate(before)
-            if near_path(start, planned[o].waypoints, spec.radius + planned[o].radius + c)[0]
+            i for i, o in enumerate(before) if near_path(start, planned[o].waypoints, sep[o])[0]
         ]
         if not near or name in protected:
             return None, 0
@@ -548,7 +559,7 @@ class PrioritizedPlanner(OrderSearch):
             PlanningFailed: it has no plan.
         """
         prob = self.problem
-        c = prob.settings.clearance
+        clear = self._clearance[name]
         spec = prob.robot(name)
         others = [r for r in prob.robots if r.name != name]
         paths = [
@@ -556,7 +567,7 @@ class PrioritizedPlanner(OrderSearch):
             for o in others
         ]
         traffic = Traffic.from_paths(paths)
-        sep = np.array([spec.radius + o.radius + c for o in others])
+        sep = np.array([spec.radius + o.radius + clear[o.name] for o in others])
         later = np.array([o.name not in planned for o in others], dtype=bool)
         ignored = later & np.array(
             [protected is not None and o.name not in protected for o in others], dtype=bool

@@ -6,6 +6,7 @@ planner only ever sees these dataclasses.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -137,13 +138,70 @@ class World:
 
 
 @dataclass(frozen=True)
+class Relaxed:
+    """Clearances below ``planner.clearance`` for some robots and pairs only.
+
+    A replan from where the robots stopped (:mod:`mrpp_mj.replan`) needs them
+    where a stop point is closer than the clearance to an obstacle or to
+    another robot; every other robot and pair keeps the nominal clearance.
+
+    Attributes:
+        obstacles: (robot, its clearance to obstacles and the workspace edge [m]).
+        pairs: (robot a, robot b, the clearance between the two [m]).
+    """
+
+    obstacles: tuple[tuple[str, float], ...] = ()
+    pairs: tuple[tuple[str, str, float], ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.obstacles or self.pairs)
+
+
+@dataclass(frozen=True)
 class Problem:
-    """Everything the planner needs."""
+    """Everything the planner needs.
+
+    Attributes:
+        relaxed: clearances below the nominal one for a few robots and pairs (a
+            replan's; none from a scenario).
+    """
 
     world: World
     robots: tuple[RobotSpec, ...]
     communication: CommunicationSpec = field(default_factory=CommunicationSpec)
     settings: PlannerSettings = field(default_factory=PlannerSettings)
+    relaxed: Relaxed = field(default_factory=Relaxed)
+
+    def __post_init__(self) -> None:
+        names = set(self.names)
+        c = self.settings.clearance
+        for name, value in self.relaxed.obstacles:
+            if name not in names or not 0.0 <= value <= c:
+                raise ValueError(f"relaxed obstacle clearance {name}: {value} (nominal {c})")
+        for a, b, value in self.relaxed.pairs:
+            if a not in names or b not in names or a == b or not 0.0 <= value <= c:
+                raise ValueError(f"relaxed clearance {a}-{b}: {value} (nominal {c})")
+
+    def obstacle_clearance(self, name: str) -> float:
+        """The clearance robot ``name`` keeps from obstacles and the workspace edge [m]."""
+        for n, value in self.relaxed.obstacles:
+            if n == name:
+                return value
+        return self.settings.clearance
+
+    def clearances(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """(N, N) clearance kept between each pair of robots [m] (scenario order by default).
+
+        The diagonal holds the nominal clearance.
+        """
+        names = self.names if names is None else tuple(names)
+        out = np.full((len(names), len(names)), self.settings.clearance)
+        if self.relaxed.pairs:
+            at = {n: i for i, n in enumerate(names)}
+            for a, b, value in self.relaxed.pairs:
+                if a in at and b in at:
+                    out[at[a], at[b]] = out[at[b], at[a]] = value
+        return out
 
     @property
     def names(self) -> tuple[str, ...]:

@@ -101,13 +101,12 @@ def verify_samples(
     """
     out: list[str] = []
     robots = [problem.robot(n) for n in names]
-    c = problem.settings.clearance
     w, h = problem.world.size
     dt = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
     vmax = np.array([r.limits.max_velocity for r in robots])
     regions: dict[float, Any] = {}
     for i, r in enumerate(robots):
-        infl = r.radius + c
+        infl = r.radius + problem.obstacle_clearance(r.name)
         forbidden = regions.get(infl)
         if forbidden is None:
             forbidden = shapely.union_all(
@@ -175,7 +174,7 @@ def verify_samples(
     allow = (vmax[:, None] + vmax[None]) / 2 if continuous else np.zeros((n, n))
     if n >= 2:
         rad = np.array([r.radius for r in robots])
-        sep = rad[:, None] + rad[None] + c
+        sep = rad[:, None] + rad[None] + problem.clearances(names)
         # between two samples the relative position leaves the segment joining its
         # sampled values by at most (a_i + a_j) dt^2 / 8 (the interpolation error of a
         # motion whose acceleration norm is bounded)

@@ -3,6 +3,7 @@
 import itertools
 import json
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -246,7 +247,7 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
     """Stop points closer than the nominal clearance: the replan's clearance leaves the
     planner its certification margin beyond it, so the starts are valid and it plans (a
     margin of 1 mm made every such replan fail: 'start within the separation at t=0')."""
-    from mrpp_mj.replan import _Spaces, _usable_clearance
+    from mrpp_mj.replan import _relaxed_clearance, _Spaces
     from planner.prioritized import PrioritizedPlanner
     from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
 
@@ -255,16 +256,82 @@ def test_replanning_clearance_keeps_the_planners_certification_margin():
         RobotSpec("a", (4.0, 3.0), (1.0, 3.0)),
         RobotSpec("b", (4.512, 3.0), (9.0, 3.0)),  # 12 mm between the discs
     ]
-    c = _usable_clearance(_Spaces(world), robots, 0.1, 0.0)
-    assert 0.0 < c < 0.012
+    relaxed = _relaxed_clearance(_Spaces(world), robots, 0.1, 0.0)
+    assert relaxed.obstacles == () and len(relaxed.pairs) == 1
+    a, b, c = relaxed.pairs[0]
+    assert (a, b) == ("a", "b") and 0.0 < c < 0.012
     prob = Problem(
         world,
         tuple(robots),
         CommunicationSpec(range=8.0),
-        PlannerSettings(clearance=c, connectivity=False),
+        PlannerSettings(clearance=0.1, connectivity=False),
+        relaxed,
     )
     plan = PrioritizedPlanner(prob).plan()
     assert {r.name for r in plan.robots} == {"a", "b"}
+
+
+def test_replanning_relaxes_the_clearance_of_the_close_pairs_and_robots_only():
+    """Before, one pair stopped 12 mm apart (or one robot 7 cm from an obstacle) cut the
+    clearance of the whole replan, every robot and pair. Now only that pair keeps what it
+    has, and that robot half the clearance to obstacles: the robots crossing the pair's way
+    and passing round the same obstacle keep the nominal 0.1 m from both (with the whole
+    plan's clearance cut to the pair's, c and b came within 0.081 m, c and e within
+    0.051 m, and e within 0.02 m of the box)."""
+    from mrpp_mj.replan import _relaxed_clearance, _Spaces
+    from planner.problem import (
+        CommunicationSpec,
+        PlannerSettings,
+        Problem,
+        Relaxed,
+        RobotSpec,
+        World,
+    )
+    from planner.verify import verify_plan
+
+    box = np.array([[4.0, 0.0], [6.0, 0.0], [6.0, 1.6], [4.0, 1.6]])
+    world = World((10.0, 6.0), (box,))
+    robots = [
+        RobotSpec("a", (4.0, 3.0), (1.0, 3.0)),
+        RobotSpec("b", (4.512, 3.0), (9.0, 3.0)),  # 12 mm between the discs
+        RobotSpec("c", (6.0, 5.0), (6.0, 2.1)),  # crosses b's way, ends beside the box
+        RobotSpec("d", (6.32, 1.0), (2.0, 2.3)),  # 7 cm from the box's side
+        RobotSpec("e", (2.5, 0.6), (7.0, 2.2)),  # round the box's corner
+    ]
+    relaxed = _relaxed_clearance(_Spaces(world), robots, 0.1, 0.0)
+    assert relaxed.obstacles == (("d", 0.05),)
+    assert [p[:2] for p in relaxed.pairs] == [("a", "b")] and 0.0 < relaxed.pairs[0][2] < 0.012
+    settings = PlannerSettings(clearance=0.1, connectivity=False)
+    prob = Problem(world, tuple(robots), CommunicationSpec(range=12.0), settings, relaxed)
+    assert prob.obstacle_clearance("d") == 0.05 and prob.obstacle_clearance("c") == 0.1
+    m = prob.clearances()
+    assert m[0, 1] == m[1, 0] == relaxed.pairs[0][2] and (m[2:, :] == 0.1).all()
+    plan = PrioritizedPlanner(prob).plan()
+    assert verify_plan(plan).ok
+    t = plan.time_grid(0.005)
+    pos = {r.name: r.motion.position(t) for r in plan.robots}
+    gap = {
+        (x, y): np.linalg.norm(pos[x] - pos[y], axis=1).min() - 0.5
+        for x, y in itertools.combinations("abcde", 2)
+    }
+    assert gap[("a", "b")] < 0.012  # they start that close
+    assert min(v for k, v in gap.items() if k != ("a", "b")) >= 0.1 - 1e-6
+    # e passes the box's corner with the nominal clearance: its graph is not d's
+    inflated = PrioritizedPlanner(prob).cspace(robots[4])
+    assert inflated.point_clearance(pos["e"]).min() >= -1e-6
+    # the plan file says what was relaxed, and its slack is against that
+    doc = plan.to_json()
+    assert doc["relaxed_clearance"] == {
+        "nominal": 0.1,
+        "obstacles": {"d": 0.05},
+        "pairs": [{"robots": ["a", "b"], "clearance": relaxed.pairs[0][2]}],
+    }
+    assert doc["metrics"]["min_separation_slack"] >= -1e-6
+    # without the relaxation the same plan breaks the clearance at the start
+    strict = Problem(world, tuple(robots), CommunicationSpec(range=12.0), settings)
+    assert not verify_plan(replace(plan, problem=strict)).ok
+    with pytest.raises(ValueError, match="relaxed clearance a-b"):
+        Problem(world, tuple(robots), settings=settings, relaxed=Relaxed(pairs=(("a", "b", 0.2),)))
 
 
 def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
@@ -414,7 +481,7 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     """Found by fuzzing: after a collision two robots touch (1 cm deep), no start is valid
     at any clearance, and every replan failed until the mission gave up. They are moved
     apart along their centre line, half the shortfall each (at most 5 cm), and it plans."""
-    from mrpp_mj.replan import _nudge_apart, _Spaces, _usable_clearance
+    from mrpp_mj.replan import _nudge_apart, _relaxed_clearance, _Spaces
     from planner.prioritized import PrioritizedPlanner
     from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
 
@@ -430,9 +497,10 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     a, b = np.array(moved[0].start), np.array(moved[1].start)
     assert np.isclose(a[1], 3.0) and np.isclose(b[1], 3.0) and a[0] < 4.0 < 4.49 < b[0]
     assert (4.0 - a[0]) == pytest.approx(b[0] - 4.49) and 4.0 - a[0] <= 0.05
-    c = _usable_clearance(_Spaces(world), moved, 0.1, 0.0)
-    settings = PlannerSettings(clearance=c, connectivity=False)
-    plan = PrioritizedPlanner(Problem(world, tuple(moved), CommunicationSpec(), settings)).plan()
+    relaxed = _relaxed_clearance(_Spaces(world), moved, 0.1, 0.0)
+    settings = PlannerSettings(clearance=0.1, connectivity=False)
+    prob = Problem(world, tuple(moved), CommunicationSpec(), settings, relaxed)
+    plan = PrioritizedPlanner(prob).plan()
     assert len(plan.robots) == 3
     # 12 cm deep is more than two nudges: left as it is (the replan then fails and holds)
     deep = [robots[0], RobotSpec("b", (4.38, 3.0), (9.0, 3.0))]
