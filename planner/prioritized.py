@@ -117,9 +117,12 @@ RETRY_EVALUATIONS = 10_000
 #: protected), every search of a robot gives up after this many edge evaluations: its
 #: failure only sends the order to the fallback (its start protected, or every start),
 #: which then searches it again without the limit. Searches that succeed in a lazy try
-#: took up to 44 000 evaluations on 50 robots (seeds 500-509); those that fail explore
+#: took up to 51 000 evaluations on 50 robots (seeds 500-519); those that fail explore
 #: the whole graph, up to 127 000 (seed 507's r41: 4.8 s with the few tethers, 11.7 s
-#: with all 41).
+#: with all 41). A search that stops at the limit ends the robot's lazy try: the passes
+#: after it (more rings, all tethers) are left to the fallback too (seed 507's r41 tried
+#: three more, 5.8 s; the fallback then planned it with the same rings and tethers in
+#: 41 000).
 LAZY_EVALUATIONS = 60_000
 
 
@@ -666,9 +669,13 @@ class PrioritizedPlanner(OrderSearch):
                     break  # the rings gave nothing earlier: keep the late plan
                 if isinstance(err, OutOfTime):
                     raise  # not a failure of this robot: the budget ended
-                capped |= cap_binds and isinstance(err, SearchGaveUp)
                 if failure is None or not isinstance(err, SearchGaveUp):
                     failure = err  # the reason told is a proof over a graph when there is one
+                if cap_binds and isinstance(err, SearchGaveUp):
+                    # stopped at the lazy try's limit: the fallback searches the robot again
+                    # without it, so the passes after this one are not tried here
+                    capped = True
+                    break
                 continue
             finally:
                 evaluations += sipp.edge_evaluations

@@ -1216,7 +1216,9 @@ def test_a_lazy_try_gives_up_at_its_effort_limit_and_the_fallback_searches_fully
     start protected, searches again without the limit): with a limit of one evaluation
     every lazy search round the wall gives up, and the order plans as revised
     prioritised planning does, the same motions. The first robot's lazy failure, with
-    nothing planned before it, is not taken for its failure with every start protected."""
+    nothing planned before it, is not taken for its failure with every start protected.
+    The first search that stops at the limit ends the robot's lazy try: the passes after
+    it are the fallback's (seed 507 of the 50-robot bench spent 5.8 s on three more)."""
     from planner import prioritized
 
     wall = [(5.5, 2.0), (6.5, 2.0), (6.5, 6.0), (5.5, 6.0)]
@@ -1225,8 +1227,17 @@ def test_a_lazy_try_gives_up_at_its_effort_limit_and_the_fallback_searches_fully
     lazy = PrioritizedPlanner(_problem(robots, [wall])).plan_order(("a", "b"))
     assert lazy.info["protected_starts"] == []
     monkeypatch.setattr(prioritized, "LAZY_EVALUATIONS", 1)
+    limits: list[float] = []
+    search = prioritized.SafeIntervalPlanner.plan
+
+    def counted(self, *args, **kw):
+        limits.append(kw["max_evaluations"])
+        return search(self, *args, **kw)
+
+    monkeypatch.setattr(prioritized.SafeIntervalPlanner, "plan", counted)
     pl = PrioritizedPlanner(_problem(robots, [wall]))
     capped = pl.plan_order(("a", "b"))
+    assert limits.count(1) == 1 and limits[0] == 1  # then a's searches without the limit
     _check(capped)
     assert capped.info["protected_starts"] == "all"
     for x, y in zip(capped.robots, every.robots, strict=True):
