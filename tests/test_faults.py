@@ -334,6 +334,35 @@ def test_replanning_relaxes_the_clearance_of_the_close_pairs_and_robots_only():
         Problem(world, tuple(robots), settings=settings, relaxed=Relaxed(pairs=(("a", "b", 0.2),)))
 
 
+def test_a_robot_failure_beside_an_obstacle_relaxes_one_robots_clearance(tmp_path):
+    """Fuzz seed 133: r5 fails at 8.06 s and r2 brakes to a stop 5-10 cm from an
+    obstacle. The replan keeps half the clearance between r2 and the obstacles only (it
+    cut every robot's clearance, to obstacles and to each other, to 0.05 m before); the
+    plan file records it, and its separation slack is against the nominal clearance."""
+    sc = parse_scenario(
+        fuzz_team(
+            "fuzz-133",
+            (12, 133),
+            (6, 136),
+            model="holonomic",
+            communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
+            planner={"connectivity": True, "time_budget": 3.0},
+            faults=[{"kind": "robot_failure", "robot": "r5", "at": 8.06}],
+        )
+    )
+    mission = run_mission(sc, tmp_path)
+    assert mission.success and mission.summary["collisions"] == 0
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    (replan,) = [e for e in events if e["kind"] == "replan"]
+    assert replan["notes"] == [
+        "clearance reduced from 0.1 m at the stop points, for these only: r2 to obstacles 0.050 m"
+    ]
+    doc = json.loads((tmp_path / "plan_1.json").read_text())
+    assert doc["relaxed_clearance"] == {"nominal": 0.1, "obstacles": {"r2": 0.05}, "pairs": []}
+    assert doc["metrics"]["min_separation_slack"] >= 0.0
+    assert "relaxed_clearance" not in json.loads((tmp_path / "plan_0.json").read_text())
+
+
 def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     """Found by fuzzing (6 robots, r6 stalled 7.7 s while r1's plan passes where r6 should
     have gone on): the predicted-separation trigger fires while r6 is 0.1 m off its
