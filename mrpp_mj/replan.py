@@ -448,4 +448,49 @@ def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.n
     for i, b in brakes.items():
         p, v, a = b.state(t - t_now)
         out_pos[:, i], out_vel[:, i], out_acc[:, i] = p, v, a
+    _stop_short(out_pos, out_vel, out_acc, np.array([r.radius for r in prob.robots]))
     return out_pos, out_vel, out_acc, yaw, np.zeros((len(t), n))
+
+
+#: A held robot's reference stops this far short of touching another robot [m].
+CONTACT_MARGIN = 0.02
+
+
+def _stop_short(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, radii: np.ndarray) -> None:
+    """Cut each robot's hold reference where it would come to touch another robot (in place).
+
+    From the first row where a robot is within :data:`CONTACT_MARGIN` of touching
+    another one while it closes in on it, its reference stays there at rest. A
+    robot pushed towards another stops no sooner (its brake already asks for the
+    emergency limits), but once the contact has stopped it, its reference no
+    longer drives it on into the other robot until it has come to rest (fuzz seed
+    321: a 3.9 m/s push, and a brake of 1.5 m through the other robot).
+
+    Args:
+        pos: (T, N, 2) the hold reference's positions, row 0 now.
+        vel: (T, N, 2) its velocities.
+        acc: (T, N, 2) its accelerations.
+        radii: (N,) the robots' radii.
+    """
+    n = pos.shape[1]
+    if n < 2:
+        return
+    need = radii[:, None] + radii[None] + CONTACT_MARGIN
+    np.fill_diagonal(need, -np.inf)
+    stopped = np.zeros(n, dtype=bool)
+    prev = None
+    for k in range(len(pos)):
+        rel = pos[k][:, None] - pos[k][None]  # (N, N, 2): i minus j
+        d = np.linalg.norm(rel, axis=-1)
+        if prev is None:
+            closing = np.einsum("ijk,ijk->ij", rel, vel[k][:, None] - vel[k][None]) < 0.0
+        else:
+            closing = d < prev
+        hit = ((d < need) & closing).any(axis=1) & ~stopped
+        if hit.any():
+            pos[k:, hit] = pos[k, hit]
+            vel[k:, hit] = 0.0
+            acc[k:, hit] = 0.0
+            stopped |= hit
+            d = np.linalg.norm(pos[k][:, None] - pos[k][None], axis=-1)
+        prev = d

@@ -363,6 +363,57 @@ def test_a_robot_failure_beside_an_obstacle_relaxes_one_robots_clearance(tmp_pat
     assert "relaxed_clearance" not in json.loads((tmp_path / "plan_0.json").read_text())
 
 
+def test_a_held_robot_stops_short_of_the_robot_it_was_pushed_towards():
+    """A hold brakes every robot from its measured state; a robot pushed towards another
+    brakes through it (1.5 m from 3 m/s). Its reference now stops 2 cm short of touching
+    the other, so that, once the contact has stopped it, it does not go on pressing into
+    it; a robot moving away, and one at rest, keep their brakes."""
+    from mrpp_mj.replan import CONTACT_MARGIN, _stop_short
+    from planner.problem import KinematicLimits
+    from planner.timing import brake
+
+    lim = KinematicLimits(1.0, 3.0, 6.0)
+    t = np.arange(0.0, 2.0, 0.005)
+    starts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 3.0]])
+    vels = np.array([[3.0, 0.0], [0.0, 0.0], [-1.0, 0.0]])  # a towards b; c away from both
+    pos, vel, acc = (np.zeros((len(t), 3, 2)) for _ in range(3))
+    for i in range(3):
+        pos[:, i], vel[:, i], acc[:, i] = brake(starts[i], vels[i], np.zeros(2), lim).state(t)
+    before = pos.copy()
+    assert np.linalg.norm(before[-1, 0] - before[-1, 1]) < 0.5  # the brake runs through b
+    _stop_short(pos, vel, acc, np.full(3, 0.25))
+    gap = np.linalg.norm(pos[:, 0] - pos[:, 1], axis=1)
+    assert gap.min() >= 0.5 + CONTACT_MARGIN - 3.0 * 0.005  # one row of a's motion at most
+    k = int(np.argmax(np.all(vel[:, 0] == 0.0, axis=1)))
+    assert 0 < k and np.array_equal(pos[k:, 0], np.broadcast_to(pos[k, 0], pos[k:, 0].shape))
+    assert np.array_equal(pos[:k, 0], before[:k, 0])  # the same brake until then
+    assert np.array_equal(pos[:, 1:], before[:, 1:])
+
+
+def test_a_push_into_another_robot_is_held_without_pressing_on(tmp_path):
+    """Fuzz seed 321: r2, pushed at 3.9 m/s, hits r5 0.15 s later; the replan fails
+    (their stop points overlap) and the team holds. The hold's reference drove r2 on
+    into r5 (26 contacts until the next replan); now it stops short of r5, and the
+    one contact the push made is the only one."""
+    sc = parse_scenario(
+        fuzz_team(
+            "fuzz-321",
+            (4, 321),
+            (5, 324),
+            model="diff_drive",
+            communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
+            planner={"connectivity": False, "time_budget": 3.0},
+            faults=[{"kind": "push", "robot": "r2", "at": 9.36, "impulse": [36.5, -12.7]}],
+        )
+    )
+    mission = run_mission(sc, tmp_path)
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    contacts = [e for e in events if e["kind"] == "collision"]
+    assert [e["robots"] for e in contacts] == [["r2", "r5"]]
+    assert any(e["kind"] == "replan_failed" and e["action"] == "hold" for e in events)
+    assert mission.summary["collisions"] == 1
+
+
 def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     """Found by fuzzing (6 robots, r6 stalled 7.7 s while r1's plan passes where r6 should
     have gone on): the predicted-separation trigger fires while r6 is 0.1 m off its
