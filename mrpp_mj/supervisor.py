@@ -39,7 +39,10 @@ COAST_SPEED = 0.02
 COAST_WAIT = 10.0
 #: Step of the predicted-separation trigger over the monitor's horizon [s].
 CONFLICT_DT = 0.1
-#: A robot faster than this times its speed limit (pushed) makes a replan brake urgently.
+#: A robot faster than this times its speed limit (pushed) makes a replan brake urgently,
+#: and the replan waits, as for a coasting robot, until that robot is at rest: where a
+#: pushed robot stops is up to its drive too (fuzz seed 391: a diff-drive robot pushed at
+#: 4.4 m/s stopped 1.1 m beyond its brake's stop point, where the replan began).
 OVERSPEED = 1.2
 
 
@@ -286,6 +289,7 @@ class Supervisor:
         self._last_replan = -np.inf
         self._attempts = 0
         self._coast_since: float | None = None  # when a replan began to wait for coasting
+        self._coasting = np.zeros(self.team.size, dtype=bool)  # the robots it waits for
         self._off_goal_since = None
         self._last_progress = np.zeros(self.team.size)
         #: every robot made progress at this time (applied to _last_progress when read)
@@ -489,16 +493,23 @@ class Supervisor:
         )
 
     def _wait_for_coasting(self, t: float, reason: str, urgent: bool) -> bool:
-        """Whether the replan waits for stalled robots to come to rest (see COAST_SPEED).
+        """Whether the replan waits for stalled or pushed robots to come to rest.
 
-        The first time, every robot brakes to rest and holds; the triggers stay pending and
-        the replan runs at the first monitor tick with no robot coasting (or after
-        COAST_WAIT). A replan from a coasting robot's brake point plans the others past a
-        place it overshoots (1 m of coasting from 1 m/s with the holonomic drive's losses).
+        (See COAST_SPEED and OVERSPEED.) The first time, every robot brakes to rest and
+        holds; the triggers stay pending and the replan runs at the first monitor tick
+        with none of the robots it waits for moving (or after COAST_WAIT). A replan from
+        a coasting robot's brake point plans the others past a place it overshoots (1 m
+        of coasting from 1 m/s with the holonomic drive's losses), and a pushed robot
+        may not stop where its brake does either.
         """
         vel = self.data.qvel[self.team.vxy]
         speed2 = np.einsum("ij,ij->i", vel, vel)
-        coasting = self.faults.alive & self.faults.stalled & (speed2 > COAST_SPEED**2)
+        vmax = np.array([r.limits.max_velocity for r in self.world.scenario.problem.robots])
+        # stalled robots, pushed ones, and those it waits for already, until at rest
+        waited = self.faults.stalled | (speed2 > (OVERSPEED * vmax) ** 2)
+        if self._coast_since is not None:
+            waited |= self._coasting
+        coasting = self.faults.alive & waited & (speed2 > COAST_SPEED**2)
         if not coasting.any() or (
             self._coast_since is not None and t - self._coast_since >= COAST_WAIT
         ):
@@ -506,9 +517,17 @@ class Supervisor:
             return False
         if self._coast_since is None:
             self._coast_since = t
+            self._coasting = coasting
             names = [n for n, c in zip(self.team.names, coasting, strict=True) if c]
             self.events.log(t, "replan_deferred", reason=reason, coasting=names, action="hold")
             self._splice(hold_rows(self._as_executor(), self.tick, urgent))
+        else:
+            # a robot that cannot follow its brake (a pushed diff-drive robot skids on) is
+            # not pulled back to it: the hold is made again from where the robots are
+            pos = self.data.qpos[self.team.qxy]
+            dev = np.linalg.norm(pos - self.ref.positions_at(np.array([self.tick]))[0], axis=1)
+            if np.any(self.faults.alive & ~self.faults.stalled & (dev > ON_TRACK)):
+                self._splice(hold_rows(self._as_executor(), self.tick, urgent))
         return True
 
     def _splice(self, rows: tuple[np.ndarray, ...]) -> None:

@@ -391,10 +391,11 @@ def test_a_held_robot_stops_short_of_the_robot_it_was_pushed_towards():
 
 
 def test_a_push_into_another_robot_is_held_without_pressing_on(tmp_path):
-    """Fuzz seed 321: r2, pushed at 3.9 m/s, hits r5 0.15 s later; the replan fails
-    (their stop points overlap) and the team holds. The hold's reference drove r2 on
-    into r5 (26 contacts until the next replan); now it stops short of r5, and the
-    one contact the push made is the only one."""
+    """Fuzz seed 321: r2, pushed at 3.9 m/s, hits r5 0.15 s later. The replan failed
+    (their stop points overlapped) and the team held; the hold's reference drove r2 on
+    into r5 (26 contacts until the next replan). Now the hold stops short of r5 (and
+    the replan waits for the pushed robot to come to rest, the hold made again from
+    where the robots are): the one contact the push made is the only one."""
     sc = parse_scenario(
         fuzz_team(
             "fuzz-321",
@@ -410,8 +411,37 @@ def test_a_push_into_another_robot_is_held_without_pressing_on(tmp_path):
     events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     contacts = [e for e in events if e["kind"] == "collision"]
     assert [e["robots"] for e in contacts] == [["r2", "r5"]]
-    assert any(e["kind"] == "replan_failed" and e["action"] == "hold" for e in events)
+    holds = [e for e in events if e["kind"] in ("replan_failed", "replan_deferred")]
+    assert holds and all(e["action"] == "hold" for e in holds)
     assert mission.summary["collisions"] == 1
+
+
+def test_a_pushed_robot_is_waited_for_and_not_pulled_back_to_its_brake(tmp_path):
+    """Fuzz seed 391: a diff-drive robot pushed at 4.4 m/s skids 1.1 m past its brake's
+    stop point. The replan planned from that point at once, and the robot, driven back
+    towards it, scraped along an obstacle (14 contacts). Now the replan waits, as for a
+    coasting robot, until the pushed robot is at rest, and while it waits the hold is
+    made again from where the robots are whenever one is off it: two contacts (the
+    skid's), and the robot never more than 0.35 m off its reference."""
+    sc = parse_scenario(
+        fuzz_team(
+            "fuzz-391",
+            (12, 391),
+            (6, 394),
+            model="diff_drive",
+            communication={"range": 10.0},
+            planner={"connectivity": False, "time_budget": 3.0},
+            faults=[{"kind": "push", "robot": "r1", "at": 16.66, "impulse": [-28.2, 33.6]}],
+        )
+    )
+    mission = run_mission(sc, tmp_path)
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    deferred = [e for e in events if e["kind"] == "replan_deferred"]
+    assert [e["coasting"] for e in deferred] == [["r1"]]
+    (replan,) = [e for e in events if e["kind"] == "replan"]
+    assert replan["t"] > deferred[0]["t"] + 1.0  # at rest first
+    assert 1 <= mission.summary["collisions"] <= 2
+    assert mission.summary["max_tracking_error"] < 0.35
 
 
 def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
@@ -528,10 +558,12 @@ def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
 
 
 def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
-    """Found by fuzzing: r2 (diff-drive) is pushed after it has arrived; its replan ends
+    """Found by fuzzing: r2 (diff-drive) is pushed after it has arrived; its replan ended
     with it 0.075 m from its goal: on track (within 0.1 m of the reference), so no trigger
     fired, and it cannot move sideways, so the run timed out at max_time. Now, at rest off
-    its goal once the plan is over, it is replanned after stall_time."""
+    its goal once the plan is over, it is replanned after stall_time. (That push, 3.2 m/s,
+    is now waited for until r2 is at rest, and its replan ends at the goal; this push,
+    1.1 m/s, leaves it 0.05 m beside its goal without any replan.)"""
     sc = parse_scenario(
         fuzz_team(
             "pushed-beside-its-goal",
@@ -543,7 +575,7 @@ def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
             simulation={"max_time": 60},
             faults=[
                 {"kind": "push", "robot": "r1", "at": 1.77, "impulse": [27.7, 19.6]},
-                {"kind": "push", "robot": "r2", "at": 16.3, "impulse": [13.3, 29.5]},
+                {"kind": "push", "robot": "r2", "at": 16.3, "impulse": [5.0, 10.0]},
             ],
         )
     )
@@ -591,23 +623,25 @@ def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
     """Found by fuzzing (seed 227): a 5.2 m/s push threw a diff-drive robot on its back;
     lying there it drove away from every new reference until the mission gave up.
     Now a robot whose up axis tilts more than 60° fails: it becomes an obstacle and
-    the others finish."""
-    sc = parse_scenario(
-        {
-            "name": "tip",
-            "workspace": {"size": [16.0, 10.0]},
-            "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
-            "robots": [
-                {"name": "a", "start": [2.0, 3.0], "goal": [14.0, 3.0]},
-                {"name": "b", "start": [2.0, 6.0], "goal": [14.0, 6.0]},
-            ],
-            "communication": {"range": 8.0},
-            "planner": {"connectivity": False},
-            "simulation": {"max_time": 40},
-            "faults": [{"kind": "push", "robot": "b", "at": 4.0, "impulse": [38.5, 35.0]}],
-        }
-    )
-    mission = run_mission(sc, tmp_path)
+    the others finish. (Since the replan waits for a pushed robot to come to rest, its
+    hold made again from where it is, that push no longer tips it: this one is 6.7 m/s.)"""
+    doc = {
+        "name": "tip",
+        "workspace": {"size": [16.0, 10.0]},
+        "robot_defaults": {"model": "diff_drive", "max_velocity": 1.0},
+        "robots": [
+            {"name": "a", "start": [2.0, 3.0], "goal": [14.0, 3.0]},
+            {"name": "b", "start": [2.0, 6.0], "goal": [14.0, 6.0]},
+        ],
+        "communication": {"range": 8.0},
+        "planner": {"connectivity": False},
+        "simulation": {"max_time": 40},
+        "faults": [{"kind": "push", "robot": "b", "at": 4.0, "impulse": [38.5, 35.0]}],
+    }
+    upright = run_mission(parse_scenario(doc), tmp_path / "upright").summary
+    assert upright["success"] and upright["failed_robots"] == [] and upright["collisions"] == 0
+    doc["faults"][0]["impulse"] = [50.0, 45.0]
+    mission = run_mission(parse_scenario(doc), tmp_path)
     s = mission.summary
     assert mission.success, s["reason"]
     assert s["failed_robots"] == ["b"] and s["collisions"] == 0
