@@ -17,6 +17,19 @@ from planner.prioritized import PrioritizedPlanner
 
 from .conftest import fuzz_team
 
+
+def _events(run_dir):
+    """The run directory's events, in order."""
+    return [json.loads(x) for x in (run_dir / "events.jsonl").read_text().splitlines()]
+
+
+def _fuzz_mission(run_dir, name, obstacles, robots, model, faults, **sections):
+    """Run a ``bench/fuzz.py``-like team (:func:`fuzz_team`): (the mission, its events)."""
+    sc = parse_scenario(fuzz_team(name, obstacles, robots, model=model, faults=faults, **sections))
+    mission = run_mission(sc, run_dir)
+    return mission, _events(run_dir)
+
+
 FAULT_SCENARIOS = sorted(n for n in bundled_scenarios() if n.startswith("faults-"))
 
 
@@ -41,7 +54,7 @@ def test_fault_scenarios_complete_without_collisions(scenario, model, tmp_path):
     for name, r in s["robots"].items():
         if not r["failed"]:
             assert r["final_error"] <= 0.05, name
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     kinds = [e["kind"] for e in events]
     assert "fault" in kinds
     # the team is connected again within a bounded time after every fault
@@ -139,7 +152,7 @@ def test_a_lost_packet_is_not_a_lost_link(timeout, tmp_path):
     sc = load_scenario("paper-s1")
     comm = replace(sc.problem.communication, dropout=0.1, link_timeout=timeout)
     mission = run_mission(replace(sc, problem=replace(sc.problem, communication=comm)), tmp_path)
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     lost = sum(e["kind"] == "connectivity_lost" for e in events)
     if timeout == 0.0:
         assert not mission.success and "gave up" in mission.summary["reason"]
@@ -162,7 +175,7 @@ def test_without_connectivity_a_low_lambda2_is_logged_but_no_trigger(tmp_path):
     settings = replace(sc.problem.settings, connectivity=False)
     prob = replace(sc.problem, communication=comm, settings=settings)
     mission = run_mission(replace(sc, problem=prob), tmp_path)
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     assert sum(e["kind"] == "connectivity_lost" for e in events) > 20
     assert not [e for e in events if e["kind"] == "trigger" and "λ₂" in e["reason"]]
     assert mission.success, mission.summary["reason"]
@@ -339,20 +352,17 @@ def test_a_robot_failure_beside_an_obstacle_relaxes_one_robots_clearance(tmp_pat
     obstacle. The replan keeps half the clearance between r2 and the obstacles only (it
     cut every robot's clearance, to obstacles and to each other, to 0.05 m before); the
     plan file records it, and its separation slack is against the nominal clearance."""
-    sc = parse_scenario(
-        fuzz_team(
-            "fuzz-133",
-            (12, 133),
-            (6, 136),
-            model="holonomic",
-            communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
-            planner={"connectivity": True, "time_budget": 3.0},
-            faults=[{"kind": "robot_failure", "robot": "r5", "at": 8.06}],
-        )
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-133",
+        (12, 133),
+        (6, 136),
+        "holonomic",
+        [{"kind": "robot_failure", "robot": "r5", "at": 8.06}],
+        communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
+        planner={"connectivity": True, "time_budget": 3.0},
     )
-    mission = run_mission(sc, tmp_path)
     assert mission.success and mission.summary["collisions"] == 0
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     (replan,) = [e for e in events if e["kind"] == "replan"]
     assert replan["notes"] == [
         "clearance reduced from 0.1 m at the stop points, for these only: r2 to obstacles 0.050 m"
@@ -396,19 +406,16 @@ def test_a_push_into_another_robot_is_held_without_pressing_on(tmp_path):
     into r5 (26 contacts until the next replan). Now the hold stops short of r5 (and
     the replan waits for the pushed robot to come to rest, the hold made again from
     where the robots are): the one contact the push made is the only one."""
-    sc = parse_scenario(
-        fuzz_team(
-            "fuzz-321",
-            (4, 321),
-            (5, 324),
-            model="diff_drive",
-            communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
-            planner={"connectivity": False, "time_budget": 3.0},
-            faults=[{"kind": "push", "robot": "r2", "at": 9.36, "impulse": [36.5, -12.7]}],
-        )
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-321",
+        (4, 321),
+        (5, 324),
+        "diff_drive",
+        [{"kind": "push", "robot": "r2", "at": 9.36, "impulse": [36.5, -12.7]}],
+        communication={"range": 4.0, "range_noise": 0.05, "dropout": 0.1},
+        planner={"connectivity": False, "time_budget": 3.0},
     )
-    mission = run_mission(sc, tmp_path)
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     contacts = [e for e in events if e["kind"] == "collision"]
     assert [e["robots"] for e in contacts] == [["r2", "r5"]]
     holds = [e for e in events if e["kind"] in ("replan_failed", "replan_deferred")]
@@ -423,19 +430,16 @@ def test_a_pushed_robot_is_waited_for_and_not_pulled_back_to_its_brake(tmp_path)
     coasting robot, until the pushed robot is at rest, and while it waits the hold is
     made again from where the robots are whenever one is off it: two contacts (the
     skid's), and the robot never more than 0.35 m off its reference."""
-    sc = parse_scenario(
-        fuzz_team(
-            "fuzz-391",
-            (12, 391),
-            (6, 394),
-            model="diff_drive",
-            communication={"range": 10.0},
-            planner={"connectivity": False, "time_budget": 3.0},
-            faults=[{"kind": "push", "robot": "r1", "at": 16.66, "impulse": [-28.2, 33.6]}],
-        )
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-391",
+        (12, 391),
+        (6, 394),
+        "diff_drive",
+        [{"kind": "push", "robot": "r1", "at": 16.66, "impulse": [-28.2, 33.6]}],
+        communication={"range": 10.0},
+        planner={"connectivity": False, "time_budget": 3.0},
     )
-    mission = run_mission(sc, tmp_path)
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     deferred = [e for e in events if e["kind"] == "replan_deferred"]
     assert [e["coasting"] for e in deferred] == [["r1"]]
     (replan,) = [e for e in events if e["kind"] == "replan"]
@@ -465,7 +469,7 @@ def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
     assert mission.summary["collisions"] == 0
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     predicted = [e for e in events if e["kind"] == "trigger" and "predicted within" in e["reason"]]
     assert predicted and "r6 is off its reference" in predicted[0]["reason"]
     assert predicted[0]["t"] < 8.0  # long before the 0.3 m tracking trigger would fire
@@ -502,7 +506,7 @@ def test_a_stalled_robot_is_never_planned_to_move(tmp_path):
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
     assert mission.summary["collisions"] == 0
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     stall_end = {e["robots"][0]: e["t"] for e in events if e["kind"] == "fault_end"}
     for e in events:
         if e["kind"] == "replan" and e["t"] < stall_end["r1"]:
@@ -551,7 +555,7 @@ def test_a_failure_that_cuts_a_goal_off_ends_the_mission_at_once(tmp_path):
     # as deep as measured in the simulation, where the robot lags its plan a little
     assert said and 0.0 < float(said[1]) < depth + 0.05
     assert f"failed robots, now obstacles: {failed}" in s["reason"]
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     ends = [e for e in events if e["kind"] == "replan_failed"]
     assert len(ends) == 1 and ends[0]["action"] == "end" and ends[0]["t"] < at + 0.74
     assert (tmp_path / "summary.json").exists()
@@ -582,7 +586,7 @@ def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
     assert mission.summary["robots"]["r2"]["final_error"] <= 0.05
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     assert any(
         e["kind"] == "replan" and "r2 stopped" in e["reason"] and "from its goal" in e["reason"]
         for e in events
@@ -645,7 +649,7 @@ def test_a_diff_drive_robot_that_tips_over_fails_and_is_planned_round(tmp_path):
     s = mission.summary
     assert mission.success, s["reason"]
     assert s["failed_robots"] == ["b"] and s["collisions"] == 0
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     tipped = [e for e in events if e["kind"] == "tipped_over"]
     assert len(tipped) == 1 and tipped[0]["robots"] == ["b"] and tipped[0]["up"] < 0.5
     after = [e for e in events if e["kind"] == "replan" and e["t"] >= tipped[0]["t"]]
@@ -764,7 +768,7 @@ def test_a_robot_failure_replans_at_once(tmp_path):
     mission = run_mission(sc, tmp_path)
     assert mission.success, mission.summary["reason"]
     assert mission.summary["collisions"] == 0
-    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    events = _events(tmp_path)
     replans = [e for e in events if e["kind"] == "replan"]
     failed = next(e for e in replans if e["reason"] == "robot_failure of r3")
     before = [e for e in replans if e["t"] < failed["t"]]
