@@ -80,6 +80,9 @@ def _disc_polygon(centre: np.ndarray, radius: float) -> np.ndarray:
 #: A stop point this close to (or this deep inside) an inflated obstacle at zero
 #: clearance, e.g. a robot resting against an obstacle, is moved out onto free space [m].
 NUDGE = 0.05
+#: A held robot's reference stops this far short of touching another robot, and stop
+#: points closer than this are moved apart to it [m].
+CONTACT_MARGIN = 0.02
 
 
 class _Spaces:
@@ -134,11 +137,14 @@ def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, list[str]]:
-    """Stop points too close for any plan to start (touching), moved apart (≤ NUDGE each).
+    """Stop points too close for any plan to start, or touching, moved apart (≤ NUDGE each).
 
     Each such pair moves along the line between them, half the shortfall each, when
     both new points are free of obstacles (the reference steps there, as for
-    :func:`_nudge_free`).
+    :func:`_nudge_free`), to :data:`CONTACT_MARGIN` between the discs at least: a
+    replan from two robots touching at rest (a pushed robot waited for until at
+    rest) kept them 2 mm apart, and their controllers bumped them together again
+    and again while they waited there (fuzz seed 498: 15 contacts after the replan).
 
     Returns:
         (the robots, a note per pair moved).
@@ -151,7 +157,7 @@ def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, l
     for i, j, gap_need in zip(iu.tolist(), ju.tolist(), need.tolist(), strict=True):
         a, b = np.asarray(out[i].start), np.asarray(out[j].start)
         d = float(np.linalg.norm(b - a))
-        short = out[i].radius + out[j].radius + gap_need - d
+        short = out[i].radius + out[j].radius + max(gap_need, CONTACT_MARGIN) - d
         if short <= 0 or d < 1e-9 or short / 2 + 1e-3 > NUDGE:
             continue
         u = (b - a) / d
@@ -167,7 +173,7 @@ def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, l
             out[i], out[j] = moved
             notes.append(
                 f"{out[i].name} and {out[j].name} moved apart by {step:.3f} m each at the "
-                "stop points (closer than any plan can start)"
+                f"stop points (closer than {CONTACT_MARGIN:g} m between them)"
             )
     return out, notes
 
@@ -450,10 +456,6 @@ def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.n
         out_pos[:, i], out_vel[:, i], out_acc[:, i] = p, v, a
     _stop_short(out_pos, out_vel, out_acc, np.array([r.radius for r in prob.robots]))
     return out_pos, out_vel, out_acc, yaw, np.zeros((len(t), n))
-
-
-#: A held robot's reference stops this far short of touching another robot [m].
-CONTACT_MARGIN = 0.02
 
 
 def _stop_short(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, radii: np.ndarray) -> None:

@@ -448,6 +448,30 @@ def test_a_pushed_robot_is_waited_for_and_not_pulled_back_to_its_brake(tmp_path)
     assert mission.summary["max_tracking_error"] < 0.35
 
 
+def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
+    """Fuzz seed 498: r4 (diff-drive), pushed at 4.7 m/s, comes to rest against r3. The
+    replan, made once r4 is at rest, moved their stop points 1 mm apart and planned the
+    pair 2 mm apart, and they bumped together 15 times after it. Now their stop points
+    are moved CONTACT_MARGIN apart (the reference steps 1.1 cm each), and the only
+    contacts are the push's, before the replan."""
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-498",
+        (8, 498),
+        (6, 501),
+        "diff_drive",
+        [{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
+        communication={"range": 6.0, "dropout": 0.1},
+        planner={"connectivity": True, "time_budget": 3.0},
+    )
+    (replan,) = [e for e in events if e["kind"] == "replan"]
+    assert any("r3 and r4 moved apart" in n and "0.02 m" in n for n in replan["notes"])
+    contacts = [e for e in events if e["kind"] == "collision"]
+    assert contacts and all(e["robots"] == ["r3", "r4"] for e in contacts)
+    assert all(e["t"] < replan["t"] for e in contacts) and len(contacts) <= 3
+    assert mission.summary["collisions"] == len(contacts)
+
+
 def test_a_robot_stalled_in_the_others_way_is_waited_for_and_avoided(tmp_path):
     """Found by fuzzing (6 robots, r6 stalled 7.7 s while r1's plan passes where r6 should
     have gone on): the predicted-separation trigger fires while r6 is 0.1 m off its
@@ -596,8 +620,10 @@ def test_a_diff_drive_robot_left_beside_its_goal_is_brought_back(tmp_path):
 def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     """Found by fuzzing: after a collision two robots touch (1 cm deep), no start is valid
     at any clearance, and every replan failed until the mission gave up. They are moved
-    apart along their centre line, half the shortfall each (at most 5 cm), and it plans."""
-    from mrpp_mj.replan import _nudge_apart, _relaxed_clearance, _Spaces
+    apart along their centre line, half the shortfall each (at most 5 cm), and it plans.
+    They end CONTACT_MARGIN apart at least (2 mm before: a pair replanned from touching,
+    fuzz seed 498, bumped together again and again while it waited there)."""
+    from mrpp_mj.replan import CONTACT_MARGIN, _nudge_apart, _relaxed_clearance, _Spaces
     from planner.prioritized import PrioritizedPlanner
     from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
 
@@ -613,7 +639,9 @@ def test_robots_touching_at_their_stop_points_are_moved_apart_to_replan():
     a, b = np.array(moved[0].start), np.array(moved[1].start)
     assert np.isclose(a[1], 3.0) and np.isclose(b[1], 3.0) and a[0] < 4.0 < 4.49 < b[0]
     assert (4.0 - a[0]) == pytest.approx(b[0] - 4.49) and 4.0 - a[0] <= 0.05
+    assert b[0] - a[0] - 0.5 >= CONTACT_MARGIN
     relaxed = _relaxed_clearance(_Spaces(world), moved, 0.1, 0.0)
+    assert relaxed.pairs[0][2] >= CONTACT_MARGIN - 0.002  # less the certification margin
     settings = PlannerSettings(clearance=0.1, connectivity=False)
     prob = Problem(world, tuple(moved), CommunicationSpec(), settings, relaxed)
     plan = PrioritizedPlanner(prob).plan()
