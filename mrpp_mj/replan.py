@@ -105,8 +105,31 @@ class _Spaces:
         return cs
 
 
+#: A stop point deeper than NUDGE inside the obstacles inflated by the radius whose
+#: disc still clears every obstacle (a robot resting against a sharp corner, inside the
+#: mitred inflation's excess over the round one) is moved out by at most this [m].
+CORNER_NUDGE = 0.25
+
+
+def _disc_clear(world: World, centre: tuple[float, float], radius: float) -> bool:
+    """Whether a disc overlaps no obstacle (nor a wall) by more than 2 mm."""
+    from shapely.geometry import Point, Polygon
+
+    x, y = centre
+    w, h = world.size
+    if min(x, y, w - x, h - y) < radius - 2e-3:
+        return False
+    p = Point(centre)
+    return all(Polygon(o).distance(p) >= radius - 2e-3 for o in world.obstacles)
+
+
 def _nudge_free(spaces: _Spaces, robots: list) -> list:
-    """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE)."""
+    """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE).
+
+    Up to :data:`CORNER_NUDGE` when the robot only rests against a corner: fuzz seed
+    528, a robot pushed against an obstacle's corner rested 9.9 cm inside its mitred
+    inflation while its disc touched the obstacle, and every replan failed.
+    """
     from shapely.geometry import Point
     from shapely.ops import nearest_points
 
@@ -114,10 +137,13 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
     for r in robots:
         cs = spaces(r.radius)
         clear = float(cs.point_clearance(np.array([r.start]))[0])
-        if -NUDGE <= clear <= 1e-4:
+        limit = NUDGE
+        if -CORNER_NUDGE <= clear < -NUDGE and _disc_clear(spaces.world, r.start, r.radius):
+            limit = CORNER_NUDGE
+        if -limit <= clear <= 1e-4:
             free = cs.free.buffer(-2e-3)
             q = nearest_points(free, Point(r.start))[0]
-            if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= NUDGE + 2e-3:
+            if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= limit + 2e-3:
                 r = replace(r, start=(float(q.x), float(q.y)))
         out.append(r)
     return out

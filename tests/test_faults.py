@@ -448,6 +448,32 @@ def test_a_pushed_robot_is_waited_for_and_not_pulled_back_to_its_brake(tmp_path)
     assert mission.summary["max_tracking_error"] < 0.35
 
 
+def test_a_robot_resting_against_a_sharp_corner_is_moved_out_of_the_mitre():
+    """Fuzz seed 528: a robot pushed against an obstacle's sharp corner rests with its
+    disc touching the obstacle but 9.9 cm inside the obstacle's mitred inflation: deeper
+    than NUDGE, so its stop point stayed invalid and all ten replans failed. A stop
+    point whose disc clears every obstacle is moved out by up to CORNER_NUDGE; one
+    really inside an obstacle by 6 cm is left as it was."""
+    from shapely.geometry import Point, Polygon
+
+    from mrpp_mj.replan import CORNER_NUDGE, NUDGE, _nudge_free, _Spaces
+    from planner.problem import RobotSpec, World
+
+    spike = np.array([[4.0, 2.0], [8.0, 3.0], [4.0, 4.0]])  # a 28° corner at (8, 3)
+    world = World((12.0, 6.0), (spike,))
+    spaces = _Spaces(world)
+    touching = RobotSpec("a", (8.25, 3.0), (1.0, 1.0))  # its disc touches the corner
+    inside = RobotSpec("b", (4.0, 4.19), (1.0, 5.0))  # 6 cm into the top corner's disc
+    assert Polygon(spike).distance(Point(touching.start)) == pytest.approx(0.25)
+    depth = -spaces(0.25).point_clearance(np.array([touching.start]))[0]
+    assert NUDGE < depth < CORNER_NUDGE  # the mitre's excess
+    assert spaces(0.25).point_clearance(np.array([inside.start]))[0] < -NUDGE
+    moved, kept = _nudge_free(spaces, [touching, inside])
+    assert kept is inside
+    assert spaces(0.25).point_clearance(np.array([moved.start]))[0] > 0.0
+    assert np.hypot(*np.subtract(moved.start, touching.start)) <= CORNER_NUDGE + 2e-3
+
+
 def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
     """Fuzz seed 498: r4 (diff-drive), pushed at 4.7 m/s, comes to rest against r3. The
     replan, made once r4 is at rest, moved their stop points 1 mm apart and planned the
