@@ -501,24 +501,29 @@ def _stop_short(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, radii: np.nda
         radii: (N,) the robots' radii.
     """
     n = pos.shape[1]
-    if n < 2:
+    # only the robots whose reference moves can close in, and only while one does
+    moves = np.any(pos[1:] != pos[:-1], axis=2)  # (T - 1, N)
+    subject = np.flatnonzero(moves.any(axis=0) | np.any(vel[0] != 0.0, axis=1))
+    if n < 2 or not len(subject):
         return
-    need = radii[:, None] + radii[None] + CONTACT_MARGIN
-    np.fill_diagonal(need, -np.inf)
-    stopped = np.zeros(n, dtype=bool)
+    rows = int(np.flatnonzero(moves.any(axis=1))[-1]) + 2 if moves.any() else 1
+    need = radii[subject, None] + radii[None] + CONTACT_MARGIN  # (M, N)
+    need[np.arange(len(subject)), subject] = -np.inf
+    stopped = np.zeros(len(subject), dtype=bool)
     prev = None
-    for k in range(len(pos)):
-        rel = pos[k][:, None] - pos[k][None]  # (N, N, 2): i minus j
+    for k in range(rows):
+        rel = pos[k, subject][:, None] - pos[k][None]  # (M, N, 2): each subject minus j
         d = np.linalg.norm(rel, axis=-1)
         if prev is None:
-            closing = np.einsum("ijk,ijk->ij", rel, vel[k][:, None] - vel[k][None]) < 0.0
+            closing = np.einsum("ijk,ijk->ij", rel, vel[k, subject][:, None] - vel[k][None]) < 0
         else:
             closing = d < prev
         hit = ((d < need) & closing).any(axis=1) & ~stopped
         if hit.any():
-            pos[k:, hit] = pos[k, hit]
-            vel[k:, hit] = 0.0
-            acc[k:, hit] = 0.0
+            who = subject[hit]
+            pos[k:, who] = pos[k, who]
+            vel[k:, who] = 0.0
+            acc[k:, who] = 0.0
             stopped |= hit
-            d = np.linalg.norm(pos[k][:, None] - pos[k][None], axis=-1)
+            d = np.linalg.norm(pos[k, subject][:, None] - pos[k][None], axis=-1)
         prev = d

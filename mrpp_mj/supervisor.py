@@ -290,6 +290,8 @@ class Supervisor:
         self._attempts = 0
         self._coast_since: float | None = None  # when a replan began to wait for coasting
         self._coasting = np.zeros(self.team.size, dtype=bool)  # the robots it waits for
+        vmax = np.array([r.limits.max_velocity for r in self.world.scenario.problem.robots])
+        self._overspeed2 = (OVERSPEED * vmax) ** 2  # a robot faster than this was pushed
         self._off_goal_since = None
         self._last_progress = np.zeros(self.team.size)
         #: every robot made progress at this time (applied to _last_progress when read)
@@ -492,7 +494,9 @@ class Supervisor:
             stuck,
         )
 
-    def _wait_for_coasting(self, t: float, reason: str, urgent: bool) -> bool:
+    def _wait_for_coasting(
+        self, t: float, reason: str, urgent: bool, speed2: np.ndarray, pushed: np.ndarray
+    ) -> bool:
         """Whether the replan waits for stalled or pushed robots to come to rest.
 
         (See COAST_SPEED and OVERSPEED.) The first time, every robot brakes to rest and
@@ -501,12 +505,16 @@ class Supervisor:
         a coasting robot's brake point plans the others past a place it overshoots (1 m
         of coasting from 1 m/s with the holonomic drive's losses), and a pushed robot
         may not stop where its brake does either.
+
+        Args:
+            t: the time [s].
+            reason: the replan's reason.
+            urgent: brake with the emergency limits.
+            speed2: (N,) each robot's squared speed now [m²/s²].
+            pushed: (N,) the robots faster than OVERSPEED times their speed limit.
         """
-        vel = self.data.qvel[self.team.vxy]
-        speed2 = np.einsum("ij,ij->i", vel, vel)
-        vmax = np.array([r.limits.max_velocity for r in self.world.scenario.problem.robots])
         # stalled robots, pushed ones, and those it waits for already, until at rest
-        waited = self.faults.stalled | (speed2 > (OVERSPEED * vmax) ** 2)
+        waited = self.faults.stalled | pushed
         if self._coast_since is not None:
             waited |= self._coasting
         coasting = self.faults.alive & waited & (speed2 > COAST_SPEED**2)
@@ -553,12 +561,13 @@ class Supervisor:
         # emergency braking: a robot failed, two robots are (or will soon be) too close, or
         # a robot moves much faster than it may (pushed): normal braking takes too long
         vel = self.data.qvel[self.team.vxy]
-        vmax = np.array([r.limits.max_velocity for r in self.world.scenario.problem.robots])
-        urgent = any(
+        speed2 = np.einsum("ij,ij->i", vel, vel)
+        pushed = speed2 > self._overspeed2
+        urgent = bool(pushed.any()) or any(
             k.startswith(("failure:", "separation:")) or k == "separation_prediction"
             for k in pending_keys
-        ) or bool(np.any(np.einsum("ij,ij->i", vel, vel) > (OVERSPEED * vmax) ** 2))
-        if self._wait_for_coasting(t, reason, urgent):
+        )
+        if self._wait_for_coasting(t, reason, urgent, speed2, pushed):
             # the triggers stay pending (and the hold, so that it replans once at rest)
             self._pending_triggers = {**pending, "hold": held or reason}
             return
