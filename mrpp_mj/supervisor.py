@@ -58,6 +58,8 @@ class Supervisor:
     _quiet_track2: float
     _dev: np.ndarray
     _sep: np.ndarray
+    _clear: np.ndarray  # (N, N) the clearances of the plan executed [m]
+    _sticky: set[str]  # separation conditions of its relaxed pairs
 
     if TYPE_CHECKING:  # provided by the executor
         world: World
@@ -300,16 +302,8 @@ class Supervisor:
         self._fault_times: list[tuple[float, np.ndarray]] = []
         self._static_group = np.array([0, 0, 0, 1, 0, 0], dtype=np.uint8)
         mon = self.world.scenario.monitor
-        c = self.world.scenario.problem.settings.clearance
-        r = self.team.radius
         n = self.team.size
-        self._need = r[:, None] + r[None, :] + c  # (N, N) required centre distance
-        # squared distance below which a pair's slack is under the threshold (upper triangle)
-        sep = np.maximum(self._need + mon.slack_threshold, 0.0)
-        self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
-        # quiet monitor samples: reference-row bands (built on first use, per reference)
-        self._sep = sep
-        self._bands = None
+        self._set_separation(np.full((n, n), self.world.scenario.problem.settings.clearance))
         self._quiet_adj = None
         self._quiet_key = b""
         self._dev = np.zeros((n, 2))
@@ -324,6 +318,44 @@ class Supervisor:
         every = max(1, round(CONFLICT_DT / self.control_dt))
         self._conflict_steps = every * np.arange(1, int(mon.horizon / CONFLICT_DT + 1e-9) + 1)
         self._slow_conds: dict[str, str] = {}
+
+    def _set_separation(self, clearance: np.ndarray) -> None:
+        """The separation thresholds for the plan executed, from its (N, N) clearances.
+
+        A replan from stop points closer than the clearance relaxes it for those
+        pairs (:class:`planner.problem.Relaxed`), and plans them that close: against
+        the nominal clearance their separation condition would stay active, and so,
+        edge-triggered, never fire again for that pair during the replan (fuzz seeds
+        433, 498, 639), and the quiet path would not apply. So a pair's gap threshold
+        is its own clearance plus ``monitor.slack_threshold``, but for a relaxed pair
+        not below contact (its clearance can be below the threshold's magnitude: seed
+        495's pair, planned 0 m apart, touched 17 times) and never above the nominal
+        pairs' threshold: min(c + s, max(c_ij + s, 0)), which is c + s when c_ij = c.
+        Their trigger, a contact then, stays pending until the replan even if the
+        contact ends (seed 495's pair bumped and parted 17 times; against the nominal
+        clearance its condition had stayed active, and the replan came 2 s later).
+        (The run's ``min_separation_slack`` is still measured against the nominal one.)
+        """
+        mon = self.world.scenario.monitor
+        c = self.world.scenario.problem.settings.clearance
+        s = mon.slack_threshold
+        r = self.team.radius
+        n = self.team.size
+        self._clear = clearance
+        self._need = r[:, None] + r[None, :] + clearance  # (N, N) required centre distance
+        gap = np.minimum(c + s, np.maximum(clearance + s, 0.0))
+        # squared distance below which a pair's slack is under the threshold (upper triangle)
+        sep = np.maximum(r[:, None] + r[None, :] + gap, 0.0)
+        self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
+        # quiet monitor samples: reference-row bands (built on first use, per reference)
+        self._sep = sep
+        self._bands = None
+        names = self.team.names
+        iu, ju = np.nonzero(np.triu(clearance < c, 1))
+        self._sticky = {
+            f"separation:{names[a]}:{names[b]}"
+            for a, b in zip(iu.tolist(), ju.tolist(), strict=True)
+        }
 
     def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
         mon = self.world.scenario.monitor
@@ -349,8 +381,11 @@ class Supervisor:
             for a_, b_ in zip(iu.tolist(), ju.tolist(), strict=True):
                 if alive[a_] or alive[b_]:
                     a, b = names[a_], names[b_]
+                    key = f"separation:{a}:{b}"
                     slack = float(np.sqrt(d2[a_, b_])) - self._need[a_, b_]
-                    conds[f"separation:{a}:{b}"] = f"separation slack {a}–{b} {slack:.3f} m"
+                    conds[key] = f"separation slack {a}–{b} {slack:.3f} m"
+                    if key in self._sticky:
+                        conds[key] += f" (of its relaxed clearance {self._clear[a_, b_]:.3f} m)"
         if err2.max() < ON_TRACK**2 and self.faults.all_alive:
             # every robot is on its reference, so it makes the planned progress, and the
             # plan's connectivity is predicted by the plan itself (the measured λ₂ above still
@@ -372,10 +407,14 @@ class Supervisor:
         self._troubled |= troubled
         self._pending_triggers.update(fired)
         # a deferred trigger whose condition has cleared meanwhile no longer asks for a replan
+        # (but a relaxed pair's contact: _set_separation)
         self._pending_triggers = {
             k: v
             for k, v in self._pending_triggers.items()
-            if k in self._active or k.startswith(("failure:", "settle:")) or k == "hold"
+            if k in self._active
+            or k.startswith(("failure:", "settle:"))
+            or k == "hold"
+            or k in self._sticky
         }
         self._replan_if_due(t, lam)
 
@@ -599,6 +638,7 @@ class Supervisor:
             self._pending_triggers["hold"] = reason
             return
         self._splice(splice_rows(self._as_executor(), rp, self.tick))
+        self._set_separation(rp.plan.problem.clearances(self.team.names))
         self.replans.append(rp)
         self._last_progress[:] = t
         self.events.log(

@@ -828,3 +828,80 @@ def test_a_robot_failure_replans_at_once(tmp_path):
     before = [e for e in replans if e["t"] < failed["t"]]
     assert failed["t"] - 8.4 < 0.11  # within one monitor period of the failure
     assert before and failed["t"] - before[-1]["t"] < sc.monitor.min_replan_interval
+
+
+def test_a_relaxed_pair_is_monitored_against_its_planned_clearance():
+    """Fuzz seed 498: the replan plans r3 and r4 2.1 cm apart (their clearance relaxed).
+    Against the nominal clearance their separation condition stayed active through the
+    replan, and so, edge-triggered, could not fire again while they were that close.
+    Against the plan's own clearance it clears at once, and every other pair keeps the
+    nominal threshold."""
+    from mrpp_mj.executor import Executor, ExecutorSettings
+    from mrpp_mj.records import EventLog
+    from mrpp_mj.world import build_world
+
+    sc = parse_scenario(
+        fuzz_team(
+            "fuzz-498",
+            (8, 498),
+            (6, 501),
+            model="diff_drive",
+            faults=[{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
+            communication={"range": 6.0, "dropout": 0.1},
+            planner={"connectivity": True, "time_budget": 3.0},
+        )
+    )
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    ex = Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
+    names = list(ex.team.names)
+    a, b = names.index("r3"), names.index("r4")
+    r = ex.team.radius
+    nominal = sc.problem.settings.clearance
+    seen = {}
+
+    def on_replan(ex, rp):
+        (pair,) = rp.plan.problem.relaxed.pairs
+        seen["pair"] = pair
+        seen["need"] = ex._need.copy()
+        seen["at"] = ex.time
+
+    def on_tick(ex):
+        if "at" in seen and "active" not in seen and ex.time > seen["at"] + 0.2:
+            seen["active"] = {k for k in ex._active if k.startswith("separation:")}
+            ex.interrupt()
+
+    ex.on_replan.append(on_replan)
+    ex.on_tick.append(on_tick)
+    ex.run()
+    assert seen["pair"][:2] == ("r3", "r4") and seen["pair"][2] < 0.05
+    need = seen["need"]
+    assert need[a, b] == pytest.approx(r[a] + r[b] + seen["pair"][2])
+    others = np.ones_like(need, dtype=bool)
+    others[[a, b], [b, a]] = False
+    assert np.allclose(need[others], (r[:, None] + r[None, :] + nominal)[others])
+    assert seen["active"] == set()  # with the nominal clearance: {"separation:r3:r4"}
+
+
+def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan(tmp_path):
+    """Fuzz seed 495: r3 stalls beside r4; the replan keeps the pair's clearance at
+    2.1 cm, and r4 bumps into r3 and parts again (17 contacts). Against the relaxed
+    clearance their trigger is a contact, and it stays pending though each contact
+    ends: the team replans when the replan interval allows (without it, it waited 10 s
+    more for r3 to be found stopped)."""
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-495",
+        (8, 495),
+        (4, 498),
+        "diff_drive",
+        [{"kind": "stall", "robot": "r3", "at": 24.11, "duration": 1.71}],
+        communication={"range": 4.0},
+        planner={"connectivity": True, "time_budget": 3.0},
+    )
+    first, second = [e for e in events if e["kind"] == "replan"][:2]
+    assert any("r3–r4 0.021 m" in n for n in first["notes"])
+    triggers = [e for e in events if e["kind"] == "trigger" and first["t"] < e["t"] < second["t"]]
+    assert triggers and all("relaxed clearance 0.021 m" in e["reason"] for e in triggers)
+    assert second["t"] == pytest.approx(first["t"] + 2.0, abs=0.1)  # monitor.min_replan_interval
+    assert "separation slack r3–r4" in second["reason"]
+    assert mission.summary["makespan"] < 35.0
