@@ -457,8 +457,18 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
     return pos, vel, acc, yaw, rate
 
 
-def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.ndarray, ...]:
-    """Reference rows that brake every robot to rest from its current state and hold there."""
+def hold_rows(
+    ex: Executor, first_tick: int, urgent: bool = False, keep: np.ndarray | None = None
+) -> tuple[np.ndarray, ...]:
+    """Reference rows that brake every robot to rest from its current state and hold there.
+
+    Robots in ``keep`` ((N,) bool) keep their reference from ``first_tick`` on (a hold
+    they follow already) instead of a brake begun again from their state now. A
+    brake begun again every few ticks never gets past its jerk-limited ramp: fuzz
+    seed 833, while the team waited for a pushed robot, the hold was made again for
+    everyone at each monitor tick, and a robot driving at 1 m/s towards a wall
+    (its plan stopped 0.35 m from it) sped up to 1.3 m/s and hit it.
+    """
     d, tm = ex.data, ex.team
     prob = ex.world.scenario.problem
     pos = d.qpos[tm.qxy]
@@ -467,21 +477,34 @@ def hold_rows(ex: Executor, first_tick: int, urgent: bool = False) -> tuple[np.n
     dt = ex.control_dt
     t_rest = t_now + max((b.duration for b in brakes.values()), default=0.0)
     k_end = math.ceil((t_rest + 1.0) / dt) + 2
+    if keep is not None and keep.any():
+        k_end = max(k_end, len(ex.ref))  # the kept holds to their end
     ticks = np.arange(first_tick, max(k_end, first_tick + 2))
     t = ticks * dt
     n = tm.size
     out_pos = np.repeat(pos[None], len(t), axis=0)
     out_vel = np.zeros((len(t), n, 2))
     out_acc = np.zeros((len(t), n, 2))
+    out_rate = np.zeros((len(t), n))
     yaw_now = tm.yaws(d)
     old_yaw = ex.ref.yaw[min(first_tick, len(ex.ref) - 1)]
     turns = np.array([r.turn_limits is not None for r in prob.robots])
     yaw = np.repeat(np.where(turns, yaw_now, old_yaw)[None], len(t), axis=0)
     for i, b in brakes.items():
-        p, v, a = b.state(t - t_now)
-        out_pos[:, i], out_vel[:, i], out_acc[:, i] = p, v, a
+        if keep is None or not keep[i]:
+            p, v, a = b.state(t - t_now)
+            out_pos[:, i], out_vel[:, i], out_acc[:, i] = p, v, a
+    if keep is not None and keep.any():
+        rows = np.minimum(ticks, len(ex.ref) - 1)
+        past = ticks >= len(ex.ref)  # held at its last row, at rest
+        ref = ex.ref
+        out_pos[:, keep] = ref.pos[rows][:, keep]
+        out_vel[:, keep] = np.where(past[:, None, None], 0.0, ref.vel[rows][:, keep])
+        out_acc[:, keep] = np.where(past[:, None, None], 0.0, ref.acc[rows][:, keep])
+        yaw[:, keep] = ref.yaw[rows][:, keep]
+        out_rate[:, keep] = np.where(past[:, None], 0.0, ref.yaw_rate[rows][:, keep])
     _stop_short(out_pos, out_vel, out_acc, np.array([r.radius for r in prob.robots]))
-    return out_pos, out_vel, out_acc, yaw, np.zeros((len(t), n))
+    return out_pos, out_vel, out_acc, yaw, out_rate
 
 
 def _stop_short(pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, radii: np.ndarray) -> None:

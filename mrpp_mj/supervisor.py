@@ -570,11 +570,13 @@ class Supervisor:
             self._splice(hold_rows(self._as_executor(), self.tick, urgent))
         else:
             # a robot that cannot follow its brake (a pushed diff-drive robot skids on) is
-            # not pulled back to it: the hold is made again from where the robots are
+            # not pulled back to it: its hold is made again from where it is (the robots
+            # on their holds keep them: hold_rows)
             pos = self.data.qpos[self.team.qxy]
             dev = np.linalg.norm(pos - self.ref.positions_at(np.array([self.tick]))[0], axis=1)
-            if np.any(self.faults.alive & ~self.faults.stalled & (dev > ON_TRACK)):
-                self._splice(hold_rows(self._as_executor(), self.tick, urgent))
+            off = dev > ON_TRACK
+            if np.any(self.faults.alive & ~self.faults.stalled & off):
+                self._splice(hold_rows(self._as_executor(), self.tick, urgent, keep=~off))
         return True
 
     def _splice(self, rows: tuple[np.ndarray, ...]) -> None:

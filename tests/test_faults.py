@@ -479,7 +479,9 @@ def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
     replan, made once r4 is at rest, moved their stop points 1 mm apart and planned the
     pair 2 mm apart, and they bumped together 15 times after it. Now their stop points
     are moved CONTACT_MARGIN apart (the reference steps 1.1 cm each), and the only
-    contacts are the push's, before the replan."""
+    contacts are the push's, before the replan (3 of them until stop 33; 4 since the
+    robots on their holds keep them while the replan waits: r3, bumped less than 0.1 m
+    off its hold, is held where its hold was, not where the bump left it)."""
     mission, events = _fuzz_mission(
         tmp_path,
         "fuzz-498",
@@ -494,7 +496,7 @@ def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
     assert any("r3 and r4 moved apart" in n and "0.02 m" in n for n in replan["notes"])
     contacts = [e for e in events if e["kind"] == "collision"]
     assert contacts and all(e["robots"] == ["r3", "r4"] for e in contacts)
-    assert all(e["t"] < replan["t"] for e in contacts) and len(contacts) <= 3
+    assert all(e["t"] < replan["t"] for e in contacts) and len(contacts) <= 4
     assert mission.summary["collisions"] == len(contacts)
 
 
@@ -905,3 +907,63 @@ def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan(tmp_path):
     assert second["t"] == pytest.approx(first["t"] + 2.0, abs=0.1)  # monitor.min_replan_interval
     assert "separation slack r3–r4" in second["reason"]
     assert mission.summary["makespan"] < 35.0
+
+
+def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_path):
+    """Fuzz seed 833: r3 is pushed at 5.2 m/s while r1 drives at 1 m/s towards the
+    east wall (its plan stops 0.35 m from it). While the team waited for r3, the hold
+    was made again for everyone at every monitor tick; r1's brake, begun again each
+    time, never got past its jerk-limited ramp: r1 sped up to 1.3 m/s and hit the
+    wall. Now only the robots off their holds get new ones: r1 brakes to rest and
+    touches nothing."""
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-833",
+        (4, 833),
+        (5, 836),
+        "diff_drive",
+        [
+            {"kind": "push", "robot": "r4", "at": 2.71, "impulse": [34.5, -0.1]},
+            {"kind": "push", "robot": "r3", "at": 23.99, "impulse": [39.9, 34.1]},
+        ],
+        communication={"range": 6.0, "range_noise": 0.05},
+        planner={"connectivity": True, "headway": 0.4, "time_budget": 3.0},
+    )
+    deferred = [e for e in events if e["kind"] == "replan_deferred" and e["t"] > 20.0]
+    assert deferred and deferred[0]["coasting"] == ["r3"]
+    contacts = [e for e in events if e["kind"] == "collision"]
+    assert not any("r1" in e["robots"] for e in contacts)
+    assert mission.summary["collisions"] == len(contacts)
+    z = np.load(tmp_path / "trajectory.npz")
+    t, pos = z["t"], z["pos"][:, 0]
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(t)
+    wait = (t[1:] > deferred[0]["t"]) & (t[1:] < deferred[0]["t"] + 0.6)
+    assert speed[wait].max() < 1.05  # braking, not speeding up
+    assert pos[:, 0].max() < 24.0 - 0.25  # r1's disc never reaches the east wall
+
+
+def test_a_hold_made_again_keeps_the_holds_of_the_robots_on_them():
+    """``hold_rows(keep=...)``: the robots kept follow their reference from the tick on
+    (to its end); the others brake from their state now."""
+    from mrpp_mj.executor import Executor, ExecutorSettings
+    from mrpp_mj.records import EventLog
+    from mrpp_mj.replan import hold_rows
+    from mrpp_mj.world import build_world
+
+    sc = load_scenario("paper-s1")
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    ex = Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
+    ex.on_tick.append(lambda e: e.interrupt() if e.time > 3.0 else None)
+    ex.run()
+    first = hold_rows(ex, ex.tick, urgent=True)
+    ex.ref = ex.ref.spliced(ex.tick, *first)
+    keep = np.array([True, False, True])
+    pos, vel, acc, yaw, rate = hold_rows(ex, ex.tick, urgent=True, keep=keep)
+    assert len(pos) == len(ex.ref) - ex.tick
+    np.testing.assert_array_equal(pos[:, keep], first[0][:, keep])
+    np.testing.assert_array_equal(vel[:, keep], first[1][:, keep])
+    np.testing.assert_array_equal(acc[:, keep], first[2][:, keep])
+    np.testing.assert_array_equal(yaw[:, keep], first[3][:, keep])
+    np.testing.assert_array_equal(rate[:, keep], first[4][:, keep])
+    np.testing.assert_allclose(pos[0, 1], ex.data.qpos[ex.team.qxy][1])
+    assert np.linalg.norm(vel[0, 1]) > 0.1 and np.all(vel[-1] == 0.0)
