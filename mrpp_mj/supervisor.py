@@ -329,11 +329,11 @@ class Supervisor:
         433, 498, 639), and the quiet path would not apply. So a pair's gap threshold
         is its own clearance plus ``monitor.slack_threshold``, but for a relaxed pair
         not below contact (its clearance can be below the threshold's magnitude: seed
-        495's pair, planned 0 m apart, touched 17 times) and never above the nominal
-        pairs' threshold: min(c + s, max(c_ij + s, 0)), which is c + s when c_ij = c.
-        Their trigger, a contact then, stays pending until the replan even if the
-        contact ends (seed 495's pair bumped and parted 17 times; against the nominal
-        clearance its condition had stayed active, and the replan came 2 s later).
+        495's pair was planned 2.1 cm apart) and never above the nominal pairs'
+        threshold: min(c + s, max(c_ij + s, 0)), which is c + s when c_ij = c. Their
+        trigger, a contact then, stays pending until the replan even if the contact
+        ends (seed 495's pair bumped and parted 17 times: without this its replan came
+        at 36.35 s instead of 26.35 s, when the nominal condition had stayed active).
         (The run's ``min_separation_slack`` is still measured against the nominal one.)
         """
         mon = self.world.scenario.monitor

@@ -30,6 +30,31 @@ def _fuzz_mission(run_dir, name, obstacles, robots, model, faults, **sections):
     return mission, _events(run_dir)
 
 
+def _quiet_executor(sc, plan=None):
+    """An executor of scenario ``sc`` (planned unless ``plan`` is given) recording nothing."""
+    from mrpp_mj.executor import Executor, ExecutorSettings
+    from mrpp_mj.records import EventLog
+    from mrpp_mj.world import build_world
+
+    plan = plan or PrioritizedPlanner(sc.problem, sc.name).plan()
+    return Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
+
+
+#: Fuzz seed 498 (``_fuzz_mission``'s arguments after the run directory): r4 (diff-drive),
+#: pushed at 4.7 m/s, comes to rest against r3.
+FUZZ_498 = (
+    "fuzz-498",
+    (8, 498),
+    (6, 501),
+    "diff_drive",
+    [{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
+)
+FUZZ_498_SECTIONS = {
+    "communication": {"range": 6.0, "dropout": 0.1},
+    "planner": {"connectivity": True, "time_budget": 3.0},
+}
+
+
 FAULT_SCENARIOS = sorted(n for n in bundled_scenarios() if n.startswith("faults-"))
 
 
@@ -482,16 +507,7 @@ def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
     contacts are the push's, before the replan (3 of them until stop 33; 4 since the
     robots on their holds keep them while the replan waits: r3, bumped less than 0.1 m
     off its hold, is held where its hold was, not where the bump left it)."""
-    mission, events = _fuzz_mission(
-        tmp_path,
-        "fuzz-498",
-        (8, 498),
-        (6, 501),
-        "diff_drive",
-        [{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
-        communication={"range": 6.0, "dropout": 0.1},
-        planner={"connectivity": True, "time_budget": 3.0},
-    )
+    mission, events = _fuzz_mission(tmp_path, *FUZZ_498, **FUZZ_498_SECTIONS)
     (replan,) = [e for e in events if e["kind"] == "replan"]
     assert any("r3 and r4 moved apart" in n and "0.02 m" in n for n in replan["notes"])
     contacts = [e for e in events if e["kind"] == "collision"]
@@ -838,23 +854,11 @@ def test_a_relaxed_pair_is_monitored_against_its_planned_clearance():
     replan, and so, edge-triggered, could not fire again while they were that close.
     Against the plan's own clearance it clears at once, and every other pair keeps the
     nominal threshold."""
-    from mrpp_mj.executor import Executor, ExecutorSettings
-    from mrpp_mj.records import EventLog
-    from mrpp_mj.world import build_world
-
+    name, obstacles, robots, model, faults = FUZZ_498
     sc = parse_scenario(
-        fuzz_team(
-            "fuzz-498",
-            (8, 498),
-            (6, 501),
-            model="diff_drive",
-            faults=[{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
-            communication={"range": 6.0, "dropout": 0.1},
-            planner={"connectivity": True, "time_budget": 3.0},
-        )
+        fuzz_team(name, obstacles, robots, model=model, faults=faults, **FUZZ_498_SECTIONS)
     )
-    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
-    ex = Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
+    ex = _quiet_executor(sc)
     names = list(ex.team.names)
     a, b = names.index("r3"), names.index("r4")
     r = ex.team.radius
@@ -945,14 +949,9 @@ def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_
 def test_a_hold_made_again_keeps_the_holds_of_the_robots_on_them():
     """``hold_rows(keep=...)``: the robots kept follow their reference from the tick on
     (to its end); the others brake from their state now."""
-    from mrpp_mj.executor import Executor, ExecutorSettings
-    from mrpp_mj.records import EventLog
     from mrpp_mj.replan import hold_rows
-    from mrpp_mj.world import build_world
 
-    sc = load_scenario("paper-s1")
-    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
-    ex = Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
+    ex = _quiet_executor(load_scenario("paper-s1"))
     ex.on_tick.append(lambda e: e.interrupt() if e.time > 3.0 else None)
     ex.run()
     first = hold_rows(ex, ex.tick, urgent=True)
