@@ -119,7 +119,13 @@ def _blocked_chunk(
     pid = np.broadcast_to(np.arange(k)[None], (b, k))
     q_row = np.concatenate([rows[valid], rows[valid & (a1 > np.pi)]])
     q_pid = np.concatenate([pid[valid], pid[valid & (a1 > np.pi)]])
-    q_lo = np.concatenate([a0[valid], np.full(int((valid & (a1 > np.pi)).sum()), -np.pi)])
+    # a wrapped cone's second part starts just below -π: a target at -π + δ (straight to
+    # the left, δ ~ 1e-16 from rounding) lands on -π itself once its row's offset is added
+    # (ulps of 1e-15 and more), and a search from -π ("right") would skip it (replanning
+    # fuzz seed 960: the chord across a failed robot's 16-gon between its two corners at
+    # the same height was an edge whenever the source's row in the batch rounded so)
+    n_wrap = int((valid & (a1 > np.pi)).sum())
+    q_lo = np.concatenate([a0[valid], np.full(n_wrap, -np.pi - 0.5 * ANGLE_EPS)])
     # a cone that wraps past π keeps π itself in its first part (targets at exactly π, i.e.
     # straight to the left at the same height, would otherwise fall between the two parts)
     q_hi = np.concatenate(

@@ -84,6 +84,29 @@ def test_targets_straight_left_at_the_same_height_are_tested():
     assert visibility_matrix(free, far, pieces)[0, 0]
 
 
+def test_a_batch_of_sources_sees_what_each_source_sees_alone():
+    """Regression (replanning fuzz seed 960): a failed robot's 16-gon, inflated, has
+    corners at the same height on both sides; from the right one the left one lies at
+    -π + δ (δ from rounding). Sources are tested in batches, their angles offset per
+    row, and in some rows the offset rounded the target onto -π, where the wrapped
+    cone's second part began: the chord through the obstacle was an edge, and every
+    replan failed the checker. Every row of a batch now gives each source's own
+    answer, and the graph is shapely's."""
+    ang = (np.arange(16) + 0.5) * 2 * np.pi / 16
+    robot = np.stack([np.cos(ang), np.sin(ang)], axis=1) * 0.25 + [7.5399, 3.4361]
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    cs = configuration_space((24.0, 16.0), [robot, square + [2.0, 2.0]], 0.25)
+    g = visibility_graph(cs)
+    truth = _truth(cs, g.points)
+    np.fill_diagonal(truth, False)
+    assert np.array_equal(g.adjacency.toarray() > 0, truth)
+    pts = g.points
+    alone = np.array([visibility_matrix(p[None], pts, cs.pieces)[0] for p in pts])
+    for lo in range(len(pts)):  # the same source in every row of a batch
+        batch = visibility_matrix(pts[lo:], pts, cs.pieces)
+        assert np.array_equal(batch, alone[lo:]), lo
+
+
 def test_edges_near_points_and_joined_without_them(small_world):
     """``edges_near`` equals shapely distances; removing every edge near the points
     around one vertex cuts it off, removing none keeps the graph connected."""
