@@ -53,6 +53,9 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
+import shapely
+import shapely.ops
 
 from planner.errors import (
     EndpointFailed,
@@ -72,12 +75,22 @@ from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
 from planner.verify import verify_plan
-from planner.visibility import BURIED, VisibilityGraph, visibility_graph
+from planner.visibility import (
+    BURIED,
+    VisibilityGraph,
+    segments_blocked_by_groups,
+    visibility_graph,
+    visibility_matrix,
+)
 
 DETOUR_POINTS = 8
 #: Detour rings of the ``"near"`` graph: around starts and goals this close to the
 #: robot's shortest path [m].
 NEAR_DETOURS = 2.5
+#: A robot whose clearance to obstacles is relaxed (a replan from a stop point near
+#: one) keeps it relaxed only on the first this much of the edges from its start
+#: (and to its goal, if that is near one too) [m]; beyond, the nominal clearance.
+ESCAPE = 0.3
 #: The searches tried for one robot until one succeeds: (detour vertices, ignore the
 #: starts of robots planned after it).
 PASSES: tuple[tuple[bool | Literal["near"], bool], ...] = (
@@ -202,13 +215,27 @@ class PrioritizedPlanner(OrderSearch):
 
     def cspace(self, robot: RobotSpec) -> ConfigurationSpace:
         """Configuration space of a robot (shared by robots of equal radius)."""
-        key = round(self.inflation(robot), 12)
-        cs = self._cspaces.get(key)
+        return self._cspace_of(round(self.inflation(robot), 12))
+
+    def _cspace_of(self, inflation: float) -> ConfigurationSpace:
+        cs = self._cspaces.get(inflation)
         if cs is None:
             w = self.problem.world
-            cs = configuration_space(w.size, w.obstacles, key)
-            self._cspaces[key] = cs
+            cs = configuration_space(w.size, w.obstacles, inflation)
+            self._cspaces[inflation] = cs
         return cs
+
+    def _graph_space(self, robot: RobotSpec) -> ConfigurationSpace:
+        """The space a robot's graph is built in: with the nominal clearance always.
+
+        A robot whose clearance to obstacles is relaxed (a replan from a stop point
+        near an obstacle, :class:`planner.problem.Relaxed`) keeps it relaxed only on
+        the edges from its start and to its goal (:meth:`_relaxed_ends`); until stop
+        33 its whole graph was built with it, and its replan hugged the obstacles
+        that close all the way (fuzz seed 841: a robot pushed against an obstacle,
+        replanned with no clearance, touched it 46 times over 8 s).
+        """
+        return self._cspace_of(round(robot.radius + self.problem.settings.clearance, 12))
 
     def graph(self, robot: RobotSpec, detours: bool | Literal["near"] = False) -> VisibilityGraph:
         """Visibility graph of a robot's radius class.
@@ -226,7 +253,7 @@ class PrioritizedPlanner(OrderSearch):
         g = self._graphs.get(key)
         if g is not None:
             return g
-        cs = self.cspace(robot)
+        cs = self._graph_space(robot)
         if detours == "near":
             full = self.graph(robot, True)
             nb = self.graph(robot).n_vertices
@@ -251,13 +278,67 @@ class PrioritizedPlanner(OrderSearch):
             pts += [r.start, r.goal]
             kinds += ["start", "goal"]
             labels += [r.name, r.name]
-        extra, base = None, None
+        relaxed = self.problem.obstacle_clearance(robot.name) < self.problem.settings.clearance
+        # a relaxed robot's way out: a vertex just outside the nominal clearance (first)
+        extra = _escape_points(cs, np.array(pts)) if relaxed else np.zeros((0, 2))
+        base = None
         if detours:
-            extra, self._ring_centres[inflation] = self._detour_points(robot, cs)
-            base = self.graph(robot)  # its edges are this graph's among the same vertices
+            rings, self._ring_centres[inflation] = self._detour_points(robot, cs)
+            extra = np.concatenate([extra, rings])
+            if not relaxed:
+                base = self.graph(robot)  # its edges are this graph's among the same vertices
         g = visibility_graph(cs, np.array(pts), tuple(kinds), tuple(labels), extra, base)  # type: ignore[arg-type]
+        if relaxed:
+            g = self._relaxed_ends(g, self.cspace(robot))
         self._graphs[key] = g
         return g
+
+    @staticmethod
+    def _relaxed_ends(g: VisibilityGraph, relaxed: ConfigurationSpace) -> VisibilityGraph:
+        """``g`` with the edges of its starts and goals as seen in the ``relaxed`` space.
+
+        Only those within the nominal clearance of an obstacle: the stop point of
+        a robot whose clearance to obstacles is relaxed is, so it has no edges in ``g``
+        (built with the nominal clearance): it leaves along an edge of the relaxed
+        space, to any vertex of ``g``, and every other edge keeps the nominal
+        clearance (the checker holds the plan to the relaxed one throughout).
+        """
+        ends = np.array([i for i, k in enumerate(g.kinds) if k in ("start", "goal")], dtype=int)
+        # those within the nominal clearance (as the replan relaxes it: mrpp_mj.replan)
+        ends = ends[g.cspace.point_clearance(g.points[ends]) <= 1e-6]
+        if not len(ends):
+            return g
+        vis = visibility_matrix(g.points[ends], g.points, relaxed.pieces)
+        if relaxed.merged_groups:
+            ei, vi = np.nonzero(vis)
+            bad = segments_blocked_by_groups(
+                g.points[ends[ei]], g.points[vi], relaxed.merged_groups
+            )
+            vis[ei[bad], vi[bad]] = False
+        vis[np.arange(len(ends)), ends] = False
+        ei, vi = np.nonzero(vis)
+        # the edge keeps the nominal clearance from ESCAPE along it on: only its first
+        # part may pass closer (a robot may not drive along an obstacle that close)
+        a, b = g.points[ends[ei]], g.points[vi]
+        length = np.linalg.norm(b - a, axis=1)
+        cut = a + (b - a) * (np.minimum(ESCAPE, length) / np.maximum(length, 1e-12))[:, None]
+        xmin, ymin, xmax, ymax = g.cspace.bounds
+        ok = (cut[:, 0] >= xmin) & (cut[:, 0] <= xmax) & (cut[:, 1] >= ymin) & (cut[:, 1] <= ymax)
+        ok &= g.cspace.point_clearance(cut) > 0.0
+        ok &= ~segments_blocked_by_groups(cut, b, tuple(g.cspace.union.geoms))
+        for k in np.unique(ei).tolist():  # an end without such an edge keeps all of its
+            if not ok[ei == k].any():
+                ok[ei == k] = True
+        ei, vi = ei[ok], vi[ok]
+        iu, ju = ends[ei], vi
+        w = np.linalg.norm(g.points[iu] - g.points[ju], axis=1)
+        add = sp.csr_matrix(
+            (np.concatenate([w, w]), (np.concatenate([iu, ju]), np.concatenate([ju, iu]))),
+            shape=g.adjacency.shape,
+        )
+        adj = g.adjacency.maximum(add).tocsr()
+        adj.sort_indices()
+        return VisibilityGraph(g.cspace, g.points, g.kinds, g.labels, adj)
 
     def _detour_centres(self) -> np.ndarray:
         """(2N, 2) the starts and goals detour rings go round, robot by robot."""
@@ -857,3 +938,23 @@ def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:
         deps.append(t)
         t += segment_duration(float(np.linalg.norm(b - a)), robot.limits)
     return deps
+
+
+def _escape_points(cs: ConfigurationSpace, points: np.ndarray) -> np.ndarray:
+    """The ways out of the points within ``cs``'s clearance of an obstacle or a wall.
+
+    For each, the nearest free point moved 5 cm further out (a relaxed robot's first
+    vertex, :data:`ESCAPE`); none where that is not free either.
+    """
+    near = points[cs.point_clearance(points) <= 1e-6]
+    free = cs.free
+    out = []
+    for p in near:
+        q = np.asarray(shapely.ops.nearest_points(free, shapely.Point(*p))[0].coords[0])
+        d = float(np.linalg.norm(q - p))
+        if d < 1e-9:
+            continue
+        e = q + (q - p) / d * 0.05
+        if cs.point_clearance(e[None])[0] > 1e-6:
+            out.append(e)
+    return np.array(out).reshape(-1, 2)

@@ -966,3 +966,35 @@ def test_a_hold_made_again_keeps_the_holds_of_the_robots_on_them():
     np.testing.assert_array_equal(rate[:, keep], first[4][:, keep])
     np.testing.assert_allclose(pos[0, 1], ex.data.qpos[ex.team.qxy][1])
     assert np.linalg.norm(vel[0, 1]) > 0.1 and np.all(vel[-1] == 0.0)
+
+
+def test_a_robot_replanned_beside_an_obstacle_keeps_the_clearance_beyond_its_way_out():
+    """Fuzz seed 841: r6, pushed against an obstacle, was replanned with no clearance to
+    obstacles (its stop point's), for its whole way: it drove off along the obstacle and
+    touched it 46 times in 8 s, over three replans. Now the relaxed clearance holds only
+    on the way out (a vertex just outside the nominal clearance, and the first ESCAPE of
+    the edges from its start): from 0.3 m on it keeps the nominal 0.1 m. Here d rests
+    2 cm above a 6 m box; its straight way to the goal, the plan before, stays within
+    0.1 m of the box for its first 0.75 m."""
+    from shapely.geometry import Point, Polygon
+
+    from mrpp_mj.replan import _relaxed_clearance, _Spaces
+    from planner.prioritized import ESCAPE
+    from planner.problem import CommunicationSpec, PlannerSettings, Problem, RobotSpec, World
+    from planner.verify import verify_plan
+
+    box = np.array([[2.0, 0.0], [8.0, 0.0], [8.0, 1.6], [2.0, 1.6]])
+    world = World((10.0, 6.0), (box,))
+    robots = [RobotSpec("d", (3.0, 1.87), (7.0, 2.3))]
+    relaxed = _relaxed_clearance(_Spaces(world), robots, 0.1, 0.0)
+    assert relaxed.obstacles == (("d", 0.0),)
+    settings = PlannerSettings(clearance=0.1, connectivity=False)
+    prob = Problem(world, tuple(robots), CommunicationSpec(range=12.0), settings, relaxed)
+    plan = PrioritizedPlanner(prob).plan()
+    assert verify_plan(plan).ok
+    (d,) = plan.robots
+    pos = d.motion.position(plan.time_grid(0.005))
+    gap = np.array([Polygon(box).distance(Point(*p)) for p in pos]) - 0.25
+    away = np.linalg.norm(pos - robots[0].start, axis=1) >= ESCAPE
+    assert gap.min() >= -1e-6 and gap[away].min() >= 0.1 - 1e-6
+    assert d.length < 4.2  # a way out, not a detour (the straight way is 4.02 m)
