@@ -233,12 +233,15 @@ class PrioritizedPlanner(OrderSearch):
         the edges from its start and to its goal (:meth:`_relaxed_ends`); until stop
         33 its whole graph was built with it, and its replan hugged the obstacles
         that close all the way (fuzz seed 841: a robot pushed against an obstacle,
-        replanned with no clearance, touched it 46 times over 8 s).
+        replanned with no clearance, touched it 43 times more over 8 s).
         """
         return self._cspace_of(round(robot.radius + self.problem.settings.clearance, 12))
 
     def graph(self, robot: RobotSpec, detours: bool | Literal["near"] = False) -> VisibilityGraph:
         """Visibility graph of a robot's radius class.
+
+        Built with the nominal clearance; a robot whose clearance to obstacles is
+        relaxed gets its way out added (:meth:`_graph_space`, :meth:`_relaxed_ends`).
 
         Vertex order: start and goal of each robot of that radius class (in
         scenario order), then obstacle corners, then detour vertices: with
@@ -326,6 +329,8 @@ class PrioritizedPlanner(OrderSearch):
         ok = (cut[:, 0] >= xmin) & (cut[:, 0] <= xmax) & (cut[:, 1] >= ymin) & (cut[:, 1] <= ymax)
         ok &= g.cspace.point_clearance(cut) > 0.0
         ok &= ~segments_blocked_by_groups(cut, b, tuple(g.cspace.union.geoms))
+        # an edge no longer than ESCAPE is all way out: to any vertex of the nominal space
+        ok |= (length <= ESCAPE) & (g.cspace.point_clearance(b) >= -1e-9)
         for k in np.unique(ei).tolist():  # an end without such an edge keeps all of its
             if not ok[ei == k].any():
                 ok[ei == k] = True
