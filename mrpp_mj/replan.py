@@ -124,7 +124,12 @@ def _disc_clear(world: World, centre: tuple[float, float], radius: float) -> boo
 
 
 def _nudge_free(spaces: _Spaces, robots: list) -> list:
-    """Robots whose stop point touches an obstacle, moved just outside it (≤ NUDGE).
+    """Robots whose stop point touches an obstacle, moved outside it (≤ NUDGE).
+
+    To :data:`CONTACT_MARGIN` from touching it (or a wall), since stop 33 (2 mm
+    before), as for two robots (:func:`_nudge_apart`): fuzz seed 928, a robot pushed
+    into a wall rested against it 3 mm from touching and touched it 5 times more
+    while it waited and turned away.
 
     Up to :data:`CORNER_NUDGE` when the robot only rests against a corner: fuzz seed
     528, a robot pushed against an obstacle's corner rested 9.9 cm inside its mitred
@@ -140,11 +145,16 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
         limit = NUDGE
         if -CORNER_NUDGE <= clear < -NUDGE and _disc_clear(spaces.world, r.start, r.radius):
             limit = CORNER_NUDGE
-        if -limit <= clear <= 1e-4:
-            free = cs.free.buffer(-2e-3)
-            q = nearest_points(free, Point(r.start))[0]
-            if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= limit + 2e-3:
-                r = replace(r, start=(float(q.x), float(q.y)))
+        if -limit <= clear < CONTACT_MARGIN - 1e-9:
+            # CONTACT_MARGIN out where it can (2 mm before stop 33), else 2 mm
+            for margin in (CONTACT_MARGIN, 2e-3):
+                free = cs.free.buffer(-margin)
+                if free.is_empty:
+                    continue
+                q = nearest_points(free, Point(r.start))[0]
+                if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= limit + margin:
+                    r = replace(r, start=(float(q.x), float(q.y)))
+                    break
         out.append(r)
     return out
 

@@ -998,3 +998,34 @@ def test_a_robot_replanned_beside_an_obstacle_keeps_the_clearance_beyond_its_way
     away = np.linalg.norm(pos - robots[0].start, axis=1) >= ESCAPE
     assert gap.min() >= -1e-6 and gap[away].min() >= 0.1 - 1e-6
     assert d.length < 4.2  # a way out, not a detour (the straight way is 4.02 m)
+
+
+def test_a_robot_at_rest_against_a_wall_is_moved_off_it_before_the_replan(tmp_path):
+    """Fuzz seed 928: r2 (diff-drive), pushed at 5.1 m/s into the east wall, comes to
+    rest against it. Its stop point was moved 3 mm off, within the 2 mm margin then,
+    and it touched the wall 6 times more while it waited and turned away. Now a stop
+    point within CONTACT_MARGIN of an obstacle or a wall is moved to it, as for two
+    robots: one contact after the replan."""
+    from mrpp_mj.replan import CONTACT_MARGIN
+
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-928",
+        (4, 928),
+        (5, 931),
+        "diff_drive",
+        [
+            {"kind": "push", "robot": "r2", "at": 19.42, "impulse": [35.6, 36.5]},
+            {"kind": "link_drop", "robots": ["r2", "r1"], "at": 15.4, "duration": 7.86},
+        ],
+        communication={"range": 10.0, "dropout": 0.1},
+        planner={"connectivity": False, "time_budget": 3.0},
+    )
+    (replan,) = [e for e in events if e["kind"] == "replan"]
+    plan = json.loads((tmp_path / "plan_1.json").read_text())
+    (r2,) = [r for r in plan["robots"] if r["name"] == "r2"]
+    assert 24.0 - r2["radius"] - r2["start"][0] >= CONTACT_MARGIN - 1e-6  # off the wall
+    contacts = [e for e in events if e["kind"] == "collision"]
+    assert contacts and all(e["robots"] == ["r2"] for e in contacts)
+    assert sum(e["t"] > replan["t"] for e in contacts) <= 1
+    assert mission.summary["collisions"] == len(contacts)
