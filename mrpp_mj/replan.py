@@ -111,18 +111,6 @@ class _Spaces:
 CORNER_NUDGE = 0.25
 
 
-def _disc_clear(world: World, centre: tuple[float, float], radius: float) -> bool:
-    """Whether a disc overlaps no obstacle (nor a wall) by more than 2 mm."""
-    from shapely.geometry import Point, Polygon
-
-    x, y = centre
-    w, h = world.size
-    if min(x, y, w - x, h - y) < radius - 2e-3:
-        return False
-    p = Point(centre)
-    return all(Polygon(o).distance(p) >= radius - 2e-3 for o in world.obstacles)
-
-
 def _nudge_free(spaces: _Spaces, robots: list) -> list:
     """Robots whose stop point touches an obstacle, moved outside it (≤ NUDGE).
 
@@ -135,25 +123,22 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
     528, a robot pushed against an obstacle's corner rested 9.9 cm inside its mitred
     inflation while its disc touched the obstacle, and every replan failed.
     """
-    from shapely.geometry import Point
-    from shapely.ops import nearest_points
-
     out = []
     for r in robots:
         cs = spaces(r.radius)
-        clear = float(cs.point_clearance(np.array([r.start]))[0])
+        at = np.array([r.start])
+        clear = float(cs.point_clearance(at)[0])
         limit = NUDGE
-        if -CORNER_NUDGE <= clear < -NUDGE and _disc_clear(spaces.world, r.start, r.radius):
-            limit = CORNER_NUDGE
+        if -CORNER_NUDGE <= clear < -NUDGE:
+            # the disc itself clears every obstacle and wall (by 2 mm): only the mitre holds it
+            if float(spaces(0.0).point_clearance(at)[0]) >= r.radius - 2e-3:
+                limit = CORNER_NUDGE
         if -limit <= clear < CONTACT_MARGIN - 1e-9:
             # CONTACT_MARGIN out where it can (2 mm before stop 33), else 2 mm
             for margin in (CONTACT_MARGIN, 2e-3):
-                free = cs.free.buffer(-margin)
-                if free.is_empty:
-                    continue
-                q = nearest_points(free, Point(r.start))[0]
-                if np.hypot(q.x - r.start[0], q.y - r.start[1]) <= limit + margin:
-                    r = replace(r, start=(float(q.x), float(q.y)))
+                q = cs.nearest_free(at[0], margin)
+                if q is not None and np.hypot(*(q - at[0])) <= limit + margin:
+                    r = replace(r, start=(float(q[0]), float(q[1])))
                     break
         out.append(r)
     return out

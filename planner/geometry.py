@@ -16,6 +16,7 @@ from functools import cached_property
 
 import numpy as np
 import shapely
+import shapely.ops
 from shapely.geometry import MultiPolygon, Point, Polygon, box
 from shapely.geometry.polygon import orient
 
@@ -280,6 +281,25 @@ class ConfigurationSpace:
         if xmin >= xmax or ymin >= ymax:
             return Polygon()
         return box(xmin, ymin, xmax, ymax).difference(self.union)
+
+    @cached_property
+    def _shrunk(self) -> dict[float, Polygon | MultiPolygon]:
+        """The free space shrunk by a margin, per margin (filled by :meth:`nearest_free`)."""
+        return {}
+
+    def nearest_free(self, point: np.ndarray, margin: float = 0.0) -> np.ndarray | None:
+        """The point at least ``margin`` inside the free space nearest to ``point`` [m].
+
+        None when the free space has no point that deep. The shrunk free space is
+        built once per margin.
+        """
+        free = self._shrunk.get(margin)
+        if free is None:
+            free = self._shrunk[margin] = self.free.buffer(-margin) if margin > 0 else self.free
+        if free.is_empty:
+            return None
+        q = shapely.ops.nearest_points(free, Point(float(point[0]), float(point[1])))[0]
+        return np.array([q.x, q.y])
 
     @cached_property
     def _free_parts(self) -> list[Polygon]:

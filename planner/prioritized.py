@@ -54,8 +54,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-import shapely
-import shapely.ops
 
 from planner.errors import (
     EndpointFailed,
@@ -948,18 +946,9 @@ def _back_to_back(wp: np.ndarray, robot: RobotSpec) -> list[float]:
 def _escape_points(cs: ConfigurationSpace, points: np.ndarray) -> np.ndarray:
     """The ways out of the points within ``cs``'s clearance of an obstacle or a wall.
 
-    For each, the nearest free point moved 5 cm further out (a relaxed robot's first
-    vertex, :data:`ESCAPE`); none where that is not free either.
+    For each, the nearest point 5 cm inside the free space (a relaxed robot's first
+    vertex, :data:`ESCAPE`); none where the free space is not that wide.
     """
     near = points[cs.point_clearance(points) <= 1e-6]
-    free = cs.free
-    out = []
-    for p in near:
-        q = np.asarray(shapely.ops.nearest_points(free, shapely.Point(*p))[0].coords[0])
-        d = float(np.linalg.norm(q - p))
-        if d < 1e-9:
-            continue
-        e = q + (q - p) / d * 0.05
-        if cs.point_clearance(e[None])[0] > 1e-6:
-            out.append(e)
-    return np.array(out).reshape(-1, 2)
+    out = [cs.nearest_free(p, 0.05) for p in near]
+    return np.array([e for e in out if e is not None]).reshape(-1, 2)
