@@ -128,11 +128,13 @@ class Reference:
         acc: np.ndarray,
         yaw: np.ndarray,
         yaw_rate: np.ndarray,
+        speed: np.ndarray | None = None,
     ) -> Reference:
         """Rows before ``first`` from this table, then the given rows (row ``first`` on).
 
         A table that ends before ``first`` is held at its last row up to there, as the
-        executor holds it: the new rows must start at tick ``first``.
+        executor holds it: the new rows must start at tick ``first``. The speed along
+        the heading is that of ``vel`` unless given (negative: driving backwards).
         """
 
         def cat(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -147,7 +149,7 @@ class Reference:
             cat(self.acc, acc),
             cat(self.yaw, yaw),
             cat(self.yaw_rate, yaw_rate),
-            cat(self.speed, np.linalg.norm(vel, axis=-1)),
+            cat(self.speed, np.linalg.norm(vel, axis=-1) if speed is None else speed),
         )
 
     def positions_at(self, ticks: np.ndarray) -> np.ndarray:

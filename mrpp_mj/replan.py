@@ -11,7 +11,10 @@ planned last, so every other robot avoids their current position for good
 and they may depart late without risk.
 
 A stop point touching an obstacle (a robot resting against it) is moved out
-onto free space by at most 5 cm (the only place the reference may step). If
+onto free space by at most 5 cm (25 cm from inside a mitred corner), and two
+touching stop points apart; the robot drives there once its brake has ended
+(:func:`approach`: straight, rest to rest, a diff-drive robot turning to face
+it first), and the new plan starts when every robot is there. If
 the separation at the stop points is below the nominal clearance (after a
 push, say), the clearance of this plan is reduced to what is available for
 those pairs of robots, and those robots near obstacles, only (every other
@@ -22,7 +25,9 @@ the plan is made without the connectivity constraint and that is reported.
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
@@ -34,7 +39,7 @@ from planner.plan import Plan
 from planner.prioritized import PrioritizedPlanner
 from planner.problem import KinematicLimits, Problem, Relaxed, World
 from planner.sipp import certification_margin
-from planner.timing import Brake, brake
+from planner.timing import Brake, TimedPath, brake, heading, segment_profile, wrap_angle
 
 if TYPE_CHECKING:
     from mrpp_mj.executor import Executor
@@ -52,6 +57,9 @@ class Replan:
         brakes: robot index → its stop.
         reason: what triggered it.
         notes: what had to be relaxed (clearance, connectivity).
+        approaches: robot index → its move from its stop to its start in ``plan``
+            (a stop point moved off an obstacle or another robot), begun when its
+            brake ends (see :func:`approach`).
     """
 
     plan: Plan
@@ -61,6 +69,7 @@ class Replan:
     brakes: dict[int, Brake]
     reason: str
     notes: list[str] = field(default_factory=list)
+    approaches: dict[int, TimedPath] = field(default_factory=dict)
 
 
 #: Sides of the polygon that stands for a failed robot.
@@ -111,7 +120,25 @@ class _Spaces:
 CORNER_NUDGE = 0.25
 
 
-def _nudge_free(spaces: _Spaces, robots: list) -> list:
+def _at_least(cs: ConfigurationSpace, margin: float) -> Callable[[np.ndarray], np.ndarray]:
+    """Whether (K, 2) points are at least ``margin`` inside the free space of ``cs``."""
+
+    def ok(pts: np.ndarray) -> np.ndarray:
+        return cs.point_clearance(pts) >= margin
+
+    return ok
+
+
+def _disc_clearance(bare: ConfigurationSpace, radius: float) -> Callable[[np.ndarray], np.ndarray]:
+    """A disc's clearance to the obstacles and walls at (K, 2) points (``bare``: inflation 0)."""
+
+    def clear(pts: np.ndarray) -> np.ndarray:
+        return bare.point_clearance(pts) - radius
+
+    return clear
+
+
+def _nudge_free(spaces: _Spaces, robots: list, fixed: frozenset[str] = frozenset()) -> list:
     """Robots whose stop point touches an obstacle, moved outside it (≤ NUDGE).
 
     To :data:`CONTACT_MARGIN` from touching it (or a wall), since stop 33 (2 mm
@@ -122,9 +149,18 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
     Up to :data:`CORNER_NUDGE` when the robot only rests against a corner: fuzz seed
     528, a robot pushed against an obstacle's corner rested 9.9 cm inside its mitred
     inflation while its disc touched the obstacle, and every replan failed.
+
+    A robot that must face its direction of travel (``start_yaw`` its heading) moves
+    to the nearest such point on its heading's line, forwards or backwards, when
+    there is one within twice that: it drives there without turning
+    (:func:`approach`); else to the nearest point. A robot in ``fixed`` (stalled: it
+    cannot move) is left where it is.
     """
     out = []
     for r in robots:
+        if r.name in fixed:
+            out.append(r)
+            continue
         cs = spaces(r.radius)
         at = np.array([r.start])
         clear = float(cs.point_clearance(at)[0])
@@ -136,12 +172,131 @@ def _nudge_free(spaces: _Spaces, robots: list) -> list:
         if -limit <= clear < CONTACT_MARGIN - 1e-9:
             # CONTACT_MARGIN out where it can (2 mm before stop 33), else 2 mm
             for margin in (CONTACT_MARGIN, 2e-3):
-                q = cs.nearest_free(at[0], margin)
+                q = None
+                if r.turn_limits is not None:
+                    # a diff-drive robot: along its heading if it can (no turn to get there)
+                    q = _line_exit(
+                        _at_least(cs, margin),
+                        _disc_clearance(spaces(0.0), r.radius),
+                        at[0],
+                        r.start_yaw,
+                        2 * (limit + margin),
+                    )
+                if q is None:
+                    q = cs.nearest_free(at[0], margin)
                 if q is not None and np.hypot(*(q - at[0])) <= limit + margin:
                     r = replace(r, start=(float(q[0]), float(q[1])))
                     break
         out.append(r)
     return out
+
+
+#: A start this far or less from the robot's stop point needs no approach move [m].
+APPROACH_MIN = 1e-4
+
+
+#: A diff-drive robot whose stop point is closer than this to an obstacle, a wall or
+#: another robot's stop point first backs or drives straight out to it, without
+#: turning, before an :func:`approach` turns it [m]; ...
+TURN_CLEAR = 0.01
+#: ... along at most this much of its heading's line [m] (else it turns where it is).
+TURN_LEG = 0.1
+
+
+def _line_exit(
+    ok: Callable[[np.ndarray], np.ndarray],
+    clear: Callable[[np.ndarray], np.ndarray],
+    stop: np.ndarray,
+    yaw: float,
+    reach: float,
+) -> np.ndarray | None:
+    """The nearest point on the heading's line through ``stop`` where ``ok`` holds.
+
+    Forwards or backwards, within ``reach``, sampled every millimetre; the way
+    there must never come closer to anything than the stop point is (``clear``:
+    the disc's clearance at (K, 2) points). None when there is no such point.
+    """
+    at0 = float(clear(stop[None])[0])
+    h = np.array([np.cos(yaw), np.sin(yaw)])
+    s = np.arange(1, round(reach / 1e-3) + 1) * 1e-3
+    best: tuple[float, np.ndarray] | None = None
+    for sign in (1.0, -1.0):
+        pts = stop[None] + sign * s[:, None] * h[None]
+        good = np.flatnonzero(ok(pts))
+        worse = np.flatnonzero(clear(pts) < min(at0, 0.0) - 1e-9)
+        if len(good) and (not len(worse) or worse[0] > good[0]):
+            if best is None or s[good[0]] < best[0]:
+                best = (float(s[good[0]]), pts[good[0]])
+    return None if best is None else best[1]
+
+
+def _out_of_contact(
+    clear: Callable[[np.ndarray], np.ndarray], stop: np.ndarray, yaw: float
+) -> np.ndarray | None:
+    """The nearest point on the heading's line through ``stop`` at least TURN_CLEAR clear.
+
+    ``clear`` gives the disc's clearance at (K, 2) points (see :func:`_line_exit`).
+    None when the stop point is clear already or no such point lies within
+    :data:`TURN_LEG`.
+    """
+    if float(clear(stop[None])[0]) >= TURN_CLEAR:
+        return None
+    return _line_exit(lambda p: clear(p) >= TURN_CLEAR, clear, stop, yaw, TURN_LEG)
+
+
+def _facing(u: np.ndarray, v: np.ndarray, yaw: float) -> float:
+    """The shorter turn from ``yaw`` to drive from u to v, forwards or backwards [rad]."""
+    forwards = float(wrap_angle(heading(u, v) - yaw))
+    backwards = float(wrap_angle(heading(u, v) + np.pi - yaw))
+    return forwards if abs(forwards) <= abs(backwards) else backwards
+
+
+def approach(
+    spec: Any,
+    stop: np.ndarray,
+    start: np.ndarray,
+    yaw: float,
+    clear: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> TimedPath | None:
+    """The move from a stop point to the start moved off it, or None when they coincide.
+
+    A straight rest-to-rest move with the robot's limits. A robot that must face
+    its direction of travel first turns in place, from its heading ``yaw``, to
+    face the start or to face away from it, whichever turn is shorter, and then
+    drives forwards or backwards (at most a quarter turn). Before, the reference
+    stepped onto the moved start when the plan began: fuzz seed 841, a
+    diff-drive robot pushed under an obstacle's sharp corner rested against it,
+    inside the mitred inflation, and its start was moved 8.9 cm down and away;
+    with the reference there at once, the controller crept it forward along its
+    heading, into the corner, and it touched the obstacle 6 times while its
+    plan's first turn went on.
+
+    A diff-drive robot turning in place while it touches something rubs along
+    it (fuzz seed 928: a robot at rest against a wall, 19 contacts while it
+    turned): with ``clear`` (the disc's clearance at (K, 2) points), one closer
+    than :data:`TURN_CLEAR` first drives straight out along its heading
+    (:func:`_out_of_contact`), and turns there.
+    """
+    a, b = np.asarray(stop, dtype=float), np.asarray(start, dtype=float)
+    if float(np.hypot(*(b - a))) <= APPROACH_MIN:
+        return None
+    if spec.turn_limits is None:
+        return TimedPath.build(np.stack([a, b]), [0.0], spec.limits, None, yaw)
+    out = _out_of_contact(clear, a, yaw) if clear is not None else None
+    if out is None:
+        wp, turn_to = np.stack([a, b]), [_facing(a, b, yaw)]
+    else:  # the leg out runs along the heading (forwards or backwards): no turn
+        wp, turn_to = np.stack([a, out, b]), [0.0, _facing(out, b, yaw)]
+    turns = tuple(segment_profile(abs(d), spec.turn_limits) for d in turn_to)
+    moves = tuple(
+        segment_profile(float(np.hypot(*(v - u))), spec.limits) for u, v in itertools.pairwise(wp)
+    )
+    departures = []
+    t_at = 0.0
+    for q, m in zip(turns, moves, strict=True):
+        departures.append(t_at + q.duration)
+        t_at = departures[-1] + m.duration
+    return TimedPath(wp, np.array(departures), moves, float(yaw), turns, np.sign(np.array(turn_to)))
 
 
 def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,15 +312,20 @@ def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.
     return iu, ju, cert + 1e-3
 
 
-def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, list[str]]:
+def _nudge_apart(
+    spaces: _Spaces, robots: list, headway: float, fixed: frozenset[str] = frozenset()
+) -> tuple[list, list[str]]:
     """Stop points too close for any plan to start, or touching, moved apart (≤ NUDGE each).
 
     Each such pair moves along the line between them, half the shortfall each, when
-    both new points are free of obstacles (the reference steps there, as for
+    both new points are free of obstacles (the robots drive there, :func:`approach`, as for
     :func:`_nudge_free`), to :data:`CONTACT_MARGIN` between the discs at least: a
     replan from two robots touching at rest (a pushed robot waited for until at
     rest) kept them 2 mm apart, and their controllers bumped them together again
     and again while they waited there (fuzz seed 498: 15 contacts after the replan).
+    A robot in ``fixed`` (stalled) stays; the other one moves the whole shortfall
+    (fuzz seed 495: r3, stalled, was moved 4 cm it could not go, and r4, moved the
+    other 4 cm, bumped into it 17 times).
 
     Returns:
         (the robots, a note per pair moved).
@@ -179,23 +339,35 @@ def _nudge_apart(spaces: _Spaces, robots: list, headway: float) -> tuple[list, l
         a, b = np.asarray(out[i].start), np.asarray(out[j].start)
         d = float(np.linalg.norm(b - a))
         short = out[i].radius + out[j].radius + max(gap_need, CONTACT_MARGIN) - d
-        if short <= 0 or d < 1e-9 or short / 2 + 1e-3 > NUDGE:
+        # a stalled robot cannot move: the other one moves the whole way
+        share_i = 0.0 if out[i].name in fixed else 1.0 if out[j].name in fixed else 0.5
+        if short <= 0 or d < 1e-9 or (out[i].name in fixed and out[j].name in fixed):
             continue
         u = (b - a) / d
-        step = short / 2 + 1e-3
+        step_i = short * share_i + 1e-3 if share_i else 0.0
+        step_j = short * (1.0 - share_i) + 1e-3 if share_i < 1 else 0.0
+        if max(step_i, step_j) > NUDGE:
+            continue
         moved = [
-            replace(out[i], start=tuple((a - step * u).tolist())),
-            replace(out[j], start=tuple((b + step * u).tolist())),
+            replace(out[i], start=tuple((a - step_i * u).tolist())),
+            replace(out[j], start=tuple((b + step_j * u).tolist())),
         ]
         free = all(
             float(spaces(r.radius).point_clearance(np.array([r.start]))[0]) > 1e-4 for r in moved
         )
         if free:
             out[i], out[j] = moved
-            notes.append(
-                f"{out[i].name} and {out[j].name} moved apart by {step:.3f} m each at the "
-                f"stop points (closer than {CONTACT_MARGIN:g} m between them)"
-            )
+            if step_i and step_j:
+                notes.append(
+                    f"{out[i].name} and {out[j].name} moved apart by {step_i:.3f} m each at "
+                    f"the stop points (closer than {CONTACT_MARGIN:g} m between them)"
+                )
+            else:
+                who, other = (out[i], out[j]) if step_i else (out[j], out[i])
+                notes.append(
+                    f"{who.name} moved {max(step_i, step_j):.3f} m away from {other.name} "
+                    f"(stalled) at the stop points (closer than {CONTACT_MARGIN:g} m between them)"
+                )
     return out, notes
 
 
@@ -334,8 +506,6 @@ def replan_from_state(
     yaw = tm.yaws(d)
     brakes = _brake_alive(ex, urgent)
     dt = ex.control_dt
-    t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
-    start_time = math.ceil((t_rest + dt) / dt - 1e-9) * dt
     notes: list[str] = []
 
     dead = [
@@ -352,13 +522,48 @@ def replan_from_state(
         start_yaw = float(yaw[i]) if spec.turn_limits is not None else spec.start_yaw
         robots.append(replace(spec, start=(float(stop[0]), float(stop[1])), start_yaw=start_yaw))
     spaces = _Spaces(world)
-    robots = _nudge_free(spaces, robots)
-    robots, moved = _nudge_apart(spaces, robots, prob.settings.headway)
+    stops = [np.array(r.start) for r in robots]
+    stalled = {tm.names[i] for i in np.flatnonzero(ex.faults.stalled & alive).tolist()}
+    robots = _nudge_free(spaces, robots, frozenset(stalled))
+    robots, moved = _nudge_apart(spaces, robots, prob.settings.headway, frozenset(stalled))
     notes += moved
+    # the robots whose start moved off their stop drive there after their brakes
+    approaches: dict[int, TimedPath] = {}
+    t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
+    radii = np.array([r.radius for r in robots])
+    at_stops = np.array(stops)
+
+    def clear_of(k: int) -> Callable[[np.ndarray], np.ndarray]:
+        """Robot k's disc clearance at (K, 2) points: obstacles, walls, others' stops."""
+
+        def clear(pts: np.ndarray) -> np.ndarray:
+            c = spaces(0.0).point_clearance(pts) - radii[k]
+            if len(robots) > 1:
+                rest = np.arange(len(robots)) != k
+                d = np.linalg.norm(pts[:, None] - at_stops[rest][None], axis=-1)
+                c = np.minimum(c, (d - radii[k] - radii[rest][None]).min(axis=1))
+            return c
+
+        return clear
+
+    for k, i in enumerate(np.flatnonzero(alive).tolist()):
+        r = robots[k]
+        ap = approach(r, stops[k], np.array(r.start), float(yaw[i]), clear_of(k))
+        if ap is None:
+            continue
+        approaches[i] = ap
+        t_rest = max(t_rest, t + brakes[i].duration + ap.arrival_time)
+        if r.turn_limits is not None:
+            end_yaw = float(ap.yaw(np.array([ap.arrival_time]))[0])
+            robots[k] = replace(r, start_yaw=float(wrap_angle(end_yaw)))
+        notes.append(
+            f"{r.name} drives {ap.length:.3f} m from its stop point to its start "
+            f"(moved off an obstacle or a robot) before the plan begins"
+        )
+    start_time = math.ceil((t_rest + dt) / dt - 1e-9) * dt
     # a stalled robot cannot move, so no plan may rely on it moving (not even one that
     # plans it first): it stays at its stop point, and once the stall is over and it is
     # at rest off its goal the settle trigger replans it to its goal
-    stalled = {tm.names[i] for i in np.flatnonzero(ex.faults.stalled & alive).tolist()}
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")
@@ -402,11 +607,15 @@ def replan_from_state(
     if plan is None:
         assert err is not None
         raise err
-    return Replan(plan, alive, t, start_time, brakes, reason, notes)
+    return Replan(plan, alive, t, start_time, brakes, reason, notes, approaches)
 
 
 def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, ...]:
-    """Reference rows (pos, vel, acc, yaw, yaw_rate) from ``first_tick`` on for the whole team."""
+    """Reference rows from ``first_tick`` on for the whole team.
+
+    (pos, vel, acc, yaw, yaw_rate, speed along the heading): the speed is negative
+    while an approach drives a diff-drive robot backwards (:func:`approach`).
+    """
     dt = ex.control_dt
     end = rp.start_time + rp.plan.makespan
     k_end = math.ceil(end / dt) + 2
@@ -419,6 +628,7 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
     acc = np.zeros((k, n, 2))
     yaw = np.zeros((k, n))
     rate = np.zeros((k, n))
+    backwards = np.zeros((k, n), dtype=bool)
     d, tm = ex.data, ex.team
     now_pos = d.qpos[tm.qxy]
     now_yaw = tm.yaws(d)
@@ -433,9 +643,28 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
         spec = ex.world.scenario.problem.robots[i]
         hold_yaw = now_yaw[i] if spec.turn_limits is not None else old_yaw[i]
         b = rp.brakes[i]
-        p, v, a = b.state(t[before] - rp.trigger_time)
+        since = t[before] - rp.trigger_time
+        p, v, a = b.state(since)
+        y_hold = np.full(len(since), hold_yaw)
+        r_hold = np.zeros(len(since))
+        turned = 0.0  # the approach's turn
+        ap = rp.approaches.get(i)
+        if ap is not None:
+            on = since >= b.duration
+            tau_a = since[on] - b.duration
+            p[on], v[on], a[on] = ap.position(tau_a), ap.velocity(tau_a), ap.acceleration(tau_a)
+            if spec.turn_limits is not None:
+                turned = float(ap.yaw(np.array([ap.arrival_time]))[0]) - ap.start_yaw
+                y_ap = ap.yaw(tau_a)
+                y_hold[on] = hold_yaw + y_ap - ap.start_yaw
+                r_hold[on] = ap.yaw_rate(tau_a)
+                # driving backwards: the velocity against the heading
+                back = v[on, 0] * np.cos(y_ap) + v[on, 1] * np.sin(y_ap) < 0
+                backwards[np.flatnonzero(before)[np.flatnonzero(on)[back]], i] = True
         pos[before, i], vel[before, i], acc[before, i] = p, v, a
-        yaw[before, i] = hold_yaw
+        yaw[before, i] = y_hold
+        rate[before, i] = r_hold
+        hold_yaw += turned
         m = motions[name]
         tau = t[~before] - rp.start_time
         pos[~before, i] = m.position(tau)
@@ -449,7 +678,9 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
             y = np.full(len(tau), hold_yaw)
         yaw[~before, i] = y
         rate[~before, i] = m.yaw_rate(tau) if spec.turn_limits is not None else 0.0
-    return pos, vel, acc, yaw, rate
+    speed = np.linalg.norm(vel, axis=-1)
+    speed[backwards] *= -1.0
+    return pos, vel, acc, yaw, rate, speed
 
 
 def hold_rows(

@@ -15,7 +15,14 @@ import numpy as np
 
 from mrpp_mj.decentralised import DistributedLambda2
 from mrpp_mj.monitor import CONNECTED_ABOVE, ReferenceBands
-from mrpp_mj.replan import Replan, WaitForStall, hold_rows, replan_from_state, splice_rows
+from mrpp_mj.replan import (
+    CONTACT_MARGIN,
+    Replan,
+    WaitForStall,
+    hold_rows,
+    replan_from_state,
+    splice_rows,
+)
 from planner.connectivity import communication_weights, connected_stack, lambda2_series
 from planner.errors import MrppError, Unreachable
 
@@ -60,6 +67,8 @@ class Supervisor:
     _sep: np.ndarray
     _clear: np.ndarray  # (N, N) the clearances of the plan executed [m]
     _sticky: set[str]  # separation conditions of its relaxed pairs
+    _sep2_approach: np.ndarray  # _sep2 without the pairs close at a replan's stop points
+    _approach_end: float  # ... until then (the replan's start)
 
     if TYPE_CHECKING:  # provided by the executor
         world: World
@@ -304,6 +313,7 @@ class Supervisor:
         mon = self.world.scenario.monitor
         n = self.team.size
         self._set_separation(np.full((n, n), self.world.scenario.problem.settings.clearance))
+        self._approach_end = -np.inf
         self._quiet_adj = None
         self._quiet_key = b""
         self._dev = np.zeros((n, 2))
@@ -357,6 +367,39 @@ class Supervisor:
             for a, b in zip(iu.tolist(), ju.tolist(), strict=True)
         }
 
+    def _mask_approaches(self, rp: Replan) -> None:
+        """No separation trigger, until the replan starts, for pairs its approaches part.
+
+        A pair whose stop points are closer than its separation threshold, or within
+        :data:`mrpp_mj.replan.CONTACT_MARGIN` of it (a robot
+        pushed into another), at least one of them driving from its stop point to
+        a start moved apart (:func:`mrpp_mj.replan.approach`), is that close until
+        the approach has parted them: that is the replan's own doing, not a new
+        problem (fuzz seed 833: r4 and r5 touching at rest, a diff-drive approach of
+        1.3 s, and a second replan for their contact, edge-triggered by the first
+        one's relaxed threshold).
+        """
+        n = self.team.size
+        self._sep2_approach = self._sep2
+        self._approach_end = -np.inf
+        if not rp.approaches:
+            return
+        stops = self.data.qpos[self.team.qxy].copy()
+        moving = np.zeros(n, dtype=bool)
+        for i, b in rp.brakes.items():
+            stops[i] = b.stop
+        for i, ap in rp.approaches.items():
+            stops[i] = ap.waypoints[0]
+            moving[i] = True
+        diff = stops[:, None] - stops[None]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        # within CONTACT_MARGIN of the threshold: the measured positions are not the stops
+        lim = np.sqrt(np.maximum(self._sep2, 0.0)) + CONTACT_MARGIN
+        close = (self._sep2 > 0) & (d2 < lim**2) & (moving[:, None] | moving[None])
+        if close.any():
+            self._sep2_approach = np.where(close, -1.0, self._sep2)
+            self._approach_end = rp.start_time
+
     def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
         mon = self.world.scenario.monitor
         sc = self.world.scenario
@@ -376,8 +419,9 @@ class Supervisor:
                 conds[f"tracking:{names[i]}"] = f"{names[i]} is {e:.2f} m off its reference"
                 troubled.add(names[i])
         d2 = self.monitor.last_d2
-        if (d2 < self._sep2).any():
-            iu, ju = np.nonzero(d2 < self._sep2)
+        sep2 = self._sep2_approach if t < self._approach_end else self._sep2
+        if (d2 < sep2).any():
+            iu, ju = np.nonzero(d2 < sep2)
             for a_, b_ in zip(iu.tolist(), ju.tolist(), strict=True):
                 if alive[a_] or alive[b_]:
                     a, b = names[a_], names[b_]
@@ -475,7 +519,7 @@ class Supervisor:
             troubled.add(names[i])
         off = alive & (err2 > ON_TRACK**2)
         if mon.horizon > 0 and off.any() and alive.sum() >= 2:
-            conflict = self._predicted_conflict(pos, kk, off)
+            conflict = self._predicted_conflict(pos, kk, off, t)
             if conflict is not None:
                 slow["separation_prediction"] = conflict[0]
                 troubled.add(conflict[1])
@@ -502,7 +546,7 @@ class Supervisor:
         conds.update(slow)
 
     def _predicted_conflict(
-        self, pos: np.ndarray, kk: int, off: np.ndarray
+        self, pos: np.ndarray, kk: int, off: np.ndarray, t: float
     ) -> tuple[str, str] | None:
         """A pair predicted below the separation threshold within the horizon, if any.
 
@@ -520,7 +564,8 @@ class Supervisor:
         diff = future[:, :, None, :] - future[:, None, :, :]
         d2 = np.einsum("sijk,sijk->sij", diff, diff)
         pair = (off[:, None] | off[None, :]) & alive[:, None] & alive[None, :]
-        hit = (d2 < self._sep2[None]) & pair[None]
+        sep2 = self._sep2_approach if t < self._approach_end else self._sep2
+        hit = (d2 < sep2[None]) & pair[None]
         if not hit.any():
             return None
         s_, a, b = (int(x[0]) for x in np.nonzero(hit))
@@ -641,6 +686,7 @@ class Supervisor:
             return
         self._splice(splice_rows(self._as_executor(), rp, self.tick))
         self._set_separation(rp.plan.problem.clearances(self.team.names))
+        self._mask_approaches(rp)
         self.replans.append(rp)
         self._last_progress[:] = t
         self.events.log(

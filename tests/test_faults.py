@@ -503,7 +503,7 @@ def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
     """Fuzz seed 498: r4 (diff-drive), pushed at 4.7 m/s, comes to rest against r3. The
     replan, made once r4 is at rest, moved their stop points 1 mm apart and planned the
     pair 2 mm apart, and they bumped together 15 times after it. Now their stop points
-    are moved CONTACT_MARGIN apart (the reference steps 1.1 cm each), and the only
+    are moved CONTACT_MARGIN apart (1.1 cm each; since stop 34 they drive there), and the only
     contacts are the push's, before the replan (3 of them until stop 33; 4 since the
     robots on their holds keep them while the replan waits: r3, bumped less than 0.1 m
     off its hold, is held where its hold was, not where the bump left it)."""
@@ -888,12 +888,48 @@ def test_a_relaxed_pair_is_monitored_against_its_planned_clearance():
     assert seen["active"] == set()  # with the nominal clearance: {"separation:r3:r4"}
 
 
-def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan(tmp_path):
-    """Fuzz seed 495: r3 stalls beside r4; the replan keeps the pair's clearance at
-    2.1 cm, and r4 bumps into r3 and parts again (17 contacts). Against the relaxed
-    clearance their trigger is a contact, and it stays pending though each contact
-    ends: the team replans when the replan interval allows (without it, it waited 10 s
-    more for r3 to be found stopped)."""
+def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan():
+    """A pair planned closer than the clearance (relaxed) triggers on contact, and the
+    trigger stays pending though the contact ends: fuzz seed 495 (until stalled robots
+    were kept where they stopped) had r4 bump into r3 and part 17 times, and without
+    this its replan came 10 s later. A pair with the nominal clearance whose condition
+    clears no longer asks for a replan."""
+    sc = load_scenario("paper-s1")
+    ex = _quiet_executor(sc)
+    names = list(ex.team.names)
+    r = ex.team.radius
+    n = len(names)
+    clear = np.full((n, n), sc.problem.settings.clearance)
+    clear[0, 1] = clear[1, 0] = 0.021
+    ex._set_separation(clear)
+    ex._last_replan = 0.0  # no replan is due before min_replan_interval
+    pos = ex.ref.pos[0].copy()
+    far = np.full((n, n), 100.0)
+
+    def sample(t, d01=None, d02=None):
+        d2 = far.copy()
+        if d01 is not None:
+            d2[0, 1] = d2[1, 0] = d01**2
+        if d02 is not None:
+            d2[0, 2] = d2[2, 0] = d02**2
+        ex.monitor.last_d2 = d2
+        ex._triggers(t, pos, 0, 10.0)
+
+    relaxed, nominal = f"separation:{names[0]}:{names[1]}", f"separation:{names[0]}:{names[2]}"
+    sample(0.5, d01=r[0] + r[1] + 0.01)  # 1 cm apart: closer than planned, no contact
+    assert relaxed not in ex._pending_triggers
+    sample(0.6, d01=r[0] + r[1] - 0.001, d02=r[0] + r[2] + 0.01)  # contact; 1 cm
+    assert "of its relaxed clearance 0.021 m" in ex._pending_triggers[relaxed]
+    assert nominal in ex._pending_triggers
+    sample(0.7)  # both parted
+    assert relaxed in ex._pending_triggers and nominal not in ex._pending_triggers
+
+
+def test_a_stalled_robot_is_kept_where_it_stopped(tmp_path):
+    """Fuzz seed 495: r3 stalls beside r4. The replan moved both stop points 4 cm
+    apart; r3, stalled, could not go, and r4 bumped into it 17 times. Now r3 stays and
+    r4 would have to move all 8 cm, more than NUDGE: the team holds until the stall
+    ends and then replans, and nothing touches."""
     mission, events = _fuzz_mission(
         tmp_path,
         "fuzz-495",
@@ -904,13 +940,11 @@ def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan(tmp_path):
         communication={"range": 4.0},
         planner={"connectivity": True, "time_budget": 3.0},
     )
-    first, second = [e for e in events if e["kind"] == "replan"][:2]
-    assert any("r3–r4 0.021 m" in n for n in first["notes"])
-    triggers = [e for e in events if e["kind"] == "trigger" and first["t"] < e["t"] < second["t"]]
-    assert triggers and all("relaxed clearance 0.021 m" in e["reason"] for e in triggers)
-    assert second["t"] == pytest.approx(first["t"] + 2.0, abs=0.1)  # monitor.min_replan_interval
-    assert "separation slack r3–r4" in second["reason"]
-    assert mission.summary["makespan"] < 35.0
+    (held,) = [e for e in events if e["kind"] == "replan_failed"]
+    assert held["action"] == "hold" and "stalled robots (r3)" in held["error"]
+    replans = [e for e in events if e["kind"] == "replan"]
+    assert replans and replans[0]["t"] > 24.11 + 1.71  # once the stall is over
+    assert mission.success and mission.summary["collisions"] == 0
 
 
 def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_path):
@@ -940,8 +974,9 @@ def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_
     assert mission.summary["collisions"] == len(contacts)
     z = np.load(tmp_path / "trajectory.npz")
     t, pos = z["t"], z["pos"][:, 0]
-    speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) / np.diff(t)
-    wait = (t[1:] > deferred[0]["t"]) & (t[1:] < deferred[0]["t"] + 0.6)
+    # over 0.04 s: the wheels' ripple makes single 0.01 s steps ±4 % at a steady 1 m/s
+    speed = np.linalg.norm(pos[4:] - pos[:-4], axis=1) / (t[4:] - t[:-4])
+    wait = (t[4:] > deferred[0]["t"]) & (t[4:] < deferred[0]["t"] + 0.6)
     assert speed[wait].max() < 1.05  # braking, not speeding up
     assert pos[:, 0].max() < 24.0 - 0.25  # r1's disc never reaches the east wall
 
@@ -1029,3 +1064,91 @@ def test_a_robot_at_rest_against_a_wall_is_moved_off_it_before_the_replan(tmp_pa
     assert contacts and all(e["robots"] == ["r2"] for e in contacts)
     assert sum(e["t"] > replan["t"] for e in contacts) <= 1
     assert mission.summary["collisions"] == len(contacts)
+
+
+def _diff_drive(name="d", start=(0.0, 0.0), yaw=0.0):
+    from planner.problem import KinematicLimits, RobotSpec
+
+    return RobotSpec(
+        name, start, (5.0, 5.0), model="diff_drive", limits=KinematicLimits(1.0, 1.0, 5.0),
+        turn_limits=KinematicLimits(1.5, 3.0, 15.0), start_yaw=yaw,
+    )  # fmt: skip
+
+
+def test_an_approach_turns_a_diff_drive_robot_a_quarter_turn_at_most():
+    """A start moved off the stop point is driven to, rest to rest: a diff-drive robot
+    turns to face it or to face away from it, whichever is shorter, and drives there
+    forwards or backwards; a holonomic one goes straight."""
+    from mrpp_mj.replan import approach
+    from planner.problem import RobotSpec
+
+    stop = np.array([1.0, 1.0])
+    assert approach(_diff_drive(), stop, stop + 5e-5, 0.3) is None  # the same point
+    for yaw, goal_dir, turn in [(0.0, 0.3, 0.3), (0.0, np.pi - 0.3, -0.3), (2.0, 2.0 - np.pi, 0.0)]:
+        start = stop + 0.04 * np.array([np.cos(goal_dir), np.sin(goal_dir)])
+        ap = approach(_diff_drive(), stop, start, yaw)
+        t = np.linspace(0.0, ap.arrival_time, 400)
+        pos, yaws = ap.position(t), ap.yaw(t)
+        assert np.allclose(pos[0], stop) and np.allclose(pos[-1], start)
+        assert np.allclose(ap.velocity(t[[0, -1]]), 0.0)
+        moving = np.linalg.norm(ap.velocity(t), axis=1) > 0
+        # it turns first, at rest, and only by the shorter of the two ways
+        assert yaws[-1] - yaw == pytest.approx(np.angle(np.exp(1j * turn)), abs=1e-9)
+        assert np.ptp(yaws[moving]) < 1e-12 and not moving[t < ap.departures[0] - 1e-9].any()
+    holo = RobotSpec("h", (1.0, 1.0), (5.0, 5.0))
+    ap = approach(holo, stop, stop + [0.0, 0.03], 1.0)
+    assert ap.departures[0] == 0.0 and np.allclose(ap.position([ap.arrival_time]), [1.0, 1.03])
+
+
+def test_an_approach_backs_a_robot_out_of_contact_before_it_turns():
+    """A diff-drive robot resting against something rubs along it while it turns in
+    place (fuzz seed 928): one closer than TURN_CLEAR first drives straight out along
+    its heading, the way that gets it clear soonest, and turns there."""
+    from mrpp_mj.replan import TURN_CLEAR, approach
+
+    def clear(pts):  # a wall along x = 1.25: the disc (0.25 m) at x = 1.0 touches it
+        return 1.25 - 0.25 - np.asarray(pts)[:, 0]
+
+    stop = np.array([1.0, 2.0])
+    start = np.array([0.98, 2.0])  # moved 2 cm off the wall
+    ap = approach(_diff_drive(), stop, start, -np.pi / 4, clear)  # facing the wall, askew
+    assert len(ap.waypoints) == 3
+    out = ap.waypoints[1]
+    assert clear(out[None])[0] == pytest.approx(TURN_CLEAR, abs=1e-3)
+    assert np.cross(out - stop, [np.cos(-np.pi / 4), np.sin(-np.pi / 4)]) == pytest.approx(0.0)
+    t = np.linspace(0.0, ap.arrival_time, 2000)
+    pos, yaws = ap.position(t), ap.yaw(t)
+    turning = np.abs(ap.yaw_rate(t)) > 0
+    assert (clear(pos[turning]) >= TURN_CLEAR - 1e-9).all()  # no turn while touching
+    assert clear(pos).min() >= -1e-12 and np.allclose(pos[-1], start)
+    assert abs(yaws[-1] + np.pi / 4) <= np.pi / 2 + 1e-9
+    # without anything to touch, it turns at once
+    assert len(approach(_diff_drive(), stop, start, -np.pi / 4).waypoints) == 2
+
+
+def test_a_robot_moved_off_an_obstacle_drives_there_before_the_replan_starts(tmp_path):
+    """Fuzz seed 841: r6 (diff-drive), pushed under an obstacle's sharp corner, rests
+    against it inside the mitred inflation, and its start is moved out. The reference
+    stepped there when the plan began; the controller crept r6 forward along its
+    heading, into the corner, and it touched it 6 times more while it turned. Now it
+    backs out along its heading before the plan starts: no contact after the push's."""
+    mission, events = _fuzz_mission(
+        tmp_path,
+        "fuzz-841",
+        (8, 841),
+        (6, 844),
+        "diff_drive",
+        [{"kind": "push", "robot": "r6", "at": 13.16, "impulse": [-9.5, 38.5]}],
+        communication={"range": 10.0, "range_noise": 0.05},
+        planner={"connectivity": False, "time_budget": 3.0},
+    )
+    (replan,) = [e for e in events if e["kind"] == "replan"]
+    assert any(n.startswith("r6 drives") for n in replan["notes"])
+    contacts = [e for e in events if e["kind"] == "collision"]
+    assert contacts and all(e["t"] <= replan["t"] for e in contacts)
+    assert mission.summary["collisions"] == len(contacts)
+    z = np.load(tmp_path / "trajectory.npz")
+    t, ref = z["t"], z["ref"][:, list(z["names"]).index("r6")]
+    after = t[1:] > replan["t"]
+    steps = np.linalg.norm(np.diff(ref, axis=0), axis=1)[after]
+    assert steps.max() <= 1.0 * np.diff(t).max() + 1e-3  # no step: at most 1 m/s
