@@ -223,7 +223,7 @@ def _line_exit(
     for sign in (1.0, -1.0):
         pts = stop[None] + sign * s[:, None] * h[None]
         good = np.flatnonzero(ok(pts))
-        worse = np.flatnonzero(clear(pts) < min(at0, 0.0) - 1e-9)
+        worse = np.flatnonzero(clear(pts) < at0 - 1e-9)
         if len(good) and (not len(worse) or worse[0] > good[0]):
             if best is None or s[good[0]] < best[0]:
                 best = (float(s[good[0]]), pts[good[0]])
@@ -282,7 +282,8 @@ def approach(
         return None
     if spec.turn_limits is None:
         return TimedPath.build(np.stack([a, b]), [0.0], spec.limits, None, yaw)
-    out = _out_of_contact(clear, a, yaw) if clear is not None else None
+    straight = abs(_facing(a, b, yaw)) < 1e-9  # along the heading: no turn to make
+    out = _out_of_contact(clear, a, yaw) if clear is not None and not straight else None
     if out is None:
         wp, turn_to = np.stack([a, b]), [_facing(a, b, yaw)]
     else:  # the leg out runs along the heading (forwards or backwards): no turn
@@ -312,6 +313,30 @@ def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.
     return iu, ju, cert + 1e-3
 
 
+#: A diff-drive robot of a pair moved apart goes along its heading's line when that line
+#: is at most this far from the pair's centre line [rad] (it then moves at most twice
+#: its share, and needs no turn to get there).
+APART_ANGLE = np.pi / 3
+
+
+def _apart(robot: Any, away: np.ndarray, step: float) -> np.ndarray:
+    """The move of one robot of a pair moved apart: ``step`` along the unit ``away``.
+
+    A robot that must face its direction of travel (``start_yaw`` its heading) goes
+    along its heading's line instead, forwards or backwards, as far as it takes to
+    move ``step`` along ``away`` (the pair's distance grows at least as much), when
+    that line is within :data:`APART_ANGLE` of ``away``.
+    """
+    if step <= 0.0:
+        return np.zeros(2)
+    if robot.turn_limits is not None:
+        h = np.array([np.cos(robot.start_yaw), np.sin(robot.start_yaw)])
+        along = float(h @ away)
+        if abs(along) >= np.cos(APART_ANGLE):
+            return h * (step / along)
+    return away * step
+
+
 def _nudge_apart(
     spaces: _Spaces, robots: list, headway: float, fixed: frozenset[str] = frozenset()
 ) -> tuple[list, list[str]]:
@@ -325,7 +350,8 @@ def _nudge_apart(
     and again while they waited there (fuzz seed 498: 15 contacts after the replan).
     A robot in ``fixed`` (stalled) stays; the other one moves the whole shortfall
     (fuzz seed 495: r3, stalled, was moved 4 cm it could not go, and r4, moved the
-    other 4 cm, bumped into it 17 times).
+    other 4 cm, bumped into it 17 times). A diff-drive robot moves along its
+    heading where it can (:func:`_apart`).
 
     Returns:
         (the robots, a note per pair moved).
@@ -349,8 +375,8 @@ def _nudge_apart(
         if max(step_i, step_j) > NUDGE:
             continue
         moved = [
-            replace(out[i], start=tuple((a - step_i * u).tolist())),
-            replace(out[j], start=tuple((b + step_j * u).tolist())),
+            replace(out[i], start=tuple((a + _apart(out[i], -u, step_i)).tolist())),
+            replace(out[j], start=tuple((b + _apart(out[j], u, step_j)).tolist())),
         ]
         free = all(
             float(spaces(r.radius).point_clearance(np.array([r.start]))[0]) > 1e-4 for r in moved
@@ -436,6 +462,16 @@ def _brake_limits(spec: Any, urgent: bool) -> KinematicLimits:
     )
 
 
+#: A diff-drive robot this close to its reference's position [m] and velocity [m/s]
+#: follows it: its brake starts from the reference's acceleration (:func:`_brake_alive`).
+TRACKED_POSITION = 0.05
+TRACKED_VELOCITY = 0.1
+#: A diff-drive robot slower than this is held where it is, not braked along its
+#: velocity [m/s]: at rest its measured velocity is the chassis's rattle (fuzz seed 841:
+#: a brake from 0.02 m/s moved r6's reference 4 mm along the obstacle it rested on).
+REST_SPEED = 0.05
+
+
 def _brake_alive(ex: Executor, urgent: bool) -> dict[int, Brake]:
     """A stop from the measured position, velocity and acceleration for every live robot.
 
@@ -446,7 +482,27 @@ def _brake_alive(ex: Executor, urgent: bool) -> dict[int, Brake]:
     """
     d, tm = ex.data, ex.team
     robots = ex.world.scenario.problem.robots
-    pos, vel, acc = d.qpos[tm.qxy], d.qvel[tm.vxy], d.qacc[tm.vxy]
+    pos, vel, acc = d.qpos[tm.qxy], d.qvel[tm.vxy], d.qacc[tm.vxy].copy()
+    # a diff-drive chassis rattles on its wheel contacts: its measured acceleration is no
+    # estimate of how it is driven (along the velocity, cruising at 1 m/s: -58 to +6 m/s²,
+    # mean -12, at the control ticks), and a brake begun with +3 m/s² (the emergency
+    # clip) sped up to 1.17 m/s (fuzz seed 833's r1). It brakes from its reference's
+    # acceleration when it follows its reference, else from none.
+    turning = np.array([r.turn_limits is not None for r in robots])
+    if turning.any():
+        k = ex.tick
+        acc[turning] = 0.0
+        if k < len(ex.ref):
+            ref = ex.ref
+            on = (
+                turning
+                & (np.linalg.norm(pos - ref.pos[k], axis=1) < TRACKED_POSITION)
+                & (np.linalg.norm(vel - ref.vel[k], axis=1) < TRACKED_VELOCITY)
+            )
+            acc[on] = ref.acc[k][on]
+        # ... and its velocity rattles too: nearly at rest, its direction is noise
+        vel = vel.copy()
+        vel[turning & (np.linalg.norm(vel, axis=1) < REST_SPEED)] = 0.0
     alive = np.flatnonzero(ex.faults.alive).tolist()
     for hard in dict.fromkeys((urgent, True)):
         out = {i: brake(pos[i], vel[i], acc[i], _brake_limits(robots[i], hard)) for i in alive}

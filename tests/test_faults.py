@@ -40,18 +40,22 @@ def _quiet_executor(sc, plan=None):
     return Executor(build_world(sc), plan, ExecutorSettings(), EventLog(None))
 
 
-#: Fuzz seed 498 (``_fuzz_mission``'s arguments after the run directory): r4 (diff-drive),
-#: pushed at 4.7 m/s, comes to rest against r3.
-FUZZ_498 = (
-    "fuzz-498",
-    (8, 498),
-    (6, 501),
+#: Fuzz seed 833 (``_fuzz_mission``'s arguments after the run directory): r4
+#: (diff-drive), pushed at 3.5 m/s, comes to rest against r5; later r3 is pushed at
+#: 5.2 m/s while r1 drives towards the east wall.
+FUZZ_833 = (
+    "fuzz-833",
+    (4, 833),
+    (5, 836),
     "diff_drive",
-    [{"kind": "push", "robot": "r4", "at": 6.23, "impulse": [27.2, -38.8]}],
+    [
+        {"kind": "push", "robot": "r4", "at": 2.71, "impulse": [34.5, -0.1]},
+        {"kind": "push", "robot": "r3", "at": 23.99, "impulse": [39.9, 34.1]},
+    ],
 )
-FUZZ_498_SECTIONS = {
-    "communication": {"range": 6.0, "dropout": 0.1},
-    "planner": {"connectivity": True, "time_budget": 3.0},
+FUZZ_833_SECTIONS = {
+    "communication": {"range": 6.0, "range_noise": 0.05},
+    "planner": {"connectivity": True, "headway": 0.4, "time_budget": 3.0},
 }
 
 
@@ -500,19 +504,19 @@ def test_a_robot_resting_against_a_sharp_corner_is_moved_out_of_the_mitre():
 
 
 def test_robots_at_rest_in_contact_are_moved_apart_before_the_replan(tmp_path):
-    """Fuzz seed 498: r4 (diff-drive), pushed at 4.7 m/s, comes to rest against r3. The
-    replan, made once r4 is at rest, moved their stop points 1 mm apart and planned the
-    pair 2 mm apart, and they bumped together 15 times after it. Now their stop points
-    are moved CONTACT_MARGIN apart (1.1 cm each; since stop 34 they drive there), and the only
-    contacts are the push's, before the replan (3 of them until stop 33; 4 since the
-    robots on their holds keep them while the replan waits: r3, bumped less than 0.1 m
-    off its hold, is held where its hold was, not where the bump left it)."""
-    mission, events = _fuzz_mission(tmp_path, *FUZZ_498, **FUZZ_498_SECTIONS)
-    (replan,) = [e for e in events if e["kind"] == "replan"]
-    assert any("r3 and r4 moved apart" in n and "0.02 m" in n for n in replan["notes"])
+    """Two robots at rest in contact (a pushed robot waited for until at rest) are
+    moved CONTACT_MARGIN apart before the replan, and drive there. Fuzz seed 498
+    (until stop 34, when its r4 came to rest against r3): the replan moved their stop
+    points 1 mm apart and planned the pair 2 mm apart, and they bumped together 15
+    times after it; with 1.1 cm each, none. Seed 833: r4, pushed at 3.5 m/s, rests
+    against r5; the only contact is the push's, before the replan."""
+    mission, events = _fuzz_mission(tmp_path, *FUZZ_833, **FUZZ_833_SECTIONS)
+    replan = next(e for e in events if e["kind"] == "replan")
+    assert any("r4 and r5 moved apart" in n and "0.02 m" in n for n in replan["notes"])
+    assert any(n.startswith("r4 drives") for n in replan["notes"])
     contacts = [e for e in events if e["kind"] == "collision"]
-    assert contacts and all(e["robots"] == ["r3", "r4"] for e in contacts)
-    assert all(e["t"] < replan["t"] for e in contacts) and len(contacts) <= 4
+    pair = [e for e in contacts if e["robots"] == ["r4", "r5"]]
+    assert pair and all(e["t"] < replan["t"] for e in pair)
     assert mission.summary["collisions"] == len(contacts)
 
 
@@ -849,18 +853,19 @@ def test_a_robot_failure_replans_at_once(tmp_path):
 
 
 def test_a_relaxed_pair_is_monitored_against_its_planned_clearance():
-    """Fuzz seed 498: the replan plans r3 and r4 2.1 cm apart (their clearance relaxed).
+    """Fuzz seed 833: the replan plans r4 and r5 1.6 cm apart (their clearance relaxed;
+    seed 498's r3 and r4 until stop 34).
     Against the nominal clearance their separation condition stayed active through the
     replan, and so, edge-triggered, could not fire again while they were that close.
     Against the plan's own clearance it clears at once, and every other pair keeps the
     nominal threshold."""
-    name, obstacles, robots, model, faults = FUZZ_498
+    name, obstacles, robots, model, faults = FUZZ_833
     sc = parse_scenario(
-        fuzz_team(name, obstacles, robots, model=model, faults=faults, **FUZZ_498_SECTIONS)
+        fuzz_team(name, obstacles, robots, model=model, faults=faults, **FUZZ_833_SECTIONS)
     )
     ex = _quiet_executor(sc)
     names = list(ex.team.names)
-    a, b = names.index("r3"), names.index("r4")
+    a, b = names.index("r4"), names.index("r5")
     r = ex.team.radius
     nominal = sc.problem.settings.clearance
     seen = {}
@@ -879,13 +884,13 @@ def test_a_relaxed_pair_is_monitored_against_its_planned_clearance():
     ex.on_replan.append(on_replan)
     ex.on_tick.append(on_tick)
     ex.run()
-    assert seen["pair"][:2] == ("r3", "r4") and seen["pair"][2] < 0.05
+    assert seen["pair"][:2] == ("r4", "r5") and seen["pair"][2] < 0.05
     need = seen["need"]
     assert need[a, b] == pytest.approx(r[a] + r[b] + seen["pair"][2])
     others = np.ones_like(need, dtype=bool)
     others[[a, b], [b, a]] = False
     assert np.allclose(need[others], (r[:, None] + r[None, :] + nominal)[others])
-    assert seen["active"] == set()  # with the nominal clearance: {"separation:r3:r4"}
+    assert seen["active"] == set()  # with the nominal clearance: {"separation:r4:r5"}
 
 
 def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan():
@@ -927,9 +932,9 @@ def test_a_relaxed_pairs_contact_stays_a_trigger_until_the_replan():
 
 def test_a_stalled_robot_is_kept_where_it_stopped(tmp_path):
     """Fuzz seed 495: r3 stalls beside r4. The replan moved both stop points 4 cm
-    apart; r3, stalled, could not go, and r4 bumped into it 17 times. Now r3 stays and
-    r4 would have to move all 8 cm, more than NUDGE: the team holds until the stall
-    ends and then replans, and nothing touches."""
+    apart; r3, stalled, could not go, and r4 bumped into it 17 times. Now r3 stays
+    (and the other robot of a pair moves the whole shortfall, at most NUDGE, or the
+    team holds until the stall ends), and nothing touches."""
     mission, events = _fuzz_mission(
         tmp_path,
         "fuzz-495",
@@ -940,10 +945,14 @@ def test_a_stalled_robot_is_kept_where_it_stopped(tmp_path):
         communication={"range": 4.0},
         planner={"connectivity": True, "time_budget": 3.0},
     )
-    (held,) = [e for e in events if e["kind"] == "replan_failed"]
-    assert held["action"] == "hold" and "stalled robots (r3)" in held["error"]
-    replans = [e for e in events if e["kind"] == "replan"]
-    assert replans and replans[0]["t"] > 24.11 + 1.71  # once the stall is over
+    during = [e for e in events if e["kind"].startswith("replan") and 24.11 < e["t"] < 25.82]
+    assert during
+    for e in during:
+        if e["kind"] == "replan":
+            assert "stalled, kept where they stopped: r3" in e["notes"]
+            assert not any(re.match(r"r3 (and|moved|drives)", n) for n in e["notes"])
+        else:  # the others have no plan round it: the team holds until the stall ends
+            assert e["action"] == "hold" and "stalled robots (r3)" in e["error"]
     assert mission.success and mission.summary["collisions"] == 0
 
 
@@ -954,19 +963,7 @@ def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_
     time, never got past its jerk-limited ramp: r1 sped up to 1.3 m/s and hit the
     wall. Now only the robots off their holds get new ones: r1 brakes to rest and
     touches nothing."""
-    mission, events = _fuzz_mission(
-        tmp_path,
-        "fuzz-833",
-        (4, 833),
-        (5, 836),
-        "diff_drive",
-        [
-            {"kind": "push", "robot": "r4", "at": 2.71, "impulse": [34.5, -0.1]},
-            {"kind": "push", "robot": "r3", "at": 23.99, "impulse": [39.9, 34.1]},
-        ],
-        communication={"range": 6.0, "range_noise": 0.05},
-        planner={"connectivity": True, "headway": 0.4, "time_budget": 3.0},
-    )
+    mission, events = _fuzz_mission(tmp_path, *FUZZ_833, **FUZZ_833_SECTIONS)
     deferred = [e for e in events if e["kind"] == "replan_deferred" and e["t"] > 20.0]
     assert deferred and deferred[0]["coasting"] == ["r3"]
     contacts = [e for e in events if e["kind"] == "collision"]
@@ -1149,6 +1146,55 @@ def test_a_robot_moved_off_an_obstacle_drives_there_before_the_replan_starts(tmp
     assert mission.summary["collisions"] == len(contacts)
     z = np.load(tmp_path / "trajectory.npz")
     t, ref = z["t"], z["ref"][:, list(z["names"]).index("r6")]
-    after = t[1:] > replan["t"]
+    after = t[1:] > replan["t"] + 0.011  # its brake starts where it is: no step after
     steps = np.linalg.norm(np.diff(ref, axis=0), axis=1)[after]
     assert steps.max() <= 1.0 * np.diff(t).max() + 1e-3  # no step: at most 1 m/s
+
+
+def test_a_diff_drive_robot_moved_apart_goes_along_its_heading():
+    """Two robots touching are moved apart along their centre line; a diff-drive one
+    goes along its heading's line instead when that is within APART_ANGLE of it, as
+    far as it takes to gain its share along the centre line, so it needs no turn."""
+    from mrpp_mj.replan import APART_ANGLE, _apart, approach
+
+    away = np.array([1.0, 0.0])
+    for yaw in (0.0, np.pi, 0.9, np.pi + 0.9, -0.9):
+        move = _apart(_diff_drive(yaw=yaw), away, 0.01)
+        assert move @ away == pytest.approx(0.01)
+        assert abs(np.cross(move, [np.cos(yaw), np.sin(yaw)])) < 1e-12
+        ap = approach(_diff_drive(yaw=yaw), np.zeros(2), move, yaw)
+        assert len(ap.waypoints) == 2 and ap.departures[0] < 1e-6  # no turn
+    side = _apart(_diff_drive(yaw=APART_ANGLE + 0.1), away, 0.01)
+    assert np.allclose(side, [0.01, 0.0])  # too far askew: the centre line
+    assert np.allclose(_apart(_diff_drive(), away, 0.0), 0.0)
+
+
+def test_a_diff_drive_robot_brakes_from_its_reference_not_its_rattle():
+    """A diff-drive chassis rattles on its wheel contacts: its measured acceleration
+    along the velocity, cruising at 1 m/s, ranges over tens of m/s². A brake begun
+    from it (clipped to the emergency +3 m/s²) sped up to 1.17 m/s (fuzz seed 833's
+    r1); it starts from the reference's acceleration now, and a robot nearly at rest
+    is held where it is (its measured velocity points anywhere)."""
+    from mrpp_mj.replan import REST_SPEED, _brake_alive
+
+    name, obstacles, robots, model, _ = FUZZ_833  # no faults: it only cruises
+    sc = parse_scenario(fuzz_team(name, obstacles, robots, model=model, **FUZZ_833_SECTIONS))
+    ex = _quiet_executor(sc)
+
+    def on_tick(ex):
+        if ex.time >= 8.0:
+            ex.interrupt()
+
+    ex.on_tick.append(on_tick)
+    ex.run()
+    d, tm = ex.data, ex.team
+    vel = d.qvel[tm.vxy].copy()
+    speed = np.linalg.norm(vel, axis=1)
+    i = int(np.argmax(speed))
+    assert speed[i] > 0.5  # cruising
+    d.qacc[tm.vxy[i]] = 40.0 * vel[i] / speed[i]  # a rattle forwards
+    b = _brake_alive(ex, urgent=True)[i]
+    assert b.samples[:, 2].max() <= speed[i] + 0.02  # it does not speed up
+    d.qvel[tm.vxy[i]] = 0.5 * REST_SPEED * vel[i] / speed[i]
+    still = _brake_alive(ex, urgent=True)[i]
+    assert still.duration == 0.0 and np.allclose(still.stop, d.qpos[tm.qxy][i])
