@@ -111,10 +111,31 @@ class Supervisor:
 
     def _faults(self, t: float) -> None:
         self.recheck_contacts()  # a push changes a velocity
+        was = self.faults.stalled.copy() if self.faults.any_stalled else None
         for f in self.faults.update(t):
             if f.kind == "robot_failure":
                 self._failed(f.robots[0], f"robot_failure of {f.robots[0]}")
             self._fault_times.append((t, self.faults.alive.copy()))
+        if was is not None and self.settings.monitor:
+            self._stall_over(t, was & ~self.faults.stalled & self.faults.alive)
+
+    def _stall_over(self, t: float, ended: np.ndarray) -> None:
+        """Robots whose stall just ended, kept short of their goals by the plan: replan.
+
+        A replan during a stall keeps the stalled robot where it stopped; before, only
+        the settle trigger sent it on, once the plan had ended (fuzz seed 495: r3 waited
+        11 s after its stall ended). The replan comes when ``min_replan_interval`` allows.
+        """
+        if not ended.any():
+            return
+        end = self.ref.pos[-1]
+        short = np.linalg.norm(end - self.goals, axis=1) > self.settings.goal_tolerance
+        for i in np.flatnonzero(ended & short).tolist():
+            name = self.team.names[i]
+            gap = float(np.linalg.norm(end[i] - self.goals[i]))
+            why = f"{name}'s stall is over, its plan {gap:.3f} m short of its goal"
+            self._pending_triggers[f"stall_over:{name}"] = why
+            self.events.log(t, "trigger", reason=why, lambda2=self.monitor.lambda2)
 
     def _failed(self, name: str, why: str) -> None:
         """A robot failed (a fault, or it tipped over): replan at once (see ``_replan_if_due``)."""
@@ -456,7 +477,7 @@ class Supervisor:
             k: v
             for k, v in self._pending_triggers.items()
             if k in self._active
-            or k.startswith(("failure:", "settle:"))
+            or k.startswith(("failure:", "settle:", "stall_over:"))
             or k == "hold"
             or k in self._sticky
         }

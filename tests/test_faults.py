@@ -11,7 +11,7 @@ import pytest
 from mrpp_mj.modelinfo import MODELS
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.run import run_mission
-from mrpp_mj.scenario import load_scenario, parse_scenario
+from mrpp_mj.scenario import MonitorSpec, load_scenario, parse_scenario
 from planner.connectivity import communication_weights, lambda2_series
 from planner.prioritized import PrioritizedPlanner
 
@@ -954,6 +954,13 @@ def test_a_stalled_robot_is_kept_where_it_stopped(tmp_path):
         else:  # the others have no plan round it: the team holds until the stall ends
             assert e["action"] == "hold" and "stalled robots (r3)" in e["error"]
     assert mission.success and mission.summary["collisions"] == 0
+    # once the stall is over, r3 is sent on at the next replan the interval allows
+    # (it waited for the settle trigger, 11 s, until stop 34)
+    over = next(e for e in events if e["kind"] == "replan" and e["t"] > 25.82)
+    assert over["reason"].startswith("r3's stall is over")
+    interval = MonitorSpec().min_replan_interval
+    assert over["t"] <= max(25.83, during[-1]["t"] + interval) + 0.06
+    assert mission.summary["makespan"] < 33.0
 
 
 def test_robots_on_their_holds_keep_them_while_a_pushed_robot_is_waited_for(tmp_path):
