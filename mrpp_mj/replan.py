@@ -300,6 +300,66 @@ def approach(
     return TimedPath(wp, np.array(departures), moves, float(yaw), turns, np.sign(np.array(turn_to)))
 
 
+def _clearance_among(
+    bare: ConfigurationSpace, radius: float, others: np.ndarray, other_radii: np.ndarray
+) -> Callable[[np.ndarray], np.ndarray]:
+    """A disc's clearance at (K, 2) points to the obstacles, the walls and other discs.
+
+    Args:
+        bare: the configuration space at inflation 0.
+        radius: the disc's radius [m].
+        others: (M, 2) the other discs' centres [m].
+        other_radii: (M,) their radii [m].
+    """
+    walls = _disc_clearance(bare, radius)
+
+    def clear(pts: np.ndarray) -> np.ndarray:
+        c = walls(pts)
+        if len(others):
+            d = np.linalg.norm(pts[:, None] - others[None], axis=-1) - radius - other_radii
+            c = np.minimum(c, d.min(axis=1))
+        return c
+
+    return clear
+
+
+def _approaches(
+    spaces: _Spaces, robots: list, stops: list[np.ndarray], yaws: np.ndarray
+) -> tuple[list, dict[int, TimedPath], list[str]]:
+    """Each robot's :func:`approach` from its stop point to its (moved) start.
+
+    Args:
+        spaces: the configuration spaces of the replan's world.
+        robots: the robots, their starts moved (:func:`_nudge_free`, :func:`_nudge_apart`).
+        stops: their stop points.
+        yaws: their headings now [rad].
+
+    Returns:
+        (the robots, a diff-drive one's ``start_yaw`` where its approach ends; the
+        approaches by position in ``robots``; a note per approach).
+    """
+    radii = np.array([r.radius for r in robots])
+    at_stops = np.array(stops).reshape(-1, 2)
+    out = list(robots)
+    approaches: dict[int, TimedPath] = {}
+    notes = []
+    for k, r in enumerate(robots):
+        rest = np.arange(len(robots)) != k
+        clear = _clearance_among(spaces(0.0), r.radius, at_stops[rest], radii[rest])
+        ap = approach(r, stops[k], np.array(r.start), float(yaws[k]), clear)
+        if ap is None:
+            continue
+        approaches[k] = ap
+        if r.turn_limits is not None:
+            end_yaw = float(ap.yaw(np.array([ap.arrival_time]))[0])
+            out[k] = replace(r, start_yaw=float(wrap_angle(end_yaw)))
+        notes.append(
+            f"{r.name} drives {ap.length:.3f} m from its stop point to its start "
+            f"(moved off an obstacle or a robot) before the plan begins"
+        )
+    return out, approaches, notes
+
+
 def _cert_gap(robots: list, headway: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pairs (i < j) and the gap between their discs the planner needs at the starts [m].
 
@@ -584,42 +644,19 @@ def replan_from_state(
     robots, moved = _nudge_apart(spaces, robots, prob.settings.headway, frozenset(stalled))
     notes += moved
     # the robots whose start moved off their stop drive there after their brakes
-    approaches: dict[int, TimedPath] = {}
-    t_rest = t + max((b.duration for b in brakes.values()), default=0.0)
-    radii = np.array([r.radius for r in robots])
-    at_stops = np.array(stops)
-
-    def clear_of(k: int) -> Callable[[np.ndarray], np.ndarray]:
-        """Robot k's disc clearance at (K, 2) points: obstacles, walls, others' stops."""
-
-        def clear(pts: np.ndarray) -> np.ndarray:
-            c = spaces(0.0).point_clearance(pts) - radii[k]
-            if len(robots) > 1:
-                rest = np.arange(len(robots)) != k
-                d = np.linalg.norm(pts[:, None] - at_stops[rest][None], axis=-1)
-                c = np.minimum(c, (d - radii[k] - radii[rest][None]).min(axis=1))
-            return c
-
-        return clear
-
-    for k, i in enumerate(np.flatnonzero(alive).tolist()):
-        r = robots[k]
-        ap = approach(r, stops[k], np.array(r.start), float(yaw[i]), clear_of(k))
-        if ap is None:
-            continue
-        approaches[i] = ap
-        t_rest = max(t_rest, t + brakes[i].duration + ap.arrival_time)
-        if r.turn_limits is not None:
-            end_yaw = float(ap.yaw(np.array([ap.arrival_time]))[0])
-            robots[k] = replace(r, start_yaw=float(wrap_angle(end_yaw)))
-        notes.append(
-            f"{r.name} drives {ap.length:.3f} m from its stop point to its start "
-            f"(moved off an obstacle or a robot) before the plan begins"
-        )
+    robots, moves, driven = _approaches(spaces, robots, stops, yaw[alive])
+    notes += driven
+    live = np.flatnonzero(alive).tolist()
+    approaches = {live[k]: ap for k, ap in moves.items()}
+    t_rest = t + max(
+        [b.duration for b in brakes.values()]
+        + [brakes[i].duration + ap.arrival_time for i, ap in approaches.items()],
+        default=0.0,
+    )
     start_time = math.ceil((t_rest + dt) / dt - 1e-9) * dt
     # a stalled robot cannot move, so no plan may rely on it moving (not even one that
-    # plans it first): it stays at its stop point, and once the stall is over and it is
-    # at rest off its goal the settle trigger replans it to its goal
+    # plans it first): it stays at its stop point, and once the stall is over the
+    # supervisor's stall-over trigger replans it to its goal
     if stalled:
         robots = [replace(r, goal=r.start) if r.name in stalled else r for r in robots]
         notes.append(f"stalled, kept where they stopped: {', '.join(sorted(stalled))}")

@@ -392,13 +392,13 @@ class Supervisor:
         """No separation trigger, until the replan starts, for pairs its approaches part.
 
         A pair whose stop points are closer than its separation threshold, or within
-        :data:`mrpp_mj.replan.CONTACT_MARGIN` of it (a robot
-        pushed into another), at least one of them driving from its stop point to
-        a start moved apart (:func:`mrpp_mj.replan.approach`), is that close until
-        the approach has parted them: that is the replan's own doing, not a new
-        problem (fuzz seed 833: r4 and r5 touching at rest, a diff-drive approach of
-        1.3 s, and a second replan for their contact, edge-triggered by the first
-        one's relaxed threshold).
+        :data:`mrpp_mj.replan.CONTACT_MARGIN` of it (a robot pushed into another), at
+        least one of them driving from its stop point to a start moved apart
+        (:func:`mrpp_mj.replan.approach`), is that close until the approach has parted
+        them: that is the replan's own doing, not a new problem (fuzz seed 833: r4 and
+        r5 touching at rest, a diff-drive approach of 1.3 s, and a second replan for
+        their contact, edge-triggered by the first one's relaxed threshold). See
+        :meth:`_sep2_at`.
         """
         n = self.team.size
         self._sep2_approach = self._sep2
@@ -421,6 +421,10 @@ class Supervisor:
             self._sep2_approach = np.where(close, -1.0, self._sep2)
             self._approach_end = rp.start_time
 
+    def _sep2_at(self, t: float) -> np.ndarray:
+        """The squared separation thresholds at time ``t`` (:meth:`_mask_approaches`)."""
+        return self._sep2_approach if t < self._approach_end else self._sep2
+
     def _triggers(self, t: float, pos: np.ndarray, kk: int, lam: float) -> None:
         mon = self.world.scenario.monitor
         sc = self.world.scenario
@@ -440,7 +444,7 @@ class Supervisor:
                 conds[f"tracking:{names[i]}"] = f"{names[i]} is {e:.2f} m off its reference"
                 troubled.add(names[i])
         d2 = self.monitor.last_d2
-        sep2 = self._sep2_approach if t < self._approach_end else self._sep2
+        sep2 = self._sep2_at(t)
         if (d2 < sep2).any():
             iu, ju = np.nonzero(d2 < sep2)
             for a_, b_ in zip(iu.tolist(), ju.tolist(), strict=True):
@@ -585,8 +589,7 @@ class Supervisor:
         diff = future[:, :, None, :] - future[:, None, :, :]
         d2 = np.einsum("sijk,sijk->sij", diff, diff)
         pair = (off[:, None] | off[None, :]) & alive[:, None] & alive[None, :]
-        sep2 = self._sep2_approach if t < self._approach_end else self._sep2
-        hit = (d2 < sep2[None]) & pair[None]
+        hit = (d2 < self._sep2_at(t)[None]) & pair[None]
         if not hit.any():
             return None
         s_, a, b = (int(x[0]) for x in np.nonzero(hit))
