@@ -162,12 +162,13 @@ def _nudge_free(spaces: _Spaces, robots: list, fixed: frozenset[str] = frozenset
             out.append(r)
             continue
         cs = spaces(r.radius)
+        disc = _disc_clearance(spaces(0.0), r.radius)
         at = np.array([r.start])
         clear = float(cs.point_clearance(at)[0])
         limit = NUDGE
         if -CORNER_NUDGE <= clear < -NUDGE:
             # the disc itself clears every obstacle and wall (by 2 mm): only the mitre holds it
-            if float(spaces(0.0).point_clearance(at)[0]) >= r.radius - 2e-3:
+            if float(disc(at)[0]) >= -2e-3:
                 limit = CORNER_NUDGE
         if -limit <= clear < CONTACT_MARGIN - 1e-9:
             # CONTACT_MARGIN out where it can (2 mm before stop 33), else 2 mm
@@ -177,7 +178,7 @@ def _nudge_free(spaces: _Spaces, robots: list, fixed: frozenset[str] = frozenset
                     # a diff-drive robot: along its heading if it can (no turn to get there)
                     q = _line_exit(
                         _at_least(cs, margin),
-                        _disc_clearance(spaces(0.0), r.radius),
+                        disc,
                         at[0],
                         r.start_yaw,
                         2 * (limit + margin),
@@ -351,8 +352,7 @@ def _approaches(
             continue
         approaches[k] = ap
         if r.turn_limits is not None:
-            end_yaw = float(ap.yaw(np.array([ap.arrival_time]))[0])
-            out[k] = replace(r, start_yaw=float(wrap_angle(end_yaw)))
+            out[k] = replace(r, start_yaw=float(wrap_angle(ap.end_yaw)))
         notes.append(
             f"{r.name} drives {ap.length:.3f} m from its stop point to its start "
             f"(moved off an obstacle or a robot) before the plan begins"
@@ -747,13 +747,13 @@ def splice_rows(ex: Executor, rp: Replan, first_tick: int) -> tuple[np.ndarray, 
             tau_a = since[on] - b.duration
             p[on], v[on], a[on] = ap.position(tau_a), ap.velocity(tau_a), ap.acceleration(tau_a)
             if spec.turn_limits is not None:
-                turned = float(ap.yaw(np.array([ap.arrival_time]))[0]) - ap.start_yaw
+                turned = ap.end_yaw - ap.start_yaw
                 y_ap = ap.yaw(tau_a)
                 y_hold[on] = hold_yaw + y_ap - ap.start_yaw
                 r_hold[on] = ap.yaw_rate(tau_a)
                 # driving backwards: the velocity against the heading
-                back = v[on, 0] * np.cos(y_ap) + v[on, 1] * np.sin(y_ap) < 0
-                backwards[np.flatnonzero(before)[np.flatnonzero(on)[back]], i] = True
+                rows = np.flatnonzero(before)[on]
+                backwards[rows, i] = v[on, 0] * np.cos(y_ap) + v[on, 1] * np.sin(y_ap) < 0
         pos[before, i], vel[before, i], acc[before, i] = p, v, a
         yaw[before, i] = y_hold
         rate[before, i] = r_hold

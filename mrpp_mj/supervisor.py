@@ -334,7 +334,6 @@ class Supervisor:
         mon = self.world.scenario.monitor
         n = self.team.size
         self._set_separation(np.full((n, n), self.world.scenario.problem.settings.clearance))
-        self._approach_end = -np.inf
         self._quiet_adj = None
         self._quiet_key = b""
         self._dev = np.zeros((n, 2))
@@ -378,6 +377,7 @@ class Supervisor:
         # squared distance below which a pair's slack is under the threshold (upper triangle)
         sep = np.maximum(r[:, None] + r[None, :] + gap, 0.0)
         self._sep2 = np.where(np.triu(np.ones((n, n), dtype=bool), 1), sep**2, -1.0)
+        self._sep2_approach, self._approach_end = self._sep2, -np.inf  # (_mask_approaches)
         # quiet monitor samples: reference-row bands (built on first use, per reference)
         self._sep = sep
         self._bands = None
@@ -391,6 +391,8 @@ class Supervisor:
     def _mask_approaches(self, rp: Replan) -> None:
         """No separation trigger, until the replan starts, for pairs its approaches part.
 
+        Called after :meth:`_set_separation`, which clears the mask of the plan before.
+
         A pair whose stop points are closer than its separation threshold, or within
         :data:`mrpp_mj.replan.CONTACT_MARGIN` of it (a robot pushed into another), at
         least one of them driving from its stop point to a start moved apart
@@ -401,8 +403,6 @@ class Supervisor:
         :meth:`_sep2_at`.
         """
         n = self.team.size
-        self._sep2_approach = self._sep2
-        self._approach_end = -np.inf
         if not rp.approaches:
             return
         stops = self.data.qpos[self.team.qxy].copy()

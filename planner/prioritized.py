@@ -323,15 +323,14 @@ class PrioritizedPlanner(OrderSearch):
         a, b = g.points[ends[ei]], g.points[vi]
         length = np.linalg.norm(b - a, axis=1)
         cut = a + (b - a) * (np.minimum(ESCAPE, length) / np.maximum(length, 1e-12))[:, None]
-        xmin, ymin, xmax, ymax = g.cspace.bounds
-        ok = (cut[:, 0] >= xmin) & (cut[:, 0] <= xmax) & (cut[:, 1] >= ymin) & (cut[:, 1] <= ymax)
-        ok &= g.cspace.point_clearance(cut) > 0.0
+        ok = g.cspace.point_clearance(cut) > 0.0  # (positive: inside the walls too)
         ok &= ~segments_blocked_by_groups(cut, b, tuple(g.cspace.union.geoms))
         # an edge no longer than ESCAPE is all way out: to any vertex of the nominal space
         ok |= (length <= ESCAPE) & (g.cspace.point_clearance(b) >= -1e-9)
-        for k in np.unique(ei).tolist():  # an end without such an edge keeps all of its
-            if not ok[ei == k].any():
-                ok[ei == k] = True
+        # an end without such an edge keeps all of its
+        has = np.zeros(len(ends), dtype=bool)
+        has[ei[ok]] = True
+        ok |= ~has[ei]
         ei, vi = ei[ok], vi[ok]
         iu, ju = ends[ei], vi
         w = np.linalg.norm(g.points[iu] - g.points[ju], axis=1)

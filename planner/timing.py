@@ -362,6 +362,11 @@ class TimedPath:
         steps = self.turn_signs * np.array([q.length for q in self.turns])
         return self.start_yaw + np.concatenate([[0.0], np.cumsum(steps)])
 
+    @property
+    def end_yaw(self) -> float:
+        """Heading after the last turn [rad], continuous from ``start_yaw`` (not wrapped)."""
+        return float(self._yaw_after[-1])
+
     def yaw(self, t: np.ndarray) -> np.ndarray:
         """Reference heading at times ``t`` [rad], continuous (not wrapped)."""
         t = np.asarray(t, dtype=float)
