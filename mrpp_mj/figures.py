@@ -44,6 +44,30 @@ def _save(fig: Any, path: str | Path) -> Path:
     return path
 
 
+def _endpoints(
+    ax: Any, name: str, start: Any, goal: Any, radius: float, colour: Any, alpha: float = 1.0
+) -> None:
+    """A robot's start (red) and goal (green) discs, ringed in its colour and named.
+
+    The names are drawn above the discs (and the discs above the paths), so
+    every start and goal can be told apart and paired with its path.
+    """
+    plt = _pyplot()
+    for c, fill in ((start, "#d62728"), (goal, "#2ca02c")):
+        ax.add_patch(
+            plt.Circle(c, radius, facecolor=fill, edgecolor=colour, lw=2.0, alpha=alpha, zorder=4)
+        )
+        ax.annotate(
+            name,
+            c,
+            fontsize=7,
+            fontweight="bold",
+            xytext=(5, -11),
+            textcoords="offset points",
+            zorder=6,
+        )
+
+
 def _map(planner: PrioritizedPlanner) -> tuple[Any, Any, Any]:
     """A figure sized to the workspace with the obstacles, plain and inflated.
 
@@ -74,10 +98,16 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
     from matplotlib.collections import LineCollection
 
     ax.add_collection(LineCollection(segs, colors="#b0b0b0", linewidths=0.4, zorder=1))
-    if g.n_vertices <= 200:
+    if g.n_vertices <= 200:  # above the start and goal discs, which are vertices too
         for i, p in enumerate(g.points):
             ax.annotate(
-                str(i), p, fontsize=6, color="#555555", xytext=(2, 2), textcoords="offset points"
+                str(i),
+                p,
+                fontsize=6,
+                color="#555555",
+                xytext=(2, 2),
+                textcoords="offset points",
+                zorder=5,
             )
     ax.plot(g.points[:, 0], g.points[:, 1], ".", color="#777777", ms=3, zorder=2)
     cmap = plt.get_cmap("tab10" if len(plan.robots) <= 10 else "tab20")
@@ -94,9 +124,7 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
             label=f"{r.name}: {r.length:.1f} m, {r.arrival_time:.1f} s",
         )
         spec = prob.robot(r.name)
-        ax.add_patch(plt.Circle(spec.start, spec.radius, color="#d62728", zorder=4))
-        ax.add_patch(plt.Circle(spec.goal, spec.radius, color="#2ca02c", zorder=4))
-        ax.annotate(r.name, spec.start, fontsize=7, xytext=(4, -9), textcoords="offset points")
+        _endpoints(ax, r.name, spec.start, spec.goal, spec.radius, col, alpha=0.85)
     _frame_workspace(ax, w, h)
     m = plan.metrics()
     ax.set_title(
@@ -156,12 +184,7 @@ def failure_figure(planner: PrioritizedPlanner, path: str | Path, err: PlanningF
                     label=spec.name)  # fmt: skip
         except PlanningFailed:
             pass  # no path even alone: the start and goal alone are drawn
-        ax.add_patch(plt.Circle(spec.start, spec.radius, color="#d62728", zorder=4))
-        ax.add_patch(plt.Circle(spec.goal, spec.radius, color="#2ca02c", zorder=4))
-        for c in (spec.start, spec.goal):
-            ax.annotate(
-                spec.name, c, fontsize=7, xytext=(5, -11), textcoords="offset points", zorder=6
-            )
+        _endpoints(ax, spec.name, spec.start, spec.goal, spec.radius, col)
         if named or spec.name in involved:
             ring = "k" if named else "#888888"
             for c in (spec.start, spec.goal):
@@ -234,8 +257,7 @@ def run_figure(run_dir: str | Path, path: str | Path) -> Path:
         ax.plot(ref[:, k, 0], ref[:, k, 1], "--", color=col, lw=0.9, alpha=0.7)
         ax.plot(pos[:, k, 0], pos[:, k, 1], "-", color=col, lw=1.8, label=nm)
         r = robots[nm]
-        ax.add_patch(plt.Circle(r["start"], r["radius"], color="#d62728", alpha=0.8, zorder=4))
-        ax.add_patch(plt.Circle(r["goal"], r["radius"], color="#2ca02c", alpha=0.8, zorder=4))
+        _endpoints(ax, nm, r["start"], r["goal"], r["radius"], col, alpha=0.8)
         if nm in failed:
             ax.plot(pos[-1, k, 0], pos[-1, k, 1], "kx", ms=12, mew=2.5, zorder=5)
     t = tr["t"]
