@@ -334,7 +334,8 @@ class Executor(Supervisor):
         pos = q[:, : 2 * n].reshape(-1, n, 2)
         yaw = np.zeros((len(q), n))
         yaw[:, tm.holonomic] = q[:, 2 * n : 2 * n + h]
-        yaw[:, tm.diff_drive] = yaw_from_quat(q[:, 2 * n + h :].reshape(len(q), -1, 4))
+        quats = q[:, 2 * n + h :].reshape(len(q), len(tm.diff_drive), 4)  # also with no tick
+        yaw[:, tm.diff_drive] = yaw_from_quat(quats)
         return pos, yaw
 
     # -- running -----------------------------------------------------------

@@ -154,6 +154,25 @@ def test_interrupted_run_leaves_valid_records(tmp_path):
     assert r2.reason == "interrupted" and len(seen["lam"]) == len(r2.arrays["lambda2"])
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_a_run_stopped_before_its_first_tick_still_has_records(model):
+    # an error in the very first tick (simulation.timestep 1e-12 s did that, before the
+    # scenario checks refused it) left finish() unable to decode zero recorded ticks,
+    # and the mission's records were lost to a second traceback
+    doc = yaml.safe_load(bundled_scenarios()["paper-s1"].read_text())
+    doc["robot_defaults"]["model"] = model
+    doc.setdefault("simulation", {})["timestep"] = 0.002
+    sc = parse_scenario(doc, "paper-s1")
+    from planner.prioritized import PrioritizedPlanner
+
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    ex = Executor(build_world(sc), plan)
+    res = ex.finish()
+    assert not res.success and res.reason == "interrupted"
+    assert res.arrays["t"].shape == (0,)
+    assert res.arrays["pos"].shape == (0, 3, 2) and res.arrays["yaw"].shape == (0, 3)
+
+
 def test_cli_run(tmp_path, capsys):
     out = tmp_path / "run"
     fig = tmp_path / "run.png"

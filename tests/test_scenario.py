@@ -170,6 +170,49 @@ def _set(path, value):
             "random_obstacles.max_vertices",
             "must be at most 64",
         ),
+        (
+            _set(["simulation"], {"timestep": 1e-12}),
+            "simulation.timestep",
+            "1e-12 s is shorter than the 1e-05 s mrpp-mj simulates with",
+        ),
+        (
+            _set(["simulation"], {"control_rate": 1e-9}),
+            "simulation.control_rate",
+            "1e-09 Hz is slower than the 1 Hz",
+        ),
+        # limits so small that a move would take more than MAX_DRIVE_TIME (the fine
+        # time tables of 1e-12 m/s took all 24 GB of this machine before): the key
+        # named is the limit that sets the time
+        (
+            _set(["robots", 0, "max_velocity"], 1e-12),
+            "robots[0].max_velocity",
+            "1e-12 is too small: robot a would need 1e+13 s to drive straight from its "
+            "start to its goal (10 m), more than the 3600 s",
+        ),
+        (
+            _set(["robot_defaults"], {"max_jerk": 1e-9}),
+            "robot_defaults.max_jerk",
+            "1e-09 is too small: robot a would need",
+        ),
+        (
+            _set(["robot_defaults"], {"max_acceleration": 1e-9}),
+            "robot_defaults.max_acceleration",
+            "1e-09 is too small",
+        ),
+        (
+            _set(["robot_defaults"], {"model": "diff_drive", "max_yaw_rate": 1e-5}),
+            "robot_defaults.max_yaw_rate",
+            "would need 3.14e+05 s to turn half a turn",
+        ),
+        (
+            lambda d: d.update(
+                robots=[],
+                random_robots={"count": 2, "seed": 1},
+                robot_defaults={"max_velocity": 0.003},
+            ),
+            "robot_defaults.max_velocity",
+            "a random robot would need 4.27e+03 s to drive straight across the workspace (12.8 m)",
+        ),
     ],
 )
 def test_bad_input_names_key(mutate, key, needle):

@@ -29,6 +29,7 @@ from planner.problem import (
     RobotSpec,
     World,
 )
+from planner.timing import rest_to_rest_durations
 from planner.worldgen import random_obstacles, random_robot_positions
 
 SCENARIO_SCHEMA = "mrpp-mj/scenario/1"
@@ -645,6 +646,19 @@ def _simulation(rd: _Reader, raw: Any) -> SimulationSpec:
         ),
         max_time=rd.number(m.get("max_time", d.max_time), "simulation.max_time", positive=True),
     )
+    if s.timestep < MIN_TIMESTEP:
+        raise rd.fail(
+            "simulation.timestep",
+            f"{s.timestep:g} s is shorter than the {MIN_TIMESTEP:g} s mrpp-mj simulates with "
+            f"(simulation.max_time {s.max_time:g} s would take {s.max_time / s.timestep:.3g} "
+            "physics steps)",
+        )
+    if s.control_rate < MIN_CONTROL_RATE:
+        raise rd.fail(
+            "simulation.control_rate",
+            f"{s.control_rate:g} Hz is slower than the {MIN_CONTROL_RATE:g} Hz the controllers "
+            "run at least",
+        )
     if s.control_rate * s.timestep > 1.0 + 1e-9:
         raise rd.fail(
             "simulation.control_rate",
@@ -656,6 +670,13 @@ def _simulation(rd: _Reader, raw: Any) -> SimulationSpec:
             f"{s.monitor_rate} Hz is faster than the physics rate {1 / s.timestep:g} Hz",
         )
     return s
+
+
+#: The shortest physics step [s]: 10 µs already simulates paper-s1 at 3× real time
+#: on this machine; 1e-12 s asked MuJoCo for 1e10 steps per control tick (a traceback).
+MIN_TIMESTEP = 1e-5
+#: The slowest control loop [Hz] (1e-9 Hz made the physics steps of one tick overflow).
+MIN_CONTROL_RATE = 1.0
 
 
 def _obstacles(rd: _Reader, raw: Any, size: tuple[float, float]) -> list[np.ndarray]:
@@ -729,12 +750,77 @@ def _random_obstacles(
         raise rd.fail(key, str(err)) from None
 
 
+#: The longest a robot's limits may make it take to drive straight from its start to
+#: its goal, or to turn half a turn in place (rest to rest) [s]. The planner's tables
+#: and checks sample every motion finely in time (planner.timing.TABLE_DT): a paper-s1
+#: team at 0.005 m/s (a 4 000 s plan) takes 0.6 GB to plan, and 1e-12 m/s took all of
+#: this machine's 24 GB before it was refused.
+MAX_DRIVE_TIME = 3600.0
+#: The limits of a robot, as (key, attribute of planner.problem.KinematicLimits).
+LIMIT_KEYS = (
+    ("max_velocity", "max_velocity"),
+    ("max_acceleration", "max_acceleration"),
+    ("max_jerk", "max_jerk"),
+)
+TURN_LIMIT_KEYS = (
+    ("max_yaw_rate", "max_velocity"),
+    ("max_yaw_acceleration", "max_acceleration"),
+    ("max_yaw_jerk", "max_jerk"),
+)
+
+
+def _drive_time(
+    rd: _Reader,
+    src: Any,
+    limits: KinematicLimits,
+    keys: tuple[tuple[str, str], ...],
+    length: float,
+    who: str,
+    what: str,
+) -> None:
+    """Refuse limits that make a rest-to-rest move of ``length`` longer than MAX_DRIVE_TIME.
+
+    The key named is the limit that sets the time: the one that alone (the
+    others unbounded) needs the longest.
+    """
+    t = float(rest_to_rest_durations(np.array([length]), limits)[0])
+    if t <= MAX_DRIVE_TIME:
+        return
+    free = KinematicLimits(1e12, 1e12, 1e12)
+    alone = {
+        k: float(
+            rest_to_rest_durations(np.array([length]), replace(free, **{a: getattr(limits, a)}))[0]
+        )
+        for k, a in keys
+    }
+    k = max(alone, key=lambda n: alone[n])
+    value = getattr(limits, dict(keys)[k])
+    raise rd.fail(
+        src(k),
+        f"{value:g} is too small: {who} would need {t:.3g} s to {what}, more than the "
+        f"{MAX_DRIVE_TIME:g} s mrpp-mj plans a move for (the planner samples every motion "
+        "finely in time)",
+    )
+
+
 def _robot_defaults(rd: _Reader, raw: Any) -> dict[str, Any]:
     m = rd.mapping(raw if raw is not None else {}, "robot_defaults", DEFAULT_KEYS)
     return dict(m)
 
 
-def _robot(rd: _Reader, raw: Any, key: str, defaults: dict[str, Any]) -> RobotSpec:
+def _robot(
+    rd: _Reader,
+    raw: Any,
+    key: str,
+    defaults: dict[str, Any],
+    drive: float | None = None,
+    drive_what: str = "",
+) -> RobotSpec:
+    """A robot of the scenario, its limits checked (:data:`MAX_DRIVE_TIME`).
+
+    With ``drive``, for a move that long (``drive_what``) instead of the one
+    from its start to its goal.
+    """
     m = rd.mapping(raw, key, ROBOT_KEYS, ("name", "start", "goal"))
     merged = {**defaults, **m}
 
@@ -777,10 +863,17 @@ def _robot(rd: _Reader, raw: Any, key: str, defaults: dict[str, Any]) -> RobotSp
     name = m["name"]
     if isinstance(name, int) and not isinstance(name, bool):
         name = str(name)
+    start, goal = rd.point(m["start"], f"{key}.start"), rd.point(m["goal"], f"{key}.goal")
+    length = math.dist(start, goal) if drive is None else drive
+    way = "drive straight from its start to its goal" if drive is None else drive_what
+    who = f"robot {name}" if drive is None else "a random robot"
+    _drive_time(rd, src, limits, LIMIT_KEYS, length, who, f"{way} ({length:.3g} m)")
+    if turn_limits is not None:
+        _drive_time(rd, src, turn_limits, TURN_LIMIT_KEYS, math.pi, who, "turn half a turn")
     return RobotSpec(
         name=rd.string(name, f"{key}.name"),
-        start=rd.point(m["start"], f"{key}.start"),
-        goal=rd.point(m["goal"], f"{key}.goal"),
+        start=start,
+        goal=goal,
         radius=rd.number(merged.get("radius", 0.25), src("radius"), positive=True),
         model=model,  # type: ignore[arg-type]
         limits=limits,
@@ -803,7 +896,15 @@ def _random_robots(
     count = rd.integer(m["count"], f"{key}.count", minimum=1)
     seed = rd.integer(m["seed"], f"{key}.seed")
     connected = rd.boolean(m.get("connected", settings.connectivity), f"{key}.connected")
-    proto = _robot(rd, {"name": "x", "start": [0, 0], "goal": [0, 0]}, "robot_defaults", defaults)
+    # a random robot may start and end anywhere: its limits must do with the diagonal
+    proto = _robot(
+        rd,
+        {"name": "x", "start": [0, 0], "goal": [0, 0]},
+        "robot_defaults",
+        defaults,
+        drive=math.hypot(*world.size),
+        drive_what="drive straight across the workspace",
+    )
     cs = configuration_space(world.size, world.obstacles, proto.radius + settings.clearance)
     taken = np.array([p for r in existing for p in (r.start, r.goal)]).reshape(-1, 2)
     sep = 2 * proto.radius + settings.clearance + 0.05
