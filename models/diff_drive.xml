@@ -20,6 +20,10 @@
     <!-- longest physics step it is driven with: at 0.0035 s and above the wheels lose
          traction (0.31 m off the reference; see diff_drive.README.md) -->
     <numeric name="mrpp_max_timestep" data="0.003"/>
+    <!-- smallest chassis radius it is built at: its wheels keep their 0.05 m radius, and
+         on paper-s1 it tracks within 0.024 m at 0.12 m, 0.068 m at 0.11 m, 0.21 m at
+         0.10 m and loses its plan at 0.08 m (0.012 m at the nominal 0.25 m) -->
+    <numeric name="mrpp_min_radius" data="0.12"/>
   </custom>
 
   <default>

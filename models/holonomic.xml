@@ -9,6 +9,9 @@
   <custom>
     <!-- metadata read by mrpp-mj (not by MuJoCo) -->
     <numeric name="mrpp_nominal_radius" data="0.25"/>
+    <!-- smallest radius it is built at (paper-s1 tracks within 0.3 mm from 0.01 m to
+         0.5 m; MuJoCo refuses a body as light as 1e-12 m of radius makes it) -->
+    <numeric name="mrpp_min_radius" data="0.01"/>
   </custom>
 
   <default>

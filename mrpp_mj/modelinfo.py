@@ -45,6 +45,11 @@ class ModelInfo:
         return "max_yaw_rate" in self.numerics
 
     @property
+    def min_radius(self) -> float:
+        """Smallest radius the model is built at [m] (0 if the file sets none)."""
+        return self.numerics.get("min_radius", 0.0)
+
+    @property
     def max_speed(self) -> float:
         """Highest travel speed the planner may ask for [m/s] (inf if unbounded)."""
         if "max_wheel_speed" not in self.numerics:

@@ -107,6 +107,13 @@ def _robot_spec(robot: RobotSpec, index: int) -> mujoco.MjSpec:
     if robot.model == "holonomic":
         for act in child.actuators:
             act.ctrlrange = [act.ctrlrange[0] * area, act.ctrlrange[1] * area]
+        # the drive's losses scale with what they brake: the mass (x, y; ∝ area) and the
+        # inertia (yaw; ∝ area · radius²), so that every size coasts to rest as the nominal
+        # one does (before, a 0.1 m robot's unscaled 10 N s/m took 10 N at 1 m/s from its
+        # 6.4 N drive: it could not go faster than 0.64 m/s and fell behind its plan)
+        for j in ("x", "y"):
+            child.joint(j).damping = child.joint(j).damping * area
+        child.joint("yaw").damping = child.joint("yaw").damping * area * scale**2
         yaw = robot.start_yaw
         # the body is rotated to the start heading; its slide axes are counter-rotated so
         # that they stay world x and y, and every joint's ref is the start value: qpos0 is

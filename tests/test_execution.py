@@ -173,6 +173,18 @@ def test_a_run_stopped_before_its_first_tick_still_has_records(model):
     assert res.arrays["pos"].shape == (0, 3, 2) and res.arrays["yaw"].shape == (0, 3)
 
 
+@pytest.mark.parametrize("radius", [0.01, 0.1, 0.5])
+def test_a_holonomic_robot_of_any_size_keeps_to_its_plan(radius):
+    # the drive's damping scales with the mass: with the nominal 10 N s/m a 0.1 m
+    # robot (6.4 N of drive) could not go faster than 0.64 m/s and gave the mission up
+    doc = yaml.safe_load(bundled_scenarios()["paper-s1"].read_text())
+    doc["robot_defaults"]["radius"] = radius
+    sc = parse_scenario(doc, "paper-s1")
+    mission = run_mission(sc, None)
+    assert mission.success, mission.reason
+    assert mission.summary["max_tracking_error"] < 0.002
+
+
 def test_cli_run(tmp_path, capsys):
     out = tmp_path / "run"
     fig = tmp_path / "run.png"

@@ -180,6 +180,16 @@ def _set(path, value):
             "simulation.control_rate",
             "1e-09 Hz is slower than the 1 Hz",
         ),
+        (
+            _set(["robots", 1, "radius"], 1e-12),
+            "robots[1].radius",
+            "1e-12 m is smaller than model holonomic is built at (at least 0.01 m",
+        ),
+        (
+            _set(["robot_defaults"], {"model": "diff_drive", "radius": 0.1}),
+            "robot_defaults.radius",
+            "0.1 m is smaller than model diff_drive is built at (at least 0.12 m",
+        ),
         # limits so small that a move would take more than MAX_DRIVE_TIME (the fine
         # time tables of 1e-12 m/s took all 24 GB of this machine before): the key
         # named is the limit that sets the time

@@ -860,6 +860,13 @@ def _robot(
                     f"{key}.{k}", f"applies only to robots that turn in place, not to model {model}"
                 )
     start_yaw = rd.number(merged.get("start_yaw", 0.0), src("start_yaw"))
+    radius = rd.number(merged.get("radius", 0.25), src("radius"), positive=True)
+    if radius < info.min_radius:
+        raise rd.fail(
+            src("radius"),
+            f"{radius:g} m is smaller than model {model} is built at (at least "
+            f"{info.min_radius:g} m; models/{model}.README.md)",
+        )
     name = m["name"]
     if isinstance(name, int) and not isinstance(name, bool):
         name = str(name)
@@ -874,7 +881,7 @@ def _robot(
         name=rd.string(name, f"{key}.name"),
         start=start,
         goal=goal,
-        radius=rd.number(merged.get("radius", 0.25), src("radius"), positive=True),
+        radius=radius,
         model=model,  # type: ignore[arg-type]
         limits=limits,
         turn_limits=turn_limits,
