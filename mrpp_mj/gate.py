@@ -47,8 +47,14 @@ EPS = 1e-4
 
 
 def table_resolution(size: tuple[float, float]) -> float:
-    """Grid step of the clearance table of a workspace of ``size`` [m]."""
-    return max(RESOLUTION, math.sqrt(size[0] * size[1] / MAX_NODES))
+    """Grid step of the clearance table of a workspace of ``size`` [m].
+
+    At most about :data:`MAX_NODES` nodes whatever the aspect: the long side
+    gets at most half of them (a 1e21 x 12 m workspace asked for 1e13 nodes
+    along its long side before).
+    """
+    w, h = size
+    return max(RESOLUTION, math.sqrt(w * h / MAX_NODES), 2.0 * max(w, h) / MAX_NODES)
 
 
 def clearance_table(world: World, resolution: float = RESOLUTION) -> np.ndarray:

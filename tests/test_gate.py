@@ -1,6 +1,8 @@
 """The contact gate: a run with MuJoCo's collision stage switched off while no
 contact can occur is the same run, step for step, and still sees every contact."""
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -172,3 +174,13 @@ def test_a_large_world_gets_a_coarser_table_that_still_bounds_from_below():
     idx = np.rint(pts / res).astype(int)
     assert (gate.table[idx[:, 0], idx[:, 1]] <= exact + 1e-12).all()
     assert gate.safe_ticks(np.array([[10.0, 10.0], [10.0, 15.0]]), np.zeros((2, 2))) > 0
+
+
+@pytest.mark.parametrize("size", [(1e6, 12.0), (12.0, 1e6), (1e6, 0.01), (1e6, 1e6), (18.0, 12.0)])
+def test_the_clearance_table_stays_small_whatever_the_aspect(size):
+    # a 1e21 x 12 m workspace asked for 1e13 nodes along its long side (72 TiB)
+    res = table_resolution(size)
+    nodes = (math.ceil(size[0] / res) + 1) * (math.ceil(size[1] / res) + 1)
+    assert nodes <= 2.1 * MAX_NODES
+    if size == (18.0, 12.0):
+        assert res == RESOLUTION  # a small workspace keeps the fine table

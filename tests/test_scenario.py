@@ -190,6 +190,11 @@ def _set(path, value):
             "robot_defaults.radius",
             "0.1 m is smaller than model diff_drive is built at (at least 0.12 m",
         ),
+        (
+            _set(["workspace", "size"], [1e308, 8.0]),
+            "workspace.size[0]",
+            "1e+308 m is larger than the 1e+06 m mrpp-mj plans in",
+        ),
         # limits so small that a move would take more than MAX_DRIVE_TIME (the fine
         # time tables of 1e-12 m/s took all 24 GB of this machine before): the key
         # named is the limit that sets the time

@@ -449,6 +449,14 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         rd.number(size_raw[0], "workspace.size[0]", positive=True),
         rd.number(size_raw[1], "workspace.size[1]", positive=True),
     )
+    for k in (0, 1):
+        if size[k] > MAX_WORKSPACE_SIDE:
+            raise rd.fail(
+                f"workspace.size[{k}]",
+                f"{size[k]:g} m is larger than the {MAX_WORKSPACE_SIDE:g} m mrpp-mj plans in "
+                "(its geometry keeps tolerances of 1e-9 m, finer than the rounding of "
+                "coordinates beyond that)",
+            )
 
     comm = _communication(rd, top.get("communication", {}))
     settings, order_names = _planner(rd, top.get("planner", {}))
@@ -750,6 +758,9 @@ def _random_obstacles(
         raise rd.fail(key, str(err)) from None
 
 
+#: The longest workspace side [m]: doubles round coordinates of 1e6 m to 1.2e-10 m,
+#: below the geometry's 1e-9 m tolerances (1e12 m crashed the run, 1e308 m overflowed).
+MAX_WORKSPACE_SIDE = 1e6
 #: The longest a robot's limits may make it take to drive straight from its start to
 #: its goal, or to turn half a turn in place (rest to rest) [s]. The planner's tables
 #: and checks sample every motion finely in time (planner.timing.TABLE_DT): a paper-s1
