@@ -195,6 +195,21 @@ def _set(path, value):
             "workspace.size[0]",
             "1e+308 m is larger than the 1e+06 m mrpp-mj plans in",
         ),
+        (
+            _set(["robot_defaults"], {"radius": 1e308}),
+            "robot_defaults.radius",
+            "1e+308 m is too large: the robot does not fit in the 10 x 8 m workspace",
+        ),
+        (
+            _set(["robots", 0, "max_jerk"], 1e308),
+            "robots[0].max_jerk",
+            "1e+308 is larger than the 1e+06 mrpp-mj times motions with",
+        ),
+        (
+            _set(["robot_defaults"], {"model": "diff_drive", "max_yaw_jerk": 1e9}),
+            "robot_defaults.max_yaw_jerk",
+            "1e+09 is larger than the 1e+06",
+        ),
         # limits so small that a move would take more than MAX_DRIVE_TIME (the fine
         # time tables of 1e-12 m/s took all 24 GB of this machine before): the key
         # named is the limit that sets the time

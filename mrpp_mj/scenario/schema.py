@@ -475,7 +475,7 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         robots_raw = []
     if not isinstance(robots_raw, list):
         raise rd.fail("robots", f"expected a list of robots, got {_kind(robots_raw)}")
-    robots = [_robot(rd, r, f"robots[{i}]", defaults) for i, r in enumerate(robots_raw)]
+    robots = [_robot(rd, r, f"robots[{i}]", defaults, size) for i, r in enumerate(robots_raw)]
     world = World(size, tuple(obstacles))
     if "random_robots" in top:
         robots += _random_robots(rd, top["random_robots"], world, defaults, settings, comm, robots)
@@ -780,6 +780,18 @@ TURN_LIMIT_KEYS = (
 )
 
 
+#: The largest speed, acceleration or jerk limit (in m and s, or rad and s): far
+#: beyond any mobile robot, and within Ruckig's range (tested to 1e15; 1e308 made it
+#: fail).
+MAX_LIMIT = 1e6
+
+
+def _at_most(rd: _Reader, key: str, value: float) -> None:
+    """Refuse a kinematic limit above :data:`MAX_LIMIT`."""
+    if value > MAX_LIMIT:
+        raise rd.fail(key, f"{value:g} is larger than the {MAX_LIMIT:g} mrpp-mj times motions with")
+
+
 def _drive_time(
     rd: _Reader,
     src: Any,
@@ -824,6 +836,7 @@ def _robot(
     raw: Any,
     key: str,
     defaults: dict[str, Any],
+    size: tuple[float, float],
     drive: float | None = None,
     drive_what: str = "",
 ) -> RobotSpec:
@@ -850,6 +863,8 @@ def _robot(
         ),
         max_jerk=rd.number(merged.get("max_jerk", d.max_jerk), src("max_jerk"), positive=True),
     )
+    for k, a in LIMIT_KEYS:
+        _at_most(rd, src(k), getattr(limits, a))
     model = rd.choice(merged.get("model", "holonomic"), src("model"), MODELS)
     info = model_info(model)
     turn_limits = None
@@ -858,6 +873,8 @@ def _robot(
             rd.number(merged.get(k, info.numerics[k]), src(k), positive=True) for k in TURN_KEYS
         ]
         turn_limits = KinematicLimits(*vals)
+        for k, v in zip(TURN_KEYS, vals, strict=True):
+            _at_most(rd, src(k), v)
         if limits.max_velocity > info.max_speed + 1e-12:
             raise rd.fail(
                 src("max_velocity"),
@@ -872,6 +889,12 @@ def _robot(
                 )
     start_yaw = rd.number(merged.get("start_yaw", 0.0), src("start_yaw"))
     radius = rd.number(merged.get("radius", 0.25), src("radius"), positive=True)
+    if 2 * radius >= min(size):
+        raise rd.fail(
+            src("radius"),
+            f"{radius:g} m is too large: the robot does not fit in the {size[0]:g} x "
+            f"{size[1]:g} m workspace",
+        )
     if radius < info.min_radius:
         raise rd.fail(
             src("radius"),
@@ -920,6 +943,7 @@ def _random_robots(
         {"name": "x", "start": [0, 0], "goal": [0, 0]},
         "robot_defaults",
         defaults,
+        world.size,
         drive=math.hypot(*world.size),
         drive_what="drive straight across the workspace",
     )
