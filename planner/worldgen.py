@@ -154,6 +154,13 @@ def random_robot_positions(
     Raises:
         GeometryError: the robots do not fit.
     """
+    if connected_range is not None and count > 1 and 0.9 * connected_range <= separation:
+        # each robot is drawn within 0.9 of the range of one already placed
+        raise GeometryError(
+            f"connected robots are placed within 0.9 of the communication range "
+            f"({0.9 * connected_range:.3g} m) of another, but must be {separation:.3g} m "
+            "apart: the range is too short"
+        )
     rng = np.random.default_rng(seed)
     w, h = size
     out: list[tuple[np.ndarray, np.ndarray]] = []  # (rounded, as drawn) per phase

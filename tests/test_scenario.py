@@ -210,6 +210,15 @@ def _set(path, value):
             "robot_defaults.max_yaw_jerk",
             "1e+09 is larger than the 1e+06",
         ),
+        (
+            lambda d: d.update(
+                robots=[],
+                random_robots={"count": 3, "seed": 1, "connected": True},
+                communication={"range": 0.5},
+            ),
+            "random_robots",
+            "within 0.9 of the communication range (0.45 m) of another, but must be 0.65 m apart",
+        ),
         # limits so small that a move would take more than MAX_DRIVE_TIME (the fine
         # time tables of 1e-12 m/s took all 24 GB of this machine before): the key
         # named is the limit that sets the time
