@@ -9,7 +9,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -67,6 +67,38 @@ ROBOT_KEYS = (
     "max_yaw_jerk",
 )
 TURN_KEYS = ("max_yaw_rate", "max_yaw_acceleration", "max_yaw_jerk")
+
+#: The shortest physics step [s]: 10 µs already simulates paper-s1 at 3× real time
+#: on this machine; 1e-12 s asked MuJoCo for 1e10 steps per control tick (a traceback).
+MIN_TIMESTEP = 1e-5
+#: The slowest control loop [Hz] (1e-9 Hz made the physics steps of one tick overflow).
+MIN_CONTROL_RATE = 1.0
+#: The longest workspace side [m]: doubles round coordinates of 1e6 m to 1.2e-10 m,
+#: below the geometry's 1e-9 m tolerances (1e12 m crashed the run, 1e308 m overflowed).
+MAX_WORKSPACE_SIDE = 1e6
+#: The longest a robot's limits may make it take to drive straight from its start to
+#: its goal, or to turn half a turn in place (rest to rest) [s]. The planner's tables
+#: and checks sample every motion finely in time (planner.timing.TABLE_DT): a paper-s1
+#: team at 0.005 m/s (a 4 000 s plan) takes 0.6 GB to plan, and at 1e-12 m/s it took
+#: all of this machine's 24 GB until the kernel killed it.
+MAX_DRIVE_TIME = 3600.0
+#: The limits of a robot, as (key, attribute of planner.problem.KinematicLimits).
+LIMIT_KEYS = (
+    ("max_velocity", "max_velocity"),
+    ("max_acceleration", "max_acceleration"),
+    ("max_jerk", "max_jerk"),
+)
+#: ... and of its in-place turns.
+TURN_LIMIT_KEYS = (
+    ("max_yaw_rate", "max_velocity"),
+    ("max_yaw_acceleration", "max_acceleration"),
+    ("max_yaw_jerk", "max_jerk"),
+)
+#: The largest speed, acceleration or jerk limit (in m and s, or rad and s): far
+#: beyond any mobile robot, and within Ruckig's range (tested to 1e15; 1e308 made it
+#: fail).
+MAX_LIMIT = 1e6
+
 DEFAULT_KEYS = (
     "radius",
     "model",
@@ -680,13 +712,6 @@ def _simulation(rd: _Reader, raw: Any) -> SimulationSpec:
     return s
 
 
-#: The shortest physics step [s]: 10 µs already simulates paper-s1 at 3× real time
-#: on this machine; 1e-12 s asked MuJoCo for 1e10 steps per control tick (a traceback).
-MIN_TIMESTEP = 1e-5
-#: The slowest control loop [Hz] (1e-9 Hz made the physics steps of one tick overflow).
-MIN_CONTROL_RATE = 1.0
-
-
 def _obstacles(rd: _Reader, raw: Any, size: tuple[float, float]) -> list[np.ndarray]:
     if raw is None:
         return []
@@ -758,34 +783,6 @@ def _random_obstacles(
         raise rd.fail(key, str(err)) from None
 
 
-#: The longest workspace side [m]: doubles round coordinates of 1e6 m to 1.2e-10 m,
-#: below the geometry's 1e-9 m tolerances (1e12 m crashed the run, 1e308 m overflowed).
-MAX_WORKSPACE_SIDE = 1e6
-#: The longest a robot's limits may make it take to drive straight from its start to
-#: its goal, or to turn half a turn in place (rest to rest) [s]. The planner's tables
-#: and checks sample every motion finely in time (planner.timing.TABLE_DT): a paper-s1
-#: team at 0.005 m/s (a 4 000 s plan) takes 0.6 GB to plan, and 1e-12 m/s took all of
-#: this machine's 24 GB before it was refused.
-MAX_DRIVE_TIME = 3600.0
-#: The limits of a robot, as (key, attribute of planner.problem.KinematicLimits).
-LIMIT_KEYS = (
-    ("max_velocity", "max_velocity"),
-    ("max_acceleration", "max_acceleration"),
-    ("max_jerk", "max_jerk"),
-)
-TURN_LIMIT_KEYS = (
-    ("max_yaw_rate", "max_velocity"),
-    ("max_yaw_acceleration", "max_acceleration"),
-    ("max_yaw_jerk", "max_jerk"),
-)
-
-
-#: The largest speed, acceleration or jerk limit (in m and s, or rad and s): far
-#: beyond any mobile robot, and within Ruckig's range (tested to 1e15; 1e308 made it
-#: fail).
-MAX_LIMIT = 1e6
-
-
 def _at_most(rd: _Reader, key: str, value: float) -> None:
     """Refuse a kinematic limit above :data:`MAX_LIMIT`."""
     if value > MAX_LIMIT:
@@ -794,7 +791,7 @@ def _at_most(rd: _Reader, key: str, value: float) -> None:
 
 def _drive_time(
     rd: _Reader,
-    src: Any,
+    src: Callable[[str], str],
     limits: KinematicLimits,
     keys: tuple[tuple[str, str], ...],
     length: float,
@@ -904,6 +901,7 @@ def _robot(
     name = m["name"]
     if isinstance(name, int) and not isinstance(name, bool):
         name = str(name)
+    name = rd.string(name, f"{key}.name")
     start, goal = rd.point(m["start"], f"{key}.start"), rd.point(m["goal"], f"{key}.goal")
     length = math.dist(start, goal) if drive is None else drive
     way = "drive straight from its start to its goal" if drive is None else drive_what
@@ -912,7 +910,7 @@ def _robot(
     if turn_limits is not None:
         _drive_time(rd, src, turn_limits, TURN_LIMIT_KEYS, math.pi, who, "turn half a turn")
     return RobotSpec(
-        name=rd.string(name, f"{key}.name"),
+        name=name,
         start=start,
         goal=goal,
         radius=radius,
