@@ -49,9 +49,10 @@ EPS = 1e-4
 def table_resolution(size: tuple[float, float]) -> float:
     """Grid step of the clearance table of a workspace of ``size`` [m].
 
-    At most about :data:`MAX_NODES` nodes whatever the aspect: the long side
-    gets at most half of them (a 1e21 x 12 m workspace asked for 1e13 nodes
-    along its long side before).
+    At most 2 · :data:`MAX_NODES` + 1 nodes whatever the aspect: the step keeps
+    the area's cells within :data:`MAX_NODES` and each side's within half of
+    them (a 1e21 x 12 m workspace asked for 1e13 nodes along its long side
+    before, when only the area bounded the step).
     """
     w, h = size
     return max(RESOLUTION, math.sqrt(w * h / MAX_NODES), 2.0 * max(w, h) / MAX_NODES)

@@ -181,6 +181,6 @@ def test_the_clearance_table_stays_small_whatever_the_aspect(size):
     # a 1e21 x 12 m workspace asked for 1e13 nodes along its long side (72 TiB)
     res = table_resolution(size)
     nodes = (math.ceil(size[0] / res) + 1) * (math.ceil(size[1] / res) + 1)
-    assert nodes <= 2.1 * MAX_NODES
+    assert nodes <= 2 * MAX_NODES + 1
     if size == (18.0, 12.0):
         assert res == RESOLUTION  # a small workspace keeps the fine table
