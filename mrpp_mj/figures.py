@@ -52,10 +52,11 @@ def _endpoints(
     The names are drawn above the discs (and the discs above the paths), so
     every start and goal can be told apart and paired with its path.
     """
-    plt = _pyplot()
+    from matplotlib.patches import Circle  # matplotlib is loaded: the axes are its
+
     for c, fill in ((start, "#d62728"), (goal, "#2ca02c")):
         ax.add_patch(
-            plt.Circle(c, radius, facecolor=fill, edgecolor=colour, lw=2.0, alpha=alpha, zorder=4)
+            Circle(c, radius, facecolor=fill, edgecolor=colour, lw=2.0, alpha=alpha, zorder=4)
         )
         ax.annotate(
             name,

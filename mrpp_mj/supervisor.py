@@ -402,9 +402,9 @@ class Supervisor:
         their contact, edge-triggered by the first one's relaxed threshold). See
         :meth:`_sep2_at`.
         """
-        n = self.team.size
         if not rp.approaches:
             return
+        n = self.team.size
         stops = self.data.qpos[self.team.qxy].copy()
         moving = np.zeros(n, dtype=bool)
         for i, b in rp.brakes.items():

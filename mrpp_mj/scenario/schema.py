@@ -829,19 +829,9 @@ def _robot_defaults(rd: _Reader, raw: Any) -> dict[str, Any]:
 
 
 def _robot(
-    rd: _Reader,
-    raw: Any,
-    key: str,
-    defaults: dict[str, Any],
-    size: tuple[float, float],
-    drive: float | None = None,
-    drive_what: str = "",
+    rd: _Reader, raw: Any, key: str, defaults: dict[str, Any], size: tuple[float, float]
 ) -> RobotSpec:
-    """A robot of the scenario, its limits checked (:data:`MAX_DRIVE_TIME`).
-
-    With ``drive``, for a move that long (``drive_what``) instead of the one
-    from its start to its goal.
-    """
+    """A robot of the scenario, its limits checked (:data:`MAX_DRIVE_TIME`) for its move."""
     m = rd.mapping(raw, key, ROBOT_KEYS, ("name", "start", "goal"))
     merged = {**defaults, **m}
 
@@ -903,12 +893,13 @@ def _robot(
         name = str(name)
     name = rd.string(name, f"{key}.name")
     start, goal = rd.point(m["start"], f"{key}.start"), rd.point(m["goal"], f"{key}.goal")
-    length = math.dist(start, goal) if drive is None else drive
-    way = "drive straight from its start to its goal" if drive is None else drive_what
-    who = f"robot {name}" if drive is None else "a random robot"
-    _drive_time(rd, src, limits, LIMIT_KEYS, length, who, f"{way} ({length:.3g} m)")
+    length = math.dist(start, goal)
+    way = f"drive straight from its start to its goal ({length:.3g} m)"
+    _drive_time(rd, src, limits, LIMIT_KEYS, length, f"robot {name}", way)
     if turn_limits is not None:
-        _drive_time(rd, src, turn_limits, TURN_LIMIT_KEYS, math.pi, who, "turn half a turn")
+        _drive_time(
+            rd, src, turn_limits, TURN_LIMIT_KEYS, math.pi, f"robot {name}", "turn half a turn"
+        )
     return RobotSpec(
         name=name,
         start=start,
@@ -935,15 +926,14 @@ def _random_robots(
     count = rd.integer(m["count"], f"{key}.count", minimum=1)
     seed = rd.integer(m["seed"], f"{key}.seed")
     connected = rd.boolean(m.get("connected", settings.connectivity), f"{key}.connected")
-    # a random robot may start and end anywhere: its limits must do with the diagonal
     proto = _robot(
-        rd,
-        {"name": "x", "start": [0, 0], "goal": [0, 0]},
-        "robot_defaults",
-        defaults,
-        world.size,
-        drive=math.hypot(*world.size),
-        drive_what="drive straight across the workspace",
+        rd, {"name": "x", "start": [0, 0], "goal": [0, 0]}, "robot_defaults", defaults, world.size
+    )
+    # a random robot may start and end anywhere: its limits must do with the diagonal
+    diag = math.hypot(*world.size)
+    way = f"drive straight across the workspace ({diag:.3g} m)"
+    _drive_time(
+        rd, "robot_defaults.{}".format, proto.limits, LIMIT_KEYS, diag, "a random robot", way
     )
     cs = configuration_space(world.size, world.obstacles, proto.radius + settings.clearance)
     taken = np.array([p for r in existing for p in (r.start, r.goal)]).reshape(-1, 2)
