@@ -12,6 +12,12 @@
     <!-- smallest radius it is built at (paper-s1 tracks within 0.3 mm from 0.01 m to
          0.5 m; MuJoCo refuses a body as light as 1e-12 m of radius makes it) -->
     <numeric name="mrpp_min_radius" data="0.01"/>
+    <!-- its drive per unit of mass, the same at every size: force limit / mass (40 N /
+         10.01 kg, rounded down) and x, y damping / mass (10 N s/m / 10.01 kg, rounded up).
+         When a scenario is loaded, mrpp-mj checks that no move of a robot ever needs more
+         than drive_acceleration: its acceleration plus drive_loss x its speed -->
+    <numeric name="mrpp_drive_acceleration" data="3.99"/>
+    <numeric name="mrpp_drive_loss" data="1.0"/>
   </custom>
 
   <default>

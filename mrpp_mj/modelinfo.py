@@ -8,6 +8,7 @@ standard XML parser so that loading a scenario does not import MuJoCo.
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import cache
@@ -55,6 +56,40 @@ class ModelInfo:
         if "max_wheel_speed" not in self.numerics:
             return float("inf")
         return SPEED_HEADROOM * self.numerics["max_wheel_speed"] * self.numerics["wheel_radius"]
+
+    @property
+    def drive(self) -> tuple[float, float] | None:
+        """The drive's acceleration authority [m/s²] and its loss per unit of speed [1/s].
+
+        The model's force limit and its damping, each divided by the mass (the
+        same at every size); None for models that declare no such drive.
+        """
+        if "drive_acceleration" not in self.numerics:
+            return None
+        return self.numerics["drive_acceleration"], self.numerics.get("drive_loss", 0.0)
+
+
+def peak_drive_demand(
+    max_velocity: float, max_acceleration: float, max_jerk: float, loss: float
+) -> float:
+    """The most a rest-to-rest move asks of a lossy drive: max over time of ``a + loss·v``.
+
+    A time-optimal jerk-limited move ramps its acceleration up to
+    ``a_p = min(max_acceleration, sqrt(max_velocity · max_jerk))``, holds it and
+    ramps it down while its speed reaches ``max_velocity``. ``a + loss·v`` grows
+    until the ramp-down, over which (time ``τ`` from its start)
+    ``f(τ) = a_p − jτ + loss·(v₁ + a_p τ − jτ²/2)``, ``v₁ = max_velocity − a_p²/(2j)``,
+    peaks at ``τ* = a_p/j − 1/loss`` (clipped to the ramp). A shorter move that
+    never reaches ``max_velocity`` asks less; braking is helped by the loss.
+
+    Returns:
+        the peak demand [m/s²] over the moves of every length.
+    """
+    v, j = max_velocity, max_jerk
+    a_p = min(max_acceleration, math.sqrt(v * j))
+    v1 = v - a_p * a_p / (2 * j)
+    tau = 0.0 if loss <= 0 else min(max(a_p / j - 1 / loss, 0.0), a_p / j)
+    return a_p - j * tau + loss * (v1 + a_p * tau - j * tau * tau / 2)
 
 
 def model_path(name: str) -> Path:

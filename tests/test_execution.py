@@ -14,7 +14,9 @@ from mrpp_mj.run import run_mission
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from mrpp_mj.world import build_world
 from planner.connectivity import communication_weights, lambda2_series
+from planner.errors import ScenarioError
 from planner.plan import Plan, RobotPlan
+from planner.problem import KinematicLimits
 from planner.timing import TimedPath
 
 #: Issue figures: max tracking error per model [m].
@@ -363,3 +365,35 @@ def test_a_splice_after_the_end_of_a_shorter_table_starts_at_its_tick():
     assert np.all(new.pos[8:] == -1.0)  # the new rows from tick 8 on
     inner = old.spliced(2, *rows, np.zeros((3, n)), np.zeros((3, n)))
     assert len(inner.pos) == 5 and np.all(inner.pos[2:] == -1.0)
+
+
+@pytest.mark.parametrize(
+    ("v", "a", "worst"),
+    [(2.0, 2.0, 0.01), (1.0, 3.0, 0.01), (3.0, 3.0, None)],
+)
+def test_holonomic_drive_tracks_every_limit_its_check_accepts(tmp_path, v, a, worst):
+    # the scenario check (peak_drive_demand) accepts (2, 2) and (1, 3) with max_jerk 50 and
+    # refuses (3, 3); a plan timed with (3, 3) anyway shows why: the drive falls behind
+    sc = _one_robot([9.0, 3.0], [])
+    spec = sc.problem.robots[0]
+    limits = KinematicLimits(max_velocity=v, max_acceleration=a, max_jerk=50.0)
+    motion = TimedPath.build(np.array([spec.start, spec.goal]), [0.0], limits)
+    plan = Plan(sc.problem, ("a",), (RobotPlan("a", spec.radius, (0, 1), motion),))
+    mission = run_mission(sc, tmp_path / "run", plan=plan, monitor=False)
+    err = mission.summary["max_tracking_error"]
+    if worst is not None:
+        assert err < worst
+    else:
+        assert err > 0.1
+    doc = {
+        **sc.to_dict(),
+        "robot_defaults": {"max_velocity": v, "max_acceleration": a, "max_jerk": 50.0},
+    }
+    for r in doc["robots"]:
+        for k in ("max_velocity", "max_acceleration", "max_jerk"):
+            r.pop(k, None)
+    if worst is not None:
+        parse_scenario(doc)
+    else:
+        with pytest.raises(ScenarioError, match=r"robot_defaults\.max_acceleration"):
+            parse_scenario(doc)

@@ -152,6 +152,21 @@ def _set(path, value):
             "robot_defaults.max_velocity",
             "faster than model diff_drive can drive",
         ),
+        (
+            _set(
+                ["robot_defaults"], {"max_velocity": 2.0, "max_acceleration": 3.0, "max_jerk": 50}
+            ),
+            "robot_defaults.max_acceleration",
+            "3 m/s^2 asks model holonomic's drive for up to 4.91 m/s^2 (acceleration plus 1/s x "
+            "speed against its losses, at max_velocity 2 m/s and max_jerk 50 m/s^3); it gives "
+            "3.99 m/s^2, enough for at most 2.03 m/s^2 at that speed",
+        ),
+        (
+            _set(["robots", 0, "max_velocity"], 5.0),
+            "robots[0].max_velocity",
+            "5 m/s is faster than model holonomic's drive can hold: its losses at that speed "
+            "take 5 m/s^2 of the 3.99 m/s^2 it gives",
+        ),
         (_set(["robots", 1, "start_yaw"], "north"), "robots[1].start_yaw", "expected a number"),
         (
             lambda d: d.update(

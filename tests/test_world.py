@@ -4,11 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mrpp_mj.modelinfo import MODELS, model_info, model_path
+from mrpp_mj.modelinfo import MODELS, model_info, model_path, peak_drive_demand
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario, parse_scenario
 from mrpp_mj.team import Team
 from mrpp_mj.world import STATIC_CELL, build_world, export_mjcf
+from planner.problem import KinematicLimits
+from planner.timing import TimedPath
 
 
 def _step_randomly(model, seconds=1.0, seed=0):
@@ -128,3 +130,46 @@ def test_export_roundtrip(tmp_path):
     assert (m2.nbody, m2.ngeom, m2.nu, m2.nq) == (m1.nbody, m1.ngeom, m1.nu, m1.nq)
     assert np.allclose(m2.qpos0, m1.qpos0)
     assert m2.camera("top").id >= 0
+
+
+def test_holonomic_drive_metadata_matches_the_compiled_robot_at_every_size():
+    """mrpp_drive_acceleration / mrpp_drive_loss (checked against scenario limits) are the
+    force limit and the damping per unit of mass, rounded to the safe side."""
+    authority, loss = model_info("holonomic").drive
+    for radius in (0.01, 0.25, 0.5):
+        doc = load_scenario("paper-s1").to_dict()
+        for r in doc["robots"]:
+            r["radius"] = radius
+        world = build_world(parse_scenario(doc))
+        m = world.model
+        mass = m.body_subtreemass[m.body("r1/base").id]
+        force = m.actuator_ctrlrange[m.actuator("r1/fx").id, 1]
+        damping = m.dof_damping[m.joint("r1/x").dofadr[0]]
+        assert force / mass * 0.99 < authority <= force / mass
+        assert damping / mass <= loss < damping / mass * 1.01
+    assert model_info("diff_drive").drive is None
+
+
+@pytest.mark.parametrize(
+    ("v", "a", "j", "loss", "length"),
+    [
+        (1.0, 1.0, 5.0, 1.0, 20.0),  # the bundled limits
+        (2.0, 3.0, 50.0, 1.0, 20.0),  # acceleration held, peak at the end of its hold
+        (1.0, 6.0, 5.0, 1.0, 20.0),  # acceleration never reached (sqrt(v j) < a)
+        (1.0, 1.0, 0.5, 1.0, 20.0),  # slow jerk: the peak is inside the ramp-down
+        (1.0, 2.0, 5.0, 0.0, 20.0),  # lossless: the acceleration alone
+        (2.0, 3.0, 50.0, 1.0, 0.5),  # too short to reach max_velocity: less than the bound
+    ],
+)
+def test_peak_drive_demand_bounds_the_sampled_ruckig_motion(v, a, j, loss, length):
+    limits = KinematicLimits(max_velocity=v, max_acceleration=a, max_jerk=j)
+    motion = TimedPath.build(np.array([[0.0, 0.0], [length, 0.0]]), [0.0], limits)
+    t = np.linspace(0.0, motion.arrival_time, 200_001)
+    sampled = np.max(motion.acceleration(t)[:, 0] + loss * motion.velocity(t)[:, 0])
+    bound = peak_drive_demand(v, a, j, loss)
+    assert sampled <= bound + 1e-9
+    if length > 5:
+        # reached, to within the sampling (1e-4 s at a slope of at most j + loss a)
+        assert sampled > bound - 1e-4 * (j + loss * a)
+    else:
+        assert sampled < bound - 0.1

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from mrpp_mj.modelinfo import MODELS, SPEED_HEADROOM, model_info
+from mrpp_mj.modelinfo import MODELS, SPEED_HEADROOM, model_info, peak_drive_demand
 from planner.connectivity import communication_links, components
 from planner.errors import GeometryError, ScenarioError
 from planner.geometry import configuration_space, normalize_polygon, polygon_outside_workspace
@@ -823,6 +823,46 @@ def _drive_time(
     )
 
 
+def _drive_demand(
+    rd: _Reader,
+    src: Callable[[str], str],
+    limits: KinematicLimits,
+    model: str,
+    authority: float,
+    loss: float,
+) -> None:
+    """Refuse limits whose moves would ask the model's drive for more than it has.
+
+    The drive must give the acceleration and overcome its losses at the speed
+    reached (:func:`~mrpp_mj.modelinfo.peak_drive_demand`); beyond that the
+    robot falls behind its plan (paper-s1 at 3 m/s and 3 m/s² ran 0.24 m off).
+    The key named is max_velocity when the losses at that speed alone take the
+    whole drive, else max_acceleration, with the most it may be at that speed.
+    """
+    v, a, j = limits.max_velocity, limits.max_acceleration, limits.max_jerk
+    need = peak_drive_demand(v, a, j, loss)
+    if need <= authority * (1 + 1e-9):
+        return
+    where = f"(models/{model}.README.md)"
+    if loss * v >= authority:
+        raise rd.fail(
+            src("max_velocity"),
+            f"{v:g} m/s is faster than model {model}'s drive can hold: its losses at that "
+            f"speed take {loss * v:.3g} m/s^2 of the {authority:g} m/s^2 it gives {where}",
+        )
+    lo, hi = 0.0, a  # the largest acceleration the drive allows at this speed and jerk
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if peak_drive_demand(v, mid, j, loss) <= authority else (lo, mid)
+    raise rd.fail(
+        src("max_acceleration"),
+        f"{a:g} m/s^2 asks model {model}'s drive for up to {need:.3g} m/s^2 (acceleration plus "
+        f"{loss:g}/s x speed against its losses, at max_velocity {v:g} m/s and max_jerk "
+        f"{j:g} m/s^3); it gives {authority:g} m/s^2, enough for at most {lo:.3g} m/s^2 "
+        f"at that speed {where}",
+    )
+
+
 def _robot_defaults(rd: _Reader, raw: Any) -> dict[str, Any]:
     m = rd.mapping(raw if raw is not None else {}, "robot_defaults", DEFAULT_KEYS)
     return dict(m)
@@ -874,6 +914,8 @@ def _robot(
                 raise rd.fail(
                     f"{key}.{k}", f"applies only to robots that turn in place, not to model {model}"
                 )
+    if info.drive is not None:
+        _drive_demand(rd, src, limits, model, *info.drive)
     start_yaw = rd.number(merged.get("start_yaw", 0.0), src("start_yaw"))
     radius = rd.number(merged.get("radius", 0.25), src("radius"), positive=True)
     if 2 * radius >= min(size):
