@@ -69,6 +69,8 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
     }
     if plan.info.get("one_at_a_time"):  # no priority order kept the team connected
         out["one_at_a_time"] = True
+    if plan.info.get("relay"):  # nor moving one robot at a time (planner.relay)
+        out["relay_moves"] = plan.info["relay_moves"]
     if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
         out["first_plan_time"] = plan.info["first_plan_time"]
     if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
@@ -96,6 +98,12 @@ def format_report(rep: dict[str, Any]) -> str:
             "no priority order keeps the team connected: the robots move one at a time in "
             "this order, each leaving once the one before it has arrived, the others "
             "standing connected"
+        )
+    if rep.get("relay_moves"):
+        lines.append(
+            "no priority order keeps the team connected, nor moving one robot at a time "
+            f"straight to its goal: the team crawls in {rep['relay_moves']} relay moves, one "
+            "robot along one edge at a time, the others standing connected"
         )
     prot = rep.get("protected_starts")
     if prot == "all":

@@ -24,7 +24,9 @@ failed orders are planned again with the robots before the failed one held
 at their starts for a while (:meth:`OrderSearch._held_orders`), and the team
 moving one robot at a time, the others standing connected, is the last
 resort (:meth:`OrderSearch._one_at_a_time`: planned before the held orders,
-kept only if no order plans). ``best`` tries every order (up
+kept only if no order plans), and when it finds nothing either, the team
+crawling one robot and one edge at a time (:mod:`planner.relay`; also when no
+order is tether-compatible at all, :meth:`OrderSearch._relay_only`). ``best`` tries every order (up
 to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the
 first plan ``auto`` finds (:data:`CHECK_RESERVE` times its duration is then
 kept free at the end of the budget, so that the final check fits in it) and
@@ -52,6 +54,7 @@ from planner.connectivity import (
 from planner.errors import EndpointFailed, PlanningFailed
 from planner.geometry import near_path
 from planner.plan import Plan
+from planner.relay import relay_plan
 from planner.rounds import PlanImprovement
 
 if TYPE_CHECKING:
@@ -83,6 +86,10 @@ ONE_AT_A_TIME_ROBOTS = 7
 #: ... within this share of the budget left (the held orders, which give better plans
 #: when they work, come after it).
 ALONE_SHARE = 0.25
+#: When that finds nothing either, teams of up to this many robots are searched for
+#: relay moves (:func:`planner.relay.relay_plan`) within this share of the budget left.
+RELAY_ROBOTS = 7
+RELAY_SHARE = 0.4
 
 
 class OrderSearch(PlanImprovement):
@@ -232,6 +239,27 @@ class OrderSearch(PlanImprovement):
             f"{len(orders)} orders keep the robots standing connected at every move; "
             f"{tried} tried, none planned"
         )
+
+    def _relay_only(self, failure: PlanningFailed, t0: float) -> Plan:
+        """With no tether-compatible order: the relay search (:mod:`planner.relay`) alone.
+
+        A relay move needs a link only within :data:`planner.relay.MARGINS` of the
+        range or of an obstacle, not the tether's margin, and no order: bench
+        seeds 59 and 82 (line of sight, 5 robots), whose goal links pass within
+        the tether's 0.15 m of an obstacle, plan in 0.04-0.1 s.
+
+        Raises:
+            PlanningFailed: ``failure``, with why the relay search found nothing.
+        """
+        budget = self.problem.settings.time_budget
+        until = t0 + budget / (1 + CHECK_RESERVE)
+        got, why = relay_plan(self, until)
+        if got is None:
+            raise PlanningFailed(None, f"{failure.reason}; {why}") from failure
+        plan = self._checked(got)
+        out = _with_time(plan, t0, [(plan.order, "ok (relay moves: no tether-compatible order)")])
+        out.info["first_plan_time"] = out.planning_time
+        return out
 
     def check_tether(self) -> None:
         """Fail at once when no order can keep the tether invariant (connectivity on).
@@ -549,9 +577,14 @@ class OrderSearch(PlanImprovement):
         w0 = self._work
         prob = self.problem
         conn = prob.settings.connectivity if connectivity is None else connectivity
-        if conn:
-            self.check_tether()
         mode = prob.settings.order if order is None else order
+        if conn:
+            try:
+                self.check_tether()
+            except PlanningFailed as err:
+                if mode not in ("auto", "best") or len(prob.names) > RELAY_ROBOTS:
+                    raise
+                return self._relay_only(err, t0)
         if isinstance(mode, (tuple, list)):
             plan = self.plan_order(tuple(mode), connectivity)
             return _with_time(plan, t0, [(tuple(mode), "ok")])
@@ -663,10 +696,14 @@ class OrderSearch(PlanImprovement):
         # the last resort with connectivity, planned as soon as the heuristic orders have
         # failed (it takes well under a second for 5 robots) and used only if no priority
         # order plans in the rest of the budget
-        alone, alone_plan, alone_time = "", None, None
+        alone, alone_plan, alone_time, relay = "", None, None, ""
         if not found and conn:  # then the held orders
             now = time.perf_counter()
             got, alone = self._one_at_a_time(now + ALONE_SHARE * max(end() - now, 0.0))
+            if got is None and len(prob.names) <= RELAY_ROBOTS:
+                # the team crawling one robot and one edge at a time (planner.relay)
+                now = time.perf_counter()
+                got, relay = relay_plan(self, now + RELAY_SHARE * max(end() - now, 0.0))
             if got is not None:
                 t_c = time.perf_counter()
                 try:
@@ -691,7 +728,8 @@ class OrderSearch(PlanImprovement):
             found.append(alone_plan)
             checked = alone_plan
             first_time = alone_time
-            tried.append((alone_plan.order, "ok (moving one robot at a time)"))
+            how = "relay moves" if alone_plan.info.get("relay") else "moving one robot at a time"
+            tried.append((alone_plan.order, f"ok ({how})"))
         ranked = sorted(found, key=self.score)
         rounds_stop = ""
         if ranked and mode == "auto" and not exhaustive:
@@ -726,6 +764,8 @@ class OrderSearch(PlanImprovement):
                 )
             if alone:
                 reason += f"; moving one robot at a time: {alone}"
+            if relay:
+                reason += f"; {relay}"
             reason += f"; last failure: {last_error}"
             raise PlanningFailed(None, reason) from last_error
         out = _with_time(best, t0, tried)

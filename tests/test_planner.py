@@ -588,10 +588,12 @@ def _sight_team(seed, budget=10.0):
     return parse_scenario(doc, "test")
 
 
-def test_auto_says_when_every_order_failed():
+def test_auto_says_when_every_order_failed(monkeypatch):
     """A line-of-sight team with no working tethered order among all 120 (bench seed 55):
     ``auto`` tries every one (the held orders' long searches do not use up the room for
-    the quick ones) and says so, instead of blaming the budget."""
+    the quick ones) and says so, instead of blaming the budget. (Without the relay
+    search, which plans this team: tests/test_relay.py.)"""
+    monkeypatch.setattr(orders, "RELAY_ROBOTS", 0)
     sc = _sight_team(55, budget=30.0)
     with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
         PrioritizedPlanner(sc.problem, sc.name).plan()

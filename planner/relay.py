@@ -1,0 +1,442 @@
+"""The relay search: a connected team moved one robot and one edge at a time.
+
+The last resort of :meth:`planner.orders.OrderSearch.plan` with connectivity,
+after every priority order and the team moving one robot at a time straight
+to its goal (:meth:`~planner.orders.OrderSearch._one_at_a_time`) have failed.
+A priority order keeps each robot in range of one planned before it, and the
+one-at-a-time plan sends each robot to its goal in one go while the others
+stand at their starts or goals: neither lets a robot stop half-way as a relay
+for the others. In a line-of-sight team whose goals spread out from a tight
+cluster of starts (bench seed 61: five robots, the order search's 30 orders
+and the 120 one-at-a-time orders all fail) the team has to crawl: a robot
+moves ahead, stops where it keeps the others in sight, the next catches up.
+
+The search is over the team's configurations: each robot at a vertex of its
+own visibility graph (its start, goal and the convex corners of the
+obstacles as inflated for it). A move takes one robot along one edge of its
+graph, rest to rest, while every other robot stands. It is allowed when
+
+* the robots standing keep λ₂ above ``communication.min_lambda2`` among
+  themselves (exact: they do not move);
+* the moving robot keeps the separation (radii plus the pair's clearance)
+  from each robot standing, along the whole edge (exact: the distance from
+  a point to a segment); and
+* along the edge the whole team keeps λ₂ above the threshold, checked at
+  samples ``STEP · m`` apart with every link of the moving robot counted as
+  if it were ``m`` longer and in sight only past obstacles grown by ``m``
+  (the margin ``m``: :data:`MARGINS`). With ``STEP / 2 < 1`` every instant
+  lies within ``m`` of a sample, where each such link holds (the link's
+  segment moves by less than ``m``, and its weight falls with distance), and
+  a link can only raise λ₂: so the check bounds λ₂ from below between the
+  samples too.
+
+Weighted A* (:data:`WEIGHT`) orders the configurations by the time spent,
+the moves being sequential, plus the sum of each robot's least time from its
+vertex to its goal on its graph (a lower bound of the time left). The
+expensive third check is made when a configuration is taken from the queue
+(lazily), the two cheap ones when it is put in. The plan is then timed: each
+move departs when the one before it has ended (and, for a robot that turns
+in place, once its turn has), and the independent checker passes it like
+any other plan (:meth:`planner.prioritized.PrioritizedPlanner._checked`).
+The makespan is about the sum of every robot's trips: it is used only when
+nothing else plans.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from planner.connectivity import (
+    algebraic_connectivity,
+    communication_weights,
+    lambda2_series,
+    link_weights,
+)
+from planner.geometry import point_segment_distance
+from planner.plan import Plan, RobotPlan
+from planner.sight import Sight, links_blocked
+from planner.sipp import CERT_MARGIN
+from planner.timing import (
+    SegmentProfile,
+    TimedPath,
+    heading,
+    rest_to_rest_durations,
+    segment_profile,
+    turn_duration,
+)
+
+if TYPE_CHECKING:
+    from planner.parts import PlannerParts
+    from planner.problem import KinematicLimits, Problem
+    from planner.visibility import VisibilityGraph
+
+#: How much longer (and how much further from obstacles) the moving robot's links
+#: are counted [m]: the first of these under which the start and the goal
+#: configurations stay connected (bench seed 82's goal links pass 1-2 cm from an
+#: obstacle: 0.01 m plans it, in 0.06 s).
+MARGINS = (0.05, 0.02, 0.01, 0.005)
+#: Spacing of the samples along a move at which λ₂ is checked, per margin (< 2).
+STEP = 1.6
+#: Weights of the time-to-go estimate tried in turn (weighted A*: the larger, the
+#: greedier; a greedy search can run into a trap, such as a robot parked where only
+#: the robot still to move keeps it connected, which another weight avoids).
+WEIGHTS = (10.0, 5.0, 20.0, 3.0)
+#: Configurations taken from the queue at most, per weight (a few ms each).
+MAX_EXPANSIONS = 2_000
+
+
+def relay_plan(
+    planner: PlannerParts, until: float, weights: tuple[float, ...] | None = None
+) -> tuple[Plan | None, str]:
+    """Search the relay moves of a connected team (see the module's docstring).
+
+    Gives up at ``until`` (``time.perf_counter()``) or after
+    :data:`MAX_EXPANSIONS` configurations.
+
+    Returns:
+        (the plan or None, what the search did, for the failure's reason).
+    """
+    prob = planner.problem
+    robots = prob.robots
+    n = len(robots)
+    comm = prob.communication
+    obstacles = list(prob.world.obstacles)
+    threshold = comm.min_lambda2
+    graphs = [planner.graph(r) for r in robots]
+    pos = [g.points for g in graphs]
+    start = tuple(g.vertex("start", r.name) for g, r in zip(graphs, robots, strict=True))
+    goal = tuple(g.vertex("goal", r.name) for g, r in zip(graphs, robots, strict=True))
+    clear = planner._clearance
+    sep = np.array([[a.radius + b.radius + clear[a.name][b.name] for b in robots] for a in robots])
+    # each robot's least time from every vertex to its goal, by rest-to-rest edges
+    dur = [_durations(g, r.limits) for g, r in zip(graphs, robots, strict=True)]
+    to_go = [csgraph.dijkstra(d, directed=False, indices=t) for d, t in zip(dur, goal, strict=True)]
+    margin = _margin(prob)
+    if margin is None:
+        return None, (
+            f"the start or the goal configuration is connected only within "
+            f"{MARGINS[-1]:g} m of the range or of an obstacle"
+        )
+    grown = Sight.build(obstacles, margin).polygons() if comm.line_of_sight else None
+
+    links: dict[tuple[int, int, int, int], float] = {}
+
+    def link(j: int, vj: int, m: int, vm: int) -> float:
+        """The weight of the link between robots j and m standing at those vertices."""
+        key = (j, vj, m, vm) if j < m else (m, vm, j, vj)
+        got = links.get(key)
+        if got is None:
+            pts = np.array([pos[j][vj], pos[m][vm]])
+            got = links[key] = float(communication_weights(pts, comm, obstacles=obstacles)[0, 1])
+        return got
+
+    def standing(state: tuple[int, ...], skip: int) -> np.ndarray:
+        """(n, n) the weights among the robots but ``skip`` where they stand (its row 0)."""
+        w = np.zeros((n, n))
+        for j, m in itertools.combinations([x for x in range(n) if x != skip], 2):
+            w[j, m] = w[m, j] = link(j, state[j], m, state[m])
+        return w
+
+    standing_ok: dict[tuple[int, tuple[int, ...]], bool] = {}
+
+    def others_ok(i: int, state: tuple[int, ...]) -> bool:
+        """Whether the robots but ``i`` keep λ₂ above the threshold where they stand."""
+        key = (i, state[:i] + state[i + 1 :])
+        got = standing_ok.get(key)
+        if got is None:
+            if n <= 2:
+                got = True
+            else:
+                keep = [j for j in range(n) if j != i]
+                got = algebraic_connectivity(standing(state, i)[np.ix_(keep, keep)]) > threshold
+            standing_ok[key] = got
+        return got
+
+    def move_ok(i: int, state: tuple[int, ...], b: int) -> bool:
+        """Whether the team keeps λ₂ above the threshold while ``i`` drives to vertex ``b``."""
+        a_pt, b_pt = pos[i][state[i]], pos[i][b]
+        length = float(np.linalg.norm(b_pt - a_pt))
+        k = max(2, int(np.ceil(length / (STEP * margin))) + 1)
+        path = a_pt + np.linspace(0.0, 1.0, k)[:, None] * (b_pt - a_pt)
+        others = [j for j in range(n) if j != i]
+        pts = np.array([pos[j][state[j]] for j in others])
+        # the moving robot's links as if ``margin`` longer, and past obstacles grown by it
+        d = np.linalg.norm(path[:, None, :] - pts[None, :, :], axis=-1) + margin
+        wi = link_weights(d, comm.range, comm.weight, comm.smooth_from)  # (k, n - 1)
+        if grown is not None:
+            live = wi > 0
+            if live.any():
+                si, sj = np.nonzero(live)
+                pairs = np.stack([path[si], pts[sj]], axis=1)  # (P, 2, 2)
+                hid = links_blocked(pairs, grown)[:, 0, 1]
+                wi[si[hid], sj[hid]] = 0.0
+        w = np.repeat(standing(state, i)[None], k, axis=0)
+        w[:, i, others] = wi
+        w[:, others, i] = wi
+        return bool(np.all(lambda2_series(w) > threshold))
+
+    def successors(state: tuple[int, ...]) -> list[tuple[int, int, float]]:
+        """(robot, vertex, duration) of each move that passes the cheap checks."""
+        out: list[tuple[int, int, float]] = []
+        pts = np.array([pos[j][state[j]] for j in range(n)])
+        for i in range(n):
+            if not others_ok(i, state):
+                continue
+            lo, hi = dur[i].indptr[state[i]], dur[i].indptr[state[i] + 1]
+            nbrs, times = dur[i].indices[lo:hi], dur[i].data[lo:hi]
+            if not len(nbrs):
+                continue
+            a = np.repeat(pos[i][state[i]][None], len(nbrs), axis=0)
+            b = pos[i][nbrs]
+            ok = np.ones(len(nbrs), dtype=bool)
+            for j in range(n):
+                if j != i:
+                    gap = point_segment_distance(pts[j][None], a, b)
+                    ok &= gap >= sep[i, j] + CERT_MARGIN
+            out += [(i, int(v), float(t)) for v, t in zip(nbrs[ok], times[ok], strict=True)]
+        return out
+
+    def estimate(state: tuple[int, ...]) -> float:
+        return float(sum(to_go[i][v] for i, v in enumerate(state)))
+
+    if not np.all(np.isfinite([to_go[i][start[i]] for i in range(n)])):
+        return None, "some goal cannot be reached on its robot's graph"
+    tries = []
+    for weight in weights or WEIGHTS:
+        got, why = _search(weight, start, goal, estimate, successors, move_ok, until)
+        tries.append(f"weight {weight:g}: {why}")
+        if got is not None:
+            return _timed(planner, graphs, got, margin, grown), ""
+        if time.perf_counter() >= until:
+            break
+    return None, "the relay search found no moves (" + "; ".join(tries) + ")"
+
+
+def _search(
+    weight: float,
+    start: tuple[int, ...],
+    goal: tuple[int, ...],
+    estimate: Callable[[tuple[int, ...]], float],
+    successors: Callable[[tuple[int, ...]], list[tuple[int, int, float]]],
+    move_ok: Callable[[int, tuple[int, ...], int], bool],
+    until: float,
+) -> tuple[list[tuple[int, int, int]] | None, str]:
+    """Weighted A* from ``start`` to ``goal``: the moves, or None and why not."""
+    tie = itertools.count()
+    # (f, tie, g, state, parent key, move): the move checked when the entry is taken
+    queue: list[tuple[float, int, float, tuple[int, ...], tuple[int, int] | None]] = [
+        (weight * estimate(start), next(tie), 0.0, start, None)
+    ]
+    parent: dict[tuple[int, ...], tuple[tuple[int, ...], int, int] | None] = {}
+    best_g: dict[tuple[int, ...], float] = {start: 0.0}
+    from_state: dict[int, tuple[int, ...]] = {}
+    expanded = 0
+    while queue:
+        if expanded >= MAX_EXPANSIONS or time.perf_counter() >= until:
+            return None, f"gave up after {expanded} configurations"
+        _, key, g, state, move = heapq.heappop(queue)
+        if state in parent:
+            continue
+        if move is not None:
+            prev = from_state.pop(key)
+            if not move_ok(move[0], prev, move[1]):
+                continue
+            parent[state] = (prev, move[0], move[1])
+        else:
+            parent[state] = None
+        expanded += 1
+        if state == goal:
+            return _moves(parent, state), ""
+        for i, v, t in successors(state):
+            nxt = state[:i] + (v,) + state[i + 1 :]
+            if nxt in parent:
+                continue
+            g2 = g + t
+            if g2 >= best_g.get(nxt, np.inf) - 1e-12:
+                continue
+            best_g[nxt] = g2
+            k = next(tie)
+            from_state[k] = state
+            heapq.heappush(queue, (g2 + weight * estimate(nxt), k, g2, nxt, (i, v)))
+    return None, f"no moves reach the goals ({expanded} configurations)"
+
+
+def _margin(prob: Problem) -> float | None:
+    """The margin of the moving robot's links (the first of :data:`MARGINS` that works).
+
+    The first under which the start and the goal configurations stay connected
+    with every link counted that much longer and past obstacles grown by it; None
+    when none does.
+    """
+    comm = prob.communication
+    for m in MARGINS:
+        grown = Sight.build(list(prob.world.obstacles), m).polygons() if comm.line_of_sight else []
+        ok = True
+        for pts in (
+            np.array([r.start for r in prob.robots]),
+            np.array([r.goal for r in prob.robots]),
+        ):
+            d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + m
+            w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+            if comm.line_of_sight:
+                w = np.where(links_blocked(pts, grown), 0.0, w)
+            np.fill_diagonal(w, 0.0)
+            ok &= algebraic_connectivity(w) > comm.min_lambda2
+        if ok:
+            return m
+    return None
+
+
+def _durations(graph: VisibilityGraph, limits: KinematicLimits) -> sp.csr_matrix:
+    """The graph's adjacency with each edge's rest-to-rest duration instead of its length."""
+    adj = graph.adjacency.copy()
+    adj.data = rest_to_rest_durations(adj.data, limits)
+    return adj
+
+
+def _moves(
+    parent: dict[tuple[int, ...], tuple[tuple[int, ...], int, int] | None],
+    state: tuple[int, ...],
+) -> list[tuple[int, int, int]]:
+    """The moves (robot, from vertex, to vertex) from the start to ``state``, in turn."""
+    out = []
+    link = parent[state]
+    while link is not None:
+        prev, i, v = link
+        out.append((i, prev[i], v))
+        link = parent[prev]
+    return out[::-1]
+
+
+def _timed(
+    planner: PlannerParts,
+    graphs: list[VisibilityGraph],
+    moves: list[tuple[int, int, int]],
+    margin: float,
+    grown: list[np.ndarray] | None,
+) -> Plan:
+    """The plan of ``moves``, each made as soon as it may be: in phases.
+
+    The search's moves are sequential. A move joins the phase of the moves
+    before it (all departing when the phase begins, or once the robot has
+    turned) when its robot has no move in it yet and the phase's motion, the
+    robots moving together and the others standing, keeps the separations and
+    λ₂ above the threshold (:func:`_together_ok`); otherwise it begins the next
+    phase, when every move of this one has ended. After each phase the robots
+    stand where the sequential moves leave them, so every later move keeps the
+    conditions it was searched with.
+    """
+    prob = planner.problem
+    robots = prob.robots
+    clear = planner._clearance
+    sep = np.array([[a.radius + b.radius + clear[a.name][b.name] for b in robots] for a in robots])
+    verts = [[g.vertex("start", r.name)] for g, r in zip(graphs, robots, strict=True)]
+    deps: list[list[float]] = [[] for _ in robots]
+    yaw = [r.start_yaw for r in robots]
+    ready = [0.0 for _ in robots]  # when each robot may depart (its last move and turn ended)
+    here = np.array([g.points[v[0]] for g, v in zip(graphs, verts, strict=True)])
+    phase: list[_Move] = []
+    begin = end = 0.0
+    phases = 0
+    for i, a, b in moves:
+        r, g = robots[i], graphs[i]
+        a_pt, b_pt = g.points[a], g.points[b]
+        hd = heading(a_pt, b_pt)
+        turned = ready[i] + turn_duration(yaw[i], hd, r.turn_limits)
+        prof = segment_profile(float(np.linalg.norm(b_pt - a_pt)), r.limits)
+        move = _Move(i, a_pt, b_pt, max(begin, turned), prof)
+        if not (
+            phase
+            and all(m.robot != i for m in phase)
+            and _together_ok(prob, here, [*phase, move], sep, margin, grown, begin)
+        ):
+            for m in phase:  # the phase ends: its robots stand at their new vertices
+                here[m.robot] = m.b
+            begin = end
+            move = _Move(i, a_pt, b_pt, max(begin, turned), prof)
+            phase = []
+            phases += 1
+        phase.append(move)
+        end = max(end, move.depart + prof.duration)
+        verts[i].append(b)
+        deps[i].append(move.depart)
+        yaw[i], ready[i] = hd, move.depart + prof.duration
+    plans = []
+    for i, r in enumerate(robots):
+        g = graphs[i]
+        if deps[i]:
+            motion = TimedPath.build(
+                g.points[verts[i]], deps[i], r.limits, r.turn_limits, r.start_yaw
+            )
+        else:
+            motion = TimedPath.stationary(g.points[verts[i][0]], r.start_yaw)
+        plans.append(RobotPlan(r.name, r.radius, tuple(verts[i]), motion))
+    first = list(dict.fromkeys(robots[i].name for i, _, _ in moves))
+    order = tuple(first + [r.name for r in robots if r.name not in first])
+    info = {"scenario": planner.scenario, "relay": True, "relay_moves": len(moves)}
+    info["relay_phases"] = phases
+    return Plan(prob, order, tuple(plans), connectivity=True, info=info)
+
+
+@dataclass(frozen=True)
+class _Move:
+    """A move in a phase: robot, from and to [m], departure [s], its rest-to-rest profile."""
+
+    robot: int
+    a: np.ndarray
+    b: np.ndarray
+    depart: float
+    profile: SegmentProfile
+
+
+def _together_ok(
+    prob: Problem,
+    here: np.ndarray,
+    moving: list[_Move],
+    sep: np.ndarray,
+    margin: float,
+    grown: list[np.ndarray] | None,
+    begin: float,
+) -> bool:
+    """Whether the robots making ``moving`` together keep the separations and λ₂.
+
+    The others stand at ``here``; λ₂ must stay above the threshold.
+
+    Sampled so that no robot moves more than 0.4 ``margin`` between a sample
+    and any instant: each pair with a robot moving keeps its separation plus
+    both robots' motion over half a step (as the checker's continuous-time
+    rule), and its link is counted ``margin`` longer and in sight only past
+    obstacles grown by ``margin``, as :func:`relay_plan`'s moves are.
+    """
+    comm = prob.communication
+    vmax = max(prob.robots[m.robot].limits.max_velocity for m in moving)
+    dt = 0.8 * margin / vmax
+    stop = max(m.depart + m.profile.duration for m in moving) - begin
+    t = np.append(np.arange(0.0, stop, dt), stop)
+    pos = np.repeat(here[None], len(t), axis=0)
+    speed = np.zeros(len(here))
+    for m in moving:
+        u = (m.b - m.a) / max(float(np.linalg.norm(m.b - m.a)), 1e-12)
+        pos[:, m.robot] = m.a + u * m.profile.arc(t + begin - m.depart)[:, None]
+        speed[m.robot] = prob.robots[m.robot].limits.max_velocity
+    live = speed > 0
+    pair = (live[:, None] | live[None, :]) & ~np.eye(len(here), dtype=bool)
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None, :], axis=-1)
+    need = sep + CERT_MARGIN + (speed[:, None] + speed[None, :]) * dt / 2
+    if np.any((d < need) & pair):
+        return False
+    w = communication_weights(pos, comm, obstacles=list(prob.world.obstacles))
+    wm = link_weights(d + margin, comm.range, comm.weight, comm.smooth_from)
+    if grown is not None:
+        wm = np.where(links_blocked(pos, grown), 0.0, wm)
+    w = np.where(pair, wm, w)
+    return bool(np.all(lambda2_series(w) > comm.min_lambda2))

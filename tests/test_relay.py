@@ -1,0 +1,120 @@
+"""The relay search (planner/relay.py): a connected team moved one robot and one edge
+at a time, the planner's last resort with connectivity."""
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+
+from mrpp_mj.report import format_report, plan_report
+from mrpp_mj.scenario import parse_scenario
+from planner import relay
+from planner.connectivity import communication_weights, lambda2_series
+from planner.errors import PlanningFailed
+from planner.prioritized import PrioritizedPlanner
+from planner.verify import verify_plan
+
+
+def _sight_team(seed, budget=10.0):
+    """A bench/planner.py --sight team (5 robots, line of sight, connectivity on)."""
+    doc = {
+        "name": f"sight-{seed}",
+        "workspace": {"size": [24.0, 16.0]},
+        "random_obstacles": {"count": 12, "seed": seed, "spacing": 1.0},
+        "random_robots": {"count": 5, "seed": seed + 3, "connected": True},
+        "communication": {"range": 10.0, "line_of_sight": True},
+        "planner": {"connectivity": True, "time_budget": budget},
+    }
+    return parse_scenario(doc, "test")
+
+
+@pytest.mark.parametrize("seed", [55, 56, 61])
+def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
+    """Bench seeds 55, 56 and 61: no priority order of the 120 plans, nor the team moving
+    one robot at a time straight to its goal; crawling one robot and one edge at a time
+    does. The moves found one at a time are made in phases where they can be made
+    together (fewer phases than moves, so a makespan below the moves' total time), and
+    the plan passes the independent checker with λ₂ above the threshold, also on a grid
+    five times as fine."""
+    sc = _sight_team(seed)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    assert pl._one_at_a_time(time.perf_counter() + 30)[0] is None
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None and why == ""
+    assert plan.connectivity and plan.info["relay"]
+    moves = sorted(
+        (d, d + p.duration)
+        for r in plan.robots
+        for d, p in zip(r.motion.departures, r.motion.profiles, strict=True)
+    )
+    assert len(moves) == plan.info["relay_moves"] > plan.info["relay_phases"] >= 2
+    assert plan.makespan < sum(end - start for start, end in moves) - 1.0
+    overlaps = sum(s2 < e1 - 1e-9 for (_, e1), (s2, _) in itertools.pairwise(moves))
+    assert overlaps > 0  # some moves are made together
+    pl._checked(plan)  # raises unless the checker and the λ₂ threshold pass
+    fine = verify_plan(plan, dt=0.001)
+    assert fine.ok and fine.min_lambda2 > sc.problem.communication.min_lambda2
+    ends = {r.name: r.motion.position(np.array([plan.makespan]))[0] for r in plan.robots}
+    for r in sc.problem.robots:
+        assert np.allclose(ends[r.name], r.goal)
+
+
+def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
+    """Bench seed 82: its goal links pass within the tether's margin of an obstacle, so
+    no priority order can keep the sequential tether (found at once); the relay search
+    needs the links only 1 cm clear of the range and the obstacles and plans it at
+    once. The report says how the team moves."""
+    sc = _sight_team(82)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    with pytest.raises(PlanningFailed, match="no order keeps the team connected"):
+        pl.check_tether()
+    assert relay._margin(sc.problem) == 0.01
+    t0 = time.perf_counter()
+    plan = pl.plan()
+    assert time.perf_counter() - t0 < 5.0  # the budget is 10 s: the search ends at once
+    assert plan.info["relay"] and verify_plan(plan).ok
+    assert plan.info["orders_tried"] == [
+        {"order": list(plan.order), "result": "ok (relay moves: no tether-compatible order)"}
+    ]
+    text = format_report(plan_report(pl, plan, None))
+    assert f"the team crawls in {plan.info['relay_moves']} relay moves" in text
+
+
+def test_relay_search_keeps_its_links_clear_by_its_margin_between_samples():
+    """Every instant of a relay plan lies within the margin of a sample where the moving
+    robot's links were counted that much longer: λ₂ with every link exact, on a grid of
+    1 ms, stays above the threshold, and no link of a moving robot is longer than the
+    range at any instant."""
+    sc = _sight_team(61)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan, _ = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None
+    t = np.arange(0.0, plan.makespan, 0.001)
+    pos = plan.positions(t)  # (T, N, 2)
+    w = communication_weights(pos, sc.problem.communication, obstacles=sc.problem.world.obstacles)
+    assert np.all(lambda2_series(w) > sc.problem.communication.min_lambda2)
+
+
+def test_relay_search_says_when_the_ends_are_connected_only_at_the_range():
+    """Two robots whose goals are 4.998 m apart with a 5 m range: connected, but not with
+    the smallest margin the relay search counts its moving links with; the planner's
+    failure gives the orders', moving one at a time's and the relay search's reasons."""
+    doc = {
+        "name": "edge",
+        "workspace": {"size": [12.0, 6.0]},
+        "robots": [
+            {"name": "a", "start": [1.0, 3.0], "goal": [3.0, 3.0]},
+            {"name": "b", "start": [2.0, 3.0], "goal": [7.998, 3.0]},
+        ],
+        "communication": {"range": 5.0},
+        "planner": {"connectivity": True, "time_budget": 5.0},
+    }
+    sc = parse_scenario(doc, "test")
+    assert relay._margin(sc.problem) is None
+    with pytest.raises(PlanningFailed) as err:
+        PrioritizedPlanner(sc.problem, sc.name).plan()
+    msg = str(err.value)
+    assert "no priority order gave a valid plan: all 2 orders tried" in msg
+    assert "0.018 m safety margin on the range 5 m; place the goals closer together" in msg
+    assert "the start or the goal configuration is connected only within 0.005 m" in msg
