@@ -88,7 +88,7 @@ ONE_AT_A_TIME_ROBOTS = 7
 ALONE_SHARE = 0.25
 #: When that finds nothing either, teams of up to this many robots are searched for
 #: relay moves (:func:`planner.relay.relay_plan`) within this share of the budget left.
-RELAY_ROBOTS = 7
+RELAY_ROBOTS = 12
 RELAY_SHARE = 0.4
 
 

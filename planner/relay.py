@@ -57,7 +57,6 @@ from scipy.sparse import csgraph
 
 from planner.connectivity import (
     algebraic_connectivity,
-    communication_weights,
     lambda2_series,
     link_weights,
 )
@@ -73,16 +72,17 @@ from planner.timing import (
     segment_profile,
     turn_duration,
 )
+from planner.verify import VERIFY_DT
 
 if TYPE_CHECKING:
     from planner.parts import PlannerParts
     from planner.problem import KinematicLimits, Problem
     from planner.visibility import VisibilityGraph
 
-#: How much longer (and how much further from obstacles) the moving robot's links
-#: are counted [m]: the first of these under which the start and the goal
+#: How much longer (and how much further from obstacles) the robots' links are
+#: counted [m]: the first of these under which the start and the goal
 #: configurations stay connected (bench seed 82's goal links pass 1-2 cm from an
-#: obstacle: 0.01 m plans it, in 0.06 s).
+#: obstacle: 0.01 m plans it, in 0.06 s), then the checker's own allowance.
 MARGINS = (0.05, 0.02, 0.01, 0.005)
 #: Spacing of the samples along a move at which λ₂ is checked, per margin (< 2).
 STEP = 1.6
@@ -124,19 +124,29 @@ def relay_plan(
     if margin is None:
         return None, (
             f"the start or the goal configuration is connected only within "
-            f"{MARGINS[-1]:g} m of the range or of an obstacle"
+            f"{_least_margin(prob):.3g} m of the range or of an obstacle"
         )
     grown = Sight.build(obstacles, margin).polygons() if comm.line_of_sight else None
 
     links: dict[tuple[int, int, int, int], float] = {}
 
     def link(j: int, vj: int, m: int, vm: int) -> float:
-        """The weight of the link between robots j and m standing at those vertices."""
+        """The weight of the link between robots j and m standing at those vertices.
+
+        Counted ``margin`` longer and past obstacles grown by it, as the moving
+        robot's: the checker certifies λ₂ between its samples as if every robot
+        moved at its top speed (:data:`planner.verify.VERIFY_DT`), so a link
+        of two robots at rest just at the range is no link to it.
+        """
         key = (j, vj, m, vm) if j < m else (m, vm, j, vj)
         got = links.get(key)
         if got is None:
-            pts = np.array([pos[j][vj], pos[m][vm]])
-            got = links[key] = float(communication_weights(pts, comm, obstacles=obstacles)[0, 1])
+            p, q = pos[j][vj], pos[m][vm]
+            d = float(np.linalg.norm(q - p)) + margin
+            got = float(link_weights(np.array(d), comm.range, comm.weight, comm.smooth_from))
+            if got > 0 and grown is not None and links_blocked(np.array([p, q]), grown)[0, 1]:
+                got = 0.0
+            links[key] = got
         return got
 
     def standing(state: tuple[int, ...], skip: int) -> np.ndarray:
@@ -270,6 +280,11 @@ def _search(
     return None, f"no moves reach the goals ({expanded} configurations)"
 
 
+def _least_margin(prob: Problem) -> float:
+    """The checker's allowance between its samples [m], which it gives robots at rest too."""
+    return max(r.limits.max_velocity for r in prob.robots) * VERIFY_DT
+
+
 def _margin(prob: Problem) -> float | None:
     """The margin of the moving robot's links (the first of :data:`MARGINS` that works).
 
@@ -278,7 +293,10 @@ def _margin(prob: Problem) -> float | None:
     when none does.
     """
     comm = prob.communication
-    for m in MARGINS:
+    # at least the checker's allowance (planner.verify: half the two top speeds times
+    # VERIFY_DT), which it gives robots at rest too
+    least = _least_margin(prob)
+    for m in [*(m for m in MARGINS if m > least), least]:
         grown = Sight.build(list(prob.world.obstacles), m).polygons() if comm.line_of_sight else []
         ok = True
         for pts in (
@@ -434,9 +452,9 @@ def _together_ok(
     need = sep + CERT_MARGIN + (speed[:, None] + speed[None, :]) * dt / 2
     if np.any((d < need) & pair):
         return False
-    w = communication_weights(pos, comm, obstacles=list(prob.world.obstacles))
-    wm = link_weights(d + margin, comm.range, comm.weight, comm.smooth_from)
+    # every link counted ``margin`` longer and past obstacles grown by it, as the moves'
+    w = link_weights(d + margin, comm.range, comm.weight, comm.smooth_from)
     if grown is not None:
-        wm = np.where(links_blocked(pos, grown), 0.0, wm)
-    w = np.where(pair, wm, w)
+        w = np.where(links_blocked(pos, grown), 0.0, w)
+    w[:, np.arange(len(here)), np.arange(len(here))] = 0.0
     return bool(np.all(lambda2_series(w) > comm.min_lambda2))
