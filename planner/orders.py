@@ -240,6 +240,15 @@ class OrderSearch(PlanImprovement):
             f"{tried} tried, none planned"
         )
 
+    def _relay_allowed(self) -> bool:
+        """Whether the relay search may plan this team.
+
+        Up to :data:`RELAY_ROBOTS` robots, and none held (a replan's robots in
+        trouble, which cannot be relied on to leave their stop points in time:
+        a relay plan moves every robot on a schedule of its own).
+        """
+        return len(self.problem.names) <= RELAY_ROBOTS and not self.held
+
     def _relay_only(self, failure: PlanningFailed, t0: float) -> Plan:
         """With no tether-compatible order: the relay search (:mod:`planner.relay`) alone.
 
@@ -582,7 +591,7 @@ class OrderSearch(PlanImprovement):
             try:
                 self.check_tether()
             except PlanningFailed as err:
-                if mode not in ("auto", "best") or len(prob.names) > RELAY_ROBOTS:
+                if mode not in ("auto", "best") or not self._relay_allowed():
                     raise
                 return self._relay_only(err, t0)
         if isinstance(mode, (tuple, list)):
@@ -700,7 +709,7 @@ class OrderSearch(PlanImprovement):
         if not found and conn:  # then the held orders
             now = time.perf_counter()
             got, alone = self._one_at_a_time(now + ALONE_SHARE * max(end() - now, 0.0))
-            if got is None and len(prob.names) <= RELAY_ROBOTS:
+            if got is None and self._relay_allowed():
                 # the team crawling one robot and one edge at a time (planner.relay)
                 now = time.perf_counter()
                 got, relay = relay_plan(self, now + RELAY_SHARE * max(end() - now, 0.0))

@@ -26,6 +26,7 @@ class PlannerParts:
     if TYPE_CHECKING:  # provided by the planner
         problem: Problem
         scenario: str
+        held: frozenset[str]
         _least: dict[str, float]
         _blocking: dict[bool, dict[str, int]]
         _links_at_ends: tuple[np.ndarray, np.ndarray] | None

@@ -436,6 +436,10 @@ def _together_ok(
     obstacles grown by ``margin``, as :func:`relay_plan`'s moves are.
     """
     comm = prob.communication
+    if prob.settings.headway > 0:
+        # a moving robot's braking room lies on its own edge, clear of the robots that
+        # stand; of another moving robot it is not checked here: one at a time
+        return False
     vmax = max(prob.robots[m.robot].limits.max_velocity for m in moving)
     dt = 0.8 * margin / vmax
     stop = max(m.depart + m.profile.duration for m in moving) - begin

@@ -1,6 +1,7 @@
 """The relay search (planner/relay.py): a connected team moved one robot and one edge
 at a time, the planner's last resort with connectivity."""
 
+import dataclasses
 import itertools
 import time
 
@@ -118,3 +119,28 @@ def test_relay_search_says_when_the_ends_are_connected_only_at_the_range():
     assert "no priority order gave a valid plan: all 2 orders tried" in msg
     assert "0.018 m safety margin on the range 5 m; place the goals closer together" in msg
     assert "the start or the goal configuration is connected only within 0.005 m" in msg
+
+
+def test_no_relay_moves_for_a_replan_with_robots_in_trouble():
+    """A replan's held robots (in trouble: they cannot be relied on to leave their stop
+    points in time) would move on the relay plan's own schedule: with one held, seed 82
+    fails as it did before the relay search."""
+    sc = _sight_team(82)
+    pl = PrioritizedPlanner(sc.problem, sc.name, held=frozenset({"r1"}))
+    assert not pl._relay_allowed()
+    with pytest.raises(PlanningFailed, match="no order keeps the team connected"):
+        pl.plan()
+
+
+def test_relay_moves_with_a_headway_are_made_one_at_a_time():
+    """With ``planner.headway`` the checker keeps every moving robot's braking room clear:
+    a lone moving robot's lies on its own edge, clear of the robots standing, but two
+    moving together are not checked for it here, so no moves are made together."""
+    sc = _sight_team(61)
+    settings = dataclasses.replace(sc.problem.settings, headway=0.4)
+    prob = dataclasses.replace(sc.problem, settings=settings)
+    pl = PrioritizedPlanner(prob, sc.name)
+    plan, _ = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None
+    assert plan.info["relay_phases"] == plan.info["relay_moves"]
+    pl._checked(plan)
