@@ -71,6 +71,7 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         out["one_at_a_time"] = True
     if plan.info.get("relay"):  # nor moving one robot at a time (planner.relay)
         out["relay_moves"] = plan.info["relay_moves"]
+        out["relay_phases"] = plan.info["relay_phases"]
     if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
         out["first_plan_time"] = plan.info["first_plan_time"]
     if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
@@ -102,8 +103,10 @@ def format_report(rep: dict[str, Any]) -> str:
     if rep.get("relay_moves"):
         lines.append(
             "no priority order keeps the team connected, nor moving one robot at a time "
-            f"straight to its goal: the team crawls in {rep['relay_moves']} relay moves, one "
-            "robot along one edge at a time, the others standing connected"
+            f"straight to its goal: the team crawls in {rep['relay_moves']} relay moves (each "
+            "robot along one edge, stopping at its end as a relay) made in "
+            f"{rep['relay_phases']} phases (the moves of a phase together, the other robots "
+            "standing)"
         )
     prot = rep.get("protected_starts")
     if prot == "all":

@@ -114,7 +114,12 @@ def relay_plan(
     graphs = [planner.graph(r) for r in robots]
     pos = [g.points for g in graphs]
     start = tuple(g.vertex("start", r.name) for g, r in zip(graphs, robots, strict=True))
-    goal = tuple(g.vertex("goal", r.name) for g, r in zip(graphs, robots, strict=True))
+    # a robot that stays where it is ends at its start vertex (its goal vertex, at the
+    # same point, has no edge to it)
+    goal = tuple(
+        s if r.start == r.goal else g.vertex("goal", r.name)
+        for g, r, s in zip(graphs, robots, start, strict=True)
+    )
     clear = planner._clearance
     sep = np.array([[a.radius + b.radius + clear[a.name][b.name] for b in robots] for a in robots])
     # each robot's least time from every vertex to its goal, by rest-to-rest edges
@@ -127,25 +132,31 @@ def relay_plan(
             f"{_least_margin(prob):.3g} m of the range or of an obstacle"
         )
     grown = Sight.build(obstacles, margin).polygons() if comm.line_of_sight else None
+    # robots at rest need only the checker's allowance (a larger margin there made
+    # planfuzz seed 4312's search take 5.2 s instead of 0.3 s)
+    least = _least_margin(prob)
+    grown_least = Sight.build(obstacles, least).polygons() if comm.line_of_sight else None
+    margins = _Margins(margin, grown, least, grown_least)
 
     links: dict[tuple[int, int, int, int], float] = {}
 
     def link(j: int, vj: int, m: int, vm: int) -> float:
         """The weight of the link between robots j and m standing at those vertices.
 
-        Counted ``margin`` longer and past obstacles grown by it, as the moving
-        robot's: the checker certifies λ₂ between its samples as if every robot
-        moved at its top speed (:data:`planner.verify.VERIFY_DT`), so a link
-        of two robots at rest just at the range is no link to it.
+        Counted the checker's allowance longer and past obstacles grown by it:
+        the checker certifies λ₂ between its samples as if every robot moved at
+        its top speed (:data:`planner.verify.VERIFY_DT`), so a link of two
+        robots at rest just at the range is no link to it.
         """
         key = (j, vj, m, vm) if j < m else (m, vm, j, vj)
         got = links.get(key)
         if got is None:
             p, q = pos[j][vj], pos[m][vm]
-            d = float(np.linalg.norm(q - p)) + margin
+            d = float(np.linalg.norm(q - p)) + least
             got = float(link_weights(np.array(d), comm.range, comm.weight, comm.smooth_from))
-            if got > 0 and grown is not None and links_blocked(np.array([p, q]), grown)[0, 1]:
-                got = 0.0
+            if got > 0 and grown_least is not None:
+                if links_blocked(np.array([p, q]), grown_least)[0, 1]:
+                    got = 0.0
             links[key] = got
         return got
 
@@ -225,7 +236,7 @@ def relay_plan(
         got, why = _search(weight, start, goal, estimate, successors, move_ok, until)
         tries.append(f"weight {weight:g}: {why}")
         if got is not None:
-            return _timed(planner, graphs, got, margin, grown), ""
+            return _timed(planner, graphs, got, margins), ""
         if time.perf_counter() >= until:
             break
     return None, "the relay search found no moves (" + "; ".join(tries) + ")"
@@ -339,8 +350,7 @@ def _timed(
     planner: PlannerParts,
     graphs: list[VisibilityGraph],
     moves: list[tuple[int, int, int]],
-    margin: float,
-    grown: list[np.ndarray] | None,
+    margins: _Margins,
 ) -> Plan:
     """The plan of ``moves``, each made as soon as it may be: in phases.
 
@@ -375,7 +385,7 @@ def _timed(
         if not (
             phase
             and all(m.robot != i for m in phase)
-            and _together_ok(prob, here, [*phase, move], sep, margin, grown, begin)
+            and _together_ok(prob, here, [*phase, move], sep, margins, begin)
         ):
             for m in phase:  # the phase ends: its robots stand at their new vertices
                 here[m.robot] = m.b
@@ -406,6 +416,20 @@ def _timed(
 
 
 @dataclass(frozen=True)
+class _Margins:
+    """How much longer links are counted, and the obstacles grown by as much for sight.
+
+    ``moving``: links with a moving robot (the margin of :func:`_margin`);
+    ``standing``: links of two robots at rest (the checker's allowance).
+    """
+
+    moving: float
+    grown: list[np.ndarray] | None
+    standing: float
+    grown_standing: list[np.ndarray] | None
+
+
+@dataclass(frozen=True)
 class _Move:
     """A move in a phase: robot, from and to [m], departure [s], its rest-to-rest profile."""
 
@@ -421,19 +445,19 @@ def _together_ok(
     here: np.ndarray,
     moving: list[_Move],
     sep: np.ndarray,
-    margin: float,
-    grown: list[np.ndarray] | None,
+    margins: _Margins,
     begin: float,
 ) -> bool:
     """Whether the robots making ``moving`` together keep the separations and λ₂.
 
     The others stand at ``here``; λ₂ must stay above the threshold.
 
-    Sampled so that no robot moves more than 0.4 ``margin`` between a sample
-    and any instant: each pair with a robot moving keeps its separation plus
-    both robots' motion over half a step (as the checker's continuous-time
-    rule), and its link is counted ``margin`` longer and in sight only past
-    obstacles grown by ``margin``, as :func:`relay_plan`'s moves are.
+    Sampled so that no robot moves more than 0.4 ``margins.moving`` between a
+    sample and any instant: each pair with a robot moving keeps its separation
+    plus both robots' motion over half a step (as the checker's continuous-time
+    rule), and its link is counted ``margins.moving`` longer and in sight only
+    past obstacles grown by as much, as :func:`relay_plan`'s moves are (the
+    links of two robots standing: ``margins.standing``).
     """
     comm = prob.communication
     if prob.settings.headway > 0:
@@ -441,6 +465,7 @@ def _together_ok(
         # stand; of another moving robot it is not checked here: one at a time
         return False
     vmax = max(prob.robots[m.robot].limits.max_velocity for m in moving)
+    margin = margins.moving
     dt = 0.8 * margin / vmax
     stop = max(m.depart + m.profile.duration for m in moving) - begin
     t = np.append(np.arange(0.0, stop, dt), stop)
@@ -456,9 +481,12 @@ def _together_ok(
     need = sep + CERT_MARGIN + (speed[:, None] + speed[None, :]) * dt / 2
     if np.any((d < need) & pair):
         return False
-    # every link counted ``margin`` longer and past obstacles grown by it, as the moves'
+    # the links counted longer and past grown obstacles, as the moves' are
     w = link_weights(d + margin, comm.range, comm.weight, comm.smooth_from)
-    if grown is not None:
-        w = np.where(links_blocked(pos, grown), 0.0, w)
+    w_rest = link_weights(d + margins.standing, comm.range, comm.weight, comm.smooth_from)
+    if margins.grown is not None and margins.grown_standing is not None:
+        w = np.where(links_blocked(pos, margins.grown), 0.0, w)
+        w_rest = np.where(links_blocked(pos, margins.grown_standing), 0.0, w_rest)
+    w = np.where(pair, w, w_rest)
     w[:, np.arange(len(here)), np.arange(len(here))] = 0.0
     return bool(np.all(lambda2_series(w) > comm.min_lambda2))

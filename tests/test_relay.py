@@ -79,7 +79,9 @@ def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
         {"order": list(plan.order), "result": "ok (relay moves: no tether-compatible order)"}
     ]
     text = format_report(plan_report(pl, plan, None))
-    assert f"the team crawls in {plan.info['relay_moves']} relay moves" in text
+    moves, phases = plan.info["relay_moves"], plan.info["relay_phases"]
+    assert f"the team crawls in {moves} relay moves (each robot along one edge" in text
+    assert f"made in {phases} phases" in text
 
 
 def test_relay_search_keeps_its_links_clear_by_its_margin_between_samples():
@@ -144,3 +146,19 @@ def test_relay_moves_with_a_headway_are_made_one_at_a_time():
     assert plan is not None
     assert plan.info["relay_phases"] == plan.info["relay_moves"]
     pl._checked(plan)
+
+
+def test_relay_moves_with_a_robot_that_stays_where_it_is():
+    """A robot whose goal is its start ends at its start vertex (its goal vertex, at the
+    same point, has no edge to it: the search found no way before)."""
+    base = _sight_team(61).to_dict()
+    base["robots"][4]["goal"] = base["robots"][4]["start"]
+    sc = parse_scenario(base, "test")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None, why
+    pl._checked(plan)
+    still = plan.robots[4].motion
+    assert np.allclose(
+        still.position(np.array([0.0, plan.makespan])), [sc.problem.robots[4].start] * 2
+    )
