@@ -90,6 +90,10 @@ ALONE_SHARE = 0.25
 #: relay moves (:func:`planner.relay.relay_plan`) within this share of the budget left.
 RELAY_ROBOTS = 12
 RELAY_SHARE = 0.4
+#: ... but at least this long [s], past the budget if need be, while no plan is in
+#: hand (it plans in 0.1-0.5 s when it does; line-of-sight-crawl with diff-drive
+#: robots and its 3 s budget had 0.02 s left for it after the orders had failed)
+RELAY_LEAST = 1.0
 
 
 class OrderSearch(PlanImprovement):
@@ -261,7 +265,7 @@ class OrderSearch(PlanImprovement):
             PlanningFailed: ``failure``, with why the relay search found nothing.
         """
         budget = self.problem.settings.time_budget
-        until = t0 + budget / (1 + CHECK_RESERVE)
+        until = max(t0 + budget / (1 + CHECK_RESERVE), time.perf_counter() + RELAY_LEAST)
         got, why = relay_plan(self, until)
         if got is None:
             raise PlanningFailed(None, f"{failure.reason}; {why}") from failure
@@ -712,7 +716,8 @@ class OrderSearch(PlanImprovement):
             if got is None and self._relay_allowed():
                 # the team crawling one robot and one edge at a time (planner.relay)
                 now = time.perf_counter()
-                got, relay = relay_plan(self, now + RELAY_SHARE * max(end() - now, 0.0))
+                share = max(RELAY_SHARE * max(end() - now, 0.0), RELAY_LEAST)
+                got, relay = relay_plan(self, now + share)
             if got is not None:
                 t_c = time.perf_counter()
                 try:

@@ -162,3 +162,15 @@ def test_relay_moves_with_a_robot_that_stays_where_it_is():
     assert np.allclose(
         still.position(np.array([0.0, plan.makespan])), [sc.problem.robots[4].start] * 2
     )
+
+
+def test_relay_search_gets_its_least_time_when_the_orders_used_up_the_budget():
+    """With no plan in hand the relay search gets at least RELAY_LEAST past the budget
+    (line-of-sight-crawl with diff-drive robots had 0.02 s of its 3 s left for it)."""
+    from planner import orders
+
+    sc = _sight_team(61, budget=0.2)
+    t0 = time.perf_counter()
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    assert plan.info["relay"]
+    assert time.perf_counter() - t0 < 0.2 + orders.RELAY_LEAST + 3.0
