@@ -26,8 +26,8 @@ moving one robot at a time, the others standing connected, is the last
 resort (:meth:`OrderSearch._one_at_a_time`: planned before the held orders,
 kept only if no order plans), and when it finds nothing either, the team
 crawling one robot and one edge at a time (:mod:`planner.relay`; also when no
-order is tether-compatible at all, :meth:`OrderSearch._relay_only`). ``best`` tries every order (up
-to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the
+order is tether-compatible at all, :meth:`OrderSearch._relay_only`). ``best``
+tries every order (up to :data:`MAX_BEST_ROBOTS` robots). The independent checker runs on the
 first plan ``auto`` finds (:data:`CHECK_RESERVE` times its duration is then
 kept free at the end of the budget, so that the final check fits in it) and
 on the plan returned (the improvement rounds start from the best plan
@@ -269,7 +269,11 @@ class OrderSearch(PlanImprovement):
         got, why = relay_plan(self, until)
         if got is None:
             raise PlanningFailed(None, f"{failure.reason}; {why}") from failure
-        plan = self._checked(got)
+        try:
+            plan = self._checked(got)
+        except PlanningFailed as err:
+            why = f"the relay plan failed the check: {err}"
+            raise PlanningFailed(None, f"{failure.reason}; {why}") from err
         out = _with_time(plan, t0, [(plan.order, "ok (relay moves: no tether-compatible order)")])
         out.info["first_plan_time"] = out.planning_time
         return out
@@ -725,7 +729,10 @@ class OrderSearch(PlanImprovement):
                     alone_time = time.perf_counter() - t0
                     reserve = CHECK_RESERVE * (time.perf_counter() - t_c)
                 except PlanningFailed as err:
-                    alone = f"its plan failed the check: {err}"
+                    if got.info.get("relay"):
+                        relay = f"the relay plan failed the check: {err}"
+                    else:
+                        alone = f"its plan failed the check: {err}"
             self._held_orders(failures, attempt, room, found)
         n_orders = math.factorial(len(prob.names)) if len(prob.names) <= 12 else None
         if not found and not exhaustive:

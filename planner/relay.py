@@ -108,6 +108,8 @@ def relay_plan(
     prob = planner.problem
     robots = prob.robots
     n = len(robots)
+    if n < 2:
+        return None, "the relay search needs two robots or more"
     comm = prob.communication
     obstacles = list(prob.world.obstacles)
     threshold = comm.min_lambda2
@@ -133,7 +135,7 @@ def relay_plan(
         )
     grown = Sight.build(obstacles, margin).polygons() if comm.line_of_sight else None
     # robots at rest need only the checker's allowance (a larger margin there made
-    # planfuzz seed 4312's search take 5.2 s instead of 0.3 s)
+    # planfuzz seed 4312's search take 5.2 s instead of 0.16 s)
     least = _least_margin(prob)
     grown_least = Sight.build(obstacles, least).polygons() if comm.line_of_sight else None
     margins = _Margins(margin, grown, least, grown_least)

@@ -174,3 +174,26 @@ def test_relay_search_gets_its_least_time_when_the_orders_used_up_the_budget():
     plan = PrioritizedPlanner(sc.problem, sc.name).plan()
     assert plan.info["relay"]
     assert time.perf_counter() - t0 < 0.2 + orders.RELAY_LEAST + 3.0
+
+
+def test_a_relay_plan_that_fails_the_check_is_reported_not_returned(monkeypatch):
+    """The independent checker passes every relay plan before it is returned: one that
+    fails it (here each robot alone on its shortest path, which loses the team's
+    connectivity) is not returned, and the failure says so."""
+    from planner import orders
+    from planner.plan import Plan
+
+    def bad_relay(planner, until):
+        robots = tuple(planner.solo_plan(r) for r in planner.problem.robots)
+        info = {"relay": True, "relay_moves": len(robots), "relay_phases": 1}
+        return Plan(planner.problem, planner.problem.names, robots, info=info), ""
+
+    monkeypatch.setattr(orders, "relay_plan", bad_relay)
+    sc = _sight_team(61, budget=0.2)
+    with pytest.raises(PlanningFailed, match=r"the relay plan failed the check: .*λ₂"):
+        PrioritizedPlanner(sc.problem, sc.name).plan()
+    sc = _sight_team(82, budget=0.2)  # no tether-compatible order: the relay search alone
+    with pytest.raises(
+        PlanningFailed, match=r"no order keeps the team connected.*relay plan failed"
+    ):
+        PrioritizedPlanner(sc.problem, sc.name).plan()
