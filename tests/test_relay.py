@@ -16,18 +16,12 @@ from planner.errors import PlanningFailed
 from planner.prioritized import PrioritizedPlanner
 from planner.verify import verify_plan
 
+from .conftest import sight_team
+
 
 def _sight_team(seed, budget=10.0):
     """A bench/planner.py --sight team (5 robots, line of sight, connectivity on)."""
-    doc = {
-        "name": f"sight-{seed}",
-        "workspace": {"size": [24.0, 16.0]},
-        "random_obstacles": {"count": 12, "seed": seed, "spacing": 1.0},
-        "random_robots": {"count": 5, "seed": seed + 3, "connected": True},
-        "communication": {"range": 10.0, "line_of_sight": True},
-        "planner": {"connectivity": True, "time_budget": budget},
-    }
-    return parse_scenario(doc, "test")
+    return parse_scenario(sight_team(seed, f"sight-{seed}", time_budget=budget), "test")
 
 
 @pytest.mark.parametrize("seed", [55, 56, 61])
