@@ -253,14 +253,19 @@ def _search(
     move_ok: Callable[[int, tuple[int, ...], int], bool],
     until: float,
 ) -> tuple[list[tuple[int, int, int]] | None, str]:
-    """Weighted A* from ``start`` to ``goal``: the moves, or None and why not."""
+    """Weighted A* from ``start`` to ``goal``: the moves, or None and why not.
+
+    Lazy: a move is checked (``move_ok``) when its configuration is taken from
+    the queue, so every way into a configuration stays queued until one of
+    them passes (pruning the dearer ones when they were queued lost a
+    configuration whose cheapest way in then failed).
+    """
     tie = itertools.count()
     # (f, tie, g, state, parent key, move): the move checked when the entry is taken
     queue: list[tuple[float, int, float, tuple[int, ...], tuple[int, int] | None]] = [
         (weight * estimate(start), next(tie), 0.0, start, None)
     ]
     parent: dict[tuple[int, ...], tuple[tuple[int, ...], int, int] | None] = {}
-    best_g: dict[tuple[int, ...], float] = {start: 0.0}
     from_state: dict[int, tuple[int, ...]] = {}
     expanded = 0
     while queue:
@@ -284,9 +289,6 @@ def _search(
             if nxt in parent:
                 continue
             g2 = g + t
-            if g2 >= best_g.get(nxt, np.inf) - 1e-12:
-                continue
-            best_g[nxt] = g2
             k = next(tie)
             from_state[k] = state
             heapq.heappush(queue, (g2 + weight * estimate(nxt), k, g2, nxt, (i, v)))

@@ -191,3 +191,18 @@ def test_a_relay_plan_that_fails_the_check_is_reported_not_returned(monkeypatch)
         PlanningFailed, match=r"no order keeps the team connected.*relay plan failed"
     ):
         PrioritizedPlanner(sc.problem, sc.name).plan()
+
+
+@pytest.mark.parametrize("seed", [60, 76, 80])
+def test_relay_search_keeps_every_way_into_a_configuration(seed):
+    """Bench seeds 60, 76 and 80 (which priority orders plan): the relay search alone gave
+    up on them after its 8 000 configurations (about 20 s) while it dropped the dearer ways
+    into a configuration as it queued them, and lost the configuration when the cheapest
+    way failed its check; with every way kept it plans each within a second."""
+    sc = _sight_team(seed)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    t0 = time.perf_counter()
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None, why
+    assert time.perf_counter() - t0 < 5.0
+    pl._checked(plan)
