@@ -1,15 +1,18 @@
 """The relay search: a connected team moved one robot and one edge at a time.
 
 The last resort of :meth:`planner.orders.OrderSearch.plan` with connectivity,
-after every priority order and the team moving one robot at a time straight
-to its goal (:meth:`~planner.orders.OrderSearch._one_at_a_time`) have failed.
+after the priority orders and the team moving one robot at a time straight
+to its goal (:meth:`~planner.orders.OrderSearch._one_at_a_time`) have failed,
+or at once when no order is tether-compatible
+(:meth:`~planner.orders.OrderSearch._relay_only`).
 A priority order keeps each robot in range of one planned before it, and the
 one-at-a-time plan sends each robot to its goal in one go while the others
 stand at their starts or goals: neither lets a robot stop half-way as a relay
 for the others. In a line-of-sight team whose goals spread out from a tight
-cluster of starts (bench seed 61: five robots, the order search's 30 orders
-and the 120 one-at-a-time orders all fail) the team has to crawl: a robot
-moves ahead, stops where it keeps the others in sight, the next catches up.
+cluster of starts (bench seed 61: five robots; none of the 120 orders plans,
+and in every one-at-a-time order some move leaves the robots standing
+disconnected) the team has to crawl: a robot moves ahead, stops where it
+keeps the others in sight, the next catches up.
 
 The search is over the team's configurations: each robot at a vertex of its
 own visibility graph (its start, goal and the convex corners of the
@@ -17,7 +20,9 @@ obstacles as inflated for it). A move takes one robot along one edge of its
 graph, rest to rest, while every other robot stands. It is allowed when
 
 * the robots standing keep λ₂ above ``communication.min_lambda2`` among
-  themselves (exact: they do not move);
+  themselves, their links counted the checker's allowance longer (and past
+  obstacles grown by it: :func:`_least_margin`), since the checker certifies
+  λ₂ between its samples as if every robot moved at its top speed;
 * the moving robot keeps the separation (radii plus the pair's clearance)
   from each robot standing, along the whole edge (exact: the distance from
   a point to a segment); and
@@ -30,16 +35,18 @@ graph, rest to rest, while every other robot stands. It is allowed when
   a link can only raise λ₂: so the check bounds λ₂ from below between the
   samples too.
 
-Weighted A* (:data:`WEIGHT`) orders the configurations by the time spent,
-the moves being sequential, plus the sum of each robot's least time from its
-vertex to its goal on its graph (a lower bound of the time left). The
-expensive third check is made when a configuration is taken from the queue
-(lazily), the two cheap ones when it is put in. The plan is then timed: each
-move departs when the one before it has ended (and, for a robot that turns
-in place, once its turn has), and the independent checker passes it like
-any other plan (:meth:`planner.prioritized.PrioritizedPlanner._checked`).
-The makespan is about the sum of every robot's trips: it is used only when
-nothing else plans.
+Weighted A* (:data:`WEIGHTS`, tried in turn) orders the configurations by
+the time spent, the moves being sequential, plus the sum of each robot's
+least time from its vertex to its goal on its graph (a lower bound of the
+time left). The expensive third check is made when a configuration is taken
+from the queue (lazily), the two cheap ones when it is put in. The moves are
+then timed in phases (:func:`_timed`): a move joins the moves before it when
+their joint motion passes the same checks, else it departs when they have
+ended (and, for a robot that turns in place, once its turn has). The
+independent checker passes the plan like any other
+(:meth:`planner.prioritized.PrioritizedPlanner._checked`). The makespan is
+2-4 times the slowest robot's trip alone: it is used only when nothing else
+plans.
 """
 
 from __future__ import annotations
