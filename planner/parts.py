@@ -43,6 +43,7 @@ class PlannerParts:
         ) -> EdgeProfiles: ...
 
         def solo_arrivals(self) -> dict[str, float]: ...  # noqa: D102
+        def score(self, plan: Plan) -> float: ...  # noqa: D102
         def shortest_path(self, robot: RobotSpec) -> GraphPath: ...  # noqa: D102
         def tether_links(self, points: np.ndarray) -> np.ndarray: ...  # noqa: D102
         def _sight(self) -> tuple[Sight, Sight] | tuple[None, None]: ...

@@ -35,7 +35,8 @@ graph, rest to rest, while every other robot stands. It is allowed when
   a link can only raise λ₂: so the check bounds λ₂ from below between the
   samples too.
 
-Weighted A* (:data:`WEIGHTS`, tried in turn) orders the configurations by
+Weighted A* (each of :data:`WEIGHTS` while there is time, the plan that
+scores best kept) orders the configurations by
 the time spent, the moves being sequential, plus the sum of each robot's
 least time from its vertex to its goal on its graph (a lower bound of the
 time left). The expensive third check is made when a configuration is taken
@@ -94,9 +95,10 @@ MARGINS = (0.05, 0.02, 0.01, 0.005)
 #: Spacing of the samples along a move at which λ₂ is checked, per margin (< 2).
 STEP = 1.6
 #: Weights of the time-to-go estimate tried in turn (weighted A*: the larger, the
-#: greedier; a greedy search can run into a trap, such as a robot parked where only
-#: the robot still to move keeps it connected, which another weight avoids).
-WEIGHTS = (10.0, 5.0, 20.0, 3.0)
+#: greedier), all of them while there is time; the plan that scores best is kept
+#: (bench seeds 55, 56, 59: 57.8, 71.2 and 32.5 s of makespan with the best of these,
+#: 65.2, 84.3 and 41.8 s with weight 10 alone).
+WEIGHTS = (10.0, 5.0, 3.0, 2.0, 1.5)
 #: Configurations taken from the queue at most, per weight (a few ms each).
 MAX_EXPANSIONS = 2_000
 
@@ -241,13 +243,19 @@ def relay_plan(
     if not np.all(np.isfinite([to_go[i][start[i]] for i in range(n)])):
         return None, "some goal cannot be reached on its robot's graph"
     tries = []
+    best: Plan | None = None
     for weight in weights or WEIGHTS:
         got, why = _search(weight, start, goal, estimate, successors, move_ok, until)
         tries.append(f"weight {weight:g}: {why}")
         if got is not None:
-            return _timed(planner, graphs, got, margins), ""
+            # every weight while there is time: their plans differ by up to a fifth
+            plan = _timed(planner, graphs, got, margins)
+            if best is None or planner.score(plan) < planner.score(best) - 1e-9:
+                best = plan
         if time.perf_counter() >= until:
             break
+    if best is not None:
+        return best, ""
     return None, "the relay search found no moves (" + "; ".join(tries) + ")"
 
 

@@ -206,3 +206,17 @@ def test_relay_search_keeps_every_way_into_a_configuration(seed):
     assert plan is not None, why
     assert time.perf_counter() - t0 < 5.0
     pl._checked(plan)
+
+
+def test_relay_search_keeps_the_best_plan_of_its_weights():
+    """Each weight's search gives another plan; with time for all of them the one that
+    scores best is kept (bench seed 56: makespan 72.0 s against 84.3 s with weight 10
+    alone, the first to plan)."""
+    sc = _sight_team(56)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    first, _ = relay.relay_plan(pl, time.perf_counter() + 30, weights=(10.0,))
+    best, _ = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert first is not None and best is not None
+    assert pl.score(best) < pl.score(first) - 0.1
+    assert best.makespan < first.makespan - 5.0
+    pl._checked(best)
