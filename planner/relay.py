@@ -84,7 +84,7 @@ from planner.verify import VERIFY_DT
 
 if TYPE_CHECKING:
     from planner.parts import PlannerParts
-    from planner.problem import KinematicLimits, Problem
+    from planner.problem import CommunicationSpec, KinematicLimits, Problem
     from planner.visibility import VisibilityGraph
 
 #: How much longer (and how much further from obstacles) the robots' links are
@@ -120,7 +120,6 @@ def relay_plan(
     if n < 2:
         return None, "the relay search needs two robots or more"
     comm = prob.communication
-    obstacles = list(prob.world.obstacles)
     threshold = comm.min_lambda2
     graphs = [planner.graph(r) for r in robots]
     pos = [g.points for g in graphs]
@@ -131,23 +130,18 @@ def relay_plan(
         s if r.start == r.goal else g.vertex("goal", r.name)
         for g, r, s in zip(graphs, robots, start, strict=True)
     )
-    clear = planner._clearance
-    sep = np.array([[a.radius + b.radius + clear[a.name][b.name] for b in robots] for a in robots])
+    rad = np.array([r.radius for r in robots])
+    sep = rad[:, None] + rad[None] + prob.clearances()
     # each robot's least time from every vertex to its goal, by rest-to-rest edges
     dur = [_durations(g, r.limits) for g, r in zip(graphs, robots, strict=True)]
     to_go = [csgraph.dijkstra(d, directed=False, indices=t) for d, t in zip(dur, goal, strict=True)]
-    margin = _margin(prob)
-    if margin is None:
+    margins = _margins(prob)
+    if margins is None:
         return None, (
             f"the start or the goal configuration is connected only within "
             f"{_least_margin(prob):.3g} m of the range or of an obstacle"
         )
-    grown = Sight.build(obstacles, margin).polygons() if comm.line_of_sight else None
-    # robots at rest need only the checker's allowance (a larger margin there made
-    # planfuzz seed 4312's search take 5.2 s instead of 0.16 s)
-    least = _least_margin(prob)
-    grown_least = Sight.build(obstacles, least).polygons() if comm.line_of_sight else None
-    margins = _Margins(margin, grown, least, grown_least)
+    margin, grown = margins.moving, margins.grown
 
     links: dict[tuple[int, int, int, int], float] = {}
 
@@ -162,13 +156,9 @@ def relay_plan(
         key = (j, vj, m, vm) if j < m else (m, vm, j, vj)
         got = links.get(key)
         if got is None:
-            p, q = pos[j][vj], pos[m][vm]
-            d = float(np.linalg.norm(q - p)) + least
-            got = float(link_weights(np.array(d), comm.range, comm.weight, comm.smooth_from))
-            if got > 0 and grown_least is not None:
-                if links_blocked(np.array([p, q]), grown_least)[0, 1]:
-                    got = 0.0
-            links[key] = got
+            pts = np.array([pos[j][vj], pos[m][vm]])
+            w = _weights(pts, comm, margins.standing, margins.grown_standing)
+            got = links[key] = float(w[0, 1])
         return got
 
     def standing(state: tuple[int, ...], skip: int) -> np.ndarray:
@@ -249,7 +239,7 @@ def relay_plan(
         tries.append(f"weight {weight:g}: {why}")
         if got is not None:
             # every weight while there is time: their plans differ by up to a fifth
-            plan = _timed(planner, graphs, got, margins)
+            plan = _timed(planner, graphs, got, sep, margins)
             if best is None or planner.score(plan) < planner.score(best) - 1e-9:
                 best = plan
         if time.perf_counter() >= until:
@@ -315,33 +305,48 @@ def _least_margin(prob: Problem) -> float:
     return max(r.limits.max_velocity for r in prob.robots) * VERIFY_DT
 
 
-def _margin(prob: Problem) -> float | None:
-    """The margin of the moving robot's links (the first of :data:`MARGINS` that works).
+def _margins(prob: Problem) -> _Margins | None:
+    """The margins of the team's links, and the obstacles grown by each for sight.
 
-    The first under which the start and the goal configurations stay connected
-    with every link counted that much longer and past obstacles grown by it; None
-    when none does.
+    The moving robot's: the first of :data:`MARGINS` (or the checker's allowance,
+    if larger) under which the start and the goal configurations stay connected
+    with every link counted that much longer and past obstacles grown by it;
+    None when none does. Robots at rest: the checker's allowance (the moving
+    robot's margin there made planfuzz seed 4312's search take 5.2 s instead of
+    0.16 s).
     """
     comm = prob.communication
-    # at least the checker's allowance (planner.verify: half the two top speeds times
-    # VERIFY_DT), which it gives robots at rest too
+    obstacles = list(prob.world.obstacles)
+    ends = [np.array([getattr(r, e) for r in prob.robots]) for e in ("start", "goal")]
+
+    def grow(m: float) -> list[np.ndarray] | None:
+        return Sight.build(obstacles, m).polygons() if comm.line_of_sight else None
+
     least = _least_margin(prob)
     for m in [*(m for m in MARGINS if m > least), least]:
-        grown = Sight.build(list(prob.world.obstacles), m).polygons() if comm.line_of_sight else []
-        ok = True
-        for pts in (
-            np.array([r.start for r in prob.robots]),
-            np.array([r.goal for r in prob.robots]),
+        grown = grow(m)
+        if all(
+            algebraic_connectivity(_weights(pts, comm, m, grown)) > comm.min_lambda2 for pts in ends
         ):
-            d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + m
-            w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
-            if comm.line_of_sight:
-                w = np.where(links_blocked(pts, grown), 0.0, w)
-            np.fill_diagonal(w, 0.0)
-            ok &= algebraic_connectivity(w) > comm.min_lambda2
-        if ok:
-            return m
+            return _Margins(m, grown, least, grown if m == least else grow(least))
     return None
+
+
+def _weights(
+    pos: np.ndarray, comm: CommunicationSpec, extra: float, grown: list[np.ndarray] | None
+) -> np.ndarray:
+    """(..., N, N) link weights of robots at ``pos`` (..., N, 2).
+
+    Each link is counted ``extra`` longer and, with line of sight, carries
+    nothing unless it passes the ``grown`` obstacles.
+    """
+    d = np.linalg.norm(pos[..., :, None, :] - pos[..., None, :, :], axis=-1) + extra
+    w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+    if grown is not None:
+        w = np.where(links_blocked(pos, grown), 0.0, w)
+    n = pos.shape[-2]
+    w[..., np.arange(n), np.arange(n)] = 0.0
+    return w
 
 
 def _durations(graph: VisibilityGraph, limits: KinematicLimits) -> sp.csr_matrix:
@@ -369,6 +374,7 @@ def _timed(
     planner: PlannerParts,
     graphs: list[VisibilityGraph],
     moves: list[tuple[int, int, int]],
+    sep: np.ndarray,
     margins: _Margins,
 ) -> Plan:
     """The plan of ``moves``, each made as soon as it may be: in phases.
@@ -384,8 +390,6 @@ def _timed(
     """
     prob = planner.problem
     robots = prob.robots
-    clear = planner._clearance
-    sep = np.array([[a.radius + b.radius + clear[a.name][b.name] for b in robots] for a in robots])
     verts = [[g.vertex("start", r.name)] for g, r in zip(graphs, robots, strict=True)]
     deps: list[list[float]] = [[] for _ in robots]
     yaw = [r.start_yaw for r in robots]
@@ -438,7 +442,7 @@ def _timed(
 class _Margins:
     """How much longer links are counted, and the obstacles grown by as much for sight.
 
-    ``moving``: links with a moving robot (the margin of :func:`_margin`);
+    ``moving``: links with a moving robot (see :func:`_margins`);
     ``standing``: links of two robots at rest (the checker's allowance).
     """
 
@@ -501,11 +505,9 @@ def _together_ok(
     if np.any((d < need) & pair):
         return False
     # the links counted longer and past grown obstacles, as the moves' are
-    w = link_weights(d + margin, comm.range, comm.weight, comm.smooth_from)
-    w_rest = link_weights(d + margins.standing, comm.range, comm.weight, comm.smooth_from)
-    if margins.grown is not None and margins.grown_standing is not None:
-        w = np.where(links_blocked(pos, margins.grown), 0.0, w)
-        w_rest = np.where(links_blocked(pos, margins.grown_standing), 0.0, w_rest)
-    w = np.where(pair, w, w_rest)
-    w[:, np.arange(len(here)), np.arange(len(here))] = 0.0
+    w = np.where(
+        pair,
+        _weights(pos, comm, margin, margins.grown),
+        _weights(pos, comm, margins.standing, margins.grown_standing),
+    )
     return bool(np.all(lambda2_series(w) > comm.min_lambda2))

@@ -64,7 +64,7 @@ def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
     pl = PrioritizedPlanner(sc.problem, sc.name)
     with pytest.raises(PlanningFailed, match="no order keeps the team connected"):
         pl.check_tether()
-    assert relay._margin(sc.problem) == 0.01
+    assert relay._margins(sc.problem).moving == 0.01
     t0 = time.perf_counter()
     plan = pl.plan()
     assert time.perf_counter() - t0 < 5.0  # the budget is 10 s: the search ends at once
@@ -108,7 +108,7 @@ def test_relay_search_says_when_the_ends_are_connected_only_at_the_range():
         "planner": {"connectivity": True, "time_budget": 5.0},
     }
     sc = parse_scenario(doc, "test")
-    assert relay._margin(sc.problem) is None
+    assert relay._margins(sc.problem) is None
     with pytest.raises(PlanningFailed) as err:
         PrioritizedPlanner(sc.problem, sc.name).plan()
     msg = str(err.value)
