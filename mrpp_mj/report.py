@@ -72,6 +72,7 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
     if plan.info.get("relay"):  # nor moving one robot at a time (planner.relay)
         out["relay_moves"] = plan.info["relay_moves"]
         out["relay_phases"] = plan.info["relay_phases"]
+        out["relay_together"] = plan.info.get("relay_together", 0)
     if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
         out["first_plan_time"] = plan.info["first_plan_time"]
     if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
@@ -105,8 +106,8 @@ def format_report(rep: dict[str, Any]) -> str:
             "no priority order keeps the team connected, nor moving one robot at a time "
             f"straight to its goal: the team crawls in {rep['relay_moves']} relay moves (each "
             "robot along one edge, stopping at its end as a relay) made in "
-            f"{rep['relay_phases']} phases (the moves of a phase together, the other robots "
-            "standing)"
+            f"{rep['relay_phases']} phases (the whole team at rest between them; "
+            f"{rep['relay_together']} moves made while another robot moves)"
         )
     prot = rep.get("protected_starts")
     if prot == "all":

@@ -41,12 +41,13 @@ the time spent, the moves being sequential, plus the sum of each robot's
 least time from its vertex to its goal on its graph (a lower bound of the
 time left). The expensive third check is made when a configuration is taken
 from the queue (lazily), the two cheap ones when it is put in. The moves are
-then timed in phases (:func:`_timed`): a move joins the moves before it when
-their joint motion passes the same checks, else it departs when they have
-ended (and, for a robot that turns in place, once its turn has). The
+then timed (:func:`_timed`): in the search's order, each departs at the
+first time tried at which the team's motion from then on, with the moves
+still under way, passes the same checks, and at the latest once they have
+all ended (and, for a robot that turns in place, once its turn has). The
 independent checker passes the plan like any other
 (:meth:`planner.prioritized.PrioritizedPlanner._checked`). The makespan is
-2-4 times the slowest robot's trip alone: it is used only when nothing else
+1.5-3 times the slowest robot's trip alone: it is used only when nothing else
 plans.
 """
 
@@ -101,6 +102,12 @@ STEP = 1.6
 WEIGHTS = (10.0, 5.0, 3.0, 2.0, 1.5)
 #: Configurations taken from the queue at most, per weight (a few ms each).
 MAX_EXPANSIONS = 2_000
+#: A move's departure is tried at its earliest time, then every this much later and
+#: at the end of each move under way, until every move before it has ended [s]
+#: (bench seeds 55, 56, 59, 61: makespans 36.4, 51.4, 25.3 and 33.6 s; 46.3, 55.3,
+#: 29.3 and 38.2 s at the ends of moves only; 36.2, 51.4, 25.3 and 33.3 s with 0.25 s,
+#: which takes twice as long).
+DEPART_STEP = 0.5
 
 
 def relay_plan(
@@ -377,50 +384,58 @@ def _timed(
     sep: np.ndarray,
     margins: _Margins,
 ) -> Plan:
-    """The plan of ``moves``, each made as soon as it may be: in phases.
+    """The plan of ``moves``, each made as soon as it may be.
 
-    The search's moves are sequential. A move joins the phase of the moves
-    before it (all departing when the phase begins, or once the robot has
-    turned) when its robot has no move in it yet and the phase's motion, the
-    robots moving together and the others standing, keeps the separations and
-    λ₂ above the threshold (:func:`_together_ok`); otherwise it begins the next
-    phase, when every move of this one has ended. After each phase the robots
-    stand where the sequential moves leave them, so every later move keeps the
-    conditions it was searched with.
+    The search's moves are sequential; they depart in the search's order (a
+    move never before the move before it), each at the first of these times
+    at which the team's motion from then on, the moves under way and this one
+    together and the other robots standing, keeps the separations and λ₂
+    above the threshold (:func:`_together_ok`): its earliest time (the move
+    before it has departed, and its robot's own move before it and then its
+    turn in place have ended), every :data:`DEPART_STEP` after it and the end
+    of each move still under way, and at the latest when every move before it
+    has ended. At that last time the
+    team stands where the search left it, so the move keeps the conditions it
+    was searched with, and it needs no check. A move checked from its
+    departure on covers the moves under way as well: every earlier move has
+    departed by then, and the window ends when all of them have ended.
+    (Until stop 37 the moves were made in phases, each beginning when every
+    move of the one before had ended: 24-43 % shorter than the moves one
+    after the other on bench seeds 55, 56, 59, 61 and 82.)
     """
     prob = planner.problem
     robots = prob.robots
     verts = [[g.vertex("start", r.name)] for g, r in zip(graphs, robots, strict=True)]
     deps: list[list[float]] = [[] for _ in robots]
     yaw = [r.start_yaw for r in robots]
-    ready = [0.0 for _ in robots]  # when each robot may depart (its last move and turn ended)
+    ready = [0.0 for _ in robots]  # when each robot may depart (its last move ended)
+    # where each robot stands once its moves so far have ended
     here = np.array([g.points[v[0]] for g, v in zip(graphs, verts, strict=True)])
-    phase: list[_Move] = []
-    begin = end = 0.0
-    phases = 0
+    last: list[_Move | None] = [None for _ in robots]  # each robot's latest move
+    depart = 0.0  # of the move before
     for i, a, b in moves:
         r, g = robots[i], graphs[i]
         a_pt, b_pt = g.points[a], g.points[b]
         hd = heading(a_pt, b_pt)
-        turned = ready[i] + turn_duration(yaw[i], hd, r.turn_limits)
         prof = segment_profile(float(np.linalg.norm(b_pt - a_pt)), r.limits)
-        move = _Move(i, a_pt, b_pt, max(begin, turned), prof)
-        if not (
-            phase
-            and all(m.robot != i for m in phase)
-            and _together_ok(prob, here, [*phase, move], sep, margins, begin)
-        ):
-            for m in phase:  # the phase ends: its robots stand at their new vertices
-                here[m.robot] = m.b
-            begin = end
-            move = _Move(i, a_pt, b_pt, max(begin, turned), prof)
-            phase = []
-            phases += 1
-        phase.append(move)
-        end = max(end, move.depart + prof.duration)
+        earliest = max(depart, ready[i] + turn_duration(yaw[i], hd, r.turn_limits))
+        ends = [m.depart + m.profile.duration for m in last if m is not None]
+        settled = max([earliest, *ends])  # every move before this one has ended
+        when = settled
+        steps = np.arange(earliest, settled, DEPART_STEP).tolist()
+        for t in sorted({*steps, *(e for e in ends if earliest < e < settled)}):
+            under_way = [m for m in last if m is not None and m.depart + m.profile.duration > t]
+            if _together_ok(
+                prob, here, [*under_way, _Move(i, a_pt, b_pt, t, prof)], sep, margins, t
+            ):
+                when = t
+                break
+        last[i] = _Move(i, a_pt, b_pt, when, prof)
+        here[i] = b_pt
+        depart = when
         verts[i].append(b)
-        deps[i].append(move.depart)
-        yaw[i], ready[i] = hd, move.depart + prof.duration
+        deps[i].append(when)
+        yaw[i], ready[i] = hd, when + prof.duration
     plans = []
     for i, r in enumerate(robots):
         g = graphs[i]
@@ -433,9 +448,37 @@ def _timed(
         plans.append(RobotPlan(r.name, r.radius, tuple(verts[i]), motion))
     first = list(dict.fromkeys(robots[i].name for i, _, _ in moves))
     order = tuple(first + [r.name for r in robots if r.name not in first])
+    phases, together = _overlaps(plans)
     info = {"scenario": planner.scenario, "relay": True, "relay_moves": len(moves)}
     info["relay_phases"] = phases
+    info["relay_together"] = together
     return Plan(prob, order, tuple(plans), connectivity=True, info=info)
+
+
+def _overlaps(plans: list[RobotPlan]) -> tuple[int, int]:
+    """How the plans' moves overlap.
+
+    Returns:
+        (phases: runs of moves with the whole team at rest between them; the moves
+        made while another robot's move is under way).
+    """
+    spans = sorted(
+        (float(d), float(d + p.duration), k)
+        for k, rp in enumerate(plans)
+        for d, p in zip(rp.motion.departures, rp.motion.profiles, strict=True)
+    )
+    phases = together = 0
+    end = -np.inf
+    busy: list[tuple[float, int]] = []  # (end, robot) of the moves under way
+    for start, stop, k in spans:
+        busy = [(e, j) for e, j in busy if e > start + 1e-9]
+        if start >= end - 1e-9:
+            phases += 1
+        if any(j != k for _, j in busy):
+            together += 1
+        busy.append((stop, k))
+        end = max(end, stop)
+    return phases, together
 
 
 @dataclass(frozen=True)
@@ -476,11 +519,12 @@ def _together_ok(
     The others stand at ``here``; λ₂ must stay above the threshold.
 
     Sampled so that no robot moves more than 0.4 ``margins.moving`` between a
-    sample and any instant: each pair with a robot moving keeps its separation
-    plus both robots' motion over half a step (as the checker's continuous-time
-    rule), and its link is counted ``margins.moving`` longer and in sight only
-    past obstacles grown by as much, as :func:`relay_plan`'s moves are (the
-    links of two robots standing: ``margins.standing``).
+    sample and any instant. At each sample, a robot counts as moving when it
+    moves within a step of it; each pair with a robot moving keeps its
+    separation plus both robots' motion over half a step (as the checker's
+    continuous-time rule), and its link is counted ``margins.moving`` longer
+    and in sight only past obstacles grown by as much, as :func:`relay_plan`'s
+    moves are (the links of two robots standing: ``margins.standing``).
     """
     comm = prob.communication
     if prob.settings.headway > 0:
@@ -492,22 +536,47 @@ def _together_ok(
     dt = 0.8 * margin / vmax
     stop = max(m.depart + m.profile.duration for m in moving) - begin
     t = np.append(np.arange(0.0, stop, dt), stop)
+    n = len(here)
     pos = np.repeat(here[None], len(t), axis=0)
-    speed = np.zeros(len(here))
+    speed = np.zeros((len(t), n))
     for m in moving:
         u = (m.b - m.a) / max(float(np.linalg.norm(m.b - m.a)), 1e-12)
-        pos[:, m.robot] = m.a + u * m.profile.arc(t + begin - m.depart)[:, None]
-        speed[m.robot] = prob.robots[m.robot].limits.max_velocity
+        after = t + begin - m.depart
+        pos[:, m.robot] = m.a + u * m.profile.arc(after)[:, None]
+        near = (after > -dt) & (after < m.profile.duration + dt)
+        speed[near, m.robot] = prob.robots[m.robot].limits.max_velocity
     live = speed > 0
-    pair = (live[:, None] | live[None, :]) & ~np.eye(len(here), dtype=bool)
+    pair = (live[:, :, None] | live[:, None, :]) & ~np.eye(n, dtype=bool)
     d = np.linalg.norm(pos[:, :, None] - pos[:, None, :], axis=-1)
-    need = sep + CERT_MARGIN + (speed[:, None] + speed[None, :]) * dt / 2
+    need = sep + CERT_MARGIN + (speed[:, :, None] + speed[:, None, :]) * dt / 2
     if np.any((d < need) & pair):
         return False
     # the links counted longer and past grown obstacles, as the moves' are
-    w = np.where(
-        pair,
-        _weights(pos, comm, margin, margins.grown),
-        _weights(pos, comm, margins.standing, margins.grown_standing),
+    w = link_weights(
+        d + np.where(pair, margin, margins.standing), comm.range, comm.weight, comm.smooth_from
     )
+    w[:, np.arange(n), np.arange(n)] = 0.0
+    if margins.grown is not None and margins.grown_standing is not None:
+        # sight: the links of two robots standing throughout once, the others where
+        # they carry weight, each position once
+        mover = np.zeros(n, dtype=bool)
+        mover[[m.robot for m in moving]] = True
+        still = ~(mover[:, None] | mover[None, :])
+        w[:, still & links_blocked(here, margins.grown_standing)] = 0.0
+        ti, i, j = np.nonzero(np.triu(w > 0, 1) & ~still)
+        # each robot's positions numbered: a new number whenever it has moved
+        moved = np.any(np.diff(pos, axis=0) != 0.0, axis=-1)
+        num = np.concatenate([np.zeros((1, n), dtype=np.int64), np.cumsum(moved, axis=0)])
+        span = len(t) + 1
+        moving_pair = pair[ti, i, j]
+        for grown, on in ((margins.grown, moving_pair), (margins.grown_standing, ~moving_pair)):
+            if not on.any():
+                continue
+            tk, ik, jk = ti[on], i[on], j[on]
+            key = ((ik * n + jk) * span + num[tk, ik]) * span + num[tk, jk]
+            _, first, back = np.unique(key, return_index=True, return_inverse=True)
+            segs = np.stack([pos[tk[first], ik[first]], pos[tk[first], jk[first]]], axis=1)
+            hid = links_blocked(segs, grown)[:, 0, 1][back.ravel()]
+            w[tk[hid], ik[hid], jk[hid]] = 0.0
+            w[tk[hid], jk[hid], ik[hid]] = 0.0
     return bool(np.all(lambda2_series(w) > comm.min_lambda2))

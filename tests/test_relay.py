@@ -28,10 +28,12 @@ def _sight_team(seed, budget=10.0):
 def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
     """Bench seeds 55, 56 and 61: no priority order of the 120 plans, nor the team moving
     one robot at a time straight to its goal; crawling one robot and one edge at a time
-    does. The moves found one at a time are made in phases where they can be made
-    together (fewer phases than moves, so a makespan below the moves' total time), and
-    the plan passes the independent checker with λ₂ above the threshold, also on a grid
-    five times as fine."""
+    does. The moves found one at a time are made together where they can be (fewer
+    phases than moves, so a makespan below the moves' total time, and under 2.6 times
+    the slowest robot's trip alone: 2.9, 3.4 and 2.5 times with stop 36's phases, each
+    beginning when every move of the one before had ended), and the plan passes the
+    independent checker with λ₂ above the threshold, also on a grid five times as
+    fine."""
     sc = _sight_team(seed)
     pl = PrioritizedPlanner(sc.problem, sc.name)
     assert pl._one_at_a_time(time.perf_counter() + 30)[0] is None
@@ -45,6 +47,7 @@ def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
     )
     assert len(moves) == plan.info["relay_moves"] > plan.info["relay_phases"] >= 2
     assert plan.makespan < sum(end - start for start, end in moves) - 1.0
+    assert plan.makespan < 2.6 * max(pl.solo_arrivals().values())
     overlaps = sum(s2 < e1 - 1e-9 for (_, e1), (s2, _) in itertools.pairwise(moves))
     assert overlaps > 0  # some moves are made together
     pl._checked(plan)  # raises unless the checker and the λ₂ threshold pass
@@ -76,6 +79,7 @@ def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
     moves, phases = plan.info["relay_moves"], plan.info["relay_phases"]
     assert f"the team crawls in {moves} relay moves (each robot along one edge" in text
     assert f"made in {phases} phases" in text
+    assert f"{plan.info['relay_together']} moves made while another robot moves" in text
 
 
 def test_relay_search_keeps_its_links_clear_by_its_margin_between_samples():
@@ -139,6 +143,7 @@ def test_relay_moves_with_a_headway_are_made_one_at_a_time():
     plan, _ = relay.relay_plan(pl, time.perf_counter() + 30)
     assert plan is not None
     assert plan.info["relay_phases"] == plan.info["relay_moves"]
+    assert plan.info["relay_together"] == 0
     pl._checked(plan)
 
 
@@ -210,7 +215,7 @@ def test_relay_search_keeps_every_way_into_a_configuration(seed):
 
 def test_relay_search_keeps_the_best_plan_of_its_weights():
     """Each weight's search gives another plan; with time for all of them the one that
-    scores best is kept (bench seed 56: makespan 72.0 s against 84.3 s with weight 10
+    scores best is kept (bench seed 56: makespan 51.4 s against 71.1 s with weight 10
     alone, the first to plan)."""
     sc = _sight_team(56)
     pl = PrioritizedPlanner(sc.problem, sc.name)
@@ -220,3 +225,62 @@ def test_relay_search_keeps_the_best_plan_of_its_weights():
     assert pl.score(best) < pl.score(first) - 0.1
     assert best.makespan < first.makespan - 5.0
     pl._checked(best)
+
+
+def test_relay_moves_depart_in_turn_as_soon_as_the_team_keeps_its_conditions(monkeypatch):
+    """The timing of the search's moves (bench seed 61): they depart in the search's
+    order, each once its robot's move before it has ended; most depart while moves of
+    other robots are under way, not only when the team is at rest, and some before
+    those moves end. With the check refusing everything, the moves are made one after
+    the other, as the search found them, and that plan passes too."""
+    sc = _sight_team(61)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    seen = []
+    timed = relay._timed
+
+    def spy(planner, graphs, moves, sep, margins):
+        seen.append(moves)
+        return timed(planner, graphs, moves, sep, margins)
+
+    monkeypatch.setattr(relay, "_timed", spy)
+    plan, _ = relay.relay_plan(pl, time.perf_counter() + 30, weights=(3.0,))
+    moves = seen[0]
+    deps, ends = [], []
+    count = [0] * len(plan.robots)
+    for i, _a, _b in moves:
+        m = plan.robots[i].motion
+        deps.append(float(m.departures[count[i]]))
+        ends.append(deps[-1] + m.profiles[count[i]].duration)
+        if count[i]:
+            assert deps[-1] >= float(m.arrivals[count[i] - 1]) - 1e-9
+        count[i] += 1
+    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(deps))
+    under_way = [
+        k for k in range(1, len(moves)) if deps[k] < max(ends[:k]) - 1e-9
+    ]  # some move before it has not ended
+    assert len(under_way) >= len(moves) // 2
+    mid = [  # departs while a move of another robot goes on, before it ends
+        k
+        for k in under_way
+        if any(
+            moves[j][0] != moves[k][0] and deps[j] < deps[k] - 1e-9 and deps[k] < ends[j] - 0.1
+            for j in range(k)
+        )
+    ]
+    assert mid
+    pl._checked(plan)
+    assert verify_plan(plan, dt=0.001).ok
+
+    monkeypatch.setattr(relay, "_together_ok", lambda *args: False)
+    seen.clear()
+    one, _ = relay.relay_plan(pl, time.perf_counter() + 30, weights=(3.0,))
+    assert seen[0] == moves
+    spans = sorted(
+        (float(d), float(d + p.duration))
+        for r in one.robots
+        for d, p in zip(r.motion.departures, r.motion.profiles, strict=True)
+    )
+    assert all(s2 >= e1 - 1e-9 for (_, e1), (s2, _) in itertools.pairwise(spans))
+    assert one.info["relay_phases"] == len(moves) and one.info["relay_together"] == 0
+    assert one.makespan > plan.makespan + 10.0
+    pl._checked(one)
