@@ -95,6 +95,9 @@ if TYPE_CHECKING:
 MARGINS = (0.05, 0.02, 0.01, 0.005)
 #: Spacing of the samples along a move at which λ₂ is checked, per margin (< 2).
 STEP = 1.6
+#: Every this many-th of them is checked first (a move that fails most often does so
+#: on a stretch of its edge).
+COARSE = 8
 #: Weights of the time-to-go estimate tried in turn (weighted A*: the larger, the
 #: greedier), all of them while there is time; the plan that scores best is kept
 #: (bench seeds 55, 56, 59: 57.8, 71.2 and 32.5 s of makespan with the best of these,
@@ -150,23 +153,32 @@ def relay_plan(
         )
     margin, grown = margins.moving, margins.grown
 
-    links: dict[tuple[int, int, int, int], float] = {}
+    rows: dict[tuple[int, int, int], np.ndarray] = {}
 
-    def link(j: int, vj: int, m: int, vm: int) -> float:
-        """The weight of the link between robots j and m standing at those vertices.
+    def row(j: int, m: int, vm: int) -> np.ndarray:
+        """The weights of the links from robot j at each vertex to robot m standing at ``vm``.
 
         Counted the checker's allowance longer and past obstacles grown by it:
         the checker certifies λ₂ between its samples as if every robot moved at
         its top speed (:data:`planner.verify.VERIFY_DT`), so a link of two
         robots at rest just at the range is no link to it.
         """
-        key = (j, vj, m, vm) if j < m else (m, vm, j, vj)
-        got = links.get(key)
+        got = rows.get((j, m, vm))
         if got is None:
-            pts = np.array([pos[j][vj], pos[m][vm]])
-            w = _weights(pts, comm, margins.standing, margins.grown_standing)
-            got = links[key] = float(w[0, 1])
+            q = pos[m][vm]
+            d = np.linalg.norm(pos[j] - q, axis=1) + margins.standing
+            got = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+            if margins.grown_standing is not None:
+                live = np.flatnonzero(got > 0)
+                if len(live):
+                    pairs = np.stack([pos[j][live], np.repeat(q[None], len(live), 0)], axis=1)
+                    got[live[links_blocked(pairs, margins.grown_standing)[:, 0, 1]]] = 0.0
+            rows[(j, m, vm)] = got
         return got
+
+    def link(j: int, vj: int, m: int, vm: int) -> float:
+        """The weight of the link between robots j and m standing at those vertices."""
+        return float(row(j, m, vm)[vj]) if j < m else float(row(m, j, vj)[vm])
 
     def standing(state: tuple[int, ...], skip: int) -> np.ndarray:
         """(n, n) the weights among the robots but ``skip`` where they stand (its row 0)."""
@@ -186,7 +198,8 @@ def relay_plan(
                 got = True
             else:
                 keep = [j for j in range(n) if j != i]
-                got = algebraic_connectivity(standing(state, i)[np.ix_(keep, keep)]) > threshold
+                w = standing(state, i)[np.ix_(keep, keep)]
+                got = bool(lambda2_series(w[None])[0] > threshold)
             standing_ok[key] = got
         return got
 
@@ -195,23 +208,32 @@ def relay_plan(
         a_pt, b_pt = pos[i][state[i]], pos[i][b]
         length = float(np.linalg.norm(b_pt - a_pt))
         k = max(2, int(np.ceil(length / (STEP * margin))) + 1)
-        path = a_pt + np.linspace(0.0, 1.0, k)[:, None] * (b_pt - a_pt)
         others = [j for j in range(n) if j != i]
         pts = np.array([pos[j][state[j]] for j in others])
-        # the moving robot's links as if ``margin`` longer, and past obstacles grown by it
-        d = np.linalg.norm(path[:, None, :] - pts[None, :, :], axis=-1) + margin
-        wi = link_weights(d, comm.range, comm.weight, comm.smooth_from)  # (k, n - 1)
-        if grown is not None:
-            live = wi > 0
-            if live.any():
-                si, sj = np.nonzero(live)
-                pairs = np.stack([path[si], pts[sj]], axis=1)  # (P, 2, 2)
-                hid = links_blocked(pairs, grown)[:, 0, 1]
-                wi[si[hid], sj[hid]] = 0.0
-        w = np.repeat(standing(state, i)[None], k, axis=0)
-        w[:, i, others] = wi
-        w[:, others, i] = wi
-        return bool(np.all(lambda2_series(w) > threshold))
+        base = standing(state, i)
+        # every COARSE-th sample first: most moves that fail do so on a stretch of it
+        coarse = np.zeros(k, dtype=bool)
+        coarse[::COARSE] = coarse[-1] = True
+        for part in (np.flatnonzero(coarse), np.flatnonzero(~coarse)):
+            if not len(part):
+                continue
+            path = a_pt + (part / (k - 1))[:, None] * (b_pt - a_pt)
+            # the moving robot's links as if ``margin`` longer, past obstacles grown by it
+            d = np.linalg.norm(path[:, None, :] - pts[None, :, :], axis=-1) + margin
+            wi = link_weights(d, comm.range, comm.weight, comm.smooth_from)  # (., n - 1)
+            if grown is not None:
+                live = wi > 0
+                if live.any():
+                    si, sj = np.nonzero(live)
+                    pairs = np.stack([path[si], pts[sj]], axis=1)  # (P, 2, 2)
+                    hid = links_blocked(pairs, grown)[:, 0, 1]
+                    wi[si[hid], sj[hid]] = 0.0
+            w = np.repeat(base[None], len(part), axis=0)
+            w[:, i, others] = wi
+            w[:, others, i] = wi
+            if not np.all(lambda2_series(w) > threshold):
+                return False
+        return True
 
     def successors(state: tuple[int, ...]) -> list[tuple[int, int, float]]:
         """(robot, vertex, duration) of each move that passes the cheap checks."""
@@ -231,6 +253,15 @@ def relay_plan(
                 if j != i:
                     gap = point_segment_distance(pts[j][None], a, b)
                     ok &= gap >= sep[i, j] + CERT_MARGIN
+            if ok.any():
+                # where the move ends the team must be connected (the last sample of
+                # move_ok, there with the moving robot's larger margin)
+                ends = nbrs[ok]
+                w = np.repeat(standing(state, i)[None], len(ends), axis=0)
+                for j in range(n):
+                    if j != i:
+                        w[:, i, j] = w[:, j, i] = row(i, j, state[j])[ends]
+                ok[ok] = lambda2_series(w) > threshold
             out += [(i, int(v), float(t)) for v, t in zip(nbrs[ok], times[ok], strict=True)]
         return out
 
