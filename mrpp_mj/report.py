@@ -73,6 +73,8 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
         out["relay_moves"] = plan.info["relay_moves"]
         out["relay_phases"] = plan.info["relay_phases"]
         out["relay_together"] = plan.info.get("relay_together", 0)
+        if "relay_stops" in plan.info:
+            out["relay_stops"] = plan.info["relay_stops"]
     if "first_plan_time" in plan.info:  # auto: when its first plan passed the check
         out["first_plan_time"] = plan.info["first_plan_time"]
     if "rounds_stopped" in plan.info:  # auto: why its neighbourhood rounds stopped
@@ -105,9 +107,15 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(
             "no priority order keeps the team connected, nor moving one robot at a time "
             f"straight to its goal: the team crawls in {rep['relay_moves']} relay moves (each "
-            "robot along one edge, stopping at its end as a relay) made in "
-            f"{rep['relay_phases']} phases (the whole team at rest between them; "
-            f"{rep['relay_together']} moves made while another robot moves)"
+            "robot along one edge, stopping at its end as a relay"
+            + (
+                f"; stops every {rep['relay_stops']:.3g} m along the edges"
+                if rep.get("relay_stops")
+                else ""
+            )
+            + f") made in {rep['relay_phases']} phase{'s' if rep['relay_phases'] != 1 else ''} "
+            f"(the whole team at rest between them; {rep['relay_together']} moves made while "
+            "another robot moves)"
         )
     prot = rep.get("protected_starts")
     if prot == "all":

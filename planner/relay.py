@@ -82,11 +82,11 @@ from planner.timing import (
     turn_duration,
 )
 from planner.verify import VERIFY_DT
+from planner.visibility import VertexKind, VisibilityGraph
 
 if TYPE_CHECKING:
     from planner.parts import PlannerParts
     from planner.problem import CommunicationSpec, KinematicLimits, Problem
-    from planner.visibility import VisibilityGraph
 
 #: How much longer (and how much further from obstacles) the robots' links are
 #: counted [m]: the first of these under which the start and the goal
@@ -111,6 +111,9 @@ MAX_EXPANSIONS = 2_000
 #: 29.3 and 38.2 s at the ends of moves only; 36.2, 51.4, 25.3 and 33.3 s with 0.25 s,
 #: which takes twice as long).
 DEPART_STEP = 0.5
+#: When the search on the visibility graphs finds no moves, it searches again with
+#: stops along the edges, at most this fraction of the communication range apart.
+SPLIT = 0.25
 
 
 def relay_plan(
@@ -125,13 +128,49 @@ def relay_plan(
         (the plan or None, what the search did, for the failure's reason).
     """
     prob = planner.problem
+    if len(prob.robots) < 2:
+        return None, "the relay search needs two robots or more"
+    margins = _margins(prob)
+    if margins is None:
+        return None, (
+            f"the start or the goal configuration is connected only within "
+            f"{_least_margin(prob):.3g} m of the range or of an obstacle"
+        )
+    plain = [planner.graph(r) for r in prob.robots]
+    plan, why = _relay(planner, plain, margins, until, weights)
+    if plan is not None:
+        return plan, ""
+    why = f"the relay search found no moves ({why})"
+    if time.perf_counter() >= until:
+        return None, why
+    # the robots may stop part of the way along an edge too
+    step = SPLIT * prob.communication.range
+    finer = [_subdivided(g, step) for g in plain]
+    plan, why_finer = _relay(planner, finer, margins, until, weights)
+    if plan is not None:
+        plan.info["relay_stops"] = step
+        return plan, ""
+    return None, f"{why}, nor with stops every {step:.3g} m along the edges ({why_finer})"
+
+
+def _relay(
+    planner: PlannerParts,
+    graphs: list[VisibilityGraph],
+    margins: _Margins,
+    until: float,
+    weights: tuple[float, ...] | None,
+) -> tuple[Plan | None, str]:
+    """The relay search on the robots' ``graphs``.
+
+    Returns:
+        (the plan that scores best of the weights' or None, what each weight's
+        search did).
+    """
+    prob = planner.problem
     robots = prob.robots
     n = len(robots)
-    if n < 2:
-        return None, "the relay search needs two robots or more"
     comm = prob.communication
     threshold = comm.min_lambda2
-    graphs = [planner.graph(r) for r in robots]
     pos = [g.points for g in graphs]
     start = tuple(g.vertex("start", r.name) for g, r in zip(graphs, robots, strict=True))
     # a robot that stays where it is ends at its start vertex (its goal vertex, at the
@@ -145,12 +184,6 @@ def relay_plan(
     # each robot's least time from every vertex to its goal, by rest-to-rest edges
     dur = [_durations(g, r.limits) for g, r in zip(graphs, robots, strict=True)]
     to_go = [csgraph.dijkstra(d, directed=False, indices=t) for d, t in zip(dur, goal, strict=True)]
-    margins = _margins(prob)
-    if margins is None:
-        return None, (
-            f"the start or the goal configuration is connected only within "
-            f"{_least_margin(prob):.3g} m of the range or of an obstacle"
-        )
     margin, grown = margins.moving, margins.grown
 
     rows: dict[tuple[int, int, int], np.ndarray] = {}
@@ -282,9 +315,53 @@ def relay_plan(
                 best = plan
         if time.perf_counter() >= until:
             break
-    if best is not None:
-        return best, ""
-    return None, "the relay search found no moves (" + "; ".join(tries) + ")"
+    return best, "; ".join(tries)
+
+
+def _subdivided(graph: VisibilityGraph, step: float) -> VisibilityGraph:
+    """``graph`` with stops along its edges longer than ``step``, at most ``step`` apart.
+
+    The stops of an edge are new vertices (kind ``extra``) joined only to the
+    stops beside them along it, the first and the last to its ends; the edge
+    itself stays (a robot need not stop). Its pieces are free: they lie on it.
+    """
+    edges = graph.edges
+    a, b = graph.points[edges[:, 0]], graph.points[edges[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    pieces = np.maximum(np.ceil(length / step - 1e-9).astype(int), 1)
+    long = np.flatnonzero(pieces > 1)
+    n = graph.n_vertices
+    points = [graph.points]
+    rows, cols = [], []
+    for e in long.tolist():
+        k = int(pieces[e])
+        f = np.arange(1, k)[:, None] / k
+        points.append(a[e] + f * (b[e] - a[e]))
+        chain = np.concatenate([[edges[e, 0]], n + np.arange(k - 1), [edges[e, 1]]])
+        rows.append(chain[:-1])
+        cols.append(chain[1:])
+        n += k - 1
+    if not rows:
+        return graph
+    pts = np.concatenate(points)
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    w = np.linalg.norm(pts[r] - pts[c], axis=1)
+    add = sp.csr_matrix(
+        (np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(n, n)
+    )
+    base = graph.adjacency.tocoo()
+    old = sp.csr_matrix((base.data, (base.row, base.col)), shape=(n, n))
+    adj = (old + add).tocsr()
+    adj.sort_indices()
+    extra = n - graph.n_vertices
+    stop: VertexKind = "extra"
+    return VisibilityGraph(
+        graph.cspace,
+        pts,
+        (*graph.kinds, *((stop,) * extra)),
+        (*graph.labels, *([""] * extra)),
+        adj,
+    )
 
 
 def _search(

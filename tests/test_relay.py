@@ -284,3 +284,80 @@ def test_relay_moves_depart_in_turn_as_soon_as_the_team_keeps_its_conditions(mon
     assert one.info["relay_phases"] == len(moves) and one.info["relay_together"] == 0
     assert one.makespan > plan.makespan + 10.0
     pl._checked(one)
+
+
+def _at_range(gap):
+    """Three robots in a row whose goals spread out to ``gap`` apart, range 6 m."""
+    return parse_scenario(
+        {
+            "name": "at-range",
+            "workspace": {"size": [30.0, 12.0]},
+            "obstacles": [[[12.0, 2.0], [15.0, 2.0], [15.0, 5.0], [12.0, 5.0]]],
+            "robots": [
+                {"name": "r1", "start": [2.0, 8.0], "goal": [20.0, 8.0]},
+                {"name": "r2", "start": [4.0, 8.0], "goal": [20.0 + gap, 8.0]},
+                {"name": "r3", "start": [6.0, 8.0], "goal": [20.0 - gap, 8.0]},
+            ],
+            "communication": {"range": 6.0},
+            "planner": {"connectivity": True, "time_budget": 5.0},
+        },
+        "test",
+    )
+
+
+def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_far_apart():
+    """Goals 1 cm inside the range (5.99 m apart, range 6 m): no priority order keeps the
+    tether's margin there, and on the visibility graphs every move from the start
+    configuration (to an obstacle's corner or a goal, all more than 6 m from a robot
+    that stands) loses the team's range, so the relay search finds no moves. With stops
+    every quarter of the range along the edges the team crawls to its goals, and the
+    plan passes the checker; `auto`'s rounds then make it better."""
+    sc = _at_range(5.99)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plain = [pl.graph(r) for r in sc.problem.robots]
+    got, why = relay._relay(pl, plain, relay._margins(sc.problem), time.perf_counter() + 30, None)
+    assert got is None and "no moves reach the goals (1 configurations)" in why
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None, why
+    assert plan.info["relay_stops"] == pytest.approx(1.5)
+    n_plain = max(g.n_vertices for g in plain)
+    assert any(v >= n_plain for r in plan.robots for v in r.vertex_ids)  # a stop on an edge
+    pl._checked(plan)
+    assert verify_plan(plan, dt=0.001).ok
+    ends = {r.name: r.motion.position(np.array([plan.makespan]))[0] for r in plan.robots}
+    for r in sc.problem.robots:
+        assert np.allclose(ends[r.name], r.goal)
+    best = PrioritizedPlanner(sc.problem, sc.name).plan()
+    assert best.info["relay"] and verify_plan(best).ok
+    assert pl.score(best) <= pl.score(plan) + 1e-9
+    text = format_report(plan_report(pl, plan, None))
+    assert "stops every 1.5 m along the edges" in text
+
+
+def test_relay_stops_along_the_edges_of_a_visibility_graph():
+    """Every edge longer than the step gets stops at most the step apart, on the edge and
+    joined only to their neighbours along it; the edge itself and every vertex stay, so
+    the shortest paths keep their lengths."""
+    from planner.search import dijkstra
+
+    sc = _sight_team(61)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    g = pl.graph(sc.problem.robots[0])
+    fine = relay._subdivided(g, 1.5)
+    n = g.n_vertices
+    assert np.array_equal(fine.points[:n], g.points) and fine.kinds[:n] == g.kinds
+    assert set(fine.kinds[n:]) == {"extra"} and fine.vertex("goal", "r1") == g.vertex("goal", "r1")
+    assert (fine.adjacency[:n, :n] != g.adjacency).nnz == 0
+    lengths = g.adjacency.data
+    assert fine.n_vertices - n == int(np.sum(np.ceil(lengths / 1.5 - 1e-9) - 1)) // 2
+    for v in range(n, fine.n_vertices):
+        nbrs, w = fine.neighbors(v)
+        assert len(nbrs) == 2 and np.all(w <= 1.5 + 1e-9)
+        a, b = fine.points[nbrs]
+        # on the segment between its neighbours
+        assert np.isclose(
+            np.linalg.norm(a - fine.points[v]) + np.linalg.norm(b - fine.points[v]),
+            np.linalg.norm(a - b),
+        )
+    s, t = g.vertex("start", "r1"), g.vertex("goal", "r1")
+    assert dijkstra(fine, s, t).length == pytest.approx(dijkstra(g, s, t).length, rel=1e-12)
