@@ -97,11 +97,17 @@ def plan_report(planner: PrioritizedPlanner, plan: Plan, baseline: Plan | None) 
 def format_report(rep: dict[str, Any]) -> str:
     """Plain-text table of :func:`plan_report`."""
     lines = [f"scenario {rep['scenario']}: planning order {' > '.join(rep['order'])}"]
+    # the rounds re-plan robots of a one-at-a-time or relay plan like of any other
+    improved = (
+        " (its first plan; re-planned below)"
+        if rep.get("reinserted") or rep.get("replanned_groups")
+        else ""
+    )
     if rep.get("one_at_a_time"):
         lines.append(
             "no priority order keeps the team connected: the robots move one at a time in "
             "this order, each leaving once the one before it has arrived, the others "
-            "standing connected"
+            "standing connected" + improved
         )
     if rep.get("relay_moves"):
         lines.append(
@@ -115,7 +121,7 @@ def format_report(rep: dict[str, Any]) -> str:
             )
             + f") made in {rep['relay_phases']} phase{'s' if rep['relay_phases'] != 1 else ''} "
             f"(the whole team at rest between them; {rep['relay_together']} moves made while "
-            "another robot moves)"
+            "another robot moves)" + improved
         )
     prot = rep.get("protected_starts")
     if prot == "all":

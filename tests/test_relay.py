@@ -332,6 +332,12 @@ def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_fa
     assert pl.score(best) <= pl.score(plan) + 1e-9
     text = format_report(plan_report(pl, plan, None))
     assert "stops every 1.5 m along the edges" in text
+    assert "(its first plan; re-planned below)" not in text
+    rounds = best.info.get("reinserted") or best.info.get("replanned_groups")
+    text = format_report(plan_report(pl, best, None))
+    assert ("crawls in" in text) and (
+        ("(its first plan; re-planned below)" in text) == bool(rounds)
+    )
 
 
 def test_relay_stops_along_the_edges_of_a_visibility_graph():
