@@ -47,8 +47,14 @@ still under way, passes the same checks, and at the latest once they have
 all ended (and, for a robot that turns in place, once its turn has). The
 independent checker passes the plan like any other
 (:meth:`planner.prioritized.PrioritizedPlanner._checked`). The makespan is
-1.5-3 times the slowest robot's trip alone: it is used only when nothing else
-plans.
+1.2-2.5 times the slowest robot's trip alone on the bench's five-robot teams
+(up to 3 and 5 times on ten- and twelve-robot ones): it is used only when
+nothing else plans.
+
+When the search finds no moves and time remains, it searches again with
+stops along the edges too (:data:`SPLIT`, :func:`_subdivided`): a robot may
+then stop part of the way along an edge, where the vertices of the graphs
+are too far apart for the range.
 """
 
 from __future__ import annotations
