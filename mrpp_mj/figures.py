@@ -124,6 +124,9 @@ def plan_figure(planner: PrioritizedPlanner, plan: Plan, path: str | Path, title
             zorder=3,
             label=f"{r.name}: {r.length:.1f} m, {r.arrival_time:.1f} s",
         )
+        # where it stops on the way (segments are rest to rest): also detour and relay
+        # stops, which are not vertices of the graph drawn
+        ax.plot(wp[1:-1, 0], wp[1:-1, 1], "o", color=col, ms=3.5, zorder=4)
         spec = prob.robot(r.name)
         _endpoints(ax, r.name, spec.start, spec.goal, spec.radius, col, alpha=0.85)
     _frame_workspace(ax, w, h)

@@ -47,3 +47,23 @@ def test_plan_figure_names_each_start_and_goal_above_the_discs(drawn):
         rings = [d.get_edgecolor() for d in discs if tuple(d.center) in (spec.start, spec.goal)]
         assert len(rings) == 2
         assert all(tuple(r[:3]) == tuple(lines[spec.name][:3]) for r in rings)
+
+
+def test_plan_figure_marks_where_each_robot_stops_on_the_way(drawn):
+    """Segments are rest to rest: every waypoint between a robot's start and goal is a
+    stop, marked in its path's colour (relay stops along an edge, detour vertices and
+    corners alike; the first two are not vertices of the graph drawn)."""
+    sc = load_scenario("paper-s1")
+    planner = PrioritizedPlanner(sc.problem, sc.name)
+    plan = planner.plan()
+    figures.plan_figure(planner, plan, "unused.png")
+    (ax,) = drawn[0].axes
+    paths = {ln.get_label().split(":")[0]: ln for ln in ax.lines if ":" in ln.get_label()}
+    marks = [ln for ln in ax.lines if ln.get_marker() == "o"]
+    for r in plan.robots:
+        mine = [m for m in marks if m.get_color() == paths[r.name].get_color()]
+        assert len(mine) == 1
+        stops = list(zip(*mine[0].get_data(), strict=True))
+        assert stops == [tuple(p) for p in r.waypoints[1:-1]]
+        assert mine[0].get_zorder() > paths[r.name].get_zorder()  # drawn over its path
+    assert any(len(r.waypoints) > 2 for r in plan.robots)  # some robot does stop
