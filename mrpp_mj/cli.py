@@ -210,6 +210,12 @@ def cmd_orders(args: argparse.Namespace) -> int:
                 )
             else:
                 print(f"{o:<28} {'-':>12} {'-':>11} {'-':>12} {'-':>7}  failed: {r['reason']}")
+        if not ok and sc.problem.settings.connectivity:
+            print(
+                "no priority order keeps the team connected: `mrpp-mj plan` (order auto or "
+                "best) then moves the robots one at a time, or crawls by relay moves for up "
+                "to 12 robots (planner/relay.py)"
+            )
     return EXIT_OK if ok else EXIT_FAILED
 
 

@@ -190,7 +190,8 @@ def test_goals_exactly_at_range_fail_fast_with_a_reason(tmp_path, capsys):
 def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, capsys):
     """fuzz-289's team has no tether-compatible order (a line of sight within the
     planner's margin): `orders` lists every order as failed with that reason,
-    without searching (47 s before), and exits 1; `plan` says the same."""
+    without searching (47 s before), and exits 1, its table ending with what `plan`
+    tries then; `plan` says the same."""
     import time
 
     import yaml
@@ -208,6 +209,10 @@ def test_orders_without_a_tether_compatible_order_say_why_at_once(tmp_path, caps
     reasons = {r["reason"] for r in rep["orders"]}
     assert len(reasons) == 1
     assert "no order keeps the team connected" in reasons.pop()
+    assert main(["orders", str(path)]) == 1
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("no priority order keeps the team connected: `mrpp-mj plan`")
+    assert "relay moves" in last
     assert main(["plan", str(path), "--out", str(tmp_path / "p.json")]) == 1
     assert "line of sight of r1-r5 passes within" in capsys.readouterr().err
 
