@@ -78,7 +78,7 @@ from planner.connectivity import (
 from planner.geometry import point_segment_distance
 from planner.plan import Plan, RobotPlan
 from planner.sight import Sight, links_blocked
-from planner.sipp import CERT_MARGIN
+from planner.sipp import CERT_MARGIN, certification_margin
 from planner.timing import (
     SegmentProfile,
     TimedPath,
@@ -187,6 +187,16 @@ def _relay(
     )
     rad = np.array([r.radius for r in robots])
     sep = rad[:, None] + rad[None] + prob.clearances()
+    # what the checker needs beyond the separation between its samples: the bow of two
+    # robots' motions, or with a headway the motion of the moving robot's braking room
+    vmax = np.array([r.limits.max_velocity for r in robots])
+    amax = np.array([r.limits.max_acceleration for r in robots])
+    cert = np.array(
+        [
+            certification_margin(vmax[i], vmax, amax[i], amax, prob.settings.headway)
+            for i in range(n)
+        ]
+    )
     # each robot's least time from every vertex to its goal, by rest-to-rest edges
     dur = [_durations(g, r.limits) for g, r in zip(graphs, robots, strict=True)]
     to_go = [csgraph.dijkstra(d, directed=False, indices=t) for d, t in zip(dur, goal, strict=True)]
@@ -291,7 +301,7 @@ def _relay(
             for j in range(n):
                 if j != i:
                     gap = point_segment_distance(pts[j][None], a, b)
-                    ok &= gap >= sep[i, j] + CERT_MARGIN
+                    ok &= gap >= sep[i, j] + cert[i, j]
             if ok.any():
                 # where the move ends the team must be connected (the last sample of
                 # move_ok, there with the moving robot's larger margin)
@@ -320,6 +330,11 @@ def _relay(
             if best is None or planner.score(plan) < planner.score(best) - 1e-9:
                 best = plan
         if time.perf_counter() >= until:
+            break
+        if why.startswith(_EXHAUSTED):
+            # every configuration the moves reach was taken: whatever the weight, the
+            # same ones are (planfuzz draw 202: five searches of 1 304 used up its 5 s
+            # before the stops along the edges, which plan it, were tried)
             break
     return best, "; ".join(tries)
 
@@ -418,7 +433,11 @@ def _search(
             k = next(tie)
             from_state[k] = state
             heapq.heappush(queue, (g2 + weight * estimate(nxt), k, g2, nxt, (i, v)))
-    return None, f"no moves reach the goals ({expanded} configurations)"
+    return None, f"{_EXHAUSTED} ({expanded} configurations)"
+
+
+#: How :func:`_search` says it took every configuration the moves reach.
+_EXHAUSTED = "no moves reach the goals"
 
 
 def _least_margin(prob: Problem) -> float:

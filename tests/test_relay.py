@@ -311,12 +311,16 @@ def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_fa
     configuration (to an obstacle's corner or a goal, all more than 6 m from a robot
     that stands) loses the team's range, so the relay search finds no moves. With stops
     every quarter of the range along the edges the team crawls to its goals, and the
-    plan passes the checker; `auto`'s rounds then make it better."""
+    plan passes the checker; `auto`'s rounds then make it better. A search that took
+    every configuration its moves reach is not repeated with the other weights."""
     sc = _at_range(5.99)
     pl = PrioritizedPlanner(sc.problem, sc.name)
     plain = [pl.graph(r) for r in sc.problem.robots]
     got, why = relay._relay(pl, plain, relay._margins(sc.problem), time.perf_counter() + 30, None)
     assert got is None and "no moves reach the goals (1 configurations)" in why
+    # every configuration the moves reach was taken: the other weights would take the
+    # same ones, so they are not tried
+    assert why == "weight 10: no moves reach the goals (1 configurations)"
     plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
     assert plan is not None, why
     assert plan.info["relay_stops"] == pytest.approx(1.5)
@@ -367,3 +371,128 @@ def test_relay_stops_along_the_edges_of_a_visibility_graph():
         )
     s, t = g.vertex("start", "r1"), g.vertex("goal", "r1")
     assert dijkstra(fine, s, t).length == pytest.approx(dijkstra(g, s, t).length, rel=1e-12)
+
+
+#: bench/planfuzz.py seed 288's team (coordinates to 0.1 mm), connectivity on, a
+#: 0.4 s headway
+_PLANFUZZ_288 = {
+    "name": "planfuzz-288",
+    "workspace": {"size": [24.0, 16.0]},
+    "obstacles": [
+        [
+            [10.0127, 13.851],
+            [9.1794, 14.0313],
+            [8.2564, 13.3778],
+            [8.2107, 12.3405],
+            [9.3642, 11.5766],
+            [10.1332, 11.8561],
+            [10.5519, 13.0923],
+        ],
+        [
+            [8.037, 7.1383],
+            [8.8365, 7.5112],
+            [8.9848, 7.9182],
+            [8.5786, 8.7402],
+            [7.7817, 8.802],
+            [7.3048, 8.3],
+            [7.3866, 7.5386],
+        ],
+        [
+            [18.8465, 13.1376],
+            [19.179, 13.618],
+            [18.9401, 14.4515],
+            [18.2615, 14.6791],
+            [17.7446, 14.4261],
+            [17.5769, 13.488],
+            [17.9498, 13.0843],
+        ],
+        [
+            [20.9887, 9.3902],
+            [20.958, 9.7854],
+            [20.5495, 10.0993],
+            [20.0353, 9.925],
+            [19.8995, 9.4388],
+            [20.2693, 9.0159],
+            [20.8509, 9.1545],
+        ],
+        [
+            [4.9839, 13.1102],
+            [4.6479, 12.0851],
+            [4.9464, 11.4857],
+            [5.7513, 11.1228],
+            [6.6976, 11.5641],
+            [6.7712, 12.8885],
+            [5.625, 13.4241],
+        ],
+    ],
+    "robots": [
+        {
+            "name": "r1",
+            "start": [3.391, 1.03],
+            "goal": [8.007, 3.898],
+            "radius": 0.4251,
+            "max_velocity": 1.0571,
+            "max_acceleration": 0.7836,
+            "max_jerk": 2.6342,
+            "model": "holonomic",
+        },
+        {
+            "name": "r2",
+            "start": [4.142, 3.675],
+            "goal": [8.786, 3.936],
+            "radius": 0.2361,
+            "max_velocity": 0.8802,
+            "max_acceleration": 0.5586,
+            "max_jerk": 7.3511,
+            "model": "holonomic",
+        },
+        {
+            "name": "r3",
+            "start": [2.816, 0.651],
+            "goal": [2.032, 5.747],
+            "radius": 0.161,
+            "max_velocity": 0.6762,
+            "max_acceleration": 1.048,
+            "max_jerk": 6.7522,
+            "model": "holonomic",
+        },
+        {
+            "name": "r4",
+            "start": [0.794, 1.877],
+            "goal": [11.183, 3.501],
+            "radius": 0.4175,
+            "max_velocity": 0.453,
+            "max_acceleration": 2.416,
+            "max_jerk": 9.1883,
+            "model": "diff_drive",
+        },
+        {
+            "name": "r5",
+            "start": [3.847, 2.905],
+            "goal": [7.185, 3.124],
+            "radius": 0.3098,
+            "max_velocity": 0.9018,
+            "max_acceleration": 1.6384,
+            "max_jerk": 5.1892,
+            "model": "holonomic",
+        },
+    ],
+    "communication": {"range": 11.8203, "line_of_sight": False},
+    "planner": {"connectivity": True, "time_budget": 3.0, "headway": 0.4, "clearance": 0.1},
+}
+
+
+def test_relay_moves_keep_the_braking_room_the_checker_allows_for_with_a_headway():
+    """With a headway the checker keeps every moving robot's braking room the
+    separation plus (v_i + v_j) * 2.5 ms away from everyone (its motion between
+    samples); the relay search kept only 0.1 mm more than the separation, and on
+    planfuzz seed 288's team (forced connected) its plan failed the check (r3 1.8 mm
+    inside r1's braking room). Each move now keeps that margin from the robots
+    standing: whatever plan it finds passes."""
+    sc = parse_scenario(_PLANFUZZ_288, "test")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 3, weights=(10.0,))
+    if plan is not None:
+        pl._checked(plan)  # raises when the check fails
+    else:
+        assert "gave up" in why
