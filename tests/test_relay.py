@@ -375,6 +375,7 @@ def test_relay_stops_along_the_edges_of_a_visibility_graph():
 
 #: bench/planfuzz.py seed 288's team (coordinates to 0.1 mm), connectivity on, a
 #: 0.4 s headway
+_KEYS = ("name", "start", "goal", "radius", "max_velocity", "max_acceleration", "max_jerk", "model")
 _PLANFUZZ_288 = {
     "name": "planfuzz-288",
     "workspace": {"size": [24.0, 16.0]},
@@ -426,56 +427,14 @@ _PLANFUZZ_288 = {
         ],
     ],
     "robots": [
-        {
-            "name": "r1",
-            "start": [3.391, 1.03],
-            "goal": [8.007, 3.898],
-            "radius": 0.4251,
-            "max_velocity": 1.0571,
-            "max_acceleration": 0.7836,
-            "max_jerk": 2.6342,
-            "model": "holonomic",
-        },
-        {
-            "name": "r2",
-            "start": [4.142, 3.675],
-            "goal": [8.786, 3.936],
-            "radius": 0.2361,
-            "max_velocity": 0.8802,
-            "max_acceleration": 0.5586,
-            "max_jerk": 7.3511,
-            "model": "holonomic",
-        },
-        {
-            "name": "r3",
-            "start": [2.816, 0.651],
-            "goal": [2.032, 5.747],
-            "radius": 0.161,
-            "max_velocity": 0.6762,
-            "max_acceleration": 1.048,
-            "max_jerk": 6.7522,
-            "model": "holonomic",
-        },
-        {
-            "name": "r4",
-            "start": [0.794, 1.877],
-            "goal": [11.183, 3.501],
-            "radius": 0.4175,
-            "max_velocity": 0.453,
-            "max_acceleration": 2.416,
-            "max_jerk": 9.1883,
-            "model": "diff_drive",
-        },
-        {
-            "name": "r5",
-            "start": [3.847, 2.905],
-            "goal": [7.185, 3.124],
-            "radius": 0.3098,
-            "max_velocity": 0.9018,
-            "max_acceleration": 1.6384,
-            "max_jerk": 5.1892,
-            "model": "holonomic",
-        },
+        dict(zip(_KEYS, r, strict=True))
+        for r in [
+            ("r1", [3.391, 1.03], [8.007, 3.898], 0.4251, 1.0571, 0.7836, 2.6342, "holonomic"),
+            ("r2", [4.142, 3.675], [8.786, 3.936], 0.2361, 0.8802, 0.5586, 7.3511, "holonomic"),
+            ("r3", [2.816, 0.651], [2.032, 5.747], 0.161, 0.6762, 1.048, 6.7522, "holonomic"),
+            ("r4", [0.794, 1.877], [11.183, 3.501], 0.4175, 0.453, 2.416, 9.1883, "diff_drive"),
+            ("r5", [3.847, 2.905], [7.185, 3.124], 0.3098, 0.9018, 1.6384, 5.1892, "holonomic"),
+        ]
     ],
     "communication": {"range": 11.8203, "line_of_sight": False},
     "planner": {"connectivity": True, "time_budget": 3.0, "headway": 0.4, "clearance": 0.1},
