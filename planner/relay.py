@@ -326,7 +326,7 @@ def _relay(
         tries.append(f"weight {weight:g}: {why}")
         if got is not None:
             # every weight while there is time: their plans differ by up to a fifth
-            plan = _timed(planner, graphs, got, sep, margins)
+            plan = _timed(planner, graphs, _merged(got, pos), sep, margins)
             if best is None or planner.score(plan) < planner.score(best) - 1e-9:
                 best = plan
         if time.perf_counter() >= until:
@@ -337,6 +337,28 @@ def _relay(
             # before the stops along the edges, which plan it, were tried)
             break
     return best, "; ".join(tries)
+
+
+def _merged(moves: list[tuple[int, int, int]], pos: list[np.ndarray]) -> list[tuple[int, int, int]]:
+    """``moves`` with a robot's consecutive moves along one straight line made as one.
+
+    Two moves in a row of the same robot, the second going on straight ahead from
+    where the first ended (a stop along an edge, or a vertex in line), sweep the
+    same points as one move from the first's start to the second's end while the
+    other robots stand where they were: that move keeps every condition the two
+    were searched with, and saves a stop.
+    """
+    out: list[tuple[int, int, int]] = []
+    for i, a, b in moves:
+        if out and out[-1][0] == i and out[-1][2] == a:
+            start = out[-1][1]
+            p, q, r = pos[i][start], pos[i][a], pos[i][b]
+            ahead = np.linalg.norm(q - p) + np.linalg.norm(r - q) - np.linalg.norm(r - p)
+            if ahead <= 1e-9 * max(float(np.linalg.norm(r - p)), 1.0):
+                out[-1] = (i, start, b)
+                continue
+        out.append((i, a, b))
+    return out
 
 
 def _subdivided(graph: VisibilityGraph, step: float) -> VisibilityGraph:

@@ -455,3 +455,30 @@ def test_relay_moves_keep_the_braking_room_the_checker_allows_for_with_a_headway
         pl._checked(plan)  # raises when the check fails
     else:
         assert "gave up" in why
+
+
+def test_relay_moves_straight_on_are_made_as_one(monkeypatch):
+    """A robot's moves in a row along one straight line (stops along an edge, or a
+    vertex in line) sweep the points of one move while the others stand: they are
+    made as one, without the stop. Moves with another robot's between them, or that
+    turn, stay apart. The at-range team's crawl makes 6 moves instead of 10, r3 2
+    instead of 6, and passes the checker."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [2.5, 0.0], [2.5, 1.0], [4.0, 0.0]])
+    pos = [pts, pts]
+    moves = [(0, 0, 1), (0, 1, 2), (1, 0, 3), (0, 2, 4), (0, 4, 3)]
+    assert relay._merged(moves, pos) == [(0, 0, 2), (1, 0, 3), (0, 2, 4), (0, 4, 3)]
+    assert relay._merged([(0, 0, 1), (0, 1, 2), (0, 2, 4)], pos) == [(0, 0, 4)]
+    assert relay._merged([(0, 0, 2), (0, 2, 1)], pos) == [(0, 0, 2), (0, 2, 1)]  # back
+    sc = _at_range(5.99)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan, why = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert plan is not None, why
+    pl._checked(plan)
+    assert verify_plan(plan, dt=0.001).ok
+    monkeypatch.setattr(relay, "_merged", lambda moves, pos: moves)
+    apart, _ = relay.relay_plan(pl, time.perf_counter() + 30)
+    assert apart is not None
+    assert plan.info["relay_moves"] < apart.info["relay_moves"]
+    segments = {r.name: len(r.motion.departures) for r in plan.robots}
+    assert sum(segments.values()) == plan.info["relay_moves"]
+    assert segments["r3"] < len(apart.robots[2].motion.departures)
