@@ -34,8 +34,6 @@ class PlannerParts:
 
         @property
         def immovable(self) -> frozenset[str]: ...  # noqa: D102
-        @property
-        def _clearance(self) -> dict[str, dict[str, float]]: ...
 
         def graph(self, robot: RobotSpec, detours: bool = False) -> VisibilityGraph: ...  # noqa: D102
         def _edge_profiles(

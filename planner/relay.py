@@ -143,7 +143,7 @@ def relay_plan(
             f"{_least_margin(prob):.3g} m of the range or of an obstacle"
         )
     plain = [planner.graph(r) for r in prob.robots]
-    plan, why = _relay(planner, plain, margins, until, weights)
+    plan, why = _relay(planner, plain, margins, until, weights, None)
     if plan is not None:
         return plan, ""
     why = f"the relay search found no moves ({why})"
@@ -152,9 +152,8 @@ def relay_plan(
     # the robots may stop part of the way along an edge too
     step = SPLIT * prob.communication.range
     finer = [_subdivided(g, step) for g in plain]
-    plan, why_finer = _relay(planner, finer, margins, until, weights)
+    plan, why_finer = _relay(planner, finer, margins, until, weights, step)
     if plan is not None:
-        plan.info["relay_stops"] = step
         return plan, ""
     return None, f"{why}, nor with stops every {step:.3g} m along the edges ({why_finer})"
 
@@ -165,8 +164,11 @@ def _relay(
     margins: _Margins,
     until: float,
     weights: tuple[float, ...] | None,
+    stops: float | None = None,
 ) -> tuple[Plan | None, str]:
     """The relay search on the robots' ``graphs``.
+
+    ``stops``: how far apart the stops along their edges are (None: no stops).
 
     Returns:
         (the plan that scores best of the weights' or None, what each weight's
@@ -238,8 +240,11 @@ def _relay(
 
     standing_ok: dict[tuple[int, tuple[int, ...]], bool] = {}
 
-    def others_ok(i: int, state: tuple[int, ...]) -> bool:
-        """Whether the robots but ``i`` keep λ₂ above the threshold where they stand."""
+    def others_ok(i: int, state: tuple[int, ...], base: np.ndarray) -> bool:
+        """Whether the robots but ``i`` keep λ₂ above the threshold where they stand.
+
+        ``base``: :func:`standing` of ``state`` without ``i``.
+        """
         key = (i, state[:i] + state[i + 1 :])
         got = standing_ok.get(key)
         if got is None:
@@ -247,8 +252,7 @@ def _relay(
                 got = True
             else:
                 keep = [j for j in range(n) if j != i]
-                w = standing(state, i)[np.ix_(keep, keep)]
-                got = bool(lambda2_series(w[None])[0] > threshold)
+                got = bool(lambda2_series(base[np.ix_(keep, keep)][None])[0] > threshold)
             standing_ok[key] = got
         return got
 
@@ -289,7 +293,8 @@ def _relay(
         out: list[tuple[int, int, float]] = []
         pts = np.array([pos[j][state[j]] for j in range(n)])
         for i in range(n):
-            if not others_ok(i, state):
+            base = standing(state, i)
+            if not others_ok(i, state, base):
                 continue
             lo, hi = dur[i].indptr[state[i]], dur[i].indptr[state[i] + 1]
             nbrs, times = dur[i].indices[lo:hi], dur[i].data[lo:hi]
@@ -306,7 +311,7 @@ def _relay(
                 # where the move ends the team must be connected (the last sample of
                 # move_ok, there with the moving robot's larger margin)
                 ends = nbrs[ok]
-                w = np.repeat(standing(state, i)[None], len(ends), axis=0)
+                w = np.repeat(base[None], len(ends), axis=0)
                 for j in range(n):
                     if j != i:
                         w[:, i, j] = w[:, j, i] = row(i, j, state[j])[ends]
@@ -322,16 +327,16 @@ def _relay(
     tries = []
     best: Plan | None = None
     for weight in weights or WEIGHTS:
-        got, why = _search(weight, start, goal, estimate, successors, move_ok, until)
+        got, why, exhausted = _search(weight, start, goal, estimate, successors, move_ok, until)
         tries.append(f"weight {weight:g}: {why}")
         if got is not None:
             # every weight while there is time: their plans differ by up to a fifth
-            plan = _timed(planner, graphs, _merged(got, pos), sep, margins)
+            plan = _timed(planner, graphs, _merged(got, pos), sep, margins, stops=stops)
             if best is None or planner.score(plan) < planner.score(best) - 1e-9:
                 best = plan
         if time.perf_counter() >= until:
             break
-        if why.startswith(_EXHAUSTED):
+        if exhausted:
             # every configuration the moves reach was taken: whatever the weight, the
             # same ones are (planfuzz draw 202: five searches of 1 304 used up its 5 s
             # before the stops along the edges, which plan it, were tried)
@@ -415,8 +420,11 @@ def _search(
     successors: Callable[[tuple[int, ...]], list[tuple[int, int, float]]],
     move_ok: Callable[[int, tuple[int, ...], int], bool],
     until: float,
-) -> tuple[list[tuple[int, int, int]] | None, str]:
+) -> tuple[list[tuple[int, int, int]] | None, str, bool]:
     """Weighted A* from ``start`` to ``goal``: the moves, or None and why not.
+
+    The flag says the search took every configuration the moves reach (none of
+    them the goal): that set does not depend on the weight.
 
     Lazy: a move is checked (``move_ok``) when its configuration is taken from
     the queue, so every way into a configuration stays queued until one of
@@ -433,7 +441,7 @@ def _search(
     expanded = 0
     while queue:
         if expanded >= MAX_EXPANSIONS or time.perf_counter() >= until:
-            return None, f"gave up after {expanded} configurations"
+            return None, f"gave up after {expanded} configurations", False
         _, key, g, state, move = heapq.heappop(queue)
         if state in parent:
             continue
@@ -446,7 +454,7 @@ def _search(
             parent[state] = None
         expanded += 1
         if state == goal:
-            return _moves(parent, state), ""
+            return _moves(parent, state), "", False
         for i, v, t in successors(state):
             nxt = state[:i] + (v,) + state[i + 1 :]
             if nxt in parent:
@@ -455,11 +463,7 @@ def _search(
             k = next(tie)
             from_state[k] = state
             heapq.heappush(queue, (g2 + weight * estimate(nxt), k, g2, nxt, (i, v)))
-    return None, f"{_EXHAUSTED} ({expanded} configurations)"
-
-
-#: How :func:`_search` says it took every configuration the moves reach.
-_EXHAUSTED = "no moves reach the goals"
+    return None, f"no moves reach the goals ({expanded} configurations)", True
 
 
 def _least_margin(prob: Problem) -> float:
@@ -538,8 +542,12 @@ def _timed(
     moves: list[tuple[int, int, int]],
     sep: np.ndarray,
     margins: _Margins,
+    stops: float | None = None,
 ) -> Plan:
     """The plan of ``moves``, each made as soon as it may be.
+
+    ``stops``: how far apart the stops along the edges of ``graphs`` are (None:
+    no stops), recorded in the plan's info.
 
     The search's moves are sequential; they depart in the search's order (a
     move never before the move before it), each at the first of these times
@@ -607,6 +615,8 @@ def _timed(
     info = {"scenario": planner.scenario, "relay": True, "relay_moves": len(moves)}
     info["relay_phases"] = phases
     info["relay_together"] = together
+    if stops is not None:
+        info["relay_stops"] = stops
     return Plan(prob, order, tuple(plans), connectivity=True, info=info)
 
 

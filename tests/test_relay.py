@@ -238,9 +238,9 @@ def test_relay_moves_depart_in_turn_as_soon_as_the_team_keeps_its_conditions(mon
     seen = []
     timed = relay._timed
 
-    def spy(planner, graphs, moves, sep, margins):
+    def spy(planner, graphs, moves, sep, margins, **kw):
         seen.append(moves)
-        return timed(planner, graphs, moves, sep, margins)
+        return timed(planner, graphs, moves, sep, margins, **kw)
 
     monkeypatch.setattr(relay, "_timed", spy)
     plan, _ = relay.relay_plan(pl, time.perf_counter() + 30, weights=(3.0,))
