@@ -737,6 +737,7 @@ class PrioritizedPlanner(OrderSearch):
                 sight_standing=sight_standing,
                 others_vmax=np.array([o.limits.max_velocity for o in others]),
                 others_amax=np.array([o.limits.max_acceleration for o in others]),
+                exact_standing=True,
             )
             try:
                 verts, deps = sipp.plan(

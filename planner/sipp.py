@@ -94,6 +94,10 @@ TICK_POPS = 256
 _NO_SIGHT = Sight.build([]).arrays
 #: No tether segments to cover (an untethered search never reads them).
 _NO_COVER = np.zeros((2, 0))
+#: No tether robot standing still counted exactly (:attr:`SafeIntervalPlanner.standing_reach`).
+_NO_STANDING = np.zeros((0, 6))
+#: Kept below the certified reach of a robot standing still, against round-off [m].
+STANDING_SLACK = 1e-9
 #: An edge's merged forbidden departures as the search reads them: the edge cache's
 #: pool of interval starts and ends, and the edge's first and end rows in it.
 _Forbidden = tuple[np.ndarray, np.ndarray, int, int]
@@ -305,6 +309,11 @@ class SafeIntervalPlanner:
             the certification margin (the independent checker subtracts the bow
             (a_i + a_j) * VERIFY_DT^2 / 8 between samples); without them, or with
             a headway, the margin is the speed allowance above.
+        exact_standing: with a tether and no line of sight, count a tether robot
+            standing at its start (until it leaves) or at its final position
+            (from its arrival) in range exactly, with no arc-table margin: those
+            positions and times are exact (:attr:`_standing`). Needs
+            ``others_amax``.
         delay_tolerance: a plan is accepted once its delay is within this fraction
             of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
             arrival).
@@ -334,6 +343,8 @@ class SafeIntervalPlanner:
     #: ties of the search go first to states that can wait until it is time to go on;
     #: None: with a tether only (see :meth:`plan`)
     wait_ties: bool | None = None
+    #: count a tether robot standing still in range exactly (see :attr:`_standing`)
+    exact_standing: bool = False
     edge_evaluations: int = 0
 
     def __post_init__(self) -> None:
@@ -401,6 +412,9 @@ class SafeIntervalPlanner:
                 vis, a_lo, a_hi = self._visible(pts[ni], seg, a_lo, a_hi, standing, tt)
                 ni, seg = ni[vis], seg[vis]
             near = tt.arc_times(seg, a_lo, a_hi)
+            si, windows = self._standing_near(pts)
+            if len(si):
+                ni, near = np.concatenate([ni, si]), np.concatenate([near, windows])
             gi, gaps = grouped_gaps(ni, near, n, lo=0.0)
             groups.append(gi)
             bad.append(gaps)
@@ -409,6 +423,61 @@ class SafeIntervalPlanner:
         gi = gi[order]
         ptr = np.searchsorted(gi, np.arange(n + 1)).astype(np.int64)
         return ptr, np.ascontiguousarray(safe[order], dtype=float).reshape(-1, 2)
+
+    @cached_property
+    def _standing(self) -> np.ndarray:
+        """(S, 6) tether robots standing still: x, y, from, until [s], robot, reach [m].
+
+        At its start from 0 until it leaves (for good when it never moves), at
+        its final position from its arrival on: there a robot's position is
+        its waypoint exactly (:meth:`planner.timing.TimedPath.position`), at
+        exactly those times, so whatever lies within the range of it less the
+        checker's bow, (a + a_j) VERIFY_DT^2 / 8 (a few micrometres:
+        :func:`planner.verify.verify_samples` certifies links step by step),
+        is in range, with no arc-table margin (the in-range times elsewhere
+        come from arc tables, one step wide, hence the margin on the range:
+        :attr:`_reach`). Goals placed just inside the range of each other
+        then connect. None without :attr:`exact_standing`, a tether or
+        ``others_amax``, or with line of sight (the sight model keeps its own
+        margin).
+        """
+        if (
+            not self.exact_standing
+            or not self._tethered
+            or self.sight is not None
+            or self.others_amax is None
+        ):
+            return _NO_STANDING
+        rows: list[tuple[float, ...]] = []
+        for r in np.flatnonzero(self.tether).tolist():
+            path = self.traffic.paths[r]
+            bow = (self.limits.max_acceleration + float(self.others_amax[r])) * VERIFY_DT**2 / 8
+            reach = self.comm_range - bow - STANDING_SLACK
+            first, last = path.waypoints[0], path.waypoints[-1]
+            if len(path.profiles) == 0:
+                rows.append((first[0], first[1], 0.0, np.inf, r, reach))
+                continue
+            rows.append((first[0], first[1], 0.0, float(path.departures[0]), r, reach))
+            rows.append((last[0], last[1], path.arrival_time, np.inf, r, reach))
+        return np.array(rows, dtype=float).reshape(-1, 6)
+
+    def _standing_near(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The points in range of a robot standing still (:attr:`_standing`), and when.
+
+        Only those the arc tables' ranges may miss (from the margin-reduced
+        reach on, less a nanometre): the others are in range at those times
+        already.
+
+        Returns:
+            (point index (k,), in-range window (k, 2) [s]).
+        """
+        rows = self._standing
+        if not len(rows):
+            return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
+        d = np.linalg.norm(pts[:, None, :] - rows[None, :, :2], axis=-1)
+        reach = self._reach[rows[:, 4].astype(np.int64)]
+        i, k = np.nonzero((d <= rows[:, 5]) & (d >= reach - 1e-9))
+        return i.astype(np.int64), rows[k, 2:4]
 
     @cached_property
     def _free_from(self) -> np.ndarray:
@@ -510,6 +579,7 @@ class SafeIntervalPlanner:
             teth.seg_cover if self._tethered else _NO_COVER,
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
+            self._standing,
         )
         prof = self._profiles
         return (
@@ -787,8 +857,8 @@ class SafeIntervalPlanner:
         sight = " (with line of sight)" if self.sight is not None else ""
         return (
             f"at t=0 its start is out of communication range{sight} of every robot planned "
-            f"before it that it may stay tethered to (range {self.comm_range:g} m less the "
-            f"planner's {self._table_margin:.3f} m margin): with connectivity, each robot "
+            f"before it that it may stay tethered to (range {self.comm_range:g} m less "
+            f"{self._standing_margin()}): with connectivity, each robot "
             "must start in range of an earlier one in the order"
         )
 
@@ -806,8 +876,19 @@ class SafeIntervalPlanner:
         sight = " or line of sight" if self.sight is not None else ""
         return (
             f"its goal is out of communication range{sight} of every robot planned before it "
-            f"once they are at their goals, counting the planner's {self._table_margin:.3f} m "
-            f"safety margin on the range {self.comm_range:g} m; place the goals closer together"
+            f"once they are at their goals, counting {self._standing_margin()} on the range "
+            f"{self.comm_range:g} m; place the goals closer together"
+        )
+
+    def _standing_margin(self) -> str:
+        """The margin on the range for tether robots standing still, for error messages."""
+        rows = self._standing
+        if not len(rows):
+            return f"the planner's {self._table_margin:.3f} m safety margin"
+        gap = float(self.comm_range - rows[:, 5].min())
+        return (
+            f"the checker's {gap * 1e6:.1f} µm allowance for the motion between its samples "
+            f"({VERIFY_DT * 1000:g} ms apart)"
         )
 
 

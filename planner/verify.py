@@ -13,7 +13,10 @@ and robots in contact at rest, moving apart, are certified).
 Connectivity is certified on a coarser grid with the speed bound, the motion
 allowance ``(v_i + v_j) * dt / 2``: distances are
 raised by the allowance, which can only lower the weights and so λ₂; windows
-where that bound fails are certified again on the fine samples. With a
+where that bound fails are certified again on the fine steps, each from the
+larger of its two sampled distances plus the bow (since stop 38; with line
+of sight, on the fine samples with the speed bound, as before): a link
+between robots at rest a few micrometres inside the range is certified. With a
 time headway h (``planner.headway``) on a fine grid, every robot's braking
 room (the ``h * v`` ahead of it, up to the end of its segment, v its mean
 speed over the next step) must stay the separation and the same allowance
@@ -243,10 +246,27 @@ def verify_samples(
             lo = np.maximum(idx[bad] - half, 0)
             hi = np.minimum(idx[bad] + half, len(t) - 1)
             spans = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
-            fine = np.unique(np.concatenate(spans))
-            lam_fine = _certified_lambda2(pos[fine], dt, allow, problem)
-            first = np.searchsorted(fine, lo)
-            last = np.searchsorted(fine, hi, side="right")
+            if comm.line_of_sight:
+                fine = np.unique(np.concatenate(spans))
+                lam_fine = _certified_lambda2(pos[fine], dt, allow, problem)
+                first = np.searchsorted(fine, lo)
+                last = np.searchsorted(fine, hi, side="right")
+            else:
+                # per fine step, the better of two bounds: from the distances at both
+                # ends and the bow (links up to a few micrometres short of the range,
+                # where the speed bound costs (v_i + v_j) dt / 2, 5 mm at 1 m/s, even
+                # between robots at rest), and the speed bound at either end for its half
+                # of the step (a robot handed from one tether to another within the step)
+                fine = np.unique(
+                    np.concatenate([np.arange(a, b) for a, b in zip(lo, hi, strict=True)])
+                )
+                ends = np.union1d(fine, fine + 1)
+                at = _certified_lambda2(pos[ends], dt, allow, problem)
+                at_end = at[np.searchsorted(ends, fine + 1)]
+                half = np.minimum(at[np.searchsorted(ends, fine)], at_end)
+                lam_fine = np.maximum(_stepwise_lambda2(pos, t, fine, acc_bound, problem), half)
+                first = np.searchsorted(fine, lo)
+                last = np.searchsorted(fine, hi)
             for j, a, b in zip(bad.tolist(), first.tolist(), last.tolist(), strict=True):
                 lam[j] = float(lam_fine[a:b].min())
         lam_min = float(lam.min())
@@ -309,6 +329,30 @@ def _braking_slack(
         if d[i, b] < best[0]:
             best = (float(d[i, b]), int(ks[i]), a, int(b))
     return best
+
+
+def _stepwise_lambda2(
+    pos: np.ndarray, t: np.ndarray, steps: np.ndarray, acc_bound: np.ndarray, problem: Problem
+) -> np.ndarray:
+    """λ₂ lower bounds over whole sample steps ``steps`` (k: from t[k] to t[k + 1]).
+
+    Within a step, the relative position of two robots leaves the segment
+    joining its sampled values by at most the bow (a_i + a_j) h^2 / 8
+    (``acc_bound``: each robot's acceleration bound during the step), so its
+    norm stays within the larger of the two sampled distances plus the bow
+    (a norm is convex); weights never grow with distance, so λ₂ of those
+    distances bounds λ₂ over the whole step. Without line of sight.
+    """
+    n = pos.shape[1]
+    d0 = np.linalg.norm(pos[steps, :, None] - pos[steps, None], axis=-1)
+    d1 = np.linalg.norm(pos[steps + 1, :, None] - pos[steps + 1, None], axis=-1)
+    h2 = (t[steps + 1] - t[steps])[:, None, None] ** 2
+    a = acc_bound[steps]
+    d = np.maximum(d0, d1) + (a[:, :, None] + a[:, None, :]) * h2 / 8
+    comm = problem.communication
+    weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+    weights[:, np.arange(n), np.arange(n)] = 0.0
+    return lambda2_series(weights)
 
 
 def _certified_lambda2(

@@ -665,7 +665,7 @@ def compiled_batch(
     self._profiles.ensure(u)
     points, lens, prof, _, bound, _, sep, teth = self._evaluation()
     block_time, sep_cert, parked_at, parked_from, headway, _, tables, fronts = sep
-    separate, tethered, speed, piece, reach, _, _, sight, sight_obs = teth
+    separate, tethered, speed, piece, reach, _, _, sight, sight_obs, stand = teth
     tr = self.traffic.after(t_from) if views else self.traffic
     tethers = self._tether_traffic.after(t_from) if views else self._tether_traffic
     idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
@@ -674,7 +674,7 @@ def compiled_batch(
         (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
          tables, fronts),
         separate, tethered, speed, piece, reach, tethers.columns, tethers.seg_cover, sight,
-        sight_obs, bound,
+        sight_obs, stand, bound,
         self._h,
     )  # fmt: skip
 
@@ -765,6 +765,25 @@ def tether_forbidden(
         vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
         k, seg = k[vis], seg[vis]
     inr = traffic.arc_times(seg, a_lo, a_hi)
+    # tether robots standing still (at the start until they leave, at the end from their
+    # arrival) in range of both ends of a piece, on edges the reach may miss, exactly
+    st = self._standing
+    st = st[st[:, 3] >= t_from]
+    if len(st):
+        ends = np.stack([e.origins, e.origins + e.lengths[:, None] * e.dirs], axis=1)  # (E, 2, 2)
+        d_end = np.linalg.norm(ends[:, :, None, :] - st[None, None, :, :2], axis=-1)  # (E, 2, S)
+        reach = self._reach[st[:, 4].astype(int)] - 1e-9
+        use = (d_end.max(axis=1) > reach) & (
+            d_end.min(axis=1) <= st[None, :, 5] + e.lengths[:, None]
+        )
+        use &= ~blocked[:, None]
+        q0 = e.origins[pe] + a0[:, None] * e.dirs[pe]
+        q1 = e.origins[pe] + a1[:, None] * e.dirs[pe]
+        d0 = np.linalg.norm(q0[:, None, :] - st[None, :, :2], axis=-1)
+        d1 = np.linalg.norm(q1[:, None, :] - st[None, :, :2], axis=-1)
+        pk, sj = np.nonzero(use[pe] & (d0 <= st[None, :, 5]) & (d1 <= st[None, :, 5]))
+        k = np.concatenate([k, pk])
+        inr = np.concatenate([inr, st[sj, 2:4]])
     # a piece's window [t + t0, t + t1] must lie within the in-range times
     # (a piece left without in-range times is out of range for good: all forbidden)
     gi, gaps = grouped_gaps(k, inr, len(pe), lo=0.0)

@@ -172,7 +172,10 @@ def test_goals_exactly_at_range_fail_fast_with_a_reason(tmp_path, capsys):
     assert main(["plan", str(f)]) == 1
     assert time.perf_counter() - t0 < 5.0  # both orders tried once, not the whole budget
     err = capsys.readouterr().err
-    assert "all 2 orders tried" in err and "out of communication range" in err and "margin" in err
+    assert "all 2 orders tried" in err and "out of communication range" in err
+    # robots at rest count in range exactly but for the checker's bow (since stop 38;
+    # the searches' 0.02 m margin before)
+    assert "µm allowance for the motion between its samples" in err
     # the order search's error carries its last failure, which names the robot
     # that --figure rings (the map, the links at starts and goals, the paths alone)
     from mrpp_mj.scenario import load_scenario

@@ -9,6 +9,7 @@ import pytest
 from mrpp_mj.resources import bundled_scenarios
 from mrpp_mj.scenario import load_scenario
 from planner import orders, rounds
+from planner.connectivity import communication_weights, lambda2_series
 from planner.errors import PlanningFailed
 from planner.geometry import normalize_polygon
 from planner.prioritized import PrioritizedPlanner
@@ -1499,6 +1500,91 @@ def test_checker_certifies_a_tether_at_the_end_of_the_range():
     off = PrioritizedPlanner(gone).plan(connectivity=False)
     res = verify_plan(replace(off, connectivity=True))
     assert not res.ok and "communication graph λ₂ = 0" in res.violations[0]
+
+
+def test_checker_certifies_links_between_robots_at_rest_just_inside_the_range():
+    """Step by step (stop 38), the checker certifies a link from the larger of a step's
+    two sampled distances plus the bow (a few micrometres): b parked 10 µm inside the
+    range of a standing robot is certified (the speed bound, 5 mm at 1 m/s, broke it
+    even though neither moves), 1 µm beyond it is not."""
+    from dataclasses import replace
+
+    from planner.verify import verify_plan
+
+    for gap, ok in ((1e-5, True), (-1e-6, False)):
+        a = RobotSpec("a", (2.0, 4.0), (2.0, 4.0))
+        b = RobotSpec("b", (4.0, 4.0), (7.0 - gap, 4.0))
+        p = _problem([a, b], size=(12.0, 8.0), comm=5.0, connectivity=True)
+        plan = _motions(p, [[a.start], [b.start, b.goal]], [[], [0.0]])
+        res = verify_plan(replace(plan, connectivity=True))
+        assert res.ok == ok, (gap, res.violations)
+
+
+def test_checker_certified_lambda2_is_sound_step_by_step():
+    """Random motions of two robots around the end of the range: whenever the checker
+    certifies the link (λ₂ above 0 at all times), the robots are within the range on
+    a 0.1 ms grid too."""
+    from dataclasses import replace
+
+    from planner.verify import verify_plan
+
+    rng = np.random.default_rng(5)
+    certified = 0
+    for _ in range(40):
+        lim = KinematicLimits(rng.uniform(0.5, 2.0), rng.uniform(0.5, 3.0), 5.0)
+        a = RobotSpec("a", (3.0, 4.0), (3.0, 4.0))
+        ang = rng.uniform(-0.5, 0.5, 2)
+        rad = 5.0 + rng.uniform(-0.05, 0.01, 2)
+        ends = 3.0 + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        ends[:, 1] += 1.0
+        b = RobotSpec("b", tuple(ends[0]), tuple(ends[1]), limits=lim)
+        p = _problem([a, b], size=(12.0, 8.0), comm=5.0, connectivity=True)
+        plan = replace(_motions(p, [[a.start], ends], [[], [0.0]]), connectivity=True)
+        res = verify_plan(plan)
+        if res.ok:
+            certified += 1
+            x = plan.positions(plan.time_grid(0.0001))
+            assert np.max(np.linalg.norm(x[:, 0] - x[:, 1], axis=-1)) <= 5.0
+    assert 5 <= certified < 40
+
+
+def test_goals_just_inside_the_range_plan_with_a_priority_order():
+    """Tether robots standing still are counted in range exactly (up to the checker's
+    bow): three goals 5.99 m apart under a 6 m range plan by a priority order at the
+    solo makespan (before stop 38 no order did, within the searches' 0.02 m margin, and
+    only relay moves planned them), and their links hold on a 1 ms grid; 6.0 m apart
+    (at the range) they still do not, and the planner says by how much."""
+    from mrpp_mj.scenario import parse_scenario
+
+    def team(far):
+        return parse_scenario(
+            {
+                "name": "at-range",
+                "workspace": {"size": [30.0, 12.0]},
+                "obstacles": [[[12.0, 2.0], [15.0, 2.0], [15.0, 5.0], [12.0, 5.0]]],
+                "robots": [
+                    {"name": "r1", "start": [2.0, 8.0], "goal": [20.0, 8.0]},
+                    {"name": "r2", "start": [4.0, 8.0], "goal": [20.0 + far, 8.0]},
+                    {"name": "r3", "start": [6.0, 8.0], "goal": [20.0 - far, 8.0]},
+                ],
+                "communication": {"range": 6.0},
+                "planner": {"connectivity": True, "time_budget": 5.0},
+            },
+            "test",
+        )
+
+    sc = team(5.99)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan()
+    _check(plan)
+    assert not plan.info.get("relay") and not plan.info.get("one_at_a_time")
+    assert plan.makespan == pytest.approx(max(pl.solo_arrivals().values()), abs=1e-6)
+    t = np.arange(0.0, plan.makespan + 1.0, 0.001)
+    w = communication_weights(plan.positions(t), sc.problem.communication)
+    assert np.all(lambda2_series(w) > 0)
+    sc = team(6.0)
+    with pytest.raises(PlanningFailed, match="µm allowance for the motion between its samples"):
+        PrioritizedPlanner(sc.problem, sc.name).plan()
 
 
 def test_a_failure_after_the_same_motions_is_not_searched_again():

@@ -56,6 +56,13 @@ def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
     ends = {r.name: r.motion.position(np.array([plan.makespan]))[0] for r in plan.robots}
     for r in sc.problem.robots:
         assert np.allclose(ends[r.name], r.goal)
+    # `auto`'s re-insertion rounds re-plan robots of each crawl: the report then says
+    # the crawl was the first plan
+    for base in (plan, pl._reinsert(plan, lambda _: True)):
+        text = format_report(plan_report(pl, base, None))
+        assert "crawls in" in text
+        assert ("(its first plan; re-planned below)" in text) == (base is not plan)
+    assert base is not plan and base.info["reinserted"]
 
 
 def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
@@ -98,27 +105,38 @@ def test_relay_search_keeps_its_links_clear_by_its_margin_between_samples():
 
 
 def test_relay_search_says_when_the_ends_are_connected_only_at_the_range():
-    """Two robots whose goals are 4.998 m apart with a 5 m range: connected, but not with
-    the smallest margin the relay search counts its moving links with; the planner's
-    failure gives the orders', moving one at a time's and the relay search's reasons."""
-    doc = {
-        "name": "edge",
-        "workspace": {"size": [12.0, 6.0]},
-        "robots": [
-            {"name": "a", "start": [1.0, 3.0], "goal": [3.0, 3.0]},
-            {"name": "b", "start": [2.0, 3.0], "goal": [7.998, 3.0]},
-        ],
-        "communication": {"range": 5.0},
-        "planner": {"connectivity": True, "time_budget": 5.0},
-    }
-    sc = parse_scenario(doc, "test")
+    """Two robots whose goals are 2 µm inside a 5 m range: connected, but not with the
+    smallest margin the relay search counts its moving links with, nor with the
+    checker's bow the priority orders count robots standing still with; the planner's
+    failure gives the orders', moving one at a time's and the relay search's reasons.
+    At 4.998 m (before stop 38 the same failure, within the orders' 0.018 m margin) a
+    priority order plans them."""
+
+    def doc(goal_b):
+        return {
+            "name": "edge",
+            "workspace": {"size": [12.0, 6.0]},
+            "robots": [
+                {"name": "a", "start": [1.0, 3.0], "goal": [3.0, 3.0]},
+                {"name": "b", "start": [2.0, 3.0], "goal": [goal_b, 3.0]},
+            ],
+            "communication": {"range": 5.0},
+            "planner": {"connectivity": True, "time_budget": 5.0},
+        }
+
+    sc = parse_scenario(doc(8.0 - 2e-6), "test")
     assert relay._margins(sc.problem) is None
     with pytest.raises(PlanningFailed) as err:
         PrioritizedPlanner(sc.problem, sc.name).plan()
     msg = str(err.value)
     assert "no priority order gave a valid plan: all 2 orders tried" in msg
-    assert "0.018 m safety margin on the range 5 m; place the goals closer together" in msg
+    assert "µm allowance for the motion between its samples (5 ms apart) on the range 5 m" in msg
+    assert "place the goals closer together" in msg
     assert "the start or the goal configuration is connected only within 0.005 m" in msg
+    sc = parse_scenario(doc(7.998), "test")
+    assert relay._margins(sc.problem) is None
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    assert not plan.info.get("relay") and plan.info["orders_tried"][0]["result"] == "ok"
 
 
 def test_no_relay_moves_for_a_replan_with_robots_in_trouble():
@@ -306,12 +324,13 @@ def _at_range(gap):
 
 
 def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_far_apart():
-    """Goals 1 cm inside the range (5.99 m apart, range 6 m): no priority order keeps the
-    tether's margin there, and on the visibility graphs every move from the start
+    """Goals 1 cm inside the range (5.99 m apart, range 6 m), the relay search alone
+    (with its own margins, at least 5 mm; a priority order plans this team since stop
+    38): on the visibility graphs every move from the start
     configuration (to an obstacle's corner or a goal, all more than 6 m from a robot
     that stands) loses the team's range, so the relay search finds no moves. With stops
     every quarter of the range along the edges the team crawls to its goals, and the
-    plan passes the checker; `auto`'s rounds then make it better. A search that took
+    plan passes the checker; the priority order is better. A search that took
     every configuration its moves reach is not repeated with the other weights."""
     sc = _at_range(5.99)
     pl = PrioritizedPlanner(sc.problem, sc.name)
@@ -331,17 +350,14 @@ def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_fa
     ends = {r.name: r.motion.position(np.array([plan.makespan]))[0] for r in plan.robots}
     for r in sc.problem.robots:
         assert np.allclose(ends[r.name], r.goal)
+    # since stop 38 a priority order plans the team itself (robots standing still are
+    # counted in range exactly), and better than the crawl
     best = PrioritizedPlanner(sc.problem, sc.name).plan()
-    assert best.info["relay"] and verify_plan(best).ok
-    assert pl.score(best) <= pl.score(plan) + 1e-9
+    assert not best.info.get("relay") and verify_plan(best).ok
+    assert pl.score(best) < pl.score(plan)
     text = format_report(plan_report(pl, plan, None))
     assert "stops every 1.5 m along the edges" in text
     assert "(its first plan; re-planned below)" not in text
-    rounds = best.info.get("reinserted") or best.info.get("replanned_groups")
-    text = format_report(plan_report(pl, best, None))
-    assert ("crawls in" in text) and (
-        ("(its first plan; re-planned below)" in text) == bool(rounds)
-    )
 
 
 def test_relay_stops_along_the_edges_of_a_visibility_graph():

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from planner.intervals import grouped_merge, merge, split_groups
+from planner.intervals import complement, grouped_merge, merge, split_groups
 from planner.problem import KinematicLimits
 from planner.sipp import EdgeProfiles, SafeIntervalPlanner
 from planner.timing import ProfileTable, TimedPath, rest_to_rest_durations, segment_profile
@@ -276,6 +276,51 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
             n_rows += rows
             closed += shut
     assert n_rows > 100 and closed > 0
+
+
+def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composition():
+    """Tether robots standing still (at the start until they leave, at the end from
+    their arrival) are in range exactly, up to the checker's bow short of the range:
+    with the range set so that a vertex lies in the band the arc tables' margin leaves
+    out (between the range less that margin and the range), the compiled pass gives
+    the numbers of the step-by-step composition, and allows departures there that
+    the margin alone forbids."""
+    rng = np.random.default_rng(41)
+    used = freed = 0
+    for _ in range(10):
+        traffic, lim, g, sep, tether = _random_tethered(rng)
+        path = traffic.paths[0]  # a tether robot; it stands at its last waypoint for good
+        u = int(rng.integers(4))
+        comm = float(np.linalg.norm(g.points[u] - path.waypoints[-1])) + 1e-5
+        amax = np.full(len(traffic), 1.0)
+        args = (g, lim, traffic, sep, tether, comm)
+        exact = SafeIntervalPlanner(*args, others_amax=amax, exact_standing=True)
+        plain = SafeIntervalPlanner(*args, others_amax=amax)
+        assert len(exact._standing) and not len(plain._standing)
+        nbr = g.neighbors(u)[0]
+        for t_from in (0.0, 4.0, 11.0, 30.0):
+            idx = np.arange(len(nbr))
+            cut_a, forb_a = ref.compiled_batch(exact, u, idx, t_from)
+            cut_b, forb_b = ref.batch_forbidden(exact, u, idx, exact.traffic.after(t_from), t_from)
+            assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
+            cut_c, forb_c = ref.compiled_batch(plain, u, idx, t_from)
+            for k in range(len(idx)):
+                a = complement(forb_a[cut_a[k] : cut_a[k + 1]], lo=t_from)
+                c = complement(forb_c[cut_c[k] : cut_c[k + 1]], lo=t_from)
+                # counting them exactly only adds allowed departures
+                assert _covers(a, c)
+                freed += not np.array_equal(a, c)
+        # the vertex itself: safe (connected) from the robot's arrival on, exactly
+        v_exact, v_plain = exact.vertex_intervals(u), plain.vertex_intervals(u)
+        last = v_exact[-1] if len(v_exact) else (np.inf, 0.0)
+        used += bool(np.isinf(last[1]) and last[0] <= path.arrival_time)
+        assert _covers(v_exact, v_plain)
+    assert used >= 5 and freed > 0
+
+
+def _covers(a, b):
+    """Whether the union of intervals ``a`` contains every interval of ``b``."""
+    return all(np.any((a[:, 0] <= lo + 1e-12) & (a[:, 1] >= hi - 1e-12)) for lo, hi in b.tolist())
 
 
 @pytest.mark.parametrize("tethered", [False, True])

@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from planner.kernels.batch import batch_forbidden, edge_batch
+from planner.kernels.batch import batch_forbidden, edge_batch, standing_windows
 from planner.kernels.columns import INF, Profiles, Segments, Tables
 from planner.kernels.grouping import group_cuts, grouped_gaps, grouped_merge
 from planner.kernels.ranges import arc_windows, capsule_chord, disc_chord, point_ranges
@@ -59,6 +59,7 @@ __all__ = [
     "point_ranges",
     "separation_forbidden",
     "sight_pieces",
+    "standing_windows",
     "tether_pieces",
     "warm_up",
 ]
@@ -96,8 +97,9 @@ def warm_up() -> float:
     for tethered, sight in ((False, False), (True, False), (True, True)):
         batch_forbidden(
             edges, separation, True, tethered, 1.0, 0.3, f1, segs, np.zeros((2, 1)), sight,
-            sight_obs, INF, f1,
+            sight_obs, np.zeros((1, 6)), INF, f1,
         )  # fmt: skip
+    standing_windows(i1, f1, f1, f2, f2, f1, np.zeros(1, dtype=np.bool_), np.zeros((1, 6)), f1, 0.0)
     tether_pieces(
         f2, f2, f1, prof, np.ones(1), f1, np.zeros(1, dtype=bool), 0.0, segs, tables, f1,
         np.zeros((2, 1)), True,

@@ -114,6 +114,76 @@ def _merged_per_edge(
 
 
 @njit(cache=True)
+def standing_windows(
+    pe: np.ndarray,
+    a0: np.ndarray,
+    a1: np.ndarray,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    lengths: np.ndarray,
+    skip: np.ndarray,
+    standing: np.ndarray,
+    reach: np.ndarray,
+    t_from: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The pieces in range of a tether robot standing still, and when.
+
+    ``standing`` rows are (x, y, from, until, robot, its reach)
+    (:attr:`planner.sipp.SafeIntervalPlanner._standing`): the robot is at
+    (x, y) exactly over [from, until]. A piece (``pe``: its edge, ``a0``,
+    ``a1``: its arc on the edge) with both ends within that reach of it is
+    in range over that window, every point of the piece (a disc is
+    convex). Only where the tether pass's ranges, at the robot's ``reach``
+    (less the arc tables' margin), may miss it: on edges not both of whose
+    ends lie within that reach; and not for the edges ``skip`` marks, nor windows
+    over before ``t_from``. Distances as the checker computes them.
+
+    Returns:
+        (piece of each window (k,), the windows (k, 2) [s]).
+    """
+    n_e, n_s = len(lengths), len(standing)
+    use = np.zeros((n_e, n_s), dtype=np.bool_)
+    for e in range(n_e):
+        if skip[e]:
+            continue
+        ox, oy = origins[e, 0], origins[e, 1]
+        bx, by = ox + lengths[e] * dirs[e, 0], oy + lengths[e] * dirs[e, 1]
+        for j in range(n_s):
+            if standing[j, 3] < t_from:
+                continue
+            px, py = standing[j, 0], standing[j, 1]
+            r_in = reach[int(standing[j, 4])] - 1e-9
+            d_a = math.sqrt((ox - px) * (ox - px) + (oy - py) * (oy - py))
+            d_b = math.sqrt((bx - px) * (bx - px) + (by - py) * (by - py))
+            use[e, j] = max(d_a, d_b) > r_in and min(d_a, d_b) <= standing[j, 5] + lengths[e]
+    count = 0
+    for k in range(len(pe)):
+        for j in range(n_s):
+            if use[pe[k], j]:
+                count += 1
+    out_k = np.empty(count, dtype=np.int64)
+    out = np.empty((count, 2))
+    m = 0
+    for k in range(len(pe)):
+        e = pe[k]
+        ox, oy, ux, uy = origins[e, 0], origins[e, 1], dirs[e, 0], dirs[e, 1]
+        x0, y0 = ox + a0[k] * ux, oy + a0[k] * uy
+        x1, y1 = ox + a1[k] * ux, oy + a1[k] * uy
+        for j in range(n_s):
+            if not use[e, j]:
+                continue
+            px, py = standing[j, 0], standing[j, 1]
+            d0 = math.sqrt((x0 - px) * (x0 - px) + (y0 - py) * (y0 - py))
+            d1 = math.sqrt((x1 - px) * (x1 - px) + (y1 - py) * (y1 - py))
+            if d0 <= standing[j, 5] and d1 <= standing[j, 5]:
+                out_k[m] = k
+                out[m, 0] = standing[j, 2]
+                out[m, 1] = standing[j, 3]
+                m += 1
+    return out_k[:m], out[:m]
+
+
+@njit(cache=True)
 def batch_forbidden(
     edges: tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray, Profiles],
     separation: tuple[
@@ -128,6 +198,7 @@ def batch_forbidden(
     tether_cover: np.ndarray,
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    standing: np.ndarray,
     before: float,
     time_to_go: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -151,8 +222,10 @@ def batch_forbidden(
     obstacles (``sight_obstacles``: a :class:`planner.sight.Sight`'s arrays)
     leave of them seen from each piece's middle (:func:`sight_pieces`), their
     times (the arc tables), and the departures whose piece windows leave
-    them; everything merged per edge. The same numbers as those steps one by one
-    when ``before`` is inf.
+    them, and the windows of tether robots standing still in range of a
+    piece exactly (``standing``: :func:`standing_windows`); everything merged
+    per edge. The same numbers as those steps one by one when ``before`` is
+    inf.
 
     With a finite ``before`` (the search's bound), a departure at τ along edge
     k (motion time d, to a vertex with ``time_to_go`` h) cannot lead to a plan:
@@ -213,6 +286,13 @@ def batch_forbidden(
         inr = arc_windows(t, s, off, first, end, seg_robot[sg], s0 + a_lo, s0 + a_hi, s)
     else:
         inr = np.zeros((0, 2))
+    if len(standing):
+        sk, s_iv = standing_windows(
+            pe, a0, a1, origins, dirs, lengths, skip, standing, reach, t_from
+        )
+        if len(sk):
+            kk = np.concatenate((kk, sk))
+            inr = np.concatenate((inr, s_iv))
     gi, gaps = grouped_gaps(kk, inr, len(pe), 0.0, INF)
     # the separation's intervals, then the tether's of the edges not closed for good
     n_out = len(g_sep)
