@@ -11,7 +11,16 @@ is planned; a plan is written as plan JSON, read back and checked by
 ``verify_plan_json``. What must hold: no traceback, and every plan file passes
 the checker. Exit code 1 otherwise.
 
-    python bench/planfuzz.py [--runs 300] [--seed 0]
+With ``--at-range``, the teams are chains at the end of the range instead:
+3-6 robots on 40 x 30 m with 0-5 obstacles, a range of 3-7 m (binary
+weights, smooth for 3 in 10), connectivity on and a 5 s budget; the goals
+(and half the time the starts, else a row 1 m apart) each placed within the
+range of one placed before, 10 µm to 5 cm short of it (log-uniform). They
+test the exact count of tether robots standing still
+(:attr:`planner.sipp.SafeIntervalPlanner._standing`) and the checker's
+step-by-step certification of links near the range.
+
+    python bench/planfuzz.py [--runs 300] [--seed 0] [--at-range]
 """
 
 from __future__ import annotations
@@ -83,10 +92,60 @@ def team(seed: int) -> dict:
     }
 
 
+def chain_team(seed: int) -> dict | None:
+    """An ``--at-range`` scenario document (may be invalid; None when the chain does not fit)."""
+    rng = np.random.default_rng(seed)
+    n, reach = int(rng.integers(3, 7)), float(rng.uniform(3.0, 7.0))
+    size = np.array([40.0, 30.0])
+
+    def chain(first: np.ndarray) -> list[np.ndarray] | None:
+        pts = [first]
+        for _ in range(n - 1):
+            for _try in range(100):
+                base = pts[int(rng.integers(len(pts)))]
+                ang = rng.uniform(0, 2 * np.pi)
+                p = base + (reach - 10 ** rng.uniform(-5.0, -1.3)) * np.array(
+                    [np.cos(ang), np.sin(ang)]
+                )
+                if (
+                    np.all((p > 1) & (p < size - 1))
+                    and np.min(np.linalg.norm(np.array(pts) - p, axis=1)) > 0.8
+                ):
+                    pts.append(p)
+                    break
+            else:
+                return None
+        return pts
+
+    starts = chain(np.array([rng.uniform(5, 15), rng.uniform(5, 25)]))
+    goals = chain(np.array([rng.uniform(25, 35), rng.uniform(5, 25)]))
+    if starts is None or goals is None:
+        return None
+    if rng.random() < 0.5:  # the starts in a row 1 m apart instead
+        starts = [np.array([3.0 + k, 3.0]) for k in range(n)]
+    return {
+        "name": f"at-range-{seed}",
+        "workspace": {"size": size.tolist()},
+        "random_obstacles": {"count": int(rng.integers(0, 6)), "seed": seed, "spacing": 1.0},
+        "robots": [
+            {"name": f"r{k}", "start": np.round(s, 6).tolist(), "goal": np.round(g, 6).tolist()}
+            for k, (s, g) in enumerate(zip(starts, goals, strict=True))
+        ],
+        "communication": {
+            "range": reach,
+            "weight": "smooth" if rng.random() < 0.3 else "binary",
+        },
+        "planner": {"connectivity": True, "time_budget": 5.0},
+    }
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    ap.add_argument(
+        "--at-range", action="store_true", help="chains of robots at the end of the range"
+    )
     args = ap.parse_args()
     warm_up()
     outcomes: Counter[str] = Counter()
@@ -94,7 +153,11 @@ def main() -> int:
     t_all = time.perf_counter()
     for seed in range(args.seed, args.seed + args.runs):
         try:
-            sc = parse_scenario(team(seed), "planfuzz")
+            doc = chain_team(seed) if args.at_range else team(seed)
+            if doc is None:
+                outcomes["no chain drawn"] += 1
+                continue
+            sc = parse_scenario(doc, "planfuzz")
         except InputError:
             outcomes["input error"] += 1
             continue
@@ -105,6 +168,8 @@ def main() -> int:
             check = verify_plan_json(doc, sc.problem)
             if check.ok:
                 outcomes["plan, file checks"] += 1
+                if args.at_range and not (plan.info.get("relay") or plan.info.get("one_at_a_time")):
+                    outcomes["(of those, by a priority order)"] += 1
                 continue
             outcomes["PLAN FILE FAILS THE CHECK"] += 1
             broken += 1

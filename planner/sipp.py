@@ -31,7 +31,9 @@ certified. For the tether, edges are cut into pieces of at most
 each piece's whole time window, some tether robot is in range of *every*
 point of the piece (within range of both its ends: the lens of two discs,
 intersected exactly with the other robot's segments); the in-range times,
-which must not be optimistic, lose one arc-table step as a distance margin.
+which must not be optimistic, lose one arc-table step as a distance margin,
+except for a tether robot standing still at its start or goal, whose position
+and times are exact (:attr:`SafeIntervalPlanner._standing`, since stop 38).
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ TICK_POPS = 256
 _NO_SIGHT = Sight.build([]).arrays
 #: No tether segments to cover (an untethered search never reads them).
 _NO_COVER = np.zeros((2, 0))
-#: No tether robot standing still counted exactly (:attr:`SafeIntervalPlanner.standing_reach`).
+#: No tether robot standing still counted exactly (:attr:`SafeIntervalPlanner._standing`).
 _NO_STANDING = np.zeros((0, 6))
 #: Kept below the certified reach of a robot standing still, against round-off [m].
 STANDING_SLACK = 1e-9
@@ -429,8 +431,9 @@ class SafeIntervalPlanner:
         """(S, 6) tether robots standing still: x, y, from, until [s], robot, reach [m].
 
         At its start from 0 until it leaves (for good when it never moves), at
-        its final position from its arrival on: there a robot's position is
-        its waypoint exactly (:meth:`planner.timing.TimedPath.position`), at
+        each waypoint it waits at, from its arrival until it leaves, and at its
+        final position from its arrival on: there a robot's position is its
+        waypoint exactly (:meth:`planner.timing.TimedPath.position`), at
         exactly those times, so whatever lies within the range of it less the
         checker's bow, (a + a_j) VERIFY_DT^2 / 8 (a few micrometres:
         :func:`planner.verify.verify_samples` certifies links step by step),
@@ -453,12 +456,16 @@ class SafeIntervalPlanner:
             path = self.traffic.paths[r]
             bow = (self.limits.max_acceleration + float(self.others_amax[r])) * VERIFY_DT**2 / 8
             reach = self.comm_range - bow - STANDING_SLACK
-            first, last = path.waypoints[0], path.waypoints[-1]
+            wp = path.waypoints
             if len(path.profiles) == 0:
-                rows.append((first[0], first[1], 0.0, np.inf, r, reach))
+                rows.append((wp[0, 0], wp[0, 1], 0.0, np.inf, r, reach))
                 continue
-            rows.append((first[0], first[1], 0.0, float(path.departures[0]), r, reach))
-            rows.append((last[0], last[1], path.arrival_time, np.inf, r, reach))
+            # at each waypoint from its arrival (0 at the start) until it leaves
+            # (for good at the last): the waits of zero length add nothing
+            since = np.concatenate([[0.0], path.arrivals])
+            until = np.concatenate([path.departures, [np.inf]])
+            for k in np.flatnonzero(until > since).tolist():
+                rows.append((wp[k, 0], wp[k, 1], float(since[k]), float(until[k]), r, reach))
         return np.array(rows, dtype=float).reshape(-1, 6)
 
     def _standing_near(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -245,8 +245,8 @@ def verify_samples(
             half = (m + 1) // 2
             lo = np.maximum(idx[bad] - half, 0)
             hi = np.minimum(idx[bad] + half, len(t) - 1)
-            spans = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
             if comm.line_of_sight:
+                spans = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
                 fine = np.unique(np.concatenate(spans))
                 lam_fine = _certified_lambda2(pos[fine], dt, allow, problem)
                 first = np.searchsorted(fine, lo)
