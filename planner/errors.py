@@ -67,6 +67,16 @@ class EndpointFailed(PlanningFailed):
     """
 
 
+class LeftTooSoon(PlanningFailed):
+    """A robot's start is in range of the robots before it only while they stand there.
+
+    At t=0 it is within the range of robots planned before it that are still
+    at their starts (counted exactly: :attr:`planner.sipp.SafeIntervalPlanner._standing`),
+    but they leave before it can set off: held at their starts a while longer
+    (:meth:`planner.orders.OrderSearch._held_orders`), they may keep it in range.
+    """
+
+
 class SearchGaveUp(PlanningFailed):
     """A search stopped at its effort limit (not a proof that no plan exists)."""
 

@@ -51,7 +51,7 @@ from planner.connectivity import (
     components,
     lambda2_series,
 )
-from planner.errors import EndpointFailed, PlanningFailed
+from planner.errors import EndpointFailed, LeftTooSoon, PlanningFailed
 from planner.geometry import near_path
 from planner.plan import Plan
 from planner.relay import relay_plan
@@ -103,7 +103,7 @@ class OrderSearch(PlanImprovement):
         self,
         found: list[Plan],
         tried: list[tuple[tuple[str, ...], str]],
-        attempt: Callable[[tuple[str, ...]], None],
+        attempt: Callable[[tuple[str, ...]], PlanningFailed | None],
         room: Callable[[], bool],
     ) -> None:
         """Delay-directed order repair: move the most delayed robots up the order.
@@ -365,7 +365,7 @@ class OrderSearch(PlanImprovement):
     def _held_orders(
         self,
         failures: list[tuple[tuple[str, ...], PlanningFailed]],
-        attempt: Callable[..., None],
+        attempt: Callable[..., PlanningFailed | None],
         room: Callable[[], bool],
         found: list[Plan],
     ) -> None:
@@ -381,6 +381,10 @@ class OrderSearch(PlanImprovement):
         teams with no working order among all 120 (seeds 27, 55, 56, 60, 61, 96,
         99): with the first 6 heuristic orders held this way, 60, 96 and 99
         plan; ``auto`` with a 30 s budget plans 96 and 99 (in 9.8 s and 26 s).
+        When a held order fails at a later robot Y whose start the robots
+        before it leave too soon (:class:`planner.errors.LeftTooSoon`: starts
+        in range of a hub robot's start only, counted exactly), the robots
+        before Y are held too, and so on (since stop 38).
         """
         # a robot that cannot stand at its start or goal fails whatever the timing
         failures = [(o, e) for o, e in failures if not isinstance(e, EndpointFailed)]
@@ -392,11 +396,21 @@ class OrderSearch(PlanImprovement):
             arrivals = self.solo_plan(self.problem.robot(name)).motion.arrivals
             times = sorted({2.0 * float(arrivals[-1]), *arrivals.tolist()}, reverse=True)
             for t_hold in times:
-                if not room():
-                    return
-                attempt(order, {n: t_hold for n in order[:k]})
-                if found:
-                    return
+                held = k
+                while True:
+                    if not room():
+                        return
+                    err2 = attempt(order, {n: t_hold for n in order[:held]})
+                    if found:
+                        return
+                    # a later robot whose start the robots before it leave too soon:
+                    # hold those too (a start in range of a hub's start only)
+                    if not isinstance(err2, LeftTooSoon) or err2.robot not in order:
+                        break
+                    nxt = order.index(err2.robot)
+                    if nxt <= held:
+                        break
+                    held = nxt
 
     def candidate_orders(self, connectivity: bool | None = None) -> list[tuple[str, ...]]:
         """Heuristic orders, best first, without duplicates.
@@ -644,13 +658,16 @@ class OrderSearch(PlanImprovement):
                 last_error = err
             reserve = CHECK_RESERVE * (time.perf_counter() - t_c)
 
-        def attempt(o: tuple[str, ...], release: dict[str, float] | None = None) -> None:
+        def attempt(
+            o: tuple[str, ...], release: dict[str, float] | None = None
+        ) -> PlanningFailed | None:
             nonlocal last_error
             t_a = time.perf_counter()
             bound = min((self.score(p) for p in found), default=None)
             # once there is a plan, the budget ends every further order
             deadline = end() if found else None
             held = ""
+            failure: PlanningFailed | None = None
             if release:
                 held = f" (robots {', '.join(release)} held at their starts until "
                 held += f"{max(release.values()):.2f} s)"
@@ -668,7 +685,7 @@ class OrderSearch(PlanImprovement):
                 tried.append((o, "ok" + held))
             except PlanningFailed as err:
                 tried.append((o, f"failed{held}: {err}"))
-                last_error = err
+                last_error = failure = err
                 if not release:
                     failures.append((o, err))
             spent.append(time.perf_counter() - t_a)
@@ -678,6 +695,7 @@ class OrderSearch(PlanImprovement):
                 plain[o] = spent[-1]
             if found and checked is None and mode == "auto" and not exhaustive:
                 certify(found[-1])
+            return failure
 
         def end() -> float:
             """When the search ends (``time.perf_counter()``), the final check's time kept."""

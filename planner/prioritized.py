@@ -57,6 +57,7 @@ import scipy.sparse as sp
 
 from planner.errors import (
     EndpointFailed,
+    LeftTooSoon,
     OutOfTime,
     PlanningFailed,
     SearchGaveUp,
@@ -780,13 +781,11 @@ class PrioritizedPlanner(OrderSearch):
         if found is None:
             assert failure is not None
             # the failure at its start or goal is kept as such (no hold changes it)
-            cls = (
-                EndpointFailed
-                if isinstance(failure, EndpointFailed)
-                else SearchGaveUp
-                if capped
-                else PlanningFailed
-            )
+            cls: type[PlanningFailed] = PlanningFailed
+            if isinstance(failure, (EndpointFailed, LeftTooSoon)):
+                cls = type(failure)
+            elif capped:
+                cls = SearchGaveUp
             raise cls(name, failure.reason, [n for n in planned])
         return found, evaluations
 

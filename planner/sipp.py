@@ -47,7 +47,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 
 from planner import kernels, search_loop
-from planner.errors import EndpointFailed, OutOfTime, PlanningFailed, SearchGaveUp
+from planner.errors import EndpointFailed, LeftTooSoon, OutOfTime, PlanningFailed, SearchGaveUp
 from planner.intervals import (
     complement,
     grouped_gaps,
@@ -468,6 +468,27 @@ class SafeIntervalPlanner:
                 rows.append((wp[k, 0], wp[k, 1], float(since[k]), float(until[k]), r, reach))
         return np.array(rows, dtype=float).reshape(-1, 6)
 
+    def _start_kept_by_standing(self, start: int) -> float | None:
+        """When the last tether robot keeping the start in range leaves its own start.
+
+        The tether robots whose starts lie within their exact reach
+        (:attr:`_standing`) of the robot's start keep it in range while they
+        stand there; None when there are none (the start is out of range
+        whatever their timing).
+        """
+        rows = self._standing
+        if not len(rows):
+            return None
+        leaves = [
+            float(path.departures[0])
+            for r, path in enumerate(self.traffic.paths)
+            if self.tether[r]
+            and len(path.profiles)
+            and np.linalg.norm(path.waypoints[0] - self.graph.points[start])
+            <= float(rows[rows[:, 4] == r, 5].max(initial=-np.inf))
+        ]
+        return max(leaves) if leaves else None
+
     def _standing_near(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The points in range of a robot standing still (:attr:`_standing`), and when.
 
@@ -795,6 +816,16 @@ class SafeIntervalPlanner:
         """
         start_iv = self.vertex_intervals(start)
         if len(start_iv) == 0 or start_iv[0, 0] > 0.0:
+            leaves = self._start_kept_by_standing(start)
+            if leaves is not None:
+                # not its position but the timing: held at their starts, the robots
+                # before it would keep it in range (planner.orders' held orders)
+                raise LeftTooSoon(
+                    self.robot,
+                    "at t=0 its start is in communication range of robots planned before "
+                    "it only while they stand at their starts, and the last of them "
+                    f"leaves at {leaves:.3f} s: it could set off if they waited there",
+                )
             raise EndpointFailed(self.robot, self._why_start_unsafe(start))
         if start_iv[0, 1] < release:
             raise PlanningFailed(

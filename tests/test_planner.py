@@ -1587,6 +1587,43 @@ def test_goals_just_inside_the_range_plan_with_a_priority_order():
         PrioritizedPlanner(sc.problem, sc.name).plan()
 
 
+def test_starts_in_range_of_a_hub_start_only_plan_with_the_hub_held():
+    """bench/planfuzz.py --at-range seed 189: three starts 13 µm, 16 µm and 2.4 cm inside
+    the range of r0's start and of no other (smooth weights). Whichever robot goes
+    first, a robot planned after it is in range at t=0 only while the robots before it
+    stand at their starts (counted exactly since stop 38), and they leave at once:
+    the failure says so (LeftTooSoon, not a failure of the start's position), the
+    held orders hold them there, and hold the robots before each later robot that
+    fails the same way; a held order plans and passes the checker. Before, every
+    order failed at the start, and no held order was tried for it."""
+    from mrpp_mj.scenario import parse_scenario
+    from planner.errors import LeftTooSoon
+
+    doc = {
+        "name": "at-range-189",
+        "workspace": {"size": [40.0, 30.0]},
+        "random_obstacles": {"count": 5, "seed": 189, "spacing": 1.0},
+        "robots": [
+            {"name": "r0", "start": [9.604508, 21.545334], "goal": [29.777282, 19.221385]},
+            {"name": "r1", "start": [11.862631, 24.300792], "goal": [27.619581, 22.056165]},
+            {"name": "r2", "start": [10.902089, 24.863154], "goal": [33.117327, 20.455912]},
+            {"name": "r3", "start": [6.766394, 23.65795], "goal": [36.550644, 19.505512]},
+        ],
+        "communication": {"range": 3.5625500147052165, "weight": "smooth"},
+        "planner": {"connectivity": True, "time_budget": 5.0},
+    }
+    sc = parse_scenario(doc, "test")
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    with pytest.raises(LeftTooSoon, match="only while they stand at their starts"):
+        pl.plan_order(("r0", "r1", "r2", "r3"), True)
+    plan = pl.plan_order(("r0", "r1", "r2", "r3"), True, release={"r0": 5.0})
+    _check(plan)
+    plan = PrioritizedPlanner(sc.problem, sc.name).plan()
+    _check(plan)
+    ok = [t["result"] for t in plan.info["orders_tried"] if t["result"].startswith("ok")]
+    assert ok and "held at their starts" in ok[0]
+
+
 def test_a_failure_after_the_same_motions_is_not_searched_again():
     """A robot's plan is cached by the motions before it and the later starts it
     protects, and a failure stands for any superset of those starts. In this
