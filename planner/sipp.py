@@ -32,8 +32,9 @@ each piece's whole time window, some tether robot is in range of *every*
 point of the piece (within range of both its ends: the lens of two discs,
 intersected exactly with the other robot's segments); the in-range times,
 which must not be optimistic, lose one arc-table step as a distance margin,
-except for a tether robot standing still at its start or goal, whose position
-and times are exact (:attr:`SafeIntervalPlanner._standing`, since stop 38).
+except for a tether robot standing still at a waypoint (its start, a wait, its
+goal), whose position and times there are exact
+(:attr:`SafeIntervalPlanner._standing`, since stop 38).
 """
 
 from __future__ import annotations
@@ -312,10 +313,10 @@ class SafeIntervalPlanner:
             (a_i + a_j) * VERIFY_DT^2 / 8 between samples); without them, or with
             a headway, the margin is the speed allowance above.
         exact_standing: with a tether and no line of sight, count a tether robot
-            standing at its start (until it leaves) or at its final position
-            (from its arrival) in range exactly, with no arc-table margin: those
-            positions and times are exact (:attr:`_standing`). Needs
-            ``others_amax``.
+            standing at a waypoint (its start until it leaves, a wait, its final
+            position from its arrival) in range exactly, with no arc-table
+            margin: those positions and times are exact (:attr:`_standing`).
+            Needs ``others_amax``.
         delay_tolerance: a plan is accepted once its delay is within this fraction
             of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
             arrival).
@@ -454,8 +455,7 @@ class SafeIntervalPlanner:
         rows: list[tuple[float, ...]] = []
         for r in np.flatnonzero(self.tether).tolist():
             path = self.traffic.paths[r]
-            bow = (self.limits.max_acceleration + float(self.others_amax[r])) * VERIFY_DT**2 / 8
-            reach = self.comm_range - bow - STANDING_SLACK
+            reach = self._exact_reach(r)
             wp = path.waypoints
             if len(path.profiles) == 0:
                 rows.append((wp[0, 0], wp[0, 1], 0.0, np.inf, r, reach))
@@ -468,24 +468,33 @@ class SafeIntervalPlanner:
                 rows.append((wp[k, 0], wp[k, 1], float(since[k]), float(until[k]), r, reach))
         return np.array(rows, dtype=float).reshape(-1, 6)
 
+    def _exact_reach(self, r: int) -> float:
+        """The range of tether robot ``r`` standing still, less the checker's bow [m].
+
+        (a + a_r) VERIFY_DT^2 / 8, and :data:`STANDING_SLACK` against round-off.
+        """
+        assert self.others_amax is not None
+        bow = (self.limits.max_acceleration + float(self.others_amax[r])) * VERIFY_DT**2 / 8
+        return self.comm_range - bow - STANDING_SLACK
+
     def _start_kept_by_standing(self, start: int) -> float | None:
         """When the last tether robot keeping the start in range leaves its own start.
 
         The tether robots whose starts lie within their exact reach
-        (:attr:`_standing`) of the robot's start keep it in range while they
-        stand there; None when there are none (the start is out of range
-        whatever their timing).
+        (:meth:`_exact_reach`) of the robot's start keep it in range while they
+        stand there; None when there are none, or robots standing still are
+        not counted exactly (:attr:`_standing`): the start is then out of
+        range whatever their timing.
         """
-        rows = self._standing
-        if not len(rows):
+        if not len(self._standing):
             return None
+        here = self.graph.points[start]
         leaves = [
             float(path.departures[0])
             for r, path in enumerate(self.traffic.paths)
             if self.tether[r]
             and len(path.profiles)
-            and np.linalg.norm(path.waypoints[0] - self.graph.points[start])
-            <= float(rows[rows[:, 4] == r, 5].max(initial=-np.inf))
+            and np.linalg.norm(path.waypoints[0] - here) <= self._exact_reach(r)
         ]
         return max(leaves) if leaves else None
 

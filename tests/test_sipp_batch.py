@@ -279,8 +279,8 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
 
 
 def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composition():
-    """Tether robots standing still (at the start until they leave, at the end from
-    their arrival) are in range exactly, up to the checker's bow short of the range:
+    """Tether robots standing still (at the start until they leave, at a wait, at the
+    end from their arrival) are in range exactly, up to the checker's bow short of the range:
     with the range set so that a vertex lies in the band the arc tables' margin leaves
     out (between the range less that margin and the range), the compiled pass gives
     the numbers of the step-by-step composition, and allows departures there that
