@@ -59,3 +59,19 @@ def untethered_team():
     """Fuzz seed 289: 5 robots with line of sight whose only link to r5 at the start
     (from r1) grazes an obstacle within the planner's margin: no order keeps a tether."""
     return sight_team(289, "fuzz-289", time_budget=30.0, headway=0.4)
+
+
+def at_range_team(gap):
+    """Three robots in a row whose goals spread out to ``gap`` apart, range 6 m (a document)."""
+    return {
+        "name": "at-range",
+        "workspace": {"size": [30.0, 12.0]},
+        "obstacles": [[[12.0, 2.0], [15.0, 2.0], [15.0, 5.0], [12.0, 5.0]]],
+        "robots": [
+            {"name": "r1", "start": [2.0, 8.0], "goal": [20.0, 8.0]},
+            {"name": "r2", "start": [4.0, 8.0], "goal": [20.0 + gap, 8.0]},
+            {"name": "r3", "start": [6.0, 8.0], "goal": [20.0 - gap, 8.0]},
+        ],
+        "communication": {"range": 6.0},
+        "planner": {"connectivity": True, "time_budget": 5.0},
+    }

@@ -1556,22 +1556,10 @@ def test_goals_just_inside_the_range_plan_with_a_priority_order():
     (at the range) they still do not, and the planner says by how much."""
     from mrpp_mj.scenario import parse_scenario
 
+    from .conftest import at_range_team
+
     def team(far):
-        return parse_scenario(
-            {
-                "name": "at-range",
-                "workspace": {"size": [30.0, 12.0]},
-                "obstacles": [[[12.0, 2.0], [15.0, 2.0], [15.0, 5.0], [12.0, 5.0]]],
-                "robots": [
-                    {"name": "r1", "start": [2.0, 8.0], "goal": [20.0, 8.0]},
-                    {"name": "r2", "start": [4.0, 8.0], "goal": [20.0 + far, 8.0]},
-                    {"name": "r3", "start": [6.0, 8.0], "goal": [20.0 - far, 8.0]},
-                ],
-                "communication": {"range": 6.0},
-                "planner": {"connectivity": True, "time_budget": 5.0},
-            },
-            "test",
-        )
+        return parse_scenario(at_range_team(far), "test")
 
     sc = team(5.99)
     pl = PrioritizedPlanner(sc.problem, sc.name)

@@ -16,7 +16,7 @@ from planner.errors import PlanningFailed
 from planner.prioritized import PrioritizedPlanner
 from planner.verify import verify_plan
 
-from .conftest import sight_team
+from .conftest import at_range_team, sight_team
 
 
 def _sight_team(seed, budget=10.0):
@@ -306,21 +306,7 @@ def test_relay_moves_depart_in_turn_as_soon_as_the_team_keeps_its_conditions(mon
 
 def _at_range(gap):
     """Three robots in a row whose goals spread out to ``gap`` apart, range 6 m."""
-    return parse_scenario(
-        {
-            "name": "at-range",
-            "workspace": {"size": [30.0, 12.0]},
-            "obstacles": [[[12.0, 2.0], [15.0, 2.0], [15.0, 5.0], [12.0, 5.0]]],
-            "robots": [
-                {"name": "r1", "start": [2.0, 8.0], "goal": [20.0, 8.0]},
-                {"name": "r2", "start": [4.0, 8.0], "goal": [20.0 + gap, 8.0]},
-                {"name": "r3", "start": [6.0, 8.0], "goal": [20.0 - gap, 8.0]},
-            ],
-            "communication": {"range": 6.0},
-            "planner": {"connectivity": True, "time_budget": 5.0},
-        },
-        "test",
-    )
+    return parse_scenario(at_range_team(gap), "test")
 
 
 def test_relay_moves_stop_part_of_the_way_along_an_edge_when_vertices_are_too_far_apart():
