@@ -216,15 +216,9 @@ def _relay(
         """
         got = rows.get((j, m, vm))
         if got is None:
-            q = pos[m][vm]
-            d = np.linalg.norm(pos[j] - q, axis=1) + margins.standing
-            got = link_weights(d, comm.range, comm.weight, comm.smooth_from)
-            if margins.grown_standing is not None:
-                live = np.flatnonzero(got > 0)
-                if len(live):
-                    pairs = np.stack([pos[j][live], np.repeat(q[None], len(live), 0)], axis=1)
-                    got[live[links_blocked(pairs, margins.grown_standing)[:, 0, 1]]] = 0.0
-            rows[(j, m, vm)] = got
+            got = rows[(j, m, vm)] = _pair_weights(
+                pos[j], pos[m][vm], comm, margins.standing, margins.grown_standing
+            )
         return got
 
     def link(j: int, vj: int, m: int, vm: int) -> float:
@@ -272,15 +266,7 @@ def _relay(
                 continue
             path = a_pt + (part / (k - 1))[:, None] * (b_pt - a_pt)
             # the moving robot's links as if ``margin`` longer, past obstacles grown by it
-            d = np.linalg.norm(path[:, None, :] - pts[None, :, :], axis=-1) + margin
-            wi = link_weights(d, comm.range, comm.weight, comm.smooth_from)  # (., n - 1)
-            if grown is not None:
-                live = wi > 0
-                if live.any():
-                    si, sj = np.nonzero(live)
-                    pairs = np.stack([path[si], pts[sj]], axis=1)  # (P, 2, 2)
-                    hid = links_blocked(pairs, grown)[:, 0, 1]
-                    wi[si[hid], sj[hid]] = 0.0
+            wi = _pair_weights(path[:, None, :], pts[None, :, :], comm, margin, grown)
             w = np.repeat(base[None], len(part), axis=0)
             w[:, i, others] = wi
             w[:, others, i] = wi
@@ -512,6 +498,30 @@ def _weights(
         w = np.where(links_blocked(pos, grown), 0.0, w)
     n = pos.shape[-2]
     w[..., np.arange(n), np.arange(n)] = 0.0
+    return w
+
+
+def _pair_weights(
+    a: np.ndarray,
+    b: np.ndarray,
+    comm: CommunicationSpec,
+    extra: float,
+    grown: list[np.ndarray] | None,
+) -> np.ndarray:
+    """(...) weights of the links between points ``a`` and ``b`` (broadcast, (..., 2)).
+
+    Each counted ``extra`` longer and, with line of sight, carrying nothing unless
+    it passes the ``grown`` obstacles (tested only where it carries weight).
+    """
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    d = np.linalg.norm(a - b, axis=-1) + extra
+    w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+    if grown is not None:
+        live = np.nonzero(w > 0)
+        if len(live[0]):
+            pairs = np.stack([a[live], b[live]], axis=1)  # (P, 2, 2)
+            hid = links_blocked(pairs, grown)[:, 0, 1]
+            w[tuple(ix[hid] for ix in live)] = 0.0
     return w
 
 
