@@ -18,9 +18,13 @@ weights, smooth for 3 in 10), connectivity on and a 5 s budget; the goals
 range of one placed before, 10 µm to 5 cm short of it (log-uniform). They
 test the exact count of tether robots standing still
 (:attr:`planner.sipp.SafeIntervalPlanner._standing`) and the checker's
-step-by-step certification of links near the range.
+step-by-step certification of links near the range. With ``--sight`` too,
+line of sight is on, and a square pillar (0.6 m) stands beside the middle of
+each of up to two goal links, its corner 10 µm to 5 cm off the link
+(log-uniform): links between robots standing still that pass just clear of
+an obstacle.
 
-    python bench/planfuzz.py [--runs 300] [--seed 0] [--at-range]
+    python bench/planfuzz.py [--runs 300] [--seed 0] [--at-range [--sight]]
 """
 
 from __future__ import annotations
@@ -92,25 +96,31 @@ def team(seed: int) -> dict:
     }
 
 
-def chain_team(seed: int) -> dict | None:
-    """An ``--at-range`` scenario document (may be invalid; None when the chain does not fit)."""
+def chain_team(seed: int, sight: bool = False) -> dict | None:
+    """An ``--at-range`` scenario document (may be invalid; None when the chain does not fit).
+
+    ``sight``: line of sight on, and pillars beside goal links (``--sight``).
+    """
     rng = np.random.default_rng(seed)
     n, reach = int(rng.integers(3, 7)), float(rng.uniform(3.0, 7.0))
     size = np.array([40.0, 30.0])
+    links: list[tuple[int, int]] = []  # of the last chain drawn: (earlier point, new point)
 
     def chain(first: np.ndarray) -> list[np.ndarray] | None:
         pts = [first]
+        links.clear()
         for _ in range(n - 1):
             for _try in range(100):
-                base = pts[int(rng.integers(len(pts)))]
+                k = int(rng.integers(len(pts)))
                 ang = rng.uniform(0, 2 * np.pi)
-                p = base + (reach - 10 ** rng.uniform(-5.0, -1.3)) * np.array(
+                p = pts[k] + (reach - 10 ** rng.uniform(-5.0, -1.3)) * np.array(
                     [np.cos(ang), np.sin(ang)]
                 )
                 if (
                     np.all((p > 1) & (p < size - 1))
                     and np.min(np.linalg.norm(np.array(pts) - p, axis=1)) > 0.8
                 ):
+                    links.append((k, len(pts)))
                     pts.append(p)
                     break
             else:
@@ -123,9 +133,19 @@ def chain_team(seed: int) -> dict | None:
         return None
     if rng.random() < 0.5:  # the starts in a row 1 m apart instead
         starts = [np.array([3.0 + k, 3.0]) for k in range(n)]
+    pillars = []
+    if sight:
+        for i, j in links[:2]:
+            a, b = goals[i], goals[j]
+            u = (b - a) / np.linalg.norm(b - a)
+            side = np.array([-u[1], u[0]]) * (1.0 if rng.random() < 0.5 else -1.0)
+            corner = (a + b) / 2 + side * 10 ** rng.uniform(-5.0, -1.3)
+            square = [corner, corner + 0.6 * u, corner + 0.6 * (u + side), corner + 0.6 * side]
+            pillars.append(np.round(square, 9).tolist())
     return {
         "name": f"at-range-{seed}",
         "workspace": {"size": size.tolist()},
+        "obstacles": pillars,
         "random_obstacles": {"count": int(rng.integers(0, 6)), "seed": seed, "spacing": 1.0},
         "robots": [
             {"name": f"r{k}", "start": np.round(s, 6).tolist(), "goal": np.round(g, 6).tolist()}
@@ -134,6 +154,7 @@ def chain_team(seed: int) -> dict | None:
         "communication": {
             "range": reach,
             "weight": "smooth" if rng.random() < 0.3 else "binary",
+            "line_of_sight": sight,
         },
         "planner": {"connectivity": True, "time_budget": 5.0},
     }
@@ -146,6 +167,11 @@ def main() -> int:
     ap.add_argument(
         "--at-range", action="store_true", help="chains of robots at the end of the range"
     )
+    ap.add_argument(
+        "--sight",
+        action="store_true",
+        help="with --at-range: line of sight, and pillars just clear of goal links",
+    )
     args = ap.parse_args()
     warm_up()
     outcomes: Counter[str] = Counter()
@@ -153,7 +179,7 @@ def main() -> int:
     t_all = time.perf_counter()
     for seed in range(args.seed, args.seed + args.runs):
         try:
-            doc = chain_team(seed) if args.at_range else team(seed)
+            doc = chain_team(seed, args.sight) if args.at_range else team(seed)
             if doc is None:
                 outcomes["no chain drawn"] += 1
                 continue

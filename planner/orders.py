@@ -312,10 +312,10 @@ class OrderSearch(PlanImprovement):
             ]
             why = ""
             if lost:
-                margin = self._sight()[1].margin  # type: ignore[union-attr]
+                margin = self._exact_sight().margin  # type: ignore[union-attr]
                 why = (
                     f"; the line of sight of {', '.join(lost[:4])} passes within the "
-                    f"planner's {margin:.3f} m margin of an obstacle"
+                    f"checker's {margin * 1e6:.1f} µm allowance of an obstacle"
                 )
             raise PlanningFailed(
                 None,

@@ -70,7 +70,7 @@ from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.rounds import COARSE_DT
 from planner.search import GraphPath, dijkstra
 from planner.sight import Sight, links_blocked
-from planner.sipp import EdgeProfiles, SafeIntervalPlanner, sight_model
+from planner.sipp import EdgeProfiles, SafeIntervalPlanner, exact_sight_margin, sight_model
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
 from planner.verify import verify_plan
@@ -182,6 +182,7 @@ class PrioritizedPlanner(OrderSearch):
         list[tuple[frozenset[str] | None, PlanningFailed]],
     ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
+    _sight_exact: Sight | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
         default_factory=dict, repr=False
@@ -379,22 +380,40 @@ class PrioritizedPlanner(OrderSearch):
             self._sight_model = sight_model(list(prob.world.obstacles), vmax)
         return self._sight_model
 
+    def _exact_sight(self) -> Sight | None:
+        """Obstacles blocking links between robots standing still, with line of sight.
+
+        Grown by :func:`planner.sipp.exact_sight_margin` (a few micrometres):
+        the searches count a tether robot standing still exactly
+        (:attr:`planner.sipp.SafeIntervalPlanner._standing`).
+        """
+        prob = self.problem
+        if not prob.communication.line_of_sight:
+            return None
+        if self._sight_exact is None:
+            amax = max(r.limits.max_acceleration for r in prob.robots)
+            self._sight_exact = Sight.build(list(prob.world.obstacles), exact_sight_margin(amax))
+        return self._sight_exact
+
     def tether_links(self, points: np.ndarray) -> np.ndarray:
         """(N, N) links a tether may count on between robots standing at ``points``.
 
-        Within the range and, with line of sight, clear of the obstacles grown by
-        the searches' margin (:func:`planner.sipp.sight_model`): a link that
-        grazes an obstacle is in the scenario's communication graph
-        (:func:`planner.connectivity.communication_links`) but no tether. The
-        searches also keep a margin of at most 2 vmax ``TABLE_DT`` off the range,
-        which depends on the motions, so it is not counted here.
+        Within the range and, with line of sight, clear of the obstacles grown
+        by the few micrometres the checker allows for between its samples
+        (:meth:`_exact_sight`; since stop 39, the searches' 0.02 m margin
+        before): a link that grazes an obstacle is in the scenario's
+        communication graph (:func:`planner.connectivity.communication_links`)
+        but no tether. The searches also take the checker's bow, a few
+        micrometres, off the range of robots standing still
+        (:meth:`planner.sipp.SafeIntervalPlanner._exact_reach`), which depends
+        on the accelerations, so it is not counted here.
         """
         prob = self.problem
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         linked = np.linalg.norm(p[:, None] - p[None], axis=-1) <= prob.communication.range
-        _, standing = self._sight()
-        if standing is not None:
-            linked &= ~links_blocked(p, standing.polygons())
+        exact = self._exact_sight()
+        if exact is not None:
+            linked &= ~links_blocked(p, exact.polygons())
         return linked
 
     def shortest_path(self, robot: RobotSpec) -> GraphPath:
@@ -736,6 +755,7 @@ class PrioritizedPlanner(OrderSearch):
                 prob.settings.headway,
                 sight=sight,
                 sight_standing=sight_standing,
+                sight_exact=self._exact_sight() if conn else None,
                 others_vmax=np.array([o.limits.max_velocity for o in others]),
                 others_amax=np.array([o.limits.max_acceleration for o in others]),
                 exact_standing=True,

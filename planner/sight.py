@@ -6,6 +6,9 @@ obstacle's interior (DESIGN.md). Two tools:
 * :func:`links_blocked`: which links of stacked configurations are blocked
   (separating-axis test of every centre–centre segment against every
   obstacle, vectorised), for λ₂ of plans and for the checker;
+* :func:`link_clearance`: how far each link passes from the obstacles (the
+  checker's step-by-step certification of links at rest or slow, whose end
+  points move by micrometres between samples);
 * :class:`Sight`: the obstacles as padded arrays for the planner's tether,
   which asks for the part of another robot's segment hidden from a point by
   an obstacle (:func:`planner.kernels.sight_pieces`). The *shadow* of a convex
@@ -66,6 +69,58 @@ def links_blocked(positions: np.ndarray, obstacles: Sequence[np.ndarray]) -> np.
     out[..., iu[0], iu[1]] = hit
     out[..., iu[1], iu[0]] = hit
     return out
+
+
+def link_clearance(
+    positions: np.ndarray, obstacles: Sequence[np.ndarray], upto: float
+) -> np.ndarray:
+    """(..., N, N) distance from the segment between two robots to the nearest obstacle [m].
+
+    0 where the segment crosses an obstacle's interior or touches one; inf
+    where no obstacle comes within ``upto`` of it (the distance is exact below
+    ``upto``, and at least ``upto`` where it says more). The distance between a
+    segment and a convex polygon that it does not cross is reached at an end
+    point of one of them: an end of the segment against the polygon's edges,
+    or a vertex against the segment. The diagonal is inf.
+    """
+    p = np.asarray(positions, dtype=float)
+    n = p.shape[-2]
+    out = np.full(p.shape[:-1] + (n,), np.inf)
+    if not len(obstacles) or n < 2:
+        return out
+    iu = np.triu_indices(n, 1)
+    a, b = p[..., iu[0], :], p[..., iu[1], :]  # (..., P, 2)
+    seg_lo, seg_hi = np.minimum(a, b), np.maximum(a, b)
+    best = np.full(a.shape[:-1], np.inf)
+    blocked = links_blocked(p, obstacles)[..., iu[0], iu[1]]
+    for poly in obstacles:
+        v = np.asarray(poly, dtype=float)
+        lo, hi = v.min(axis=0) - upto, v.max(axis=0) + upto
+        near = ~((seg_hi < lo).any(axis=-1) | (seg_lo > hi).any(axis=-1))
+        if not near.any():
+            continue
+        an, bn = a[near], b[near]  # (K, 2)
+        w = np.roll(v, -1, axis=0)
+        d = np.minimum(
+            np.minimum(_point_segment(an[:, None], v[None], w[None]),
+                       _point_segment(bn[:, None], v[None], w[None])),
+            _point_segment(v[None], an[:, None], bn[:, None]),
+        ).min(axis=-1)  # fmt: skip
+        best[near] = np.minimum(best[near], d)
+    best = np.where(blocked, 0.0, best)
+    best = np.where(best < upto, best, np.inf)
+    out[..., iu[0], iu[1]] = best
+    out[..., iu[1], iu[0]] = best
+    return out
+
+
+def _point_segment(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``x`` to segments ``a``-``b`` (broadcast, (..., 2))."""
+    d = b - a
+    dd = np.einsum("...i,...i->...", d, d)
+    u = np.einsum("...i,...i->...", x - a, d) / np.where(dd > 0, dd, 1.0)
+    q = a + np.clip(u, 0.0, 1.0)[..., None] * d
+    return np.hypot(x[..., 0] - q[..., 0], x[..., 1] - q[..., 1])
 
 
 @dataclass(frozen=True)

@@ -304,6 +304,10 @@ class SafeIntervalPlanner:
             then needs range and line of sight.
         sight_standing: the same for a robot standing at a vertex (inflated
             for the other robots' motion only); ``sight`` if not given.
+        sight_exact: the same for a robot standing at a vertex and a tether
+            robot standing still (:attr:`_standing`; inflated by
+            :func:`exact_sight_margin`, a few micrometres); with line of sight,
+            robots standing still are counted exactly only when it is given.
         others_vmax: (R,) speed limits of the traffic robots [m/s], for the
             certification margin with a headway (the checker's braking room
             allows for (v_i + v_j) * VERIFY_DT / 2 of motion between samples);
@@ -312,11 +316,11 @@ class SafeIntervalPlanner:
             the certification margin (the independent checker subtracts the bow
             (a_i + a_j) * VERIFY_DT^2 / 8 between samples); without them, or with
             a headway, the margin is the speed allowance above.
-        exact_standing: with a tether and no line of sight, count a tether robot
-            standing at a waypoint (its start until it leaves, a wait, its final
-            position from its arrival) in range exactly, with no arc-table
-            margin: those positions and times are exact (:attr:`_standing`).
-            Needs ``others_amax``.
+        exact_standing: with a tether, count a tether robot standing at a
+            waypoint (its start until it leaves, a wait, its final position from
+            its arrival) in range exactly, with no arc-table margin: those
+            positions and times are exact (:attr:`_standing`). Needs
+            ``others_amax``, and with line of sight ``sight_exact``.
         delay_tolerance: a plan is accepted once its delay is within this fraction
             of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
             arrival).
@@ -340,6 +344,7 @@ class SafeIntervalPlanner:
     headway: float = 0.0
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
+    sight_exact: Sight | None = field(default=None, repr=False)
     others_vmax: np.ndarray | None = None
     others_amax: np.ndarray | None = None
     delay_tolerance: float = DELAY_TOLERANCE
@@ -441,14 +446,17 @@ class SafeIntervalPlanner:
         is in range, with no arc-table margin (the in-range times elsewhere
         come from arc tables, one step wide, hence the margin on the range:
         :attr:`_reach`). Goals placed just inside the range of each other
-        then connect. None without :attr:`exact_standing`, a tether or
-        ``others_amax``, or with line of sight (the sight model keeps its own
-        margin).
+        then connect. With line of sight (since stop 39), a vertex also needs
+        its link to the robot clear of :attr:`sight_exact` (the obstacles
+        grown by a few micrometres), and a piece of an edge its link from
+        the piece's middle clear of :attr:`sight`, as for robots on the move.
+        None without :attr:`exact_standing`, a tether or ``others_amax``, or
+        with line of sight but no :attr:`sight_exact`.
         """
         if (
             not self.exact_standing
             or not self._tethered
-            or self.sight is not None
+            or (self.sight is not None and self.sight_exact is None)
             or self.others_amax is None
         ):
             return _NO_STANDING
@@ -495,8 +503,31 @@ class SafeIntervalPlanner:
             if self.tether[r]
             and len(path.profiles)
             and np.linalg.norm(path.waypoints[0] - here) <= self._exact_reach(r)
+            and self._seen_exactly(here[None], path.waypoints[:1]).all()
         ]
         return max(leaves) if leaves else None
+
+    def _seen_exactly(
+        self, pts: np.ndarray, at: np.ndarray, sight: Sight | None = None
+    ) -> np.ndarray:
+        """(k,) whether the links from ``pts`` to ``at`` (k, 2 each) clear ``sight``.
+
+        ``sight``: :attr:`sight_exact` if not given. All True without line of sight.
+        """
+        if self.sight is None or not len(pts):
+            return np.ones(len(pts), dtype=bool)
+        sight = sight or self.sight_exact
+        assert sight is not None
+        z = np.zeros(len(pts))
+        unit = np.tile([1.0, 0.0], (len(pts), 1))
+        vis, _, _ = kernels.sight_pieces(
+            np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(at, dtype=float), unit,
+            z, z, z, sight.vertices, sight.count, sight.normals, sight.centroid, sight.box,
+            sight.radius,
+        )  # fmt: skip
+        out = np.zeros(len(pts), dtype=bool)
+        out[vis] = True
+        return out
 
     def _standing_near(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The points in range of a robot standing still (:attr:`_standing`), and when.
@@ -514,7 +545,8 @@ class SafeIntervalPlanner:
         d = np.linalg.norm(pts[:, None, :] - rows[None, :, :2], axis=-1)
         reach = self._reach[rows[:, 4].astype(np.int64)]
         i, k = np.nonzero((d <= rows[:, 5]) & (d >= reach - 1e-9))
-        return i.astype(np.int64), rows[k, 2:4]
+        seen = self._seen_exactly(pts[i], rows[k, :2])
+        return i[seen].astype(np.int64), rows[k[seen], 2:4]
 
     @cached_property
     def _free_from(self) -> np.ndarray:
@@ -937,6 +969,20 @@ class SafeIntervalPlanner:
             f"the checker's {gap * 1e6:.1f} µm allowance for the motion between its samples "
             f"({VERIFY_DT * 1000:g} ms apart)"
         )
+
+
+def exact_sight_margin(amax: float) -> float:
+    """How far obstacles are grown for links between robots standing still [m].
+
+    The independent checker asks a link to pass every obstacle by as much as
+    its ends can move within half a 5 ms step (:data:`VERIFY_DT`): the bow
+    a h^2 / 8 for a robot at rest, and a h^2 / 4 more in a step in which it
+    arrives or leaves (it moves at most a h^2 / 2 over the step, braking to
+    rest or starting from it); so 3 a h^2 / 8 (9.4 µm at 1 m/s^2), with
+    ``amax`` the largest acceleration limit of the team, and
+    :data:`STANDING_SLACK`.
+    """
+    return 3.0 * amax * VERIFY_DT**2 / 8 + STANDING_SLACK
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:

@@ -14,9 +14,12 @@ Connectivity is certified on a coarser grid with the speed bound, the motion
 allowance ``(v_i + v_j) * dt / 2``: distances are
 raised by the allowance, which can only lower the weights and so λ₂; windows
 where that bound fails are certified again on the fine steps, each from the
-larger of its two sampled distances plus the bow (since stop 38; with line
-of sight, on the fine samples with the speed bound, as before): a link
-between robots at rest a few micrometres inside the range is certified. With a
+larger of its two sampled distances plus the bow (since stop 38), and with
+line of sight from the link's clearance of the obstacles at both samples
+against how far its ends can move within half a step (since stop 39; before,
+the obstacles grown by the speed bound, 5 mm at 1 m/s): a link between
+robots at rest a few micrometres inside the range, or passing a few
+micrometres clear of an obstacle, is certified. With a
 time headway h (``planner.headway``) on a fine grid, every robot's braking
 room (the ``h * v`` ahead of it, up to the end of its segment, v its mean
 speed over the next step) must stay the separation and the same allowance
@@ -37,7 +40,7 @@ from shapely.geometry import Polygon
 from planner.connectivity import lambda2_series, link_weights
 from planner.errors import InputError
 from planner.problem import Problem
-from planner.sight import Sight, links_blocked
+from planner.sight import Sight, link_clearance, links_blocked
 
 TOL = 1e-6
 #: Pairs certainly farther apart than this slack are not sampled [m] (the
@@ -230,10 +233,10 @@ def verify_samples(
     lam_min = 0.0 if (lambda2 or connectivity) else math.nan
     if n >= 2 and (lambda2 or connectivity):
         # λ₂ on a coarser grid, certified for the instants between; where it is not
-        # above the threshold, again on every fine sample of the window, whose
-        # allowance is m times smaller (the planner keeps a margin of one arc-table
-        # step of the motion, 0.02 m at 1 m/s: the coarse allowance, 0.05 m, can
-        # exceed it for a tether link at the end of the range or at an obstacle)
+        # above the threshold, again step by step on the fine samples of the window
+        # (the planner keeps a margin of one arc-table step of the motion, 0.02 m at
+        # 1 m/s, for tether robots on the move, and none but a few micrometres for
+        # those standing still: the coarse allowance, 0.05 m, exceeds both)
         comm = problem.communication
         m = max(round(LAMBDA2_DT / dt), 1) if continuous and dt > 0 else 1
         idx = np.unique(np.append(np.arange(0, len(t), m), len(t) - 1))
@@ -245,28 +248,15 @@ def verify_samples(
             half = (m + 1) // 2
             lo = np.maximum(idx[bad] - half, 0)
             hi = np.minimum(idx[bad] + half, len(t) - 1)
-            if comm.line_of_sight:
-                spans = [np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)]
-                fine = np.unique(np.concatenate(spans))
-                lam_fine = _certified_lambda2(pos[fine], dt, allow, problem)
-                first = np.searchsorted(fine, lo)
-                last = np.searchsorted(fine, hi, side="right")
-            else:
-                # per fine step, the better of two bounds: from the distances at both
-                # ends and the bow (links up to a few micrometres short of the range,
-                # where the speed bound costs (v_i + v_j) dt / 2, 5 mm at 1 m/s, even
-                # between robots at rest), and the speed bound at either end for its half
-                # of the step (a robot handed from one tether to another within the step)
-                fine = np.unique(
-                    np.concatenate([np.arange(a, b) for a, b in zip(lo, hi, strict=True)])
-                )
-                ends = np.union1d(fine, fine + 1)
-                at = _certified_lambda2(pos[ends], dt, allow, problem)
-                at_end = at[np.searchsorted(ends, fine + 1)]
-                half = np.minimum(at[np.searchsorted(ends, fine)], at_end)
-                lam_fine = np.maximum(_stepwise_lambda2(pos, t, fine, acc_bound, problem), half)
-                first = np.searchsorted(fine, lo)
-                last = np.searchsorted(fine, hi)
+            # per fine step, the better of two bounds: over the whole step, from the
+            # distances at both ends and the bow (links up to a few micrometres short of
+            # the range, where the speed bound costs (v_i + v_j) dt / 2, 5 mm at 1 m/s,
+            # even between robots at rest); and from either end for its half of the step
+            # (a robot handed from one tether to another within the step)
+            fine = np.unique(np.concatenate([np.arange(a, b) for a, b in zip(lo, hi, strict=True)]))
+            lam_fine = _stepwise_lambda2(pos, t, fine, acc_bound, vmax, problem)
+            first = np.searchsorted(fine, lo)
+            last = np.searchsorted(fine, hi)
             for j, a, b in zip(bad.tolist(), first.tolist(), last.tolist(), strict=True):
                 lam[j] = float(lam_fine[a:b].min())
         lam_min = float(lam.min())
@@ -332,27 +322,66 @@ def _braking_slack(
 
 
 def _stepwise_lambda2(
-    pos: np.ndarray, t: np.ndarray, steps: np.ndarray, acc_bound: np.ndarray, problem: Problem
+    pos: np.ndarray,
+    t: np.ndarray,
+    steps: np.ndarray,
+    acc_bound: np.ndarray,
+    vmax: np.ndarray,
+    problem: Problem,
 ) -> np.ndarray:
     """λ₂ lower bounds over whole sample steps ``steps`` (k: from t[k] to t[k + 1]).
 
-    Within a step, the relative position of two robots leaves the segment
-    joining its sampled values by at most the bow (a_i + a_j) h^2 / 8
-    (``acc_bound``: each robot's acceleration bound during the step), so its
-    norm stays within the larger of the two sampled distances plus the bow
-    (a norm is convex); weights never grow with distance, so λ₂ of those
-    distances bounds λ₂ over the whole step. Without line of sight.
+    Within a step of length h, robot i at fraction u of it is within u m_i +
+    b_i of its first sample and (1 - u) m_i + b_i of its second (m_i: how far
+    it moved between them, b_i = a_i h^2 / 8 its bow, ``acc_bound`` its
+    acceleration bound during the step), and within u v_i h or (1 - u) v_i h
+    (``vmax``, its speed limit): so over the first half it is within e_i = min(m_i / 2 +
+    b_i, v_i h / 2) of the first sample, over the second within e_i of the
+    second. Per step, the larger of two bounds:
+
+    * over the whole step: the relative position of two robots leaves the
+      segment joining its sampled values by at most b_i + b_j, so its norm
+      stays within the larger of the two sampled distances plus that (a norm
+      is convex); with line of sight, the link is clear if it passes at least
+      max(e_i, e_j) from every obstacle at both samples (the segment between
+      two end points each moved by at most e stays within e of the first one);
+    * from each end for its half of the step: the sampled distance plus e_i +
+      e_j, the link clear as above at that end, and the smaller λ₂ of the
+      two halves (a robot handed from one tether robot to another within the
+      step).
+
+    Weights never grow with distance, and a link certified clear only adds
+    to them, so λ₂ of those weights bounds λ₂ over the step.
     """
     n = pos.shape[1]
-    d0 = np.linalg.norm(pos[steps, :, None] - pos[steps, None], axis=-1)
-    d1 = np.linalg.norm(pos[steps + 1, :, None] - pos[steps + 1, None], axis=-1)
-    h2 = (t[steps + 1] - t[steps])[:, None, None] ** 2
-    a = acc_bound[steps]
-    d = np.maximum(d0, d1) + (a[:, :, None] + a[:, None, :]) * h2 / 8
+    p0, p1 = pos[steps], pos[steps + 1]
+    d0 = np.linalg.norm(p0[:, :, None] - p0[:, None], axis=-1)
+    d1 = np.linalg.norm(p1[:, :, None] - p1[:, None], axis=-1)
+    h = t[steps + 1] - t[steps]
+    bow = acc_bound[steps] * (h**2)[:, None] / 8  # (S, N)
+    moved = np.linalg.norm(p1 - p0, axis=-1)
+    e = np.minimum(moved / 2 + bow, vmax[None] * h[:, None] / 2)  # (S, N)
+    whole = np.maximum(d0, d1) + bow[:, :, None] + bow[:, None, :]
+    reach = e[:, :, None] + e[:, None, :]
     comm = problem.communication
-    weights = link_weights(d, comm.range, comm.weight, comm.smooth_from)
-    weights[:, np.arange(n), np.arange(n)] = 0.0
-    return lambda2_series(weights)
+
+    def weights(d: np.ndarray) -> np.ndarray:
+        w = link_weights(d, comm.range, comm.weight, comm.smooth_from)
+        w[:, np.arange(n), np.arange(n)] = 0.0
+        return w
+
+    w_whole, w0, w1 = weights(whole), weights(d0 + reach), weights(d1 + reach)
+    if comm.line_of_sight:
+        grow = np.maximum(e[:, :, None], e[:, None, :])
+        obstacles = [np.asarray(o) for o in problem.world.obstacles]
+        upto = float(grow.max()) * (1 + 1e-9) + 1e-12 if grow.size else 0.0
+        clear0 = link_clearance(p0, obstacles, upto) >= grow
+        clear1 = link_clearance(p1, obstacles, upto) >= grow
+        w_whole = np.where(clear0 & clear1, w_whole, 0.0)
+        w0 = np.where(clear0, w0, 0.0)
+        w1 = np.where(clear1, w1, 0.0)
+    halves = np.minimum(lambda2_series(w0), lambda2_series(w1))
+    return np.maximum(lambda2_series(w_whole), halves)
 
 
 def _certified_lambda2(

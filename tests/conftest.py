@@ -55,10 +55,28 @@ def sight_team(seed, name=None, **planner):
     )
 
 
-def untethered_team():
+def untethered_team(gap=5e-6):
     """Fuzz seed 289: 5 robots with line of sight whose only link to r5 at the start
-    (from r1) grazes an obstacle within the planner's margin: no order keeps a tether."""
-    return sight_team(289, "fuzz-289", time_budget=30.0, headway=0.4)
+    (from r1) passes 1.6 mm from obstacle 7, moved (resolved, as a document) to pass
+    ``gap`` from it (None: as drawn). Within the searches' margin (9.4 µm since stop 39,
+    0.02 m before) no order keeps a tether."""
+    from shapely.geometry import LineString, Polygon
+    from shapely.ops import nearest_points
+
+    from mrpp_mj.scenario import parse_scenario
+
+    doc = sight_team(289, "fuzz-289", time_budget=30.0, headway=0.4)
+    if gap is None:
+        return doc
+    doc = parse_scenario(doc, "fuzz-289").to_dict()
+    starts = {r["name"]: r["start"] for r in doc["robots"]}
+    link = LineString([starts["r1"], starts["r5"]])
+    obstacle = np.asarray(doc["obstacles"][7], dtype=float)
+    near_obstacle, near_link = nearest_points(Polygon(obstacle), link)
+    shift = np.subtract(near_link.coords[0], near_obstacle.coords[0])
+    dist = float(np.linalg.norm(shift))
+    doc["obstacles"][7] = (obstacle + shift * (dist - gap) / dist).tolist()
+    return doc
 
 
 def at_range_team(gap):
@@ -74,4 +92,27 @@ def at_range_team(gap):
         ],
         "communication": {"range": 6.0},
         "planner": {"connectivity": True, "time_budget": 5.0},
+    }
+
+
+def swap_team(budget=10.0):
+    """Four robots whose starts and goals are chains in other orders: no tether-compatible
+    order (a document).
+
+    Starts a-b-c-d and goals b-d-a-c, 3 m apart in a row under a 5 m range (only
+    neighbours in range), the goals 4 m beyond the starts: no two robots are in range
+    of each other at both their starts and their goals, so no priority order keeps
+    the sequential tether, while the relay search crawls the team there.
+    """
+    xs = [2.0, 5.0, 8.0, 11.0]
+    goal_x = {"b": xs[0], "d": xs[1], "a": xs[2], "c": xs[3]}
+    return {
+        "name": "swap",
+        "workspace": {"size": [13.0, 8.0]},
+        "robots": [
+            {"name": n, "start": [x, 2.0], "goal": [goal_x[n], 6.0]}
+            for n, x in zip("abcd", xs, strict=True)
+        ],
+        "communication": {"range": 5.0},
+        "planner": {"connectivity": True, "time_budget": budget},
     }

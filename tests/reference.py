@@ -765,8 +765,9 @@ def tether_forbidden(
         vis, a_lo, a_hi = self._visible(at, seg, a_lo, a_hi, self.sight, traffic)
         k, seg = k[vis], seg[vis]
     inr = traffic.arc_times(seg, a_lo, a_hi)
-    # tether robots standing still (at the start until they leave, at the end from their
-    # arrival) in range of both ends of a piece, on edges the reach may miss, exactly
+    # tether robots standing still (at the start until they leave, at a wait, at the end
+    # from their arrival) in range of both ends of a piece, on edges the reach may miss,
+    # exactly
     st = self._standing
     st = st[st[:, 3] >= t_from]
     if len(st):
@@ -782,6 +783,11 @@ def tether_forbidden(
         d0 = np.linalg.norm(q0[:, None, :] - st[None, :, :2], axis=-1)
         d1 = np.linalg.norm(q1[:, None, :] - st[None, :, :2], axis=-1)
         pk, sj = np.nonzero(use[pe] & (d0 <= st[None, :, 5]) & (d1 <= st[None, :, 5]))
+        if self.sight is not None and len(pk):
+            # with line of sight, the link from the piece's middle to the robot clear
+            mid = e.origins[pe[pk]] + ((a0[pk] + a1[pk]) / 2)[:, None] * e.dirs[pe[pk]]
+            seen = self._seen_exactly(mid, st[sj, :2], self.sight)
+            pk, sj = pk[seen], sj[seen]
         k = np.concatenate([k, pk])
         inr = np.concatenate([inr, st[sj, 2:4]])
     # a piece's window [t + t0, t + t1] must lie within the in-range times

@@ -623,15 +623,16 @@ def test_a_team_no_priority_order_keeps_connected_moves_one_robot_at_a_time():
 
 def test_moving_one_at_a_time_says_why_it_cannot():
     """Bench seed 61: some robot's move leaves the robots standing disconnected in every
-    order; seed 55: the orders that keep them connected all fail (the moving robot
-    loses range or sight on every way)."""
+    order; seed 56: the orders that keep them connected all fail (the moving robot
+    loses range or sight on every way). (Seed 55 did until stop 39; since robots
+    standing still count exactly with line of sight too, it moves one at a time.)"""
     pl = PrioritizedPlanner(_sight_team(61).problem, "sight-61")
     plan, why = pl._one_at_a_time(math.inf)
     assert plan is None and why == "no order keeps the robots standing connected at every move"
-    pl = PrioritizedPlanner(_sight_team(55).problem, "sight-55")
+    pl = PrioritizedPlanner(_sight_team(56).problem, "sight-56")
     plan, why = pl._one_at_a_time(math.inf)
     assert plan is None
-    assert why == "6 orders keep the robots standing connected at every move; 6 tried, none planned"
+    assert why == "4 orders keep the robots standing connected at every move; 4 tried, none planned"
 
 
 def test_auto_reports_its_first_plan_and_why_its_rounds_stopped():
@@ -1427,9 +1428,10 @@ def test_auto_tries_the_robot_that_failed_later_and_first_next():
 
 def test_a_line_of_sight_within_the_margin_fails_at_once():
     """Fuzz seed 289: r5 starts in sight of r1 only, and that line of sight grazes an
-    obstacle (it passes within the searches' 0.020 m margin). The scenario's team is
-    connected, but no tether can use that link: the planner says so at once instead
-    of trying every order (120 orders and 47 s before)."""
+    obstacle (moved to pass 5 µm from it: within the searches' 9.4 µm margin; as drawn
+    it passes 1.6 mm away, within the 0.020 m margin before stop 39, and since then it
+    plans). The scenario's team is connected, but no tether can use that link: the
+    planner says so at once instead of trying every order (120 orders and 47 s before)."""
     from mrpp_mj.scenario import parse_scenario
     from planner.connectivity import communication_links, components
 
@@ -1548,6 +1550,70 @@ def test_checker_certified_lambda2_is_sound_step_by_step():
     assert 5 <= certified < 40
 
 
+def _sight_pair(robots, obstacles, comm=5.0):
+    from dataclasses import replace
+
+    p = _problem(robots, obstacles, size=(12.0, 8.0), comm=comm, connectivity=True)
+    return replace(p, communication=replace(p.communication, line_of_sight=True))
+
+
+def test_checker_certifies_links_at_rest_passing_just_clear_of_an_obstacle():
+    """With line of sight, step by step (stop 39), the checker asks a link to pass an
+    obstacle by as much as its ends can move within half a step: micrometres for robots
+    at rest. A link between two robots at rest passing 20 µm from an obstacle's corner is
+    certified (with the speed bound's 5 mm growth it was not); one whose link crosses
+    the corner by 1 µm is not."""
+    from dataclasses import replace
+
+    from planner.verify import verify_plan
+
+    square = [(5.0, 1.5), (5.4, 1.5), (5.4, 3.0 - 2e-5), (5.0, 3.0 - 2e-5)]
+    # the link ends 4.9 m apart; lowered by 32 µm at b it crosses the corner (5.4, 3)
+    for lift, ok in ((0.0, True), (-3.2e-5, False)):
+        a = RobotSpec("a", (2.0, 3.0), (2.0, 3.0))
+        b = RobotSpec("b", (2.0, 5.0), (6.9, 3.0 + lift))
+        p = _sight_pair([a, b], [square], comm=5.0)
+        plan = _motions(p, [[a.start], [b.start, b.goal]], [[], [0.0]])
+        res = verify_plan(replace(plan, connectivity=True))
+        assert res.ok == ok, (lift, res.violations)
+        if not ok:
+            assert "communication graph λ₂ = 0" in res.violations[0]
+
+
+def test_checker_line_of_sight_certification_is_sound_step_by_step():
+    """Random motions of two robots whose link sweeps past an obstacle's corner near the
+    end of the range: whenever the checker certifies the link, on a 0.1 ms grid the
+    robots are within the range and their link crosses no obstacle."""
+    from dataclasses import replace
+
+    from planner.sight import links_blocked
+    from planner.verify import verify_plan
+
+    rng = np.random.default_rng(7)
+    block = np.array([(5.0, 1.0), (6.0, 1.0), (6.0, 3.0), (5.0, 3.0)])
+    certified = 0
+    for _ in range(40):
+        lim = KinematicLimits(rng.uniform(0.5, 2.0), rng.uniform(0.5, 3.0), 5.0)
+        a = RobotSpec("a", (2.0, 3.0), (2.0, 3.0))
+        # seen from a, b dips towards the corner (6, 3) and back (below angle 0 the
+        # link crosses the obstacle), 0-10 mm inside the range
+        ang = rng.uniform(0.0, 1e-4, 3)
+        ang[1] = rng.uniform(-1e-5, 3e-5)
+        rad = 5.0 - rng.uniform(0.0, 0.01, 3)
+        pts = 2.0 + rad[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        pts[:, 1] += 1.0
+        b = RobotSpec("b", tuple(pts[0]), tuple(pts[2]), limits=lim)
+        p = _sight_pair([a, b], [block], comm=5.0)
+        plan = replace(_motions(p, [[a.start], pts], [[], [0.0, 0.5]]), connectivity=True)
+        res = verify_plan(plan)
+        if res.ok:
+            certified += 1
+            x = plan.positions(plan.time_grid(0.0001))
+            assert np.max(np.linalg.norm(x[:, 0] - x[:, 1], axis=-1)) <= 5.0
+            assert not links_blocked(x, [block]).any()
+    assert 5 <= certified < 40
+
+
 def test_goals_just_inside_the_range_plan_with_a_priority_order():
     """Tether robots standing still are counted in range exactly (up to the checker's
     bow): three goals 5.99 m apart under a 6 m range plan by a priority order at the
@@ -1615,15 +1681,17 @@ def test_starts_in_range_of_a_hub_start_only_plan_with_the_hub_held():
 def test_a_failure_after_the_same_motions_is_not_searched_again():
     """A robot's plan is cached by the motions before it and the later starts it
     protects, and a failure stands for any superset of those starts. In this
-    line-of-sight team (random, seed 37) r2 > r1 > r5 > ... fails at r5; no earlier
-    path passes r5's start, so the order is planned again protecting every start;
-    r2 and r1 move as before, and r5's failure protecting fewer starts stands. It
-    was searched again (3 s of the 8 s the order took)."""
+    line-of-sight team (random, seed 54) r2 > r3 > r4 > ... fails at r4; the order
+    is planned again protecting every start; r2 and r3 move as before, and r4's
+    failure protecting fewer starts stands. (Seed 37, r2 > r1 > r5, was the example
+    until stop 39, when robots standing still came to count exactly with line of
+    sight too, and r5 found a way; its failure had been searched again, 3 s of the 8 s
+    the order took.)"""
     from mrpp_mj.scenario import parse_scenario
 
     from .conftest import sight_team
 
-    sc = parse_scenario(sight_team(37, time_budget=10.0), "los-37")
+    sc = parse_scenario(sight_team(54, time_budget=10.0), "los-54")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     calls = []
     search = pl._plan_robot
@@ -1633,15 +1701,15 @@ def test_a_failure_after_the_same_motions_is_not_searched_again():
         return search(name, *args, **kwargs)
 
     pl._plan_robot = counted
-    order = ("r2", "r1", "r5", "r4", "r3")
-    with pytest.raises(PlanningFailed, match="robot r5: no collision-free and connected"):
+    order = ("r2", "r3", "r4", "r1", "r5")
+    with pytest.raises(PlanningFailed, match="robot r4: no collision-free and connected"):
         pl.plan_order(order, check=False)
-    assert calls == ["r2", "r1", "r5", "r2", "r1"]
+    assert calls == ["r2", "r3", "r4", "r2", "r3"]
     n = len(calls)
-    with pytest.raises(PlanningFailed, match="robot r5"):
+    with pytest.raises(PlanningFailed, match="robot r4"):
         pl.plan_order(order, check=False)
     assert len(calls) == n  # all cached
-    _check(pl.plan_order(("r3", "r4", "r5", "r2", "r1")))  # others work
+    _check(pl.plan_order(("r4", "r2", "r3", "r1", "r5")))  # others work
 
 
 def test_repair_rounds_skip_orders_without_a_tether():
@@ -1697,16 +1765,17 @@ def test_a_released_robot_waits_at_its_start():
 
 
 def test_held_robots_let_a_later_robot_keep_up():
-    """A random 5-robot line-of-sight team (seed 96) that no priority order plans: in
-    r1 > r2 > r4 > r3 > r5, r5 cannot stay tethered to robots that run ahead. Held at
-    their starts until twice r5's time alone, they wait in range while r5 drives to
-    its goal, and the plan passes the checker. ``auto`` tries that after the orders
-    fail (``_held_orders``)."""
+    """A random 5-robot line-of-sight team (seed 99): in r1 > r2 > r4 > r3 > r5, r5
+    cannot stay tethered to robots that run ahead. Held at their starts until twice
+    r5's time alone, they wait in range while r5 drives to its goal, and the plan
+    passes the checker. ``auto`` tries that after the orders fail (``_held_orders``).
+    (Seed 96 was the example until stop 39, when robots standing still came to count
+    exactly with line of sight too, and that order planned.)"""
     from mrpp_mj.scenario import parse_scenario
 
     from .conftest import sight_team
 
-    sc = parse_scenario(sight_team(96, time_budget=30.0), "los-96")
+    sc = parse_scenario(sight_team(99, time_budget=30.0), "los-99")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     order = ("r1", "r2", "r4", "r3", "r5")
     with pytest.raises(PlanningFailed, match="robot r5"):

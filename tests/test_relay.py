@@ -16,7 +16,7 @@ from planner.errors import PlanningFailed
 from planner.prioritized import PrioritizedPlanner
 from planner.verify import verify_plan
 
-from .conftest import at_range_team, sight_team
+from .conftest import at_range_team, sight_team, swap_team
 
 
 def _sight_team(seed, budget=10.0):
@@ -24,16 +24,17 @@ def _sight_team(seed, budget=10.0):
     return parse_scenario(sight_team(seed, f"sight-{seed}", time_budget=budget), "test")
 
 
-@pytest.mark.parametrize("seed", [55, 56, 61])
+@pytest.mark.parametrize("seed", [56, 61])
 def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
-    """Bench seeds 55, 56 and 61: no priority order of the 120 plans, nor the team moving
-    one robot at a time straight to its goal; crawling one robot and one edge at a time
-    does. The moves found one at a time are made together where they can be (fewer
-    phases than moves, so a makespan below the moves' total time, and under 2.6 times
-    the slowest robot's trip alone: 2.9, 3.4 and 2.5 times with stop 36's phases, each
-    beginning when every move of the one before had ended), and the plan passes the
-    independent checker with λ₂ above the threshold, also on a grid five times as
-    fine."""
+    """Bench seeds 56 and 61 (and 55 until stop 39, which moves one at a time since
+    robots standing still count exactly with line of sight too): no priority order of
+    the 120 plans, nor the team moving one robot at a time straight to its goal;
+    crawling one robot and one edge at a time does. The moves found one at a time are
+    made together where they can be (fewer phases than moves, so a makespan below the
+    moves' total time, and under 2.6 times the slowest robot's trip alone: 3.4 and 2.5
+    times with stop 36's phases, each beginning when every move of the one before had
+    ended), and the plan passes the independent checker with λ₂ above the threshold,
+    also on a grid five times as fine."""
     sc = _sight_team(seed)
     pl = PrioritizedPlanner(sc.problem, sc.name)
     assert pl._one_at_a_time(time.perf_counter() + 30)[0] is None
@@ -66,15 +67,17 @@ def test_relay_moves_plan_teams_no_priority_order_nor_one_at_a_time_plans(seed):
 
 
 def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
-    """Bench seed 82: its goal links pass within the tether's margin of an obstacle, so
-    no priority order can keep the sequential tether (found at once); the relay search
-    needs the links only 1 cm clear of the range and the obstacles and plans it at
-    once. The report says how the team moves."""
-    sc = _sight_team(82)
+    """Starts in a chain a-b-c-d, goals in a chain b-d-a-c: no priority order can keep
+    the sequential tether (found at once); the relay search plans it at once, the four
+    moves in one phase. The report says how the team moves. (Until stop 39 the example
+    was bench seed 82, whose goal links pass 0.01-0.02 m from an obstacle, within the
+    tether's margin then; since robots standing still count exactly with line of
+    sight too, a priority order plans it.)"""
+    sc = parse_scenario(swap_team(), "test")
     pl = PrioritizedPlanner(sc.problem, sc.name)
     with pytest.raises(PlanningFailed, match="no order keeps the team connected"):
         pl.check_tether()
-    assert relay._margins(sc.problem).moving == 0.01
+    assert relay._margins(sc.problem).moving == 0.05
     t0 = time.perf_counter()
     plan = pl.plan()
     assert time.perf_counter() - t0 < 5.0  # the budget is 10 s: the search ends at once
@@ -85,7 +88,7 @@ def test_auto_plans_relay_moves_when_no_order_is_tether_compatible():
     text = format_report(plan_report(pl, plan, None))
     moves, phases = plan.info["relay_moves"], plan.info["relay_phases"]
     assert f"the team crawls in {moves} relay moves (each robot along one edge" in text
-    assert f"made in {phases} phases" in text
+    assert f"made in {phases} phase{'s' if phases > 1 else ''}" in text
     assert f"{plan.info['relay_together']} moves made while another robot moves" in text
 
 
@@ -141,10 +144,10 @@ def test_relay_search_says_when_the_ends_are_connected_only_at_the_range():
 
 def test_no_relay_moves_for_a_replan_with_robots_in_trouble():
     """A replan's held robots (in trouble: they cannot be relied on to leave their stop
-    points in time) would move on the relay plan's own schedule: with one held, seed 82
-    fails as it did before the relay search."""
-    sc = _sight_team(82)
-    pl = PrioritizedPlanner(sc.problem, sc.name, held=frozenset({"r1"}))
+    points in time) would move on the relay plan's own schedule: with one held, the
+    chain swap (no tether-compatible order) fails as it did before the relay search."""
+    sc = parse_scenario(swap_team(), "test")
+    pl = PrioritizedPlanner(sc.problem, sc.name, held=frozenset({"a"}))
     assert not pl._relay_allowed()
     with pytest.raises(PlanningFailed, match="no order keeps the team connected"):
         pl.plan()
@@ -209,7 +212,7 @@ def test_a_relay_plan_that_fails_the_check_is_reported_not_returned(monkeypatch)
     sc = _sight_team(61, budget=0.2)
     with pytest.raises(PlanningFailed, match=r"the relay plan failed the check: .*λ₂"):
         PrioritizedPlanner(sc.problem, sc.name).plan()
-    sc = _sight_team(82, budget=0.2)  # no tether-compatible order: the relay search alone
+    sc = parse_scenario(swap_team(0.2), "test")  # no tether-compatible order: the relay alone
     with pytest.raises(
         PlanningFailed, match=r"no order keeps the team connected.*relay plan failed"
     ):

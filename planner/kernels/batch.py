@@ -125,7 +125,7 @@ def standing_windows(
     standing: np.ndarray,
     reach: np.ndarray,
     t_from: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pieces in range of a tether robot standing still, and when.
 
     ``standing`` rows are (x, y, from, until, robot, its reach)
@@ -139,7 +139,8 @@ def standing_windows(
     over before ``t_from``. Distances as the checker computes them.
 
     Returns:
-        (piece of each window (k,), the windows (k, 2) [s]).
+        (piece of each window (k,), the windows (k, 2) [s], the row of
+        ``standing`` of each (k,)).
     """
     n_e, n_s = len(lengths), len(standing)
     use = np.zeros((n_e, n_s), dtype=np.bool_)
@@ -162,6 +163,7 @@ def standing_windows(
             if use[pe[k], j]:
                 count += 1
     out_k = np.empty(count, dtype=np.int64)
+    out_j = np.empty(count, dtype=np.int64)
     out = np.empty((count, 2))
     m = 0
     for k in range(len(pe)):
@@ -177,10 +179,11 @@ def standing_windows(
             d1 = math.sqrt((x1 - px) * (x1 - px) + (y1 - py) * (y1 - py))
             if d0 <= standing[j, 5] and d1 <= standing[j, 5]:
                 out_k[m] = k
+                out_j[m] = j
                 out[m, 0] = standing[j, 2]
                 out[m, 1] = standing[j, 3]
                 m += 1
-    return out_k[:m], out[:m]
+    return out_k[:m], out[:m], out_j[:m]
 
 
 @njit(cache=True)
@@ -223,7 +226,9 @@ def batch_forbidden(
     leave of them seen from each piece's middle (:func:`sight_pieces`), their
     times (the arc tables), and the departures whose piece windows leave
     them, and the windows of tether robots standing still in range of a
-    piece exactly (``standing``: :func:`standing_windows`); everything merged
+    piece exactly (``standing``: :func:`standing_windows`; with ``sight``,
+    those whose link from the piece's middle the obstacles leave clear, as
+    :func:`sight_pieces` tells for a point); everything merged
     per edge. The same numbers as those steps one by one when ``before`` is
     inf.
 
@@ -287,9 +292,24 @@ def batch_forbidden(
     else:
         inr = np.zeros((0, 2))
     if len(standing):
-        sk, s_iv = standing_windows(
+        sk, s_iv, sj = standing_windows(
             pe, a0, a1, origins, dirs, lengths, skip, standing, reach, t_from
         )
+        if sight and len(sk):
+            # the link from the piece's middle clear, as for robots on the move
+            mid = np.empty((len(sk), 2))
+            for i in range(len(sk)):
+                e = pe[sk[i]]
+                h = (a0[sk[i]] + a1[sk[i]]) / 2
+                mid[i, 0] = origins[e, 0] + h * dirs[e, 0]
+                mid[i, 1] = origins[e, 1] + h * dirs[e, 1]
+            unit = np.zeros((len(sk), 2))
+            unit[:, 0] = 1.0
+            zero = np.zeros(len(sk))
+            seen, _, _ = sight_pieces(
+                mid, standing[sj, :2].copy(), unit, zero, zero, zero, *sight_obstacles
+            )
+            sk, s_iv = sk[seen], s_iv[seen]
         if len(sk):
             kk = np.concatenate((kk, sk))
             inr = np.concatenate((inr, s_iv))
