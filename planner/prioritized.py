@@ -70,7 +70,13 @@ from planner.problem import KinematicLimits, Problem, RobotSpec
 from planner.rounds import COARSE_DT
 from planner.search import GraphPath, dijkstra
 from planner.sight import Sight, links_blocked
-from planner.sipp import EdgeProfiles, SafeIntervalPlanner, exact_sight_margin, sight_model
+from planner.sipp import (
+    EdgeProfiles,
+    SafeIntervalPlanner,
+    exact_sight_margin,
+    sight_model,
+    swept_sight_margin,
+)
 from planner.timing import TimedPath, segment_duration
 from planner.traffic import Traffic
 from planner.verify import verify_plan
@@ -183,6 +189,7 @@ class PrioritizedPlanner(OrderSearch):
     ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
     _sight_exact: Sight | None = field(default=None, repr=False)
+    _sight_swept: Sight | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
         default_factory=dict, repr=False
@@ -394,6 +401,20 @@ class PrioritizedPlanner(OrderSearch):
             amax = max(r.limits.max_acceleration for r in prob.robots)
             self._sight_exact = Sight.build(list(prob.world.obstacles), exact_sight_margin(amax))
         return self._sight_exact
+
+    def _swept_sight(self) -> Sight | None:
+        """Obstacles blocking the links of a tether robot standing still to a piece of an edge.
+
+        Grown by :func:`planner.sipp.swept_sight_margin` (2.5 mm at 1 m/s),
+        with line of sight.
+        """
+        prob = self.problem
+        if not prob.communication.line_of_sight:
+            return None
+        if self._sight_swept is None:
+            vmax = max(r.limits.max_velocity for r in prob.robots)
+            self._sight_swept = Sight.build(list(prob.world.obstacles), swept_sight_margin(vmax))
+        return self._sight_swept
 
     def tether_links(self, points: np.ndarray) -> np.ndarray:
         """(N, N) links a tether may count on between robots standing at ``points``.
@@ -756,6 +777,7 @@ class PrioritizedPlanner(OrderSearch):
                 sight=sight,
                 sight_standing=sight_standing,
                 sight_exact=self._exact_sight() if conn else None,
+                sight_swept=self._swept_sight() if conn else None,
                 others_vmax=np.array([o.limits.max_velocity for o in others]),
                 others_amax=np.array([o.limits.max_acceleration for o in others]),
                 exact_standing=True,

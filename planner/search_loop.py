@@ -432,7 +432,7 @@ def evaluate(
     lo, hi = indptr[u], indptr[u + 1]
     points, lens, prof, _, bound, size, sep, teth = ev
     block_time, sep_cert, parked_at, parked_from, headway, segs, tables, fronts = sep
-    separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs, stand = teth
+    separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs, stand, swept = teth
     marks = valid[lo:hi]  # a view: edge_batch marks the batch in place
     saved = marks.copy()
     batch = edge_batch(marks, t_from, pos, prof[5][lo:hi], hv, nbrs[lo:hi], size)
@@ -440,8 +440,8 @@ def evaluate(
     cut, forb = batch_forbidden(
         (points, u, nbrs, lens, batch + lo, prof),
         (block_time, sep_cert, parked_at, parked_from, t_from, headway, segs, tables, fronts),
-        separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs, stand, bound,
-        hv,
+        separate, tethered, speed, piece, reach, t_segs, t_cover, sight, sight_obs, stand, swept,
+        bound, hv,
     )  # fmt: skip
     if pool_n + len(forb) > pool.shape[1]:
         marks[:] = saved
@@ -520,7 +520,9 @@ def warm_up() -> None:
     o3 = np.zeros((1, 3, 2))
     sight = (o3, i1, o3, f2, np.zeros((1, 4)), f1)
     sep = (0.1, f1, f2, f1, 0.0, segs, tables, f1)
-    teth = (True, False, 1.0, 0.3, f1, segs, np.zeros((2, 1)), False, sight, np.zeros((1, 6)))
+    teth = (
+        True, False, 1.0, 0.3, f1, segs, np.zeros((2, 1)), False, sight, np.zeros((1, 6)), sight,
+    )  # fmt: skip
     ev = (f2, f1, prof, np.ones(1, dtype=np.bool_), np.inf, 12, sep, teth)
     run(graph, edges, ip, fp, f1, states, heap, lazy, f1, seen, regs, out, ev)
     evaluate(0, 0, 0.0, ptr, i1, f1, edges, 0, ev)

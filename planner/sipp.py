@@ -34,7 +34,10 @@ intersected exactly with the other robot's segments); the in-range times,
 which must not be optimistic, lose one arc-table step as a distance margin,
 except for a tether robot standing still at a waypoint (its start, a wait, its
 goal), whose position and times there are exact
-(:attr:`SafeIntervalPlanner._standing`, since stop 38).
+(:attr:`SafeIntervalPlanner._standing`, since stop 38; with line of sight
+since stop 39, its links then clear of obstacles grown by what the checker
+allows for between its samples: micrometres to a vertex, half a step of the
+motion to a piece of an edge, every link to the piece).
 """
 
 from __future__ import annotations
@@ -307,7 +310,12 @@ class SafeIntervalPlanner:
         sight_exact: the same for a robot standing at a vertex and a tether
             robot standing still (:attr:`_standing`; inflated by
             :func:`exact_sight_margin`, a few micrometres); with line of sight,
-            robots standing still are counted exactly only when it is given.
+            robots standing still are counted exactly only when it and
+            ``sight_swept`` are given.
+        sight_swept: the same for a robot on a piece of an edge and a tether
+            robot standing still, every link between them (the triangle they
+            sweep) clear of it (inflated by :func:`swept_sight_margin`, 2.5 mm
+            at 1 m/s).
         others_vmax: (R,) speed limits of the traffic robots [m/s], for the
             certification margin with a headway (the checker's braking room
             allows for (v_i + v_j) * VERIFY_DT / 2 of motion between samples);
@@ -320,7 +328,8 @@ class SafeIntervalPlanner:
             waypoint (its start until it leaves, a wait, its final position from
             its arrival) in range exactly, with no arc-table margin: those
             positions and times are exact (:attr:`_standing`). Needs
-            ``others_amax``, and with line of sight ``sight_exact``.
+            ``others_amax``, and with line of sight ``sight_exact`` and
+            ``sight_swept``.
         delay_tolerance: a plan is accepted once its delay is within this fraction
             of the least delay still possible (:data:`DELAY_TOLERANCE`; 0: earliest
             arrival).
@@ -345,6 +354,7 @@ class SafeIntervalPlanner:
     sight: Sight | None = field(default=None, repr=False)
     sight_standing: Sight | None = field(default=None, repr=False)
     sight_exact: Sight | None = field(default=None, repr=False)
+    sight_swept: Sight | None = field(default=None, repr=False)
     others_vmax: np.ndarray | None = None
     others_amax: np.ndarray | None = None
     delay_tolerance: float = DELAY_TOLERANCE
@@ -448,15 +458,16 @@ class SafeIntervalPlanner:
         :attr:`_reach`). Goals placed just inside the range of each other
         then connect. With line of sight (since stop 39), a vertex also needs
         its link to the robot clear of :attr:`sight_exact` (the obstacles
-        grown by a few micrometres), and a piece of an edge its link from
-        the piece's middle clear of :attr:`sight`, as for robots on the move.
-        None without :attr:`exact_standing`, a tether or ``others_amax``, or
-        with line of sight but no :attr:`sight_exact`.
+        grown by a few micrometres), and a piece of an edge every link from
+        the robot to it clear of :attr:`sight_swept` (grown by the most a
+        link's end moves within half of the checker's step). None without
+        :attr:`exact_standing`, a tether or ``others_amax``, or with line of
+        sight but without those two.
         """
         if (
             not self.exact_standing
             or not self._tethered
-            or (self.sight is not None and self.sight_exact is None)
+            or (self.sight is not None and (self.sight_exact is None or self.sight_swept is None))
             or self.others_amax is None
         ):
             return _NO_STANDING
@@ -507,16 +518,14 @@ class SafeIntervalPlanner:
         ]
         return max(leaves) if leaves else None
 
-    def _seen_exactly(
-        self, pts: np.ndarray, at: np.ndarray, sight: Sight | None = None
-    ) -> np.ndarray:
-        """(k,) whether the links from ``pts`` to ``at`` (k, 2 each) clear ``sight``.
+    def _seen_exactly(self, pts: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """(k,) whether the links from ``pts`` to ``at`` (k, 2 each) clear :attr:`sight_exact`.
 
-        ``sight``: :attr:`sight_exact` if not given. All True without line of sight.
+        All True without line of sight.
         """
         if self.sight is None or not len(pts):
             return np.ones(len(pts), dtype=bool)
-        sight = sight or self.sight_exact
+        sight = self.sight_exact
         assert sight is not None
         z = np.zeros(len(pts))
         unit = np.tile([1.0, 0.0], (len(pts), 1))
@@ -649,6 +658,7 @@ class SafeIntervalPlanner:
             sight is not None,
             _NO_SIGHT if sight is None else sight.arrays,
             self._standing,
+            _NO_SIGHT if self.sight_swept is None else self.sight_swept.arrays,
         )
         prof = self._profiles
         return (
@@ -983,6 +993,17 @@ def exact_sight_margin(amax: float) -> float:
     :data:`STANDING_SLACK`.
     """
     return 3.0 * amax * VERIFY_DT**2 / 8 + STANDING_SLACK
+
+
+def swept_sight_margin(vmax: float) -> float:
+    """How far obstacles are grown for the links of a tether robot standing still to a piece [m].
+
+    Within half a 5 ms step (:data:`VERIFY_DT`) a robot moves at most v h / 2
+    (2.5 mm at 1 m/s), so a link clear of obstacles grown by that at a sample
+    is clear over the half step (the checker's line-of-sight test):
+    ``vmax`` the team's top speed, and :data:`STANDING_SLACK`.
+    """
+    return vmax * VERIFY_DT / 2 + STANDING_SLACK
 
 
 def sight_model(obstacles: list[np.ndarray], vmax: float) -> tuple[Sight, Sight]:

@@ -665,7 +665,7 @@ def compiled_batch(
     self._profiles.ensure(u)
     points, lens, prof, _, bound, _, sep, teth = self._evaluation()
     block_time, sep_cert, parked_at, parked_from, headway, _, tables, fronts = sep
-    separate, tethered, speed, piece, reach, _, _, sight, sight_obs, stand = teth
+    separate, tethered, speed, piece, reach, _, _, sight, sight_obs, stand, swept = teth
     tr = self.traffic.after(t_from) if views else self.traffic
     tethers = self._tether_traffic.after(t_from) if views else self._tether_traffic
     idx = np.asarray(idx, dtype=np.int64) + self._indptr[u]
@@ -674,7 +674,7 @@ def compiled_batch(
         (block_time, sep_cert, parked_at, parked_from, float(t_from), headway, tr.columns,
          tables, fronts),
         separate, tethered, speed, piece, reach, tethers.columns, tethers.seg_cover, sight,
-        sight_obs, stand, bound,
+        sight_obs, stand, swept, bound,
         self._h,
     )  # fmt: skip
 
@@ -784,10 +784,17 @@ def tether_forbidden(
         d1 = np.linalg.norm(q1[:, None, :] - st[None, :, :2], axis=-1)
         pk, sj = np.nonzero(use[pe] & (d0 <= st[None, :, 5]) & (d1 <= st[None, :, 5]))
         if self.sight is not None and len(pk):
-            # with line of sight, the link from the piece's middle to the robot clear
-            mid = e.origins[pe[pk]] + ((a0[pk] + a1[pk]) / 2)[:, None] * e.dirs[pe[pk]]
-            seen = self._seen_exactly(mid, st[sj, :2], self.sight)
-            pk, sj = pk[seen], sj[seen]
+            # with line of sight, the whole piece seen from the robot past the swept model
+            span = a1[pk] - a0[pk]
+            p0 = e.origins[pe[pk]] + a0[pk][:, None] * e.dirs[pe[pk]]
+            sw = self.sight_swept
+            row, lo, hi = kernels.sight_pieces(
+                np.ascontiguousarray(st[sj, :2]), p0, np.ascontiguousarray(e.dirs[pe[pk]]), span,
+                np.zeros(len(pk)), span, *sw.arrays,
+            )  # fmt: skip
+            whole = np.zeros(len(pk), dtype=bool)
+            whole[row[(lo <= 1e-12) & (hi >= span[row] - 1e-12)]] = True
+            pk, sj = pk[whole], sj[whole]
         k = np.concatenate([k, pk])
         inr = np.concatenate([inr, st[sj, 2:4]])
     # a piece's window [t + t0, t + t1] must lie within the in-range times

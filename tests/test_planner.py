@@ -584,12 +584,13 @@ def _sight_team(seed, budget=10.0):
 
 
 def test_auto_says_when_every_order_failed(monkeypatch):
-    """A line-of-sight team with no working tethered order among all 120 (bench seed 55):
-    ``auto`` tries every one (the held orders' long searches do not use up the room for
-    the quick ones) and says so, instead of blaming the budget. (Without the relay
-    search, which plans this team: tests/test_relay.py.)"""
+    """A line-of-sight team with no working tethered order among all 120 (bench seed 56;
+    55 until stop 39, which now moves one robot at a time): ``auto`` tries every one
+    (the held orders' long searches do not use up the room for the quick ones) and says
+    so, instead of blaming the budget. (Without the relay search, which plans this
+    team: tests/test_relay.py.)"""
     monkeypatch.setattr(orders, "RELAY_ROBOTS", 0)
-    sc = _sight_team(55, budget=30.0)
+    sc = _sight_team(56, budget=30.0)
     with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
         PrioritizedPlanner(sc.problem, sc.name).plan()
 
@@ -1639,6 +1640,43 @@ def test_goals_just_inside_the_range_plan_with_a_priority_order():
     sc = team(6.0)
     with pytest.raises(PlanningFailed, match="µm allowance for the motion between its samples"):
         PrioritizedPlanner(sc.problem, sc.name).plan()
+
+
+def test_goal_links_just_clear_of_an_obstacle_plan_with_line_of_sight():
+    """With line of sight (since stop 39), the goals 5.99 m apart under a 6 m range, and
+    a pillar whose edge runs 5 mm beside the middle of the r1-r2 goal link (within the
+    searches' 0.02 m margin for robots standing still, and 0.17 m from a tether
+    piece's middle for robots on the move, which ruled every order out before; r2
+    comes to its goal from the other side of the link, which its links to r1 then
+    sweep 5 mm clear of the pillar, more than the 2.5 mm the checker allows for): a
+    priority order plans them, and on a 1 ms grid every link of the plan's
+    communication graph holds with its line of sight; with the pillar moved to cross
+    the link by 1 µm, the scenario checks refuse the team as disconnected."""
+    from mrpp_mj.scenario import parse_scenario
+
+    from .conftest import at_range_team
+
+    def team(lift):
+        doc = at_range_team(5.99)
+        doc["communication"]["line_of_sight"] = True
+        y = 8.0 + lift
+        doc["obstacles"].append([[22.7, y], [23.3, y], [23.3, y + 0.6], [22.7, y + 0.6]])
+        return parse_scenario(doc, "test")
+
+    sc = team(5e-3)
+    pl = PrioritizedPlanner(sc.problem, sc.name)
+    plan = pl.plan()
+    _check(plan)
+    assert not plan.info.get("relay") and not plan.info.get("one_at_a_time")
+    t = np.arange(0.0, plan.makespan + 1.0, 0.001)
+    w = communication_weights(
+        plan.positions(t), sc.problem.communication, obstacles=sc.problem.world.obstacles
+    )
+    assert np.all(lambda2_series(w) > 0)
+    from planner.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"goal configuration is disconnected .* sight"):
+        team(-1e-6)
 
 
 def test_starts_in_range_of_a_hub_start_only_plan_with_the_hub_held():

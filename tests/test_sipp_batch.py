@@ -278,15 +278,22 @@ def test_the_compiled_tethered_batch_equals_its_composition(sight):
     assert n_rows > 100 and closed > 0
 
 
-def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composition():
+@pytest.mark.parametrize("sight", [False, True])
+def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composition(sight):
     """Tether robots standing still (at the start until they leave, at a wait, at the
     end from their arrival) are in range exactly, up to the checker's bow short of the range:
     with the range set so that a vertex lies in the band the arc tables' margin leaves
     out (between the range less that margin and the range), the compiled pass gives
     the numbers of the step-by-step composition, and allows departures there that
-    the margin alone forbids."""
+    the margin alone forbids. With line of sight (since stop 39) too, among obstacles
+    beside the links: some of those windows are then hidden (the whole piece must be
+    seen from the robot past obstacles grown by the swept margin, the vertex past
+    those grown by the exact one)."""
+    from planner.sight import Sight
+    from planner.sipp import exact_sight_margin, sight_model, swept_sight_margin
+
     rng = np.random.default_rng(41)
-    used = freed = 0
+    used = freed = hidden = 0
     for _ in range(10):
         traffic, lim, g, sep, tether = _random_tethered(rng)
         path = traffic.paths[0]  # a tether robot; it stands at its last waypoint for good
@@ -294,8 +301,24 @@ def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composi
         comm = float(np.linalg.norm(g.points[u] - path.waypoints[-1])) + 1e-5
         amax = np.full(len(traffic), 1.0)
         args = (g, lim, traffic, sep, tether, comm)
-        exact = SafeIntervalPlanner(*args, others_amax=amax, exact_standing=True)
-        plain = SafeIntervalPlanner(*args, others_amax=amax)
+        kw = {}
+        if sight:
+            # a box beside the link from u to the parked robot, and two at random
+            a, b = g.points[u], path.waypoints[-1]
+            n = np.array([-(b - a)[1], (b - a)[0]]) / max(np.linalg.norm(b - a), 1e-9)
+            mid = (a + b) / 2 + n * rng.uniform(-0.3, 0.3)
+            boxes = [mid - 0.25, *(rng.uniform(1, 8, 2) for _ in range(2))]
+            obstacles = [c + np.array([[0, 0], [0.5, 0], [0.5, 0.5], [0, 0.5]]) for c in boxes]
+            moving, standing = sight_model(obstacles, 1.0)
+            kw = dict(
+                sight=moving,
+                sight_standing=standing,
+                sight_exact=Sight.build(obstacles, exact_sight_margin(1.0)),
+                sight_swept=Sight.build(obstacles, swept_sight_margin(1.0)),
+            )
+        exact = SafeIntervalPlanner(*args, others_amax=amax, exact_standing=True, **kw)
+        plain = SafeIntervalPlanner(*args, others_amax=amax, **kw)
+        blind = SafeIntervalPlanner(*args, others_amax=amax, exact_standing=True)
         assert len(exact._standing) and not len(plain._standing)
         nbr = g.neighbors(u)[0]
         for t_from in (0.0, 4.0, 11.0, 30.0):
@@ -304,18 +327,23 @@ def test_the_compiled_batch_counts_tether_robots_standing_still_like_its_composi
             cut_b, forb_b = ref.batch_forbidden(exact, u, idx, exact.traffic.after(t_from), t_from)
             assert np.array_equal(cut_a, cut_b) and np.array_equal(forb_a, forb_b)
             cut_c, forb_c = ref.compiled_batch(plain, u, idx, t_from)
+            cut_d, forb_d = ref.compiled_batch(blind, u, idx, t_from)
             for k in range(len(idx)):
                 a = complement(forb_a[cut_a[k] : cut_a[k + 1]], lo=t_from)
                 c = complement(forb_c[cut_c[k] : cut_c[k + 1]], lo=t_from)
-                # counting them exactly only adds allowed departures
-                assert _covers(a, c)
+                d = complement(forb_d[cut_d[k] : cut_d[k + 1]], lo=t_from)
+                # counting them exactly only adds allowed departures; line of sight
+                # only takes some away
+                assert _covers(a, c) and _covers(d, a)
                 freed += not np.array_equal(a, c)
+                hidden += not np.array_equal(a, d)
         # the vertex itself: safe (connected) from the robot's arrival on, exactly
         v_exact, v_plain = exact.vertex_intervals(u), plain.vertex_intervals(u)
         last = v_exact[-1] if len(v_exact) else (np.inf, 0.0)
         used += bool(np.isinf(last[1]) and last[0] <= path.arrival_time)
         assert _covers(v_exact, v_plain)
-    assert used >= 5 and freed > 0
+    assert used >= (3 if sight else 5) and freed > 0
+    assert (hidden > 0) == sight
 
 
 def _covers(a, b):
@@ -700,3 +728,36 @@ def test_a_search_without_a_way_fails_in_both_loops():
     got = _outcome(SafeIntervalPlanner(*args).plan, 0, 1)
     assert got == _outcome(ref.sipp_search, SafeIntervalPlanner(*args), 0, 1)
     assert got[0] == "PlanningFailed" and "no collision-free path" in got[1]
+
+
+def test_compiled_caches_are_dropped_when_any_compiled_source_changes(tmp_path):
+    """numba checks a cached function against its own file only: the search loop's
+    cache kept an old batch pass after an edit of the batch module alone. The caches
+    of every compiled module go when any of their sources changes, and stay otherwise."""
+    from planner.kernels import _drop_stale_caches
+
+    pkg = tmp_path / "kernels"
+    (pkg / "__pycache__").mkdir(parents=True)
+    (tmp_path / "__pycache__").mkdir()
+    (pkg / "batch.py").write_text("x = 1\n")
+    (tmp_path / "search_loop.py").write_text("y = 1\n")
+
+    def caches():
+        for d in (pkg / "__pycache__", tmp_path / "__pycache__"):
+            (d / "f-1.py311.nbi").write_text("")
+            (d / "f-1.py311.1.nbc").write_text("")
+
+    def left():
+        return sorted(p.name for d in (pkg, tmp_path) for p in (d / "__pycache__").glob("*.nb?"))
+
+    _drop_stale_caches(pkg)  # no stamp yet: dropped, stamped
+    caches()
+    _drop_stale_caches(pkg)
+    assert len(left()) == 4  # nothing changed: kept
+    (pkg / "batch.py").write_text("x = 2\n")
+    _drop_stale_caches(pkg)
+    assert left() == []  # the batch module changed: both directories' caches dropped
+    caches()
+    (tmp_path / "search_loop.py").write_text("y = 2\n")
+    _drop_stale_caches(pkg)
+    assert left() == []

@@ -28,11 +28,18 @@ The modules, each using only those before it:
   :mod:`planner.search_loop` calls).
 
 Compiled on first use and cached on disk (``cache=True``): :func:`warm_up`.
+Numba checks a cached function against its own source file only, not against
+the functions it calls: the search loop's cache kept an old
+:func:`batch_forbidden` after an edit of ``batch.py`` alone (stop 39, found
+when a plan failed the checker). So the caches of these modules are
+dropped whenever any of their sources changes (:func:`_drop_stale_caches`).
 """
 
 from __future__ import annotations
 
+import hashlib
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -63,6 +70,35 @@ __all__ = [
     "tether_pieces",
     "warm_up",
 ]
+
+
+def _drop_stale_caches(here: Path | None = None) -> None:
+    """Delete numba's cache files of the compiled modules when their sources changed.
+
+    One stamp, the hash of every module with compiled functions (these and
+    :mod:`planner.search_loop`), kept with the cache files; where the
+    package's directories are not writable (an installed copy) nothing is
+    done: numba then caches elsewhere, and a new version is a new install.
+    ``here``: this package's directory (for tests).
+    """
+    here = here or Path(__file__).resolve().parent
+    sources = [*sorted(here.glob("*.py")), here.parent / "search_loop.py"]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources if p.exists())).hexdigest()
+    caches = [here / "__pycache__", here.parent / "__pycache__"]
+    stamp = caches[0] / "kernels.stamp"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for d in caches:
+            for f in [*d.glob("*.nbi"), *d.glob("*.nbc")]:
+                f.unlink(missing_ok=True)
+        caches[0].mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:
+        pass
+
+
+_drop_stale_caches()
 
 
 def warm_up() -> float:
@@ -97,7 +133,7 @@ def warm_up() -> float:
     for tethered, sight in ((False, False), (True, False), (True, True)):
         batch_forbidden(
             edges, separation, True, tethered, 1.0, 0.3, f1, segs, np.zeros((2, 1)), sight,
-            sight_obs, np.zeros((1, 6)), INF, f1,
+            sight_obs, np.zeros((1, 6)), sight_obs, INF, f1,
         )  # fmt: skip
     standing_windows(i1, f1, f1, f2, f2, f1, np.zeros(1, dtype=np.bool_), np.zeros((1, 6)), f1, 0.0)
     tether_pieces(

@@ -202,6 +202,7 @@ def batch_forbidden(
     sight: bool,
     sight_obstacles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     standing: np.ndarray,
+    swept: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     before: float,
     time_to_go: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -227,8 +228,9 @@ def batch_forbidden(
     times (the arc tables), and the departures whose piece windows leave
     them, and the windows of tether robots standing still in range of a
     piece exactly (``standing``: :func:`standing_windows`; with ``sight``,
-    those whose link from the piece's middle the obstacles leave clear, as
-    :func:`sight_pieces` tells for a point); everything merged
+    those that see the whole piece past the obstacles ``swept``, as
+    :func:`sight_pieces` tells: every link from the robot to the piece, the
+    triangle they sweep, clear of them); everything merged
     per edge. The same numbers as those steps one by one when ``before`` is
     inf.
 
@@ -296,20 +298,25 @@ def batch_forbidden(
             pe, a0, a1, origins, dirs, lengths, skip, standing, reach, t_from
         )
         if sight and len(sk):
-            # the link from the piece's middle clear, as for robots on the move
-            mid = np.empty((len(sk), 2))
-            for i in range(len(sk)):
-                e = pe[sk[i]]
-                h = (a0[sk[i]] + a1[sk[i]]) / 2
-                mid[i, 0] = origins[e, 0] + h * dirs[e, 0]
-                mid[i, 1] = origins[e, 1] + h * dirs[e, 1]
-            unit = np.zeros((len(sk), 2))
-            unit[:, 0] = 1.0
+            # every link from the robot standing to the piece clear (the whole piece seen)
+            at = np.empty((len(sk), 2))
+            p0 = np.empty((len(sk), 2))
+            u = np.empty((len(sk), 2))
+            span = np.empty(len(sk))
             zero = np.zeros(len(sk))
-            seen, _, _ = sight_pieces(
-                mid, standing[sj, :2].copy(), unit, zero, zero, zero, *sight_obstacles
-            )
-            sk, s_iv = sk[seen], s_iv[seen]
+            for i in range(len(sk)):
+                e, k = pe[sk[i]], sk[i]
+                at[i, 0], at[i, 1] = standing[sj[i], 0], standing[sj[i], 1]
+                p0[i, 0] = origins[e, 0] + a0[k] * dirs[e, 0]
+                p0[i, 1] = origins[e, 1] + a0[k] * dirs[e, 1]
+                u[i, 0], u[i, 1] = dirs[e, 0], dirs[e, 1]
+                span[i] = a1[k] - a0[k]
+            row, lo, hi = sight_pieces(at, p0, u, span, zero, span, *swept)
+            whole = np.zeros(len(sk), dtype=np.bool_)
+            for i in range(len(row)):
+                if lo[i] <= 1e-12 and hi[i] >= span[row[i]] - 1e-12:
+                    whole[row[i]] = True
+            sk, s_iv = sk[whole], s_iv[whole]
         if len(sk):
             kk = np.concatenate((kk, sk))
             inr = np.concatenate((inr, s_iv))
