@@ -203,6 +203,7 @@ def main():
 def sight_success(seeds: int) -> None:
     """How many random 5-robot line-of-sight teams plan, and why the others do not."""
     planned, at_once, every, searched, refused, times = 0, [], [], [], 0, []
+    crawl, alone = [], []  # planned by relay moves, by moving one robot at a time
     for k in range(seeds):
         doc = {
             "name": f"sight-{k}",
@@ -219,8 +220,12 @@ def sight_success(seeds: int) -> None:
             continue
         t0 = time.perf_counter()
         try:
-            PrioritizedPlanner(sc.problem, sc.name).plan()
+            plan = PrioritizedPlanner(sc.problem, sc.name).plan()
             planned += 1
+            if plan.info.get("relay"):
+                crawl.append(k)
+            elif plan.info.get("one_at_a_time"):
+                alone.append(k)
         except PlanningFailed as err:
             if "no order keeps the team connected" in str(err):
                 at_once.append(k)
@@ -232,7 +237,9 @@ def sight_success(seeds: int) -> None:
     valid = seeds - refused
     print(
         f"line of sight, 5 robots, 24 x 16 m, 12 obstacles, range 10 m, connectivity on: "
-        f"{planned}/{valid} plan ({refused} of {seeds} seeds refused as disconnected); of the "
+        f"{planned}/{valid} plan ({refused} of {seeds} seeds refused as disconnected; "
+        f"{len(crawl)} by relay moves: seeds {_seeds(crawl)}; {len(alone)} one robot at a "
+        f"time: seeds {_seeds(alone)}; the others by priority orders); of the "
         f"others {len(at_once)} have no tether-compatible order (found at once: seeds "
         f"{_seeds(at_once)}), {len(every)} none among all orders (seeds {_seeds(every)}), "
         f"{len(searched)} no plan within the budget (seeds "

@@ -543,7 +543,8 @@ class SafeIntervalPlanner:
 
         Only those the arc tables' ranges may miss (from the margin-reduced
         reach on, less a nanometre): the others are in range at those times
-        already.
+        already; with line of sight all of them, since the arc tables' ranges
+        see past obstacles grown by their margin (:attr:`sight_standing`).
 
         Returns:
             (point index (k,), in-range window (k, 2) [s]).
@@ -552,7 +553,7 @@ class SafeIntervalPlanner:
         if not len(rows):
             return np.zeros(0, dtype=np.int64), np.zeros((0, 2))
         d = np.linalg.norm(pts[:, None, :] - rows[None, :, :2], axis=-1)
-        reach = self._reach[rows[:, 4].astype(np.int64)]
+        reach = self._reach[rows[:, 4].astype(np.int64)] if self.sight is None else 0.0
         i, k = np.nonzero((d <= rows[:, 5]) & (d >= reach - 1e-9))
         seen = self._seen_exactly(pts[i], rows[k, :2])
         return i[seen].astype(np.int64), rows[k[seen], 2:4]

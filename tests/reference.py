@@ -773,7 +773,8 @@ def tether_forbidden(
     if len(st):
         ends = np.stack([e.origins, e.origins + e.lengths[:, None] * e.dirs], axis=1)  # (E, 2, 2)
         d_end = np.linalg.norm(ends[:, :, None, :] - st[None, None, :, :2], axis=-1)  # (E, 2, S)
-        reach = self._reach[st[:, 4].astype(int)] - 1e-9
+        # with line of sight on every edge in reach (the tether pass's sight has a margin)
+        reach = (self._reach[st[:, 4].astype(int)] if self.sight is None else 0.0) - 1e-9
         use = (d_end.max(axis=1) > reach) & (
             d_end.min(axis=1) <= st[None, :, 5] + e.lengths[:, None]
         )

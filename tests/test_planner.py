@@ -584,14 +584,23 @@ def _sight_team(seed, budget=10.0):
 
 
 def test_auto_says_when_every_order_failed(monkeypatch):
-    """A line-of-sight team with no working tethered order among all 120 (bench seed 56;
-    55 until stop 39, which now moves one robot at a time): ``auto`` tries every one
-    (the held orders' long searches do not use up the room for the quick ones) and says
-    so, instead of blaming the budget. (Without the relay search, which plans this
-    team: tests/test_relay.py.)"""
+    """A line-of-sight team with no working tethered order among all 6 (the 5.99 m
+    at-range team with a pillar 1 mm beside the middle of the r1-r2 goal link: the
+    robot arriving at r2's goal can be in r1's sight on its last piece only when the
+    links it sweeps pass the pillar by more than the checker's 2.5 mm): ``auto`` tries
+    every one (the held orders' long searches do not use up the room for the quick
+    ones) and says so, instead of blaming the budget. (Bench seed 56 of the
+    line-of-sight teams until stop 39, and 55 before; both plan since then.)"""
+    from mrpp_mj.scenario import parse_scenario
+
+    from .conftest import at_range_team
+
     monkeypatch.setattr(orders, "RELAY_ROBOTS", 0)
-    sc = _sight_team(56, budget=30.0)
-    with pytest.raises(PlanningFailed, match=r"valid plan: all 120 orders tried \(and \d+ with"):
+    doc = at_range_team(5.99)
+    doc["communication"]["line_of_sight"] = True
+    doc["obstacles"].append([[22.7, 8.001], [23.3, 8.001], [23.3, 8.601], [22.7, 8.601]])
+    sc = parse_scenario(doc, "test")
+    with pytest.raises(PlanningFailed, match=r"valid plan: all 6 orders tried \(and \d+ with"):
         PrioritizedPlanner(sc.problem, sc.name).plan()
 
 

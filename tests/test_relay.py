@@ -184,16 +184,29 @@ def test_relay_moves_with_a_robot_that_stays_where_it_is():
     )
 
 
-def test_relay_search_gets_its_least_time_when_the_orders_used_up_the_budget():
+def _orders_fail(monkeypatch, wait=0.0):
+    """Every priority order fails (after ``wait`` seconds): since stop 39 the bench's
+    line-of-sight teams that crawled before (seeds 55, 56, 59, 61, 82) all have one."""
+
+    def fail(self, order, *args, **kwargs):
+        time.sleep(wait)
+        raise PlanningFailed(None, f"order {' > '.join(order)}: failed (stub)")
+
+    monkeypatch.setattr(PrioritizedPlanner, "plan_order", fail)
+
+
+def test_relay_search_gets_its_least_time_when_the_orders_used_up_the_budget(monkeypatch):
     """With no plan in hand the relay search gets at least RELAY_LEAST past the budget
-    (line-of-sight-crawl with diff-drive robots had 0.02 s of its 3 s left for it)."""
+    (line-of-sight-crawl with diff-drive robots had 0.02 s of its 3 s left for it): seed
+    61, whose orders (failing here) use up the budget."""
     from planner import orders
 
+    _orders_fail(monkeypatch, wait=0.25)
     sc = _sight_team(61, budget=0.2)
     t0 = time.perf_counter()
     plan = PrioritizedPlanner(sc.problem, sc.name).plan()
     assert plan.info["relay"]
-    assert time.perf_counter() - t0 < 0.2 + orders.RELAY_LEAST + 3.0
+    assert time.perf_counter() - t0 < 0.2 + 0.25 + orders.RELAY_LEAST + 3.0
 
 
 def test_a_relay_plan_that_fails_the_check_is_reported_not_returned(monkeypatch):
@@ -209,9 +222,11 @@ def test_a_relay_plan_that_fails_the_check_is_reported_not_returned(monkeypatch)
         return Plan(planner.problem, planner.problem.names, robots, info=info), ""
 
     monkeypatch.setattr(orders, "relay_plan", bad_relay)
-    sc = _sight_team(61, budget=0.2)
-    with pytest.raises(PlanningFailed, match=r"the relay plan failed the check: .*λ₂"):
-        PrioritizedPlanner(sc.problem, sc.name).plan()
+    with monkeypatch.context() as m:
+        _orders_fail(m)
+        sc = _sight_team(61, budget=0.2)
+        with pytest.raises(PlanningFailed, match=r"the relay plan failed the check: .*λ₂"):
+            PrioritizedPlanner(sc.problem, sc.name).plan()
     sc = parse_scenario(swap_team(0.2), "test")  # no tether-compatible order: the relay alone
     with pytest.raises(
         PlanningFailed, match=r"no order keeps the team connected.*relay plan failed"

@@ -134,8 +134,8 @@ def standing_windows(
     ``a1``: its arc on the edge) with both ends within that reach of it is
     in range over that window, every point of the piece (a disc is
     convex). Only where the tether pass's ranges, at the robot's ``reach``
-    (less the arc tables' margin), may miss it: on edges not both of whose
-    ends lie within that reach; and not for the edges ``skip`` marks, nor windows
+    (less the arc tables' margin; 0 for every edge), may miss it: on edges
+    not both of whose ends lie within that reach; and not for the edges ``skip`` marks, nor windows
     over before ``t_from``. Distances as the checker computes them.
 
     Returns:
@@ -294,8 +294,11 @@ def batch_forbidden(
     else:
         inr = np.zeros((0, 2))
     if len(standing):
+        # with line of sight on every edge in reach: the tether pass sees past obstacles
+        # grown by its margin, and may miss what a robot standing still sees
+        band = np.zeros_like(reach) if sight else reach
         sk, s_iv, sj = standing_windows(
-            pe, a0, a1, origins, dirs, lengths, skip, standing, reach, t_from
+            pe, a0, a1, origins, dirs, lengths, skip, standing, band, t_from
         )
         if sight and len(sk):
             # every link from the robot standing to the piece clear (the whole piece seen)
