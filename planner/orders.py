@@ -312,7 +312,7 @@ class OrderSearch(PlanImprovement):
             ]
             why = ""
             if lost:
-                margin = self._exact_sight().margin  # type: ignore[union-attr]
+                margin = self._still_sight()[0].margin  # type: ignore[union-attr]
                 why = (
                     f"; the line of sight of {', '.join(lost[:4])} passes within the "
                     f"checker's {margin * 1e6:.1f} µm allowance of an obstacle"

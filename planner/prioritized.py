@@ -188,8 +188,7 @@ class PrioritizedPlanner(OrderSearch):
         list[tuple[frozenset[str] | None, PlanningFailed]],
     ] = field(default_factory=dict, repr=False)
     _sight_model: tuple[Sight, Sight] | None = field(default=None, repr=False)
-    _sight_exact: Sight | None = field(default=None, repr=False)
-    _sight_swept: Sight | None = field(default=None, repr=False)
+    _sight_still: tuple[Sight, Sight] | None = field(default=None, repr=False)
     # per graph: (point, distance) → the edges passing closer than that to the point
     _blockers: dict[int, dict[tuple[float, float, float], np.ndarray]] = field(
         default_factory=dict, repr=False
@@ -387,41 +386,35 @@ class PrioritizedPlanner(OrderSearch):
             self._sight_model = sight_model(list(prob.world.obstacles), vmax)
         return self._sight_model
 
-    def _exact_sight(self) -> Sight | None:
-        """Obstacles blocking links between robots standing still, with line of sight.
+    def _still_sight(self) -> tuple[Sight, Sight] | tuple[None, None]:
+        """Obstacles blocking the links of a tether robot standing still, with line of sight.
 
-        Grown by :func:`planner.sipp.exact_sight_margin` (a few micrometres):
-        the searches count a tether robot standing still exactly
+        (To a robot standing at a vertex, grown by
+        :func:`planner.sipp.exact_sight_margin`, a few micrometres; to a
+        robot on a piece of an edge, every link to the piece, grown by
+        :func:`planner.sipp.swept_sight_margin`, 2.5 mm at 1 m/s): the
+        searches count a tether robot standing still exactly
         (:attr:`planner.sipp.SafeIntervalPlanner._standing`).
         """
         prob = self.problem
         if not prob.communication.line_of_sight:
-            return None
-        if self._sight_exact is None:
+            return None, None
+        if self._sight_still is None:
+            obstacles = list(prob.world.obstacles)
             amax = max(r.limits.max_acceleration for r in prob.robots)
-            self._sight_exact = Sight.build(list(prob.world.obstacles), exact_sight_margin(amax))
-        return self._sight_exact
-
-    def _swept_sight(self) -> Sight | None:
-        """Obstacles blocking the links of a tether robot standing still to a piece of an edge.
-
-        Grown by :func:`planner.sipp.swept_sight_margin` (2.5 mm at 1 m/s),
-        with line of sight.
-        """
-        prob = self.problem
-        if not prob.communication.line_of_sight:
-            return None
-        if self._sight_swept is None:
             vmax = max(r.limits.max_velocity for r in prob.robots)
-            self._sight_swept = Sight.build(list(prob.world.obstacles), swept_sight_margin(vmax))
-        return self._sight_swept
+            self._sight_still = (
+                Sight.build(obstacles, exact_sight_margin(amax)),
+                Sight.build(obstacles, swept_sight_margin(vmax)),
+            )
+        return self._sight_still
 
     def tether_links(self, points: np.ndarray) -> np.ndarray:
         """(N, N) links a tether may count on between robots standing at ``points``.
 
         Within the range and, with line of sight, clear of the obstacles grown
         by the few micrometres the checker allows for between its samples
-        (:meth:`_exact_sight`; since stop 39, the searches' 0.02 m margin
+        (:meth:`_still_sight`; since stop 39, the searches' 0.02 m margin
         before): a link that grazes an obstacle is in the scenario's
         communication graph (:func:`planner.connectivity.communication_links`)
         but no tether. The searches also take the checker's bow, a few
@@ -432,7 +425,7 @@ class PrioritizedPlanner(OrderSearch):
         prob = self.problem
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         linked = np.linalg.norm(p[:, None] - p[None], axis=-1) <= prob.communication.range
-        exact = self._exact_sight()
+        exact, _ = self._still_sight()
         if exact is not None:
             linked &= ~links_blocked(p, exact.polygons())
         return linked
@@ -735,6 +728,7 @@ class PrioritizedPlanner(OrderSearch):
         #    they cannot), the same three graphs; a late, long plan without
         #    rings is searched again with the near ones (LATE_RETRY)
         sight, sight_standing = self._sight() if conn else (None, None)
+        still = self._still_sight() if conn else (None, None)
         tried: set[tuple[int, bool, int]] = set()
         for (detours, ignore_later), ti in itertools.product(passes, range(len(tethers))):
             if found is not None and (detours != "near" or ignore_later != found_ignore):
@@ -776,8 +770,8 @@ class PrioritizedPlanner(OrderSearch):
                 prob.settings.headway,
                 sight=sight,
                 sight_standing=sight_standing,
-                sight_exact=self._exact_sight() if conn else None,
-                sight_swept=self._swept_sight() if conn else None,
+                sight_exact=still[0],
+                sight_swept=still[1],
                 others_vmax=np.array([o.limits.max_velocity for o in others]),
                 others_amax=np.array([o.limits.max_acceleration for o in others]),
                 exact_standing=True,

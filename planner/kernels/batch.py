@@ -133,10 +133,11 @@ def standing_windows(
     (x, y) exactly over [from, until]. A piece (``pe``: its edge, ``a0``,
     ``a1``: its arc on the edge) with both ends within that reach of it is
     in range over that window, every point of the piece (a disc is
-    convex). Only where the tether pass's ranges, at the robot's ``reach``
-    (less the arc tables' margin; 0 for every edge), may miss it: on edges
-    not both of whose ends lie within that reach; and not for the edges ``skip`` marks, nor windows
-    over before ``t_from``. Distances as the checker computes them.
+    convex). Only where the tether pass's ranges may miss it: on edges not
+    both of whose ends lie within ``reach`` of it (the robot's reach less the
+    arc tables' margin; 0 makes it every edge, as with line of sight); and
+    not for the edges ``skip`` marks, nor windows over before ``t_from``.
+    Distances as the checker computes them.
 
     Returns:
         (piece of each window (k,), the windows (k, 2) [s], the row of
