@@ -503,7 +503,9 @@ class SafeIntervalPlanner:
         (:meth:`_exact_reach`) of the robot's start keep it in range while they
         stand there; None when there are none, or robots standing still are
         not counted exactly (:attr:`_standing`): the start is then out of
-        range whatever their timing.
+        range whatever their timing. (Not read from :attr:`_standing`'s rows:
+        those leave out a robot that leaves its start at once, a wait of zero
+        length, which is the case to tell.)
         """
         if not len(self._standing):
             return None
@@ -531,8 +533,7 @@ class SafeIntervalPlanner:
         unit = np.tile([1.0, 0.0], (len(pts), 1))
         vis, _, _ = kernels.sight_pieces(
             np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(at, dtype=float), unit,
-            z, z, z, sight.vertices, sight.count, sight.normals, sight.centroid, sight.box,
-            sight.radius,
+            z, z, z, *sight.arrays,
         )  # fmt: skip
         out = np.zeros(len(pts), dtype=bool)
         out[vis] = True
